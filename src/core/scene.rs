@@ -1,0 +1,1 @@
+//! Objects on the table, grasping and releasing them, and task success.

@@ -1,0 +1,3 @@
+//! The terminal UI: view state, pure rendering, themes.
+
+pub mod view;

@@ -1,0 +1,76 @@
+//! The immutable snapshot of everything the screen shows. The session and the runtime build
+//! it; rendering only reads it.
+
+use crate::core::{Initiator, Mode, Time};
+
+/// A direction whose mapping changed recently, and who changed it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Highlight {
+    pub initiator: Initiator,
+    /// When the change happened; the highlight fades out 1 s later.
+    pub at: Time,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum LinkStatus {
+    Connected,
+    Connecting,
+    Lost(String),
+}
+
+/// Why the arm is not moving, when it is not.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Motion {
+    /// Moving on a fresh stick command.
+    Moving,
+    /// Stick neutral.
+    Idle,
+    /// Stopped by the command watchdog (no fresh input in time).
+    Watchdog,
+    /// Stopped because the input device was lost.
+    InputLost,
+    /// Emergency stop engaged; cleared only by the experimenter.
+    EStop,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct View {
+    /// The session clock, for fading highlights.
+    pub now: Time,
+    /// Task title, e.g. "Water pouring".
+    pub task: String,
+    /// Study layout index (0-based, shown as is).
+    pub layout: usize,
+    pub trial: Option<u32>,
+    /// Method name as the user chose it: "manual", "grouped", … .
+    pub method: String,
+    pub mode: Mode,
+    /// Per direction, in `Direction::ALL` order.
+    pub highlights: [Option<Highlight>; 4],
+    /// Directions changed with the D-pad since the last movement (not yet counted).
+    pub pending: [bool; 4],
+    /// How far the stick pushes each direction right now (0 to 1), `Direction::ALL` order.
+    pub pushed: [f64; 4],
+    /// The study's metric: manual switches so far in this trial.
+    pub switches: u32,
+    /// The name of the object in the gripper, if any.
+    pub held: Option<String>,
+    /// End-effector pose as Kinova reports it: x, y, z in cm, theta_x/y/z in degrees.
+    pub pose: [f64; 6],
+    /// Gripper position, 0 = open, 1 = closed.
+    pub gripper: f64,
+    pub motion: Motion,
+    /// E.g. "simulated Gen3".
+    pub arm: String,
+    pub link: LinkStatus,
+    /// Input devices in use, e.g. ["keyboard", "Xbox Wireless Controller"].
+    pub inputs: Vec<String>,
+    /// The learned rules, in prompt order (empty until an LLM method learns some).
+    pub rules: Vec<String>,
+    /// The task's success condition holds.
+    pub success: bool,
+    /// A one-line message for the status bar (the last notable thing that happened).
+    pub message: Option<String>,
+    /// The key-help overlay is open.
+    pub help: bool,
+}
