@@ -1,1 +1,712 @@
 //! Objects on the table, grasping and releasing them, and task success.
+//!
+//! The scene follows from the end-effector pose and the gripper position alone, so the same
+//! logic serves the simulated arm, the real arm (which senses no objects) and offline replay.
+
+use super::pose::Pose;
+use nalgebra::{Isometry3, Vector3};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// Gripper position (Kortex: 0 = open, 1 = closed) at or above which the gripper counts as
+/// closed. Halfway, because a gripper closed on an object stops short of 1.
+pub const GRIPPER_CLOSED: f64 = 0.5;
+
+/// How far in cm above its rest height a released object may be and still stay where it is:
+/// opening the gripper just above the table sets the object down rather than dropping it.
+pub const REST_SLACK_CM: f64 = 3.0;
+
+/// One object on the table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneObject {
+    pub name: String,
+    /// The end-effector pose that grasps it (its grasp point and the gripper's orientation).
+    pub pose: Pose,
+    pub graspable: bool,
+    pub held: bool,
+    /// Released in the air, so it fell; cleared when it is grasped again.
+    pub dropped: bool,
+    /// Height in cm of its grasp point when it stands in its place; a dropped object falls
+    /// back to it.
+    pub rest_z_cm: f64,
+}
+
+impl SceneObject {
+    /// An object standing in its place: not held, not dropped, resting at its pose's height.
+    pub fn new(name: impl Into<String>, pose: Pose, graspable: bool) -> SceneObject {
+        SceneObject {
+            name: name.into(),
+            rest_z_cm: pose.position_cm().z,
+            pose,
+            graspable,
+            held: false,
+            dropped: false,
+        }
+    }
+}
+
+/// How close the end effector must be to an object's grasp pose to grasp it: METHOD's
+/// "close" (5 cm per axis, 15°) by default.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GraspTolerance {
+    /// Largest offset along each base-frame axis, in cm.
+    pub position_cm: f64,
+    /// Largest rotation angle between the two orientations, in degrees.
+    pub angle_deg: f64,
+}
+
+impl Default for GraspTolerance {
+    fn default() -> Self {
+        GraspTolerance {
+            position_cm: 5.0,
+            angle_deg: 15.0,
+        }
+    }
+}
+
+impl GraspTolerance {
+    /// Whether `b` lies within this tolerance of `a`: every position axis and the angle.
+    pub fn contains(&self, a: &Pose, b: &Pose) -> bool {
+        let d = a.position_cm() - b.position_cm();
+        d.iter().all(|v| v.abs() <= self.position_cm) && a.angle_to_deg(b) <= self.angle_deg
+    }
+}
+
+/// Something that happened to an object, for the session's triggers and logs.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum SceneEvent {
+    Grasped { object: String },
+    Released { object: String, dropped: bool },
+}
+
+/// A part of a task's success: every condition of a task must hold at once.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Condition {
+    /// The object is in the gripper.
+    Held { object: String },
+    /// The object is not in the gripper.
+    Released { object: String },
+    /// The object's offset from `from` differs from the layout's by at least `min_cm` (the
+    /// cap is off the bottle).
+    Detached {
+        object: String,
+        from: String,
+        min_cm: f64,
+    },
+    /// The object is within `radius_cm` of the target horizontally and at least
+    /// `min_height_cm` above it.
+    Over {
+        object: String,
+        target: String,
+        radius_cm: f64,
+        min_height_cm: f64,
+    },
+    /// The object's "up" of the layout has turned at least `min_deg` away from vertical (the
+    /// bottle is tipped to pour).
+    Tilted { object: String, min_deg: f64 },
+    /// The object's pose is within these tolerances of the target's pose (the book in the
+    /// shelf).
+    At {
+        object: String,
+        target: String,
+        position_cm: f64,
+        angle_deg: f64,
+    },
+}
+
+impl Condition {
+    /// The objects the condition names, its own object first.
+    pub fn objects(&self) -> Vec<&str> {
+        match self {
+            Condition::Held { object }
+            | Condition::Released { object }
+            | Condition::Tilted { object, .. } => vec![object],
+            Condition::Detached { object, from, .. } => vec![object, from],
+            Condition::Over { object, target, .. } | Condition::At { object, target, .. } => {
+                vec![object, target]
+            }
+        }
+    }
+}
+
+/// The line shown to the experimenter next to the condition's tick.
+impl fmt::Display for Condition {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Condition::Held { object } => write!(f, "the {object} is held"),
+            Condition::Released { object } => write!(f, "the {object} is released"),
+            Condition::Detached {
+                object,
+                from,
+                min_cm,
+            } => write!(f, "the {object} is at least {min_cm} cm off the {from}"),
+            Condition::Over {
+                object,
+                target,
+                radius_cm,
+                min_height_cm,
+            } => write!(
+                f,
+                "the {object} is over the {target} (within {radius_cm} cm, at least \
+                 {min_height_cm} cm above)"
+            ),
+            Condition::Tilted { object, min_deg } => {
+                write!(f, "the {object} is tilted at least {min_deg}°")
+            }
+            Condition::At {
+                object,
+                target,
+                position_cm,
+                angle_deg,
+            } => write!(
+                f,
+                "the {object} is at the {target} (within {position_cm} cm and {angle_deg}°)"
+            ),
+        }
+    }
+}
+
+/// The object in the gripper and where it sits relative to the end effector.
+#[derive(Debug, Clone, PartialEq)]
+struct Grip {
+    index: usize,
+    /// `ee⁻¹ · object` at the grasp; kept so the object moves rigidly with the gripper.
+    offset: Isometry3<f64>,
+}
+
+/// The objects of one layout and what the gripper has done to them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    objects: Vec<SceneObject>,
+    /// The objects as the layout placed them: `reset` restores them, and `detached` and
+    /// `tilted` measure from them.
+    layout: Vec<SceneObject>,
+    tolerance: GraspTolerance,
+    /// The gripper state at the last update; `None` before the first.
+    closed: Option<bool>,
+    grip: Option<Grip>,
+}
+
+impl Scene {
+    /// A scene of objects standing as given. It starts with nothing held: what the gripper
+    /// holds is known only from an open-to-closed transition seen by `update`.
+    pub fn new(objects: Vec<SceneObject>, tolerance: GraspTolerance) -> Scene {
+        let objects: Vec<SceneObject> = objects
+            .into_iter()
+            .map(|o| SceneObject { held: false, ..o })
+            .collect();
+        Scene {
+            layout: objects.clone(),
+            objects,
+            tolerance,
+            closed: None,
+            grip: None,
+        }
+    }
+
+    /// Puts every object back where the layout placed it and forgets the gripper state.
+    pub fn reset(&mut self) {
+        self.objects = self.layout.clone();
+        self.closed = None;
+        self.grip = None;
+    }
+
+    pub fn objects(&self) -> &[SceneObject] {
+        &self.objects
+    }
+
+    pub fn object(&self, name: &str) -> Option<&SceneObject> {
+        self.objects.iter().find(|o| o.name == name)
+    }
+
+    /// The objects as the layout placed them.
+    pub fn layout(&self) -> &[SceneObject] {
+        &self.layout
+    }
+
+    pub fn held(&self) -> Option<&SceneObject> {
+        self.grip.as_ref().map(|g| &self.objects[g.index])
+    }
+
+    pub fn tolerance(&self) -> GraspTolerance {
+        self.tolerance
+    }
+
+    /// Follows the arm: the held object moves with the end effector; closing the gripper
+    /// grasps the nearest graspable object in tolerance, opening it releases what it holds.
+    /// `gripper` is the Kortex gripper position (0 = open, 1 = closed).
+    pub fn update(&mut self, ee: &Pose, gripper: f64) -> Vec<SceneEvent> {
+        // NaN compares false, so an unreadable gripper counts as open.
+        let closed = gripper >= GRIPPER_CLOSED;
+        // Move the held object first, so a release leaves it where the gripper is now.
+        if let Some(grip) = &self.grip {
+            self.objects[grip.index].pose = Pose(ee.0 * grip.offset);
+        }
+        let mut events = Vec::new();
+        match (self.closed, closed) {
+            (Some(false), true) => {
+                if let Some(index) = self.nearest_graspable(ee) {
+                    let object = &mut self.objects[index];
+                    object.held = true;
+                    object.dropped = false;
+                    self.grip = Some(Grip {
+                        index,
+                        offset: ee.0.inverse() * object.pose.0,
+                    });
+                    events.push(SceneEvent::Grasped {
+                        object: object.name.clone(),
+                    });
+                }
+            }
+            (Some(true), false) => {
+                if let Some(grip) = self.grip.take() {
+                    let object = &mut self.objects[grip.index];
+                    object.held = false;
+                    let dropped = object.pose.position_cm().z - object.rest_z_cm > REST_SLACK_CM;
+                    if dropped {
+                        // It falls straight down and lands upright as it was held.
+                        object.pose.0.translation.vector.z = object.rest_z_cm / 100.0;
+                    }
+                    object.dropped = dropped;
+                    events.push(SceneEvent::Released {
+                        object: object.name.clone(),
+                        dropped,
+                    });
+                }
+            }
+            _ => {}
+        }
+        self.closed = Some(closed);
+        events
+    }
+
+    fn nearest_graspable(&self, ee: &Pose) -> Option<usize> {
+        self.objects
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.graspable && !o.held && self.tolerance.contains(ee, &o.pose))
+            .min_by(|(_, a), (_, b)| {
+                let key = |o: &SceneObject| (ee.distance_cm(&o.pose), ee.angle_to_deg(&o.pose));
+                let (da, aa) = key(a);
+                let (db, ab) = key(b);
+                da.total_cmp(&db).then(aa.total_cmp(&ab))
+            })
+            .map(|(i, _)| i)
+    }
+
+    fn index(&self, name: &str) -> Option<usize> {
+        self.objects.iter().position(|o| o.name == name)
+    }
+
+    /// Whether one condition holds now. A condition naming an object the scene lacks does
+    /// not hold.
+    pub fn holds(&self, condition: &Condition) -> bool {
+        self.try_holds(condition).unwrap_or(false)
+    }
+
+    fn try_holds(&self, condition: &Condition) -> Option<bool> {
+        let now = |name: &str| self.index(name).map(|i| &self.objects[i]);
+        let then = |name: &str| self.index(name).map(|i| &self.layout[i]);
+        Some(match condition {
+            Condition::Held { object } => now(object)?.held,
+            Condition::Released { object } => !now(object)?.held,
+            Condition::Detached {
+                object,
+                from,
+                min_cm,
+            } => {
+                let offset =
+                    |a: &SceneObject, b: &SceneObject| a.pose.position() - b.pose.position();
+                let moved = offset(now(object)?, now(from)?) - offset(then(object)?, then(from)?);
+                moved.norm() * 100.0 >= *min_cm
+            }
+            Condition::Over {
+                object,
+                target,
+                radius_cm,
+                min_height_cm,
+            } => {
+                let d = now(object)?.pose.position_cm() - now(target)?.pose.position_cm();
+                d.xy().norm() <= *radius_cm && d.z >= *min_height_cm
+            }
+            Condition::Tilted { object, min_deg } => {
+                let turned = now(object)?.pose.rotation() * then(object)?.pose.rotation().inverse();
+                let up = turned * Vector3::z();
+                up.z.clamp(-1.0, 1.0).acos().to_degrees() >= *min_deg
+            }
+            Condition::At {
+                object,
+                target,
+                position_cm,
+                angle_deg,
+            } => GraspTolerance {
+                position_cm: *position_cm,
+                angle_deg: *angle_deg,
+            }
+            .contains(&now(object)?.pose, &now(target)?.pose),
+        })
+    }
+
+    /// Whether the task is done: every condition holds.
+    pub fn success(&self, conditions: &[Condition]) -> bool {
+        conditions.iter().all(|c| self.holds(c))
+    }
+
+    /// Each condition's description and whether it holds, for display.
+    pub fn progress(&self, conditions: &[Condition]) -> Vec<(String, bool)> {
+        conditions
+            .iter()
+            .map(|c| (c.to_string(), self.holds(c)))
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DOWN: [f64; 3] = [180.0, 0.0, 90.0];
+
+    fn pose(p: [f64; 3], t: [f64; 3]) -> Pose {
+        Pose::from_kinova([p[0], p[1], p[2], t[0], t[1], t[2]])
+    }
+
+    fn cap_at(p: [f64; 3]) -> SceneObject {
+        SceneObject::new("cap", pose(p, DOWN), true)
+    }
+
+    fn scene(objects: Vec<SceneObject>) -> Scene {
+        Scene::new(objects, GraspTolerance::default())
+    }
+
+    /// Opens at `ee`, then closes there; returns the events of the close.
+    fn close_at(scene: &mut Scene, ee: &Pose) -> Vec<SceneEvent> {
+        scene.update(ee, 0.0);
+        scene.update(ee, 1.0)
+    }
+
+    fn grasped(name: &str) -> Vec<SceneEvent> {
+        vec![SceneEvent::Grasped {
+            object: name.into(),
+        }]
+    }
+
+    fn near(a: &Pose, b: &Pose) -> bool {
+        a.distance_cm(b) < 1e-9 && a.angle_to_deg(b) < 1e-6
+    }
+
+    #[test]
+    fn grasps_within_tolerance_on_every_axis() {
+        for axis in 0..3 {
+            for (shift, inside) in [(4.9, true), (-4.9, true), (5.1, false), (-5.1, false)] {
+                let mut p = [40.0, 30.0, 12.0];
+                p[axis] += shift;
+                let mut s = scene(vec![cap_at([40.0, 30.0, 12.0])]);
+                let events = close_at(&mut s, &pose(p, DOWN));
+                assert_eq!(!events.is_empty(), inside, "axis {axis} shift {shift}");
+                assert_eq!(s.held().is_some(), inside);
+            }
+        }
+    }
+
+    #[test]
+    fn grasps_within_the_angle_only() {
+        for (yaw, inside) in [(104.0, true), (76.0, true), (106.0, false), (60.0, false)] {
+            let mut s = scene(vec![cap_at([40.0, 30.0, 12.0])]);
+            let events = close_at(&mut s, &pose([40.0, 30.0, 12.0], [180.0, 0.0, yaw]));
+            assert_eq!(!events.is_empty(), inside, "theta_z {yaw}");
+        }
+        // Tilting about another axis counts the same way.
+        let mut s = scene(vec![cap_at([40.0, 30.0, 12.0])]);
+        assert!(close_at(&mut s, &pose([40.0, 30.0, 12.0], [160.0, 0.0, 90.0])).is_empty());
+    }
+
+    #[test]
+    fn grasps_the_nearest_of_two() {
+        let a = SceneObject::new("a", pose([40.0, 30.0, 12.0], DOWN), true);
+        let b = SceneObject::new("b", pose([43.0, 30.0, 12.0], DOWN), true);
+        let mut s = scene(vec![a.clone(), b.clone()]);
+        assert_eq!(
+            close_at(&mut s, &pose([42.0, 30.0, 12.0], DOWN)),
+            grasped("b")
+        );
+        let mut s = scene(vec![b, a]);
+        assert_eq!(
+            close_at(&mut s, &pose([41.0, 30.0, 12.0], DOWN)),
+            grasped("a")
+        );
+    }
+
+    #[test]
+    fn never_grasps_what_is_not_graspable() {
+        let bowl = SceneObject::new("bowl", pose([40.0, 30.0, 12.0], DOWN), false);
+        let mut s = scene(vec![bowl]);
+        assert!(close_at(&mut s, &pose([40.0, 30.0, 12.0], DOWN)).is_empty());
+        assert!(s.held().is_none());
+    }
+
+    #[test]
+    fn grasps_only_on_closing() {
+        let cap = [40.0, 30.0, 12.0];
+        let mut s = scene(vec![cap_at(cap)]);
+        // An initially closed gripper grasps nothing, even at the object.
+        assert!(s.update(&pose(cap, DOWN), 1.0).is_empty());
+        assert!(s.update(&pose(cap, DOWN), 1.0).is_empty());
+        assert!(s.held().is_none());
+        // Closing in the air, then reaching the object closed, still holds nothing.
+        let mut s = scene(vec![cap_at(cap)]);
+        assert!(close_at(&mut s, &pose([40.0, 30.0, 30.0], DOWN)).is_empty());
+        assert!(s.update(&pose(cap, DOWN), 1.0).is_empty());
+        assert!(s.held().is_none());
+        // Opening with nothing held says nothing.
+        assert!(s.update(&pose(cap, DOWN), 0.0).is_empty());
+        // The threshold counts as closed.
+        assert_eq!(s.update(&pose(cap, DOWN), GRIPPER_CLOSED), grasped("cap"));
+    }
+
+    #[test]
+    fn held_object_moves_rigidly_with_the_end_effector() {
+        let mut s = scene(vec![cap_at([40.0, 30.0, 12.0])]);
+        // Grasp slightly off, so the object's offset from the gripper is not the identity.
+        let mut ee = pose([42.0, 29.0, 14.0], [180.0, 0.0, 100.0]);
+        assert_eq!(close_at(&mut s, &ee), grasped("cap"));
+        let relative = |s: &Scene, ee: &Pose| ee.0.inverse() * s.object("cap").unwrap().pose.0;
+        let before = relative(&s, &ee);
+        let start = s.object("cap").unwrap().pose;
+        for _ in 0..20 {
+            // Up and forward while pitching and rolling, as the arm's actions do.
+            ee = ee.moved(
+                &Vector3::new(0.02, 0.0, 0.05),
+                &Vector3::new(-8.0, 0.0, 16.0),
+                0.1,
+            );
+            assert!(s.update(&ee, 1.0).is_empty());
+            let after = relative(&s, &ee);
+            assert!((after.translation.vector - before.translation.vector).norm() < 1e-12);
+            assert!(after.rotation.angle_to(&before.rotation) < 1e-9);
+        }
+        let moved = s.object("cap").unwrap().pose;
+        assert!(moved.distance_cm(&start) > 10.0);
+        assert!(moved.angle_to_deg(&start) > 30.0);
+        assert_eq!(s.held().map(|o| o.name.as_str()), Some("cap"));
+    }
+
+    #[test]
+    fn release_near_rest_height_stays_put() {
+        let mut s = scene(vec![cap_at([40.0, 30.0, 12.0])]);
+        let ee = pose([40.0, 30.0, 12.0], DOWN);
+        close_at(&mut s, &ee);
+        let there = pose([55.0, 20.0, 14.9], [180.0, 0.0, 120.0]);
+        s.update(&there, 1.0);
+        assert_eq!(
+            s.update(&there, 0.0),
+            vec![SceneEvent::Released {
+                object: "cap".into(),
+                dropped: false
+            }]
+        );
+        let cap = s.object("cap").unwrap();
+        assert!(near(&cap.pose, &there));
+        assert!(!cap.held && !cap.dropped);
+        assert!(s.held().is_none());
+    }
+
+    #[test]
+    fn release_in_the_air_drops_to_rest_height_and_regrasp_clears_it() {
+        let mut s = scene(vec![cap_at([40.0, 30.0, 12.0])]);
+        close_at(&mut s, &pose([40.0, 30.0, 12.0], DOWN));
+        let air = pose([50.0, 10.0, 25.0], [180.0, 0.0, 120.0]);
+        // The release comes with the move: the object is released where the gripper is now.
+        assert_eq!(
+            s.update(&air, 0.0),
+            vec![SceneEvent::Released {
+                object: "cap".into(),
+                dropped: true
+            }]
+        );
+        let cap = s.object("cap").unwrap().clone();
+        assert!(cap.dropped && !cap.held);
+        let landed = pose([50.0, 10.0, 12.0], [180.0, 0.0, 120.0]);
+        assert!(near(&cap.pose, &landed), "{:?}", cap.pose.to_kinova());
+        // Moving the open gripper leaves it lying there.
+        s.update(&pose([30.0, 30.0, 30.0], DOWN), 0.0);
+        assert!(near(&s.object("cap").unwrap().pose, &landed));
+        // Picking it up again clears "dropped".
+        assert_eq!(close_at(&mut s, &landed), grasped("cap"));
+        assert!(!s.object("cap").unwrap().dropped);
+    }
+
+    #[test]
+    fn reset_restores_the_layout() {
+        let mut s = scene(vec![cap_at([40.0, 30.0, 12.0])]);
+        close_at(&mut s, &pose([40.0, 30.0, 12.0], DOWN));
+        s.update(&pose([40.0, 30.0, 30.0], DOWN), 0.0);
+        s.reset();
+        assert_eq!(s.objects(), s.layout());
+        assert!(s.held().is_none());
+        // The first update after a reset only records the gripper.
+        assert!(s.update(&pose([40.0, 30.0, 12.0], DOWN), 1.0).is_empty());
+    }
+
+    fn water() -> Scene {
+        scene(vec![
+            SceneObject::new("cap", pose([40.0, 30.0, 12.5], DOWN), true),
+            SceneObject::new("bottle", pose([40.0, 30.0, 3.0], [90.0, 0.0, 90.0]), true),
+            SceneObject::new("bowl", pose([66.0, 5.0, 6.0], [90.0, 0.0, 90.0]), false),
+        ])
+    }
+
+    fn set(s: &mut Scene, name: &str, p: Pose) {
+        let i = s.index(name).unwrap();
+        s.objects[i].pose = p;
+    }
+
+    fn held(o: &str) -> Condition {
+        Condition::Held { object: o.into() }
+    }
+
+    #[test]
+    fn held_and_released() {
+        let mut s = water();
+        let released = Condition::Released {
+            object: "bottle".into(),
+        };
+        assert!(!s.holds(&held("bottle")) && s.holds(&released));
+        close_at(&mut s, &pose([40.0, 30.0, 3.0], [90.0, 0.0, 90.0]));
+        assert!(s.holds(&held("bottle")) && !s.holds(&released));
+        assert!(!s.holds(&held("cap")));
+        // Unknown objects never satisfy a condition.
+        assert!(!s.holds(&held("kettle")));
+        assert!(!s.holds(&Condition::Released {
+            object: "kettle".into()
+        }));
+    }
+
+    #[test]
+    fn detached_measures_from_the_layout_offset() {
+        let mut s = water();
+        let off = Condition::Detached {
+            object: "cap".into(),
+            from: "bottle".into(),
+            min_cm: 5.0,
+        };
+        assert!(!s.holds(&off));
+        // Cap and bottle moved together: still on.
+        set(&mut s, "cap", pose([50.0, 30.0, 12.5], DOWN));
+        set(&mut s, "bottle", pose([50.0, 30.0, 3.0], [90.0, 0.0, 90.0]));
+        assert!(!s.holds(&off));
+        set(&mut s, "cap", pose([50.0, 34.0, 12.5], DOWN));
+        assert!(!s.holds(&off));
+        set(&mut s, "cap", pose([50.0, 34.0, 15.5], DOWN));
+        assert!(s.holds(&off));
+    }
+
+    #[test]
+    fn over_needs_radius_and_height() {
+        let mut s = water();
+        let over = Condition::Over {
+            object: "bottle".into(),
+            target: "bowl".into(),
+            radius_cm: 10.0,
+            min_height_cm: 5.0,
+        };
+        assert!(!s.holds(&over));
+        let horizontal = [90.0, 0.0, 90.0];
+        set(&mut s, "bottle", pose([72.0, 13.0, 11.0], horizontal));
+        assert!(s.holds(&over));
+        set(&mut s, "bottle", pose([72.0, 13.0, 10.9], horizontal));
+        assert!(!s.holds(&over));
+        set(&mut s, "bottle", pose([73.0, 13.0, 20.0], horizontal));
+        assert!(!s.holds(&over));
+    }
+
+    #[test]
+    fn tilted_measures_the_layout_up_against_vertical() {
+        let mut s = water();
+        let tilted = Condition::Tilted {
+            object: "bottle".into(),
+            min_deg: 60.0,
+        };
+        assert!(!s.holds(&tilted));
+        let upright = s.object("bottle").unwrap().pose;
+        // Turning about the vertical does not tip it.
+        set(
+            &mut s,
+            "bottle",
+            upright.moved(&Vector3::zeros(), &Vector3::new(0.0, 90.0, 0.0), 1.0),
+        );
+        assert!(!s.holds(&tilted));
+        // Rolling about the approach axis tips it, as pouring does.
+        for (deg, tipped) in [(55.0, false), (65.0, true), (-65.0, true), (180.0, true)] {
+            let p = upright.moved(&Vector3::zeros(), &Vector3::new(0.0, 0.0, deg), 1.0);
+            set(&mut s, "bottle", p);
+            assert_eq!(s.holds(&tilted), tipped, "{deg}");
+        }
+    }
+
+    #[test]
+    fn at_needs_position_and_angle() {
+        let book = SceneObject::new("book", pose([60.0, 15.0, 10.0], [180.0, 0.0, 15.0]), true);
+        let shelf = SceneObject::new("shelf", pose([85.0, -1.0, 10.0], [90.0, 0.0, 60.0]), false);
+        let mut s = scene(vec![book, shelf]);
+        let at = Condition::At {
+            object: "book".into(),
+            target: "shelf".into(),
+            position_cm: 6.0,
+            angle_deg: 20.0,
+        };
+        assert!(!s.holds(&at));
+        set(&mut s, "book", pose([80.0, 4.0, 15.0], [90.0, 0.0, 75.0]));
+        assert!(s.holds(&at));
+        set(&mut s, "book", pose([80.0, 4.0, 15.0], [90.0, 0.0, 85.0]));
+        assert!(!s.holds(&at));
+        set(&mut s, "book", pose([78.0, 4.0, 15.0], [90.0, 0.0, 60.0]));
+        assert!(!s.holds(&at));
+    }
+
+    #[test]
+    fn success_needs_every_condition_and_progress_says_which() {
+        let mut s = water();
+        let conditions = [
+            held("bottle"),
+            Condition::Tilted {
+                object: "bottle".into(),
+                min_deg: 60.0,
+            },
+        ];
+        close_at(&mut s, &pose([40.0, 30.0, 3.0], [90.0, 0.0, 90.0]));
+        assert!(!s.success(&conditions));
+        assert_eq!(
+            s.progress(&conditions),
+            vec![
+                ("the bottle is held".to_string(), true),
+                ("the bottle is tilted at least 60°".to_string(), false),
+            ]
+        );
+        let poured = pose([40.0, 30.0, 3.0], [90.0, 0.0, 90.0]).moved(
+            &Vector3::zeros(),
+            &Vector3::new(0.0, 0.0, 90.0),
+            1.0,
+        );
+        s.update(&poured, 1.0);
+        assert!(s.success(&conditions));
+    }
+
+    #[test]
+    fn condition_descriptions_read_as_sentences() {
+        let over = Condition::Over {
+            object: "bottle".into(),
+            target: "bowl".into(),
+            radius_cm: 10.0,
+            min_height_cm: 5.0,
+        };
+        assert_eq!(
+            over.to_string(),
+            "the bottle is over the bowl (within 10 cm, at least 5 cm above)"
+        );
+        assert_eq!(over.objects(), vec!["bottle", "bowl"]);
+    }
+}
