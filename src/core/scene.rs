@@ -118,6 +118,18 @@ pub enum Condition {
 }
 
 impl Condition {
+    /// The condition's `kind`, as task files write it.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Condition::Held { .. } => "held",
+            Condition::Released { .. } => "released",
+            Condition::Detached { .. } => "detached",
+            Condition::Over { .. } => "over",
+            Condition::Tilted { .. } => "tilted",
+            Condition::At { .. } => "at",
+        }
+    }
+
     /// The objects the condition names, its own object first.
     pub fn objects(&self) -> Vec<&str> {
         match self {
