@@ -657,3 +657,15 @@ fn book_storage_can_be_done_in_every_layout() {
         assert!(done(&arm));
     }
 }
+
+#[test]
+fn the_documented_example_is_a_valid_task() {
+    let doc = std::fs::read_to_string(root().join("docs/task-format.md")).unwrap();
+    let example = doc
+        .split("```toml\n")
+        .nth(1)
+        .and_then(|rest| rest.split("```").next())
+        .expect("docs/task-format.md has a toml example");
+    let task = Task::parse(example, "docs/task-format.md").unwrap();
+    task.scene(0).unwrap();
+}

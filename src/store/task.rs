@@ -104,7 +104,10 @@ impl fmt::Display for At {
 
 #[derive(Debug, thiserror::Error)]
 pub enum TaskError {
-    #[error("cannot read task file {}: {error}; check the path and that the file is readable", path.display())]
+    #[error(
+        "cannot read task file {}: {error}; check the path and that the file is readable",
+        path.display()
+    )]
     Read {
         path: PathBuf,
         error: std::io::Error,
