@@ -17,7 +17,7 @@ pub const GRIPPER_CLOSED: f64 = 0.5;
 pub const REST_SLACK_CM: f64 = 3.0;
 
 /// One object on the table.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SceneObject {
     pub name: String,
     /// The end-effector pose that grasps it (its grasp point and the gripper's orientation).
@@ -488,17 +488,20 @@ mod tests {
         let relative = |s: &Scene, ee: &Pose| ee.0.inverse() * s.object("cap").unwrap().pose.0;
         let before = relative(&s, &ee);
         let start = s.object("cap").unwrap().pose;
-        for _ in 0..20 {
-            // Up and forward while pitching and rolling, as the arm's actions do.
-            ee = ee.moved(
-                &Vector3::new(0.02, 0.0, 0.05),
-                &Vector3::new(-8.0, 0.0, 16.0),
-                0.1,
-            );
-            assert!(s.update(&ee, 1.0).is_empty());
-            let after = relative(&s, &ee);
-            assert!((after.translation.vector - before.translation.vector).norm() < 1e-12);
-            assert!(after.rotation.angle_to(&before.rotation) < 1e-9);
+        // First a translation (up and forward), then a rotation (pitch and roll together), as
+        // the arm's actions make them.
+        let phases = [
+            (Vector3::new(0.02, 0.0, 0.05), Vector3::zeros()),
+            (Vector3::zeros(), Vector3::new(-8.0, 0.0, 16.0)),
+        ];
+        for (linear, angular) in phases {
+            for _ in 0..20 {
+                ee = ee.moved(&linear, &angular, 0.1);
+                assert!(s.update(&ee, 1.0).is_empty());
+                let after = relative(&s, &ee);
+                assert!((after.translation.vector - before.translation.vector).norm() < 1e-12);
+                assert!(after.rotation.angle_to(&before.rotation) < 1e-9);
+            }
         }
         let moved = s.object("cap").unwrap().pose;
         assert!(moved.distance_cm(&start) > 10.0);
