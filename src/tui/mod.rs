@@ -1,3 +1,10 @@
 //! The terminal UI: view state, pure rendering, themes.
 
+mod help;
+mod mode_map;
+mod render;
+pub mod theme;
 pub mod view;
+
+pub use render::{FULL_SIZE, MIN_SIZE, render};
+pub use theme::{Fade, Palette, Theme, ThemeError};

@@ -1,0 +1,89 @@
+//! The key-help overlay: a centred popup listing the keyboard and gamepad controls.
+
+use ratatui::Frame;
+use ratatui::layout::Rect;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{Block, Clear, Paragraph};
+
+use crate::tui::theme::Theme;
+
+/// Key, full description, short description (for popups narrower than the full one).
+const KEYS: [(&str, &str, &str); 9] = [
+    (
+        "arrows, WASD",
+        "push the stick (left/up/down/right) while held",
+        "push the stick",
+    ),
+    (
+        "I J K L",
+        "D-pad up/left/down/right: cycle that direction's action",
+        "cycle one direction",
+    ),
+    ("X", "next mode (Grouped Mapping)", "next mode (grouped)"),
+    ("Space", "emergency stop (latched)", "emergency stop"),
+    ("Enter", "release the stop", "release the stop"),
+    ("?", "this help", "this help"),
+    ("Esc", "close it", "close it"),
+    (
+        "q / Ctrl-C",
+        "quit (the arm stops first)",
+        "quit (arm stops)",
+    ),
+    (
+        "Gamepad",
+        "left stick, D-pad, X as above; B stop; Start release",
+        "B stop, Start release",
+    ),
+];
+
+pub(crate) fn render(theme: &Theme, frame: &mut Frame, area: Rect) {
+    let area = area.intersection(frame.area());
+    if area.width < 3 || area.height < 3 {
+        return;
+    }
+    let key_w = KEYS
+        .iter()
+        .map(|(k, _, _)| k.chars().count())
+        .max()
+        .unwrap_or(0);
+    let full_w = KEYS
+        .iter()
+        .map(|(_, d, _)| d.chars().count())
+        .max()
+        .unwrap_or(0);
+    // Borders and a column of padding each side.
+    let frame_w = 4;
+    let want_full = (key_w + 2 + full_w + frame_w) as u16;
+    let use_full = area.width >= want_full;
+    let lines: Vec<Line> = KEYS
+        .iter()
+        .map(|(key, full, short)| {
+            Line::from(vec![
+                Span::styled(format!("{key:<key_w$}  "), theme.accent()),
+                Span::raw(if use_full { *full } else { *short }),
+            ])
+        })
+        .collect();
+    let width = lines
+        .iter()
+        .map(|l| l.width() as u16 + frame_w as u16)
+        .max()
+        .unwrap_or(0)
+        .min(area.width);
+    let height = (lines.len() as u16 + 2).min(area.height);
+    let popup = Rect::new(
+        area.x + (area.width - width) / 2,
+        area.y + (area.height - height) / 2,
+        width,
+        height,
+    );
+    let block = Block::bordered()
+        .title(Line::styled(" Keys ", theme.accent()).centered())
+        .title_bottom(Line::styled(" ? or Esc closes ", theme.muted()).centered())
+        .border_style(theme.accent())
+        .style(theme.base());
+    let inner = block.inner(popup).inner(ratatui::layout::Margin::new(1, 0));
+    frame.render_widget(Clear, popup);
+    frame.render_widget(block, popup);
+    frame.render_widget(Paragraph::new(lines), inner);
+}

@@ -1,0 +1,491 @@
+//! The whole screen as a pure function of a `View`: picks the full, compact or too-small layout
+//! by terminal size and draws every panel, then the help overlay on top.
+//!
+//! It runs up to 30 times a second over SSH, so it only lays out and formats; there is no
+//! state between frames and no clock but `view.now`.
+
+use ratatui::Frame;
+use ratatui::layout::{Alignment, Rect};
+use ratatui::style::{Modifier, Style};
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{Block, BorderType, Paragraph, Wrap};
+
+use crate::core::Initiator;
+use crate::tui::theme::{Fade, Theme};
+use crate::tui::view::{LinkStatus, Motion, View};
+use crate::tui::{help, mode_map};
+
+/// Smallest terminal the compact layout fits in.
+pub const MIN_SIZE: (u16, u16) = (40, 12);
+/// Smallest terminal the full layout fits in.
+pub const FULL_SIZE: (u16, u16) = (80, 24);
+
+/// Draws `view` on the whole frame.
+pub fn render(view: &View, theme: &Theme, frame: &mut Frame) {
+    let area = frame.area();
+    if area.is_empty() {
+        return;
+    }
+    frame.buffer_mut().set_style(area, theme.base());
+    if area.width < MIN_SIZE.0 || area.height < MIN_SIZE.1 {
+        too_small(view, theme, frame, area);
+        return;
+    }
+    if area.width >= FULL_SIZE.0 && area.height >= FULL_SIZE.1 {
+        full(view, theme, frame, area);
+    } else {
+        compact(view, theme, frame, area);
+    }
+    if view.help {
+        help::render(theme, frame, area);
+    }
+}
+
+fn full(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
+    let mut rest = area;
+    let header_row = take_top(&mut rest, 1);
+    let message_row = take_bottom(&mut rest, 1);
+    let status_row = take_bottom(&mut rest, 1);
+    let rules_h = (rest.height * 3 / 10).max(3);
+    let rules_area = take_bottom(&mut rest, rules_h);
+    let side_w = (area.width * 35 / 100).clamp(28, 44);
+    let side = take_right(&mut rest, side_w);
+    let map_area = rest;
+
+    render_header(view, theme, frame, header_row);
+
+    let map_block = match stop_banner(view.motion, theme) {
+        Some((text, style)) => Block::bordered()
+            .border_type(BorderType::Thick)
+            .border_style(if view.motion == Motion::EStop {
+                theme.error()
+            } else {
+                theme.warning()
+            })
+            .title(Line::styled(format!(" {text} "), style)),
+        None => Block::bordered()
+            .border_style(theme.border())
+            .title(Line::styled(" Mode ", theme.accent())),
+    };
+    let map_inner = map_block.inner(map_area);
+    frame.render_widget(map_block, map_area);
+    mode_map::render(view, theme, frame, map_inner);
+
+    let mut side = side;
+    let counter = take_top(&mut side, 5);
+    render_counter(view, theme, frame, counter);
+    let held = take_top(&mut side, 3);
+    render_held(view, theme, frame, held);
+    let arm = take_top(&mut side, 6);
+    render_arm(view, theme, frame, arm);
+    if side.height >= 7 {
+        render_legend(theme, frame, side);
+    }
+
+    render_rules(view, theme, frame, rules_area);
+    frame.render_widget(Paragraph::new(status_line(view, theme, false)), status_row);
+    if let Some(message) = &view.message {
+        frame.render_widget(
+            Paragraph::new(Line::from(vec![
+                Span::styled("› ", theme.muted()),
+                Span::raw(message.as_str()),
+            ])),
+            message_row,
+        );
+    }
+}
+
+fn compact(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
+    let mut rest = area;
+    let header_row = take_top(&mut rest, 1);
+    // The message is the first thing to go when rows are short.
+    let message_row = if area.height >= 16 && view.message.is_some() {
+        take_bottom(&mut rest, 1)
+    } else {
+        Rect::default()
+    };
+    let status_row = take_bottom(&mut rest, 1);
+    let counter_row = take_bottom(&mut rest, 1);
+
+    match stop_banner(view.motion, theme) {
+        Some((text, style)) => frame.render_widget(
+            Paragraph::new(Line::styled(text, style))
+                .style(style)
+                .alignment(Alignment::Center),
+            header_row,
+        ),
+        None => {
+            let trial = view
+                .trial
+                .map_or_else(|| "no trial".to_owned(), |t| format!("T{t}"));
+            frame.render_widget(
+                Paragraph::new(Line::from(vec![
+                    Span::styled(view.task.as_str(), theme.accent()),
+                    Span::styled(" · ", theme.muted()),
+                    Span::raw(format!("L{} · {trial} · {}", view.layout, view.method)),
+                ])),
+                header_row,
+            );
+        }
+    }
+    mode_map::render(view, theme, frame, rest);
+
+    let mut counter = vec![
+        Span::styled("Switches ", theme.muted()),
+        Span::styled(view.switches.to_string(), theme.accent()),
+        Span::styled(" │ ", theme.muted()),
+    ];
+    counter.extend(held_spans(view, theme));
+    frame.render_widget(Paragraph::new(Line::from(counter)), counter_row);
+    frame.render_widget(Paragraph::new(status_line(view, theme, true)), status_row);
+    if let Some(message) = &view.message {
+        frame.render_widget(
+            Paragraph::new(Line::from(vec![
+                Span::styled("› ", theme.muted()),
+                Span::raw(message.as_str()),
+            ])),
+            message_row,
+        );
+    }
+}
+
+fn too_small(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
+    let mut lines = vec![
+        Line::styled(
+            format!("terminal too small (need {}×{})", MIN_SIZE.0, MIN_SIZE.1),
+            theme.warning(),
+        ),
+        Line::styled(format!("now {}×{}", area.width, area.height), theme.muted()),
+    ];
+    // A stopped arm matters more than the size hint: it goes first.
+    if let Some((text, style)) = stop_banner(view.motion, theme) {
+        lines.insert(0, Line::styled(text, style));
+    }
+    let rows = lines.len() as u16;
+    let mut body = area;
+    take_top(&mut body, area.height.saturating_sub(rows) / 2);
+    frame.render_widget(
+        Paragraph::new(lines)
+            .alignment(Alignment::Center)
+            .wrap(Wrap { trim: true }),
+        body,
+    );
+}
+
+fn render_header(view: &View, theme: &Theme, frame: &mut Frame, row: Rect) {
+    let sep = || Span::styled(" │ ", theme.muted());
+    let trial = view
+        .trial
+        .map_or_else(|| "no trial".to_owned(), |t| format!("trial {t}"));
+    let left = Line::from(vec![
+        Span::styled(" lams", theme.muted()),
+        sep(),
+        Span::styled(view.task.as_str(), theme.accent()),
+        sep(),
+        Span::raw(format!("layout {}", view.layout)),
+        sep(),
+        Span::raw(trial),
+        sep(),
+        Span::raw("method "),
+        Span::styled(
+            view.method.as_str(),
+            Style::new().add_modifier(Modifier::BOLD),
+        ),
+    ]);
+    let right = Line::styled("? help  q quit ", theme.muted());
+    let fits = left.width() + right.width() < usize::from(row.width);
+    frame.render_widget(Paragraph::new(left), row);
+    if fits {
+        frame.render_widget(Paragraph::new(right).alignment(Alignment::Right), row);
+    }
+}
+
+/// The text and style of a stop worth shouting about, if the arm is in one.
+fn stop_banner(motion: Motion, theme: &Theme) -> Option<(&'static str, Style)> {
+    stop_texts(motion).map(|(long, _)| (long, stop_style(motion, theme)))
+}
+
+/// Long and short texts of a stop: the short one goes where the long one is already shown.
+fn stop_texts(motion: Motion) -> Option<(&'static str, &'static str)> {
+    match motion {
+        Motion::Moving | Motion::Idle => None,
+        Motion::Watchdog => Some(("■ STOPPED: no fresh input (watchdog)", "■ STOPPED")),
+        Motion::InputLost => Some(("■ STOPPED: input device lost", "■ STOPPED")),
+        Motion::EStop => Some(("■ E-STOP — Enter releases", "■ E-STOP")),
+    }
+}
+
+fn stop_style(motion: Motion, theme: &Theme) -> Style {
+    if motion == Motion::EStop {
+        theme.error_badge()
+    } else {
+        theme.warning_badge()
+    }
+}
+
+fn status_line<'a>(view: &'a View, theme: &Theme, compact: bool) -> Line<'a> {
+    let sep = || Span::styled(" │ ", theme.muted());
+    let badge = stop_texts(view.motion).map(|(long, short)| if compact { short } else { long });
+    let mut spans = vec![match badge {
+        Some(text) => Span::styled(format!(" {text} "), stop_style(view.motion, theme)),
+        None if view.motion == Motion::Moving => Span::styled(" ● moving ", theme.ok()),
+        None => Span::styled(" ○ idle ", theme.muted()),
+    }];
+    spans.push(Span::styled("│ ", theme.muted()));
+    if !compact {
+        spans.push(Span::raw(view.arm.as_str()));
+        spans.push(Span::styled(": ", theme.muted()));
+    }
+    spans.push(match &view.link {
+        LinkStatus::Connected => Span::styled("connected", theme.ok()),
+        LinkStatus::Connecting => Span::styled("connecting…", theme.warning()),
+        LinkStatus::Lost(reason) => Span::styled(format!("link lost: {reason}"), theme.error()),
+    });
+    if view.success {
+        spans.push(sep());
+        spans.push(Span::styled("✓ task complete", theme.ok()));
+    }
+    if !compact {
+        spans.push(sep());
+        if view.inputs.is_empty() {
+            spans.push(Span::styled("no input device", theme.warning()));
+        } else {
+            spans.push(Span::styled("input ", theme.muted()));
+            spans.push(Span::raw(view.inputs.join(", ")));
+        }
+    }
+    Line::from(spans)
+}
+
+fn render_counter(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
+    let block = panel(" Switches ", theme);
+    let inner = block.inner(area);
+    frame.render_widget(block, area);
+    let text = view.switches.to_string();
+    // Three-row digits, readable from the participant's seat; plain text if they don't fit.
+    let big_w = text.len() * 4;
+    let lines = if inner.height >= 3 && big_w <= usize::from(inner.width) {
+        (0..3)
+            .map(|row| {
+                let glyphs: Vec<&str> = text
+                    .bytes()
+                    .map(|b| BIG_DIGITS[usize::from(b.saturating_sub(b'0')).min(9)][row])
+                    .collect();
+                Line::styled(glyphs.join(" "), theme.accent())
+            })
+            .collect()
+    } else {
+        vec![Line::styled(text, theme.accent())]
+    };
+    let pad = inner.height.saturating_sub(lines.len() as u16) / 2;
+    let mut body = inner;
+    take_top(&mut body, pad);
+    frame.render_widget(Paragraph::new(lines).alignment(Alignment::Center), body);
+}
+
+const BIG_DIGITS: [[&str; 3]; 10] = [
+    ["┏━┓", "┃ ┃", "┗━┛"],
+    [" ┓ ", " ┃ ", " ┻ "],
+    ["╺━┓", "┏━┛", "┗━╸"],
+    ["╺━┓", " ━┫", "╺━┛"],
+    ["╻ ╻", "┗━┫", "  ╹"],
+    ["┏━╸", "┗━┓", "╺━┛"],
+    ["┏━╸", "┣━┓", "┗━┛"],
+    ["╺━┓", "  ┃", "  ╹"],
+    ["┏━┓", "┣━┫", "┗━┛"],
+    ["┏━┓", "┗━┫", "╺━┛"],
+];
+
+fn held_spans<'a>(view: &'a View, theme: &Theme) -> Vec<Span<'a>> {
+    match &view.held {
+        Some(object) => vec![
+            Span::styled("holding ", theme.muted()),
+            Span::styled(object.as_str(), Style::new().add_modifier(Modifier::BOLD)),
+        ],
+        None => vec![Span::styled("nothing held", theme.muted())],
+    }
+}
+
+fn render_held(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
+    let block = panel(" Holding ", theme);
+    let inner = block.inner(area);
+    frame.render_widget(block, area);
+    let line = match &view.held {
+        Some(object) => Line::styled(object.as_str(), Style::new().add_modifier(Modifier::BOLD)),
+        None => Line::styled("nothing held", theme.muted()),
+    };
+    frame.render_widget(Paragraph::new(line).alignment(Alignment::Center), inner);
+}
+
+fn render_arm(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
+    let block = panel(" Arm pose ", theme);
+    let inner = block.inner(area);
+    frame.render_widget(block, area);
+    let p = view.pose;
+    let axis = |name: &'static str, cm: f64, angle: &'static str, deg: f64| {
+        Line::from(vec![
+            Span::styled(name, theme.muted()),
+            Span::raw(format!("{cm:>7.1}")),
+            Span::styled(" cm   ", theme.muted()),
+            Span::styled(angle, theme.muted()),
+            Span::raw(format!("{deg:>7.1}")),
+            Span::styled("°", theme.muted()),
+        ])
+    };
+    let g = view.gripper;
+    let closed = g >= 0.5;
+    let percent = (g.clamp(0.0, 1.0) * 100.0).round();
+    let lines = vec![
+        axis("x", p[0], "θx", p[3]),
+        axis("y", p[1], "θy", p[4]),
+        axis("z", p[2], "θz", p[5]),
+        Line::from(vec![
+            Span::styled("gripper ", theme.muted()),
+            Span::styled(
+                if closed { "closed" } else { "open" },
+                Style::new().add_modifier(Modifier::BOLD),
+            ),
+            // NaN clamps to NaN and prints as such: a broken reading stays visible.
+            Span::raw(format!(" ({percent:.0}%)")),
+        ]),
+    ];
+    frame.render_widget(Paragraph::new(lines), inner);
+}
+
+fn render_legend(theme: &Theme, frame: &mut Frame, area: Rect) {
+    let block = panel(" Legend ", theme);
+    let inner = block.inner(area);
+    frame.render_widget(block, area);
+    let sample = |who: Initiator, text: &'static str| {
+        Line::from(vec![
+            Span::styled(" ▲ ", theme.highlight(who, Fade::Full)),
+            Span::raw(" "),
+            Span::raw(text),
+        ])
+    };
+    let lines = vec![
+        sample(Initiator::Llm, "changed by the LLM or heuristic"),
+        sample(Initiator::SecondChoice, "the LLM's second choice"),
+        sample(Initiator::Manual, "changed by you"),
+        Line::from(vec![
+            Span::styled("  •  ", theme.accent()),
+            Span::raw("changed, counted at next move"),
+        ]),
+        Line::from(vec![
+            Span::styled(" ┏━┓ ", theme.accent()),
+            Span::raw("stick pushed that way"),
+        ]),
+    ];
+    frame.render_widget(Paragraph::new(lines), inner);
+}
+
+fn render_rules(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
+    let title = if view.rules.is_empty() {
+        " Rules ".to_owned()
+    } else {
+        format!(" Rules ({}) ", view.rules.len())
+    };
+    let block = panel(&title, theme);
+    let inner = block.inner(area);
+    frame.render_widget(block, area);
+    if view.rules.is_empty() {
+        frame.render_widget(
+            Paragraph::new(Line::styled("No rules learned yet", theme.muted())),
+            inner,
+        );
+        return;
+    }
+    let rows = usize::from(inner.height);
+    let width = usize::from(inner.width);
+    let number_w = view.rules.len().to_string().len();
+    // When they don't all fit, the last row says how many are hidden.
+    let shown = if view.rules.len() > rows {
+        rows.saturating_sub(1)
+    } else {
+        view.rules.len()
+    };
+    let mut lines: Vec<Line> = view
+        .rules
+        .iter()
+        .take(shown)
+        .enumerate()
+        .map(|(i, rule)| {
+            let number = format!("{:>number_w$}. ", i + 1);
+            let room = width.saturating_sub(number.chars().count());
+            Line::from(vec![
+                Span::styled(number, theme.accent()),
+                Span::raw(ellipsize(rule, room)),
+            ])
+        })
+        .collect();
+    if shown < view.rules.len() {
+        lines.push(Line::styled(
+            format!("… {} more", view.rules.len() - shown),
+            theme.muted(),
+        ));
+    }
+    frame.render_widget(Paragraph::new(lines), inner);
+}
+
+fn panel<'a>(title: &str, theme: &Theme) -> Block<'a> {
+    Block::bordered()
+        .border_style(theme.border())
+        .title(Line::styled(title.to_owned(), theme.accent()))
+}
+
+/// `text` cut to `room` characters, ending in "…" when cut.
+fn ellipsize(text: &str, room: usize) -> String {
+    if text.chars().count() <= room {
+        return text.to_owned();
+    }
+    let mut out: String = text.chars().take(room.saturating_sub(1)).collect();
+    if room > 0 {
+        out.push('…');
+    }
+    out
+}
+
+fn take_top(rect: &mut Rect, rows: u16) -> Rect {
+    let rows = rows.min(rect.height);
+    let top = Rect::new(rect.x, rect.y, rect.width, rows);
+    rect.y = rect.y.saturating_add(rows);
+    rect.height -= rows;
+    top
+}
+
+fn take_bottom(rect: &mut Rect, rows: u16) -> Rect {
+    let rows = rows.min(rect.height);
+    rect.height -= rows;
+    Rect::new(rect.x, rect.y.saturating_add(rect.height), rect.width, rows)
+}
+
+fn take_right(rect: &mut Rect, cols: u16) -> Rect {
+    let cols = cols.min(rect.width);
+    rect.width -= cols;
+    Rect::new(rect.x.saturating_add(rect.width), rect.y, cols, rect.height)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ellipsize_cuts_at_room_and_marks_it() {
+        assert_eq!(ellipsize("Move up", 10), "Move up");
+        assert_eq!(ellipsize("Move up", 7), "Move up");
+        assert_eq!(ellipsize("Move up", 5), "Move…");
+        assert_eq!(ellipsize("Move up", 1), "…");
+        assert_eq!(ellipsize("Move up", 0), "");
+    }
+
+    #[test]
+    fn taking_rows_never_exceeds_the_rect() {
+        let mut r = Rect::new(2, 3, 10, 4);
+        assert_eq!(take_top(&mut r, 9), Rect::new(2, 3, 10, 4));
+        assert_eq!(r.height, 0);
+        let mut r = Rect::new(2, 3, 10, 4);
+        assert_eq!(take_bottom(&mut r, 1), Rect::new(2, 6, 10, 1));
+        assert_eq!(take_right(&mut r, 99), Rect::new(2, 3, 10, 3));
+        assert_eq!(r.width, 0);
+    }
+}

@@ -1,0 +1,548 @@
+//! The terminal UI as a user sees it: screens rendered on a `TestBackend` and snapshotted as
+//! text (what is written) and as style listings (how it is coloured), themes loaded from the
+//! shipped files and from broken fixtures, and a sweep of terminal sizes that must not panic.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use lams::core::{Action, Direction, GROUPED_MODES, Initiator, Mode};
+use lams::tui::view::{Highlight, LinkStatus, Motion, View};
+use lams::tui::{Theme, ThemeError, render};
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+use ratatui::buffer::Buffer;
+use ratatui::style::{Color, Modifier, Style};
+
+/// The water-pouring task mid-trial: the cap is in the gripper after three switches.
+fn water_view() -> View {
+    View {
+        now: Duration::from_secs(42),
+        task: "Water pouring".to_owned(),
+        layout: 0,
+        trial: Some(1),
+        method: "manual".to_owned(),
+        mode: Mode([
+            Some(Action::MoveUp),
+            Some(Action::MoveDown),
+            Some(Action::YawLeft),
+            Some(Action::YawRight),
+        ]),
+        highlights: [None; 4],
+        pending: [false; 4],
+        pushed: [0.0; 4],
+        switches: 3,
+        held: Some("bottle cap".to_owned()),
+        pose: [40.0, 35.0, 20.0, 180.0, 0.0, 90.0],
+        gripper: 0.62,
+        motion: Motion::Idle,
+        arm: "simulated Gen3".to_owned(),
+        link: LinkStatus::Connected,
+        inputs: vec!["keyboard".to_owned()],
+        rules: vec![],
+        success: false,
+        message: Some("Grasped the bottle cap".to_owned()),
+        help: false,
+    }
+}
+
+fn with_rules(mut view: View) -> View {
+    view.rules = vec![
+        "When the robot arm is holding the bottle cap, map up to Move up to lift it off the \
+         bottle."
+            .to_owned(),
+        "When the bottle is held above the bowl, map left and right to Roll left and Roll \
+         right to pour."
+            .to_owned(),
+    ];
+    view
+}
+
+fn draw(view: &View, theme: &Theme, width: u16, height: u16) -> Buffer {
+    let mut terminal = Terminal::new(TestBackend::new(width, height)).expect("test backend");
+    terminal
+        .draw(|frame| render(view, theme, frame))
+        .expect("draw on a test backend");
+    terminal.backend().buffer().clone()
+}
+
+/// The screen's text, one line per row, trailing blanks cut.
+fn text(buffer: &Buffer) -> String {
+    let area = buffer.area;
+    let mut out = String::new();
+    for y in area.top()..area.bottom() {
+        let row: String = (area.left()..area.right())
+            .map(|x| buffer[(x, y)].symbol())
+            .collect();
+        out.push_str(row.trim_end());
+        out.push('\n');
+    }
+    out
+}
+
+/// Every run of cells whose style is neither the theme's plain text nor its plain border, as
+/// `row col-col "text" fg bg modifiers`: the colours and marks a reviewer needs to see.
+fn styles(buffer: &Buffer, theme: &Theme) -> String {
+    let area = buffer.area;
+    let plain = |style: Style| {
+        let style = theme.base().patch(style);
+        (
+            style.fg.unwrap_or(Color::Reset),
+            style.bg.unwrap_or(Color::Reset),
+            style.add_modifier,
+        )
+    };
+    let ordinary = [plain(Style::new()), plain(theme.border())];
+    let mut out = format!(
+        "theme {}; plain text and borders {:?} left out\n",
+        theme.name, ordinary
+    );
+    for y in area.top()..area.bottom() {
+        let mut x = area.left();
+        while x < area.right() {
+            let cell = &buffer[(x, y)];
+            let style = (cell.fg, cell.bg, cell.modifier);
+            let start = x;
+            let mut run = String::new();
+            while x < area.right() {
+                let c = &buffer[(x, y)];
+                if (c.fg, c.bg, c.modifier) != style {
+                    break;
+                }
+                run.push_str(c.symbol());
+                x += 1;
+            }
+            if !ordinary.contains(&style) {
+                let _ = writeln!(
+                    out,
+                    "{y:>2} {start:>3}-{:<3} {:?} fg={:?} bg={:?} {:?}",
+                    x - 1,
+                    run,
+                    style.0,
+                    style.1,
+                    style.2
+                );
+            }
+        }
+    }
+    out
+}
+
+fn themes() -> Vec<Theme> {
+    let mut all: Vec<Theme> = Theme::builtin_names()
+        .iter()
+        .map(|name| Theme::load(name, None).expect("built-in theme"))
+        .collect();
+    all.push(Theme::no_color());
+    all
+}
+
+fn assert_text_same_for_every_theme(view: &View, width: u16, height: u16) -> String {
+    let reference = text(&draw(view, &Theme::default(), width, height));
+    for theme in themes() {
+        assert_eq!(
+            text(&draw(view, &theme, width, height)),
+            reference,
+            "theme {} changes the text at {width}×{height}",
+            theme.name
+        );
+    }
+    reference
+}
+
+#[test]
+fn screen_120x40_with_rules() {
+    let view = with_rules(water_view());
+    insta::assert_snapshot!(assert_text_same_for_every_theme(&view, 120, 40));
+}
+
+#[test]
+fn screen_80x24() {
+    insta::assert_snapshot!(assert_text_same_for_every_theme(&water_view(), 80, 24));
+}
+
+#[test]
+fn screen_40x12_compact() {
+    insta::assert_snapshot!(assert_text_same_for_every_theme(&water_view(), 40, 12));
+}
+
+#[test]
+fn screen_too_small() {
+    let screen = text(&draw(&water_view(), &Theme::default(), 39, 11));
+    assert!(screen.contains("terminal too small (need 40×12)"));
+    insta::assert_snapshot!(screen);
+}
+
+#[test]
+fn help_overlay_80x24() {
+    let mut view = water_view();
+    view.help = true;
+    insta::assert_snapshot!(text(&draw(&view, &Theme::default(), 80, 24)));
+}
+
+#[test]
+fn help_overlay_40x12_uses_short_descriptions() {
+    let mut view = water_view();
+    view.help = true;
+    insta::assert_snapshot!(text(&draw(&view, &Theme::default(), 40, 12)));
+}
+
+#[test]
+fn estop_is_shown_on_the_mode_map_and_status_line() {
+    let mut view = water_view();
+    view.motion = Motion::EStop;
+    let buffer = draw(&view, &Theme::default(), 80, 24);
+    let screen = text(&buffer);
+    assert_eq!(screen.matches("E-STOP").count(), 2, "{screen}");
+    insta::assert_snapshot!(screen);
+    // The banner is filled with the error colour.
+    let (x, y) = find(&buffer, "E-STOP").expect("banner");
+    assert_eq!(buffer[(x, y)].bg, Color::LightRed);
+}
+
+#[test]
+fn grouped_gripper_mode_watchdog_stop_compact() {
+    let mut view = water_view();
+    view.method = "grouped".to_owned();
+    view.mode = GROUPED_MODES[3];
+    view.motion = Motion::Watchdog;
+    view.held = None;
+    view.link = LinkStatus::Lost("no reply in 500 ms".to_owned());
+    insta::assert_snapshot!(text(&draw(&view, &Theme::default(), 60, 16)));
+}
+
+/// A view that shows every mark at once: a pushed, a pending and an LLM-changed direction.
+fn marked_view() -> View {
+    let mut view = water_view();
+    view.pushed[Direction::Down.index()] = 0.8;
+    view.pending[Direction::Left.index()] = true;
+    view.highlights[Direction::Right.index()] = Some(Highlight {
+        initiator: Initiator::Llm,
+        at: view.now - Duration::from_millis(200),
+    });
+    view.motion = Motion::Moving;
+    view
+}
+
+#[test]
+fn theme_styles_default_dark() {
+    let theme = Theme::load("default-dark", None).expect("theme");
+    insta::assert_snapshot!(styles(&draw(&marked_view(), &theme, 80, 24), &theme));
+}
+
+#[test]
+fn theme_styles_light() {
+    let theme = Theme::load("light", None).expect("theme");
+    insta::assert_snapshot!(styles(&draw(&marked_view(), &theme, 80, 24), &theme));
+}
+
+#[test]
+fn theme_styles_high_contrast() {
+    let theme = Theme::load("high-contrast", None).expect("theme");
+    insta::assert_snapshot!(styles(&draw(&marked_view(), &theme, 80, 24), &theme));
+}
+
+#[test]
+fn theme_styles_no_color() {
+    let theme = Theme::no_color();
+    let buffer = draw(&marked_view(), &theme, 80, 24);
+    for cell in buffer.content() {
+        assert_eq!((cell.fg, cell.bg), (Color::Reset, Color::Reset));
+    }
+    insta::assert_snapshot!(styles(&buffer, &theme));
+}
+
+/// The view right after the user cycled Up with the D-pad, `after` later.
+fn after_manual_switch(after: Duration) -> View {
+    let mut view = water_view();
+    let at = view.now;
+    view.mode = view.mode.cycled(Direction::Up);
+    view.highlights[Direction::Up.index()] = Some(Highlight {
+        initiator: Initiator::Manual,
+        at,
+    });
+    view.pending[Direction::Up.index()] = true;
+    view.now = at + after;
+    view
+}
+
+fn find(buffer: &Buffer, needle: &str) -> Option<(u16, u16)> {
+    let area = buffer.area;
+    for y in area.top()..area.bottom() {
+        let row: Vec<&str> = (area.left()..area.right())
+            .map(|x| buffer[(x, y)].symbol())
+            .collect();
+        let joined = row.concat();
+        if let Some(byte) = joined.find(needle) {
+            // Columns are cells, not bytes.
+            let col = joined[..byte].chars().count() as u16;
+            return Some((area.left() + col, y));
+        }
+    }
+    None
+}
+
+#[test]
+fn manual_switch_is_red_then_fades_then_is_gone() {
+    let theme = Theme::load("default-dark", None).expect("theme");
+    let red = Color::LightRed;
+
+    let fresh = draw(
+        &after_manual_switch(Duration::from_millis(100)),
+        &theme,
+        80,
+        24,
+    );
+    let (x, y) = find(&fresh, "Pitch up").expect("Up shows its new action");
+    assert_eq!(fresh[(x, y)].bg, red);
+    insta::assert_snapshot!("manual_switch_highlight_fresh", styles(&fresh, &theme));
+
+    // Near the end of the second, only the border keeps the colour.
+    let fading = draw(
+        &after_manual_switch(Duration::from_millis(850)),
+        &theme,
+        80,
+        24,
+    );
+    let (x, y) = find(&fading, "Pitch up").expect("label");
+    assert_ne!(fading[(x, y)].bg, red);
+    assert!(
+        fading
+            .content()
+            .iter()
+            .any(|c| c.fg == red && c.symbol() == "─")
+    );
+
+    let gone = draw(&after_manual_switch(Duration::from_secs(1)), &theme, 80, 24);
+    assert!(
+        gone.content().iter().all(|c| c.fg != red && c.bg != red),
+        "no red anywhere once the second is over"
+    );
+    insta::assert_snapshot!("manual_switch_highlight_gone", styles(&gone, &theme));
+}
+
+#[test]
+fn highlight_colour_follows_the_initiator() {
+    let theme = Theme::load("default-dark", None).expect("theme");
+    for (initiator, colour) in [
+        (Initiator::Llm, Color::LightBlue),
+        (Initiator::Heuristic, Color::LightBlue),
+        (Initiator::SecondChoice, Color::Yellow),
+        (Initiator::Manual, Color::LightRed),
+        (Initiator::Grouped, Color::LightRed),
+    ] {
+        let mut view = water_view();
+        view.highlights[Direction::Left.index()] = Some(Highlight {
+            initiator,
+            at: view.now,
+        });
+        let buffer = draw(&view, &theme, 80, 24);
+        let (x, y) = find(&buffer, "Yaw left").expect("label");
+        assert_eq!(buffer[(x, y)].bg, colour, "{initiator:?}");
+    }
+}
+
+#[test]
+fn pushed_direction_is_reversed_and_pending_is_marked() {
+    let theme = Theme::default();
+    let mut view = water_view();
+    view.pushed[Direction::Down.index()] = 1.0;
+    view.pending[Direction::Left.index()] = true;
+    let buffer = draw(&view, &theme, 80, 24);
+    let (x, y) = find(&buffer, "Move down").expect("label");
+    assert!(buffer[(x, y)].modifier.contains(Modifier::REVERSED));
+    let (x, y) = find(&buffer, "Move up").expect("label");
+    assert!(!buffer[(x, y)].modifier.contains(Modifier::REVERSED));
+    assert_eq!(text(&buffer).matches('•').count(), 1);
+}
+
+#[test]
+fn no_panic_at_any_size() {
+    let mut views = vec![water_view(), with_rules(marked_view())];
+    let mut odd = after_manual_switch(Duration::ZERO);
+    odd.mode = GROUPED_MODES[3];
+    odd.motion = Motion::EStop;
+    odd.trial = None;
+    odd.task = "A task with a very long title that cannot fit anywhere on any screen".repeat(3);
+    odd.switches = u32::MAX;
+    odd.pose = [
+        f64::NAN,
+        f64::INFINITY,
+        -1e12,
+        -180.0,
+        1e9,
+        f64::NEG_INFINITY,
+    ];
+    odd.gripper = f64::NAN;
+    odd.held = Some("ö".repeat(300));
+    odd.inputs = vec![];
+    odd.success = true;
+    odd.link = LinkStatus::Lost("界".repeat(100));
+    odd.rules = (0..120)
+        .map(|i| format!("rule {i} {}", "界".repeat(i)))
+        .collect();
+    odd.message = Some("m".repeat(500));
+    // A highlight stamped in the future.
+    odd.highlights[Direction::Down.index()] = Some(Highlight {
+        initiator: Initiator::SecondChoice,
+        at: odd.now + Duration::from_secs(5),
+    });
+    views.push(odd);
+
+    let mut sizes: Vec<(u16, u16)> = vec![(0, 0), (1, 1), (10, 3), (39, 11), (200, 60)];
+    for w in (0..=130).step_by(3) {
+        for h in (0..=45).step_by(2) {
+            sizes.push((w, h));
+        }
+    }
+    for w in 38..=42 {
+        for h in 10..=14 {
+            sizes.push((w, h));
+        }
+    }
+    for w in 78..=82 {
+        for h in 22..=26 {
+            sizes.push((w, h));
+        }
+    }
+    let themes = [Theme::default(), Theme::no_color()];
+    for (w, h) in sizes {
+        for view in &views {
+            for help in [false, true] {
+                let mut view = view.clone();
+                view.help = help;
+                draw(&view, &themes[usize::from(help)], w, h);
+            }
+        }
+    }
+}
+
+#[test]
+fn every_shipped_theme_file_parses() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("themes");
+    let mut found = vec![];
+    for entry in std::fs::read_dir(&dir).expect("themes/ exists") {
+        let path = entry.expect("dir entry").path();
+        if path.extension().is_none_or(|x| x != "toml") {
+            continue;
+        }
+        let body = std::fs::read_to_string(&path).expect("readable");
+        let theme =
+            Theme::parse(&body, &path.display().to_string()).unwrap_or_else(|e| panic!("{e}"));
+        found.push(theme.name);
+    }
+    found.sort();
+    let mut builtin: Vec<String> = Theme::builtin_names()
+        .iter()
+        .map(|s| (*s).to_owned())
+        .collect();
+    builtin.sort();
+    assert_eq!(
+        found, builtin,
+        "every file in themes/ is built in, and back"
+    );
+}
+
+fn fixture(name: &str) -> (PathBuf, String) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/themes")
+        .join(name);
+    let body = std::fs::read_to_string(&path).expect("fixture");
+    (path, body)
+}
+
+#[test]
+fn broken_theme_files_name_the_file_line_and_problem() {
+    for (name, line, words) in [
+        ("bad-syntax.toml", 4, &["bad-syntax.toml:4:"][..]),
+        ("unknown-key.toml", 7, &["unknown field `highlight`"][..]),
+        (
+            "bad-colour.toml",
+            11,
+            &["'highlight_manual'", "\"#ff000\"", "#rrggbb"][..],
+        ),
+        ("missing-key.toml", 1, &["missing field `ok`"][..]),
+    ] {
+        let (path, body) = fixture(name);
+        let origin = path.display().to_string();
+        let err = Theme::parse(&body, &origin).expect_err(name);
+        let message = err.to_string();
+        assert!(
+            message.starts_with(&format!("{origin}:{line}:")),
+            "{name}: {message}"
+        );
+        for w in words {
+            assert!(message.contains(w), "{name}: {message} lacks {w}");
+        }
+    }
+}
+
+#[test]
+fn user_theme_overrides_builtin_and_adds_new_ones() {
+    let config = tempfile::tempdir().expect("temp dir");
+    let themes_dir = config.path().join("themes");
+    std::fs::create_dir(&themes_dir).expect("mkdir");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("themes/default-dark.toml");
+    let body = std::fs::read_to_string(shipped)
+        .expect("shipped theme")
+        .replace("accent = \"cyan\"", "accent = \"#123456\"");
+    std::fs::write(themes_dir.join("light.toml"), &body).expect("write");
+    std::fs::write(themes_dir.join("mine.toml"), &body).expect("write");
+
+    let light = Theme::load("light", Some(config.path())).expect("override");
+    assert_eq!(light.name, "light");
+    assert_eq!(
+        light.palette.map(|p| p.accent),
+        Some(Color::Rgb(0x12, 0x34, 0x56))
+    );
+    assert!(Theme::load("mine", Some(config.path())).is_ok());
+    // Built-ins not overridden still load with a config dir.
+    assert!(Theme::load("high-contrast", Some(config.path())).is_ok());
+
+    let err = Theme::load("nope", Some(config.path())).expect_err("unknown");
+    let message = err.to_string();
+    assert!(
+        message.starts_with(
+            "unknown theme 'nope'; built-in themes: default-dark, light, high-contrast"
+        ),
+        "{message}"
+    );
+    assert!(message.ends_with("light, mine"), "{message}");
+
+    // A broken user file is reported with its own path, not replaced by the built-in.
+    std::fs::write(themes_dir.join("light.toml"), "text = 3\n").expect("write");
+    let err = Theme::load("light", Some(config.path())).expect_err("broken");
+    assert!(
+        err.to_string()
+            .starts_with(&format!("{}:1:", themes_dir.join("light.toml").display())),
+        "{err}"
+    );
+}
+
+#[test]
+fn theme_names_cannot_leave_the_themes_dir() {
+    for name in ["../secret", "a/b", "", "dark.toml"] {
+        assert!(
+            matches!(Theme::load(name, None), Err(ThemeError::InvalidName(_))),
+            "{name}"
+        );
+    }
+    let err = Theme::load("solarized", None).expect_err("unknown");
+    assert_eq!(
+        err.to_string(),
+        "unknown theme 'solarized'; built-in themes: default-dark, light, high-contrast"
+    );
+}
+
+#[test]
+fn resolve_goes_monochrome_under_no_color() {
+    assert_eq!(
+        Theme::resolve("light", None, true).expect("no-color"),
+        Theme::no_color()
+    );
+    assert_eq!(
+        Theme::resolve("light", None, false).expect("light").name,
+        "light"
+    );
+    assert!(Theme::resolve("nope", None, false).is_err());
+}
