@@ -93,10 +93,11 @@ fn styles(buffer: &Buffer, theme: &Theme) -> String {
         )
     };
     let ordinary = [plain(Style::new()), plain(theme.border())];
-    let mut out = format!(
-        "theme {}; plain text and borders {:?} left out\n",
-        theme.name, ordinary
-    );
+    let mut out = format!("theme {}; left out: plain text and borders,", theme.name);
+    for (fg, bg, _) in ordinary {
+        let _ = write!(out, " fg={fg} bg={bg}");
+    }
+    out.push('\n');
     for y in area.top()..area.bottom() {
         let mut x = area.left();
         while x < area.right() {
@@ -115,7 +116,7 @@ fn styles(buffer: &Buffer, theme: &Theme) -> String {
             if !ordinary.contains(&style) {
                 let _ = writeln!(
                     out,
-                    "{y:>2} {start:>3}-{:<3} {:?} fg={:?} bg={:?} {:?}",
+                    "{y:>2} {start:>3}-{:<3} {:?} fg={} bg={} {:?}",
                     x - 1,
                     run,
                     style.0,
@@ -545,4 +546,14 @@ fn resolve_goes_monochrome_under_no_color() {
         "light"
     );
     assert!(Theme::resolve("nope", None, false).is_err());
+}
+
+#[test]
+fn task_complete_shows_on_the_mode_map_and_compact_status() {
+    let mut view = water_view();
+    view.success = true;
+    for (w, h) in [(80, 24), (120, 40), (40, 12)] {
+        let screen = text(&draw(&view, &Theme::default(), w, h));
+        assert_eq!(screen.matches("✓ task complete").count(), 1, "{screen}");
+    }
 }

@@ -23,7 +23,7 @@ const FADE_FROM: Duration = Duration::from_millis(700);
 
 /// Tallest a direction's cell grows; beyond this, extra rows are better spent elsewhere.
 const MAX_CELL_HEIGHT: u16 = 7;
-const MAX_CELL_WIDTH: u16 = 32;
+const MAX_CELL_WIDTH: u16 = 36;
 
 pub(crate) fn arrow(d: Direction) -> &'static str {
     match d {

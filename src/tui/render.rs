@@ -46,7 +46,9 @@ fn full(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
     let header_row = take_top(&mut rest, 1);
     let message_row = take_bottom(&mut rest, 1);
     let status_row = take_bottom(&mut rest, 1);
-    let rules_h = (rest.height * 3 / 10).max(3);
+    // A fixed share, not one row per rule, so the mode map does not move when a rule is
+    // learned mid-trial.
+    let rules_h = (rest.height * 3 / 10).clamp(3, 14);
     let rules_area = take_bottom(&mut rest, rules_h);
     let side_w = (area.width * 35 / 100).clamp(28, 44);
     let side = take_right(&mut rest, side_w);
@@ -54,7 +56,7 @@ fn full(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
 
     render_header(view, theme, frame, header_row);
 
-    let map_block = match stop_banner(view.motion, theme) {
+    let mut map_block = match stop_banner(view.motion, theme) {
         Some((text, style)) => Block::bordered()
             .border_type(BorderType::Thick)
             .border_style(if view.motion == Motion::EStop {
@@ -67,6 +69,10 @@ fn full(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
             .border_style(theme.border())
             .title(Line::styled(" Mode ", theme.accent())),
     };
+    if view.success {
+        map_block =
+            map_block.title_bottom(Line::styled(" ✓ task complete ", theme.ok()).centered());
+    }
     let map_inner = map_block.inner(map_area);
     frame.render_widget(map_block, map_area);
     mode_map::render(view, theme, frame, map_inner);
@@ -118,13 +124,16 @@ fn compact(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
             let trial = view
                 .trial
                 .map_or_else(|| "no trial".to_owned(), |t| format!("T{t}"));
-            frame.render_widget(
-                Paragraph::new(Line::from(vec![
-                    Span::styled(view.task.as_str(), theme.accent()),
-                    Span::styled(" · ", theme.muted()),
-                    Span::raw(format!("L{} · {trial} · {}", view.layout, view.method)),
-                ])),
+            let left = Line::from(vec![
+                Span::styled(view.task.as_str(), theme.accent()),
+                Span::styled(" · ", theme.muted()),
+                Span::raw(format!("L{} · {trial} · {}", view.layout, view.method)),
+            ]);
+            render_with_hint(
+                frame,
                 header_row,
+                left,
+                Line::styled("? help", theme.muted()),
             );
         }
     }
@@ -150,16 +159,25 @@ fn compact(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
 }
 
 fn too_small(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
-    let mut lines = vec![
-        Line::styled(
-            format!("terminal too small (need {}×{})", MIN_SIZE.0, MIN_SIZE.1),
-            theme.warning(),
-        ),
-        Line::styled(format!("now {}×{}", area.width, area.height), theme.muted()),
-    ];
+    let need = format!("need {}×{}", MIN_SIZE.0, MIN_SIZE.1);
+    let now = Line::styled(format!("now {}×{}", area.width, area.height), theme.muted());
+    // Short lines on tiny screens, so the size needed is still readable unwrapped.
+    let mut lines = if area.width >= 32 {
+        vec![
+            Line::styled(format!("terminal too small ({need})"), theme.warning()),
+            now,
+        ]
+    } else {
+        vec![
+            Line::styled("too small", theme.warning()),
+            Line::styled(need, theme.warning()),
+            now,
+        ]
+    };
     // A stopped arm matters more than the size hint: it goes first.
-    if let Some((text, style)) = stop_banner(view.motion, theme) {
-        lines.insert(0, Line::styled(text, style));
+    if let Some((long, short)) = stop_texts(view.motion) {
+        let text = if area.width >= 32 { long } else { short };
+        lines.insert(0, Line::styled(text, stop_style(view.motion, theme)));
     }
     let rows = lines.len() as u16;
     let mut body = area;
@@ -192,11 +210,16 @@ fn render_header(view: &View, theme: &Theme, frame: &mut Frame, row: Rect) {
             Style::new().add_modifier(Modifier::BOLD),
         ),
     ]);
-    let right = Line::styled("? help  q quit ", theme.muted());
-    let fits = left.width() + right.width() < usize::from(row.width);
+    let hint = Line::styled("? help  q quit ", theme.muted());
+    render_with_hint(frame, row, left, hint);
+}
+
+/// `left` on the row, and `hint` right-aligned only if both fit with a space between.
+fn render_with_hint(frame: &mut Frame, row: Rect, left: Line, hint: Line) {
+    let fits = left.width() + hint.width() < usize::from(row.width);
     frame.render_widget(Paragraph::new(left), row);
     if fits {
-        frame.render_widget(Paragraph::new(right).alignment(Alignment::Right), row);
+        frame.render_widget(Paragraph::new(hint).alignment(Alignment::Right), row);
     }
 }
 
@@ -241,7 +264,8 @@ fn status_line<'a>(view: &'a View, theme: &Theme, compact: bool) -> Line<'a> {
         LinkStatus::Connecting => Span::styled("connecting…", theme.warning()),
         LinkStatus::Lost(reason) => Span::styled(format!("link lost: {reason}"), theme.error()),
     });
-    if view.success {
+    // The full layout shows success on the mode map instead.
+    if view.success && compact {
         spans.push(sep());
         spans.push(Span::styled("✓ task complete", theme.ok()));
     }
