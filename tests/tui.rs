@@ -390,7 +390,17 @@ fn no_panic_at_any_size() {
     });
     views.push(odd);
 
-    let mut sizes: Vec<(u16, u16)> = vec![(0, 0), (1, 1), (10, 3), (39, 11), (200, 60)];
+    let mut sizes: Vec<(u16, u16)> = vec![
+        (0, 0),
+        (1, 1),
+        (10, 3),
+        (39, 11),
+        (200, 60),
+        (2000, 30),
+        (90, 3000),
+        (u16::MAX, 1),
+        (1, u16::MAX),
+    ];
     for w in (0..=130).step_by(3) {
         for h in (0..=45).step_by(2) {
             sizes.push((w, h));

@@ -48,9 +48,9 @@ fn full(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
     let status_row = take_bottom(&mut rest, 1);
     // A fixed share, not one row per rule, so the mode map does not move when a rule is
     // learned mid-trial.
-    let rules_h = (rest.height * 3 / 10).clamp(3, 14);
+    let rules_h = share(rest.height, 30).clamp(3, 14);
     let rules_area = take_bottom(&mut rest, rules_h);
-    let side_w = (area.width * 35 / 100).clamp(28, 44);
+    let side_w = share(area.width, 35).clamp(28, 44);
     let side = take_right(&mut rest, side_w);
     let map_area = rest;
 
@@ -467,6 +467,11 @@ fn ellipsize(text: &str, room: usize) -> String {
         out.push('…');
     }
     out
+}
+
+/// `percent` of `cells`, without the overflow `cells * percent` has on a huge terminal.
+fn share(cells: u16, percent: u32) -> u16 {
+    u16::try_from(u32::from(cells) * percent / 100).unwrap_or(u16::MAX)
 }
 
 fn take_top(rect: &mut Rect, rows: u16) -> Rect {

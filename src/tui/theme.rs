@@ -69,7 +69,10 @@ pub enum Fade {
 
 #[derive(Debug, thiserror::Error)]
 pub enum ThemeError {
-    #[error("{origin}:{line}:{column}: {message}; see themes/default-dark.toml for the keys")]
+    #[error(
+        "{origin}:{line}:{column}: {message} (a theme sets each of its 12 colour keys once, \
+         as the built-in default-dark does)"
+    )]
     Syntax {
         origin: String,
         line: usize,
@@ -129,6 +132,14 @@ struct ThemeFile {
 impl Theme {
     pub fn builtin_names() -> &'static [&'static str] {
         &BUILTIN_NAMES
+    }
+
+    /// The TOML text of a built-in theme: a starting point for a user's own.
+    pub fn builtin_text(name: &str) -> Option<&'static str> {
+        BUILTIN
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, text)| *text)
     }
 
     /// Parses a theme file; `origin` names it in errors (a path, or "built-in light").
@@ -201,9 +212,9 @@ impl Theme {
                 Err(source) => return Err(ThemeError::Read { path, source }),
             }
         }
-        if let Some((builtin, text)) = BUILTIN.iter().find(|(n, _)| *n == name) {
-            let mut theme = Theme::parse(text, &format!("themes/{builtin}.toml (built-in)"))?;
-            theme.name = (*builtin).to_owned();
+        if let Some(text) = Theme::builtin_text(name) {
+            let mut theme = Theme::parse(text, &format!("themes/{name}.toml (built-in)"))?;
+            theme.name = name.to_owned();
             return Ok(theme);
         }
         Err(ThemeError::Unknown {
