@@ -7,4 +7,4 @@ pub mod theme;
 pub mod view;
 
 pub use render::{FULL_SIZE, MIN_SIZE, render};
-pub use theme::{Fade, Palette, Theme, ThemeError};
+pub use theme::{Palette, Theme, ThemeError};

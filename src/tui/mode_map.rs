@@ -13,7 +13,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, BorderType, Paragraph};
 
 use crate::core::{Direction, Initiator};
-use crate::tui::theme::{Fade, Theme};
+use crate::tui::theme::Theme;
 use crate::tui::view::View;
 
 /// A highlight lasts this long after the change …
@@ -32,6 +32,15 @@ pub(crate) fn arrow(d: Direction) -> &'static str {
         Direction::Left => "◀",
         Direction::Right => "▶",
     }
+}
+
+/// How far a direction's highlight has faded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Fade {
+    /// Just changed: the whole cell is filled.
+    Full,
+    /// Near the end of its second: only the border keeps the colour.
+    Fading,
 }
 
 /// Whether and how a direction's change highlight shows at `view.now`.
@@ -135,7 +144,7 @@ fn render_cell(view: &View, theme: &Theme, frame: &mut Frame, rect: Rect, d: Dir
     };
     match highlight {
         Some((who, Fade::Full)) => {
-            fill = theme.highlight(who, Fade::Full);
+            fill = theme.highlight(who);
             border = fill;
         }
         Some((who, Fade::Fading)) => border = theme.highlight_border(who),

@@ -11,7 +11,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, BorderType, Paragraph, Wrap};
 
 use crate::core::Initiator;
-use crate::tui::theme::{Fade, Theme};
+use crate::tui::theme::Theme;
 use crate::tui::view::{LinkStatus, Motion, View};
 use crate::tui::{help, mode_map};
 
@@ -90,22 +90,15 @@ fn full(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
 
     render_rules(view, theme, frame, rules_area);
     frame.render_widget(Paragraph::new(status_line(view, theme, false)), status_row);
-    if let Some(message) = &view.message {
-        frame.render_widget(
-            Paragraph::new(Line::from(vec![
-                Span::styled("› ", theme.muted()),
-                Span::raw(message.as_str()),
-            ])),
-            message_row,
-        );
-    }
+    render_message(view, theme, frame, message_row);
 }
 
 fn compact(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
     let mut rest = area;
     let header_row = take_top(&mut rest, 1);
-    // The message is the first thing to go when rows are short.
-    let message_row = if area.height >= 16 && view.message.is_some() {
+    // The message is the first thing to go when rows are short. Its row is kept even when
+    // there is no message, so the mode map does not jump as messages come and go.
+    let message_row = if area.height >= 16 {
         take_bottom(&mut rest, 1)
     } else {
         Rect::default()
@@ -147,13 +140,17 @@ fn compact(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
     counter.extend(held_spans(view, theme));
     frame.render_widget(Paragraph::new(Line::from(counter)), counter_row);
     frame.render_widget(Paragraph::new(status_line(view, theme, true)), status_row);
+    render_message(view, theme, frame, message_row);
+}
+
+fn render_message(view: &View, theme: &Theme, frame: &mut Frame, row: Rect) {
     if let Some(message) = &view.message {
         frame.render_widget(
             Paragraph::new(Line::from(vec![
                 Span::styled("› ", theme.muted()),
                 Span::raw(message.as_str()),
             ])),
-            message_row,
+            row,
         );
     }
 }
@@ -382,7 +379,7 @@ fn render_legend(theme: &Theme, frame: &mut Frame, area: Rect) {
     frame.render_widget(block, area);
     let sample = |who: Initiator, text: &'static str| {
         Line::from(vec![
-            Span::styled(" ▲ ", theme.highlight(who, Fade::Full)),
+            Span::styled(" ▲ ", theme.highlight(who)),
             Span::raw(" "),
             Span::raw(text),
         ])

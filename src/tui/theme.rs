@@ -58,15 +58,6 @@ pub struct Theme {
     pub palette: Option<Palette>,
 }
 
-/// How far a direction's highlight has faded.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Fade {
-    /// Just changed: the whole cell is filled.
-    Full,
-    /// Near the end of its second: only the border keeps the colour.
-    Fading,
-}
-
 #[derive(Debug, thiserror::Error)]
 pub enum ThemeError {
     #[error(
@@ -324,20 +315,17 @@ impl Theme {
     }
 
     /// The fill of a direction whose mapping just changed, by who changed it.
-    pub fn highlight(&self, initiator: Initiator, fade: Fade) -> Style {
-        match (&self.palette, fade) {
-            (Some(p), Fade::Full) => Style::new()
+    pub fn highlight(&self, initiator: Initiator) -> Style {
+        match &self.palette {
+            Some(p) => Style::new()
                 .fg(p.on_highlight)
                 .bg(highlight_colour(p, initiator))
                 .add_modifier(Modifier::BOLD),
-            // Only the border carries a fading highlight; see `highlight_border`.
-            (Some(_), Fade::Fading) => Style::new(),
-            (None, Fade::Full) => Style::new().add_modifier(Modifier::REVERSED | mono(initiator)),
-            (None, Fade::Fading) => Style::new(),
+            None => Style::new().add_modifier(Modifier::REVERSED | mono(initiator)),
         }
     }
 
-    /// The border of a direction whose mapping just changed.
+    /// The border of a direction whose highlight is fading out.
     pub fn highlight_border(&self, initiator: Initiator) -> Style {
         match &self.palette {
             Some(p) => Style::new()
@@ -345,11 +333,6 @@ impl Theme {
                 .add_modifier(Modifier::BOLD),
             None => Style::new().add_modifier(Modifier::BOLD | mono(initiator)),
         }
-    }
-
-    /// Text in a highlight's colour, for the legend.
-    pub fn highlight_text(&self, initiator: Initiator) -> Style {
-        self.highlight_border(initiator)
     }
 }
 
@@ -445,7 +428,7 @@ mod tests {
         let t = Theme::no_color();
         let styles: Vec<Style> = [Initiator::Llm, Initiator::SecondChoice, Initiator::Manual]
             .into_iter()
-            .map(|i| t.highlight(i, Fade::Full))
+            .map(|i| t.highlight(i))
             .collect();
         assert_ne!(styles[0], styles[1]);
         assert_ne!(styles[1], styles[2]);
