@@ -567,3 +567,22 @@ fn task_complete_shows_on_the_mode_map_and_compact_status() {
         assert_eq!(screen.matches("✓ task complete").count(), 1, "{screen}");
     }
 }
+
+#[test]
+fn rules_wrap_when_room_and_count_the_hidden_ones() {
+    let panel = |view: &View| -> String {
+        let screen = text(&draw(view, &Theme::default(), 80, 24));
+        screen
+            .lines()
+            .skip_while(|l| !l.starts_with("┌ Rules"))
+            .take_while(|l| !l.starts_with(" ○"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let two = with_rules(water_view());
+    let mut many = with_rules(water_view());
+    for i in 3..=6 {
+        many.rules.push(format!("Rule number {i}, short."));
+    }
+    insta::assert_snapshot!(format!("{}\n\n{}", panel(&two), panel(&many)));
+}

@@ -419,26 +419,37 @@ fn render_rules(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
     let rows = usize::from(inner.height);
     let width = usize::from(inner.width);
     let number_w = view.rules.len().to_string().len();
-    // When they don't all fit, the last row says how many are hidden.
+    let room = width.saturating_sub(number_w + 2);
+    // Every rule gets a row before any gets a second; when they don't all fit, the last row
+    // says how many are hidden.
     let shown = if view.rules.len() > rows {
         rows.saturating_sub(1)
     } else {
         view.rules.len()
     };
-    let mut lines: Vec<Line> = view
-        .rules
-        .iter()
-        .take(shown)
-        .enumerate()
-        .map(|(i, rule)| {
-            let number = format!("{:>number_w$}. ", i + 1);
-            let room = width.saturating_sub(number.chars().count());
-            Line::from(vec![
-                Span::styled(number, theme.accent()),
-                Span::raw(ellipsize(rule, room)),
-            ])
-        })
-        .collect();
+    let hidden_row = usize::from(shown < view.rules.len());
+    let mut spare = rows.saturating_sub(shown + hidden_row);
+    let mut lines: Vec<Line> = Vec::with_capacity(rows);
+    for (i, rule) in view.rules.iter().take(shown).enumerate() {
+        let wrapped = wrap(rule, room);
+        let extra = wrapped.len().saturating_sub(1).min(spare);
+        spare -= extra;
+        let last = extra;
+        for (j, part) in wrapped.iter().take(extra + 1).enumerate() {
+            let lead = if j == 0 {
+                Span::styled(format!("{:>number_w$}. ", i + 1), theme.accent())
+            } else {
+                Span::raw(" ".repeat(number_w + 2))
+            };
+            // The rule's last visible row is cut with "…" if its text goes on.
+            let text = if j == last && wrapped.len() > last + 1 {
+                ellipsize(&format!("{part} {}", wrapped[last + 1]), room)
+            } else {
+                part.clone()
+            };
+            lines.push(Line::from(vec![lead, Span::raw(text)]));
+        }
+    }
     if shown < view.rules.len() {
         lines.push(Line::styled(
             format!("… {} more", view.rules.len() - shown),
@@ -446,6 +457,42 @@ fn render_rules(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
         ));
     }
     frame.render_widget(Paragraph::new(lines), inner);
+}
+
+/// `text` broken at spaces into rows of at most `room` characters; a word longer than a row
+/// is split.
+fn wrap(text: &str, room: usize) -> Vec<String> {
+    let room = room.max(1);
+    let mut rows = vec![];
+    let mut row = String::new();
+    let mut row_len = 0;
+    for word in text.split_whitespace() {
+        let mut word: Vec<char> = word.chars().collect();
+        while word.len() > room {
+            if row_len > 0 {
+                rows.push(std::mem::take(&mut row));
+                row_len = 0;
+            }
+            rows.push(word.drain(..room).collect());
+        }
+        if word.is_empty() {
+            continue;
+        }
+        let gap = usize::from(row_len > 0);
+        if row_len + gap + word.len() > room {
+            rows.push(std::mem::take(&mut row));
+            row_len = 0;
+        } else if gap == 1 {
+            row.push(' ');
+            row_len += 1;
+        }
+        row_len += word.len();
+        row.extend(word);
+    }
+    if row_len > 0 || rows.is_empty() {
+        rows.push(row);
+    }
+    rows
 }
 
 fn panel<'a>(title: &str, theme: &Theme) -> Block<'a> {
@@ -502,6 +549,14 @@ mod tests {
         assert_eq!(ellipsize("Move up", 5), "Move…");
         assert_eq!(ellipsize("Move up", 1), "…");
         assert_eq!(ellipsize("Move up", 0), "");
+    }
+
+    #[test]
+    fn wrap_breaks_at_spaces_and_splits_long_words() {
+        assert_eq!(wrap("Move up to lift", 7), ["Move up", "to lift"]);
+        assert_eq!(wrap("abcdefghij x", 4), ["abcd", "efgh", "ij x"]);
+        assert_eq!(wrap("", 5), [""]);
+        assert_eq!(wrap("a  b", 0), ["a", "b"]);
     }
 
     #[test]
