@@ -2,8 +2,15 @@
 //!
 //! Layers, top to bottom: `runtime` (tokio tasks, devices, the arm link) feeds `session` (a
 //! pure state machine) with events and performs the effects it returns; `session` uses
-//! `core` (plain types and pure functions); `tui` renders a `tui::View` of the session.
+//! `core` (plain types and pure functions); `tui` renders a `tui::View` of the session;
+//! `store` reads and writes files.
 
+pub mod arm;
+pub mod config;
 pub mod core;
+pub mod lockstep;
+pub mod prompt;
+pub mod runtime;
+pub mod session;
 pub mod store;
 pub mod tui;

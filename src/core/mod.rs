@@ -2,8 +2,10 @@
 //! scene. No I/O and no async here; most unit tests live in this module.
 
 pub mod action;
+pub mod grounding;
 pub mod pose;
 pub mod scene;
+pub mod selection;
 pub mod twist;
 
 pub use action::{Action, Direction, GROUPED_MODES, Mode};

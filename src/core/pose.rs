@@ -26,7 +26,8 @@ impl Pose {
     pub fn to_kinova(&self) -> [f64; 6] {
         let p = self.position_cm();
         let t = self.theta_deg();
-        [p.x, p.y, p.z, t[0], t[1], t[2]]
+        // Rounding noise (-1e-15) would show as "-0.0".
+        [p.x, p.y, p.z, t[0], t[1], t[2]].map(|v| if v.abs() < 1e-9 { 0.0 } else { v })
     }
 
     pub fn position(&self) -> Vector3<f64> {

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use toml::Spanned;
 
 /// Where a user finds the format when a file does not parse.
-const FORMAT_HELP: &str = "docs/task-format.md describes task files";
+const FORMAT_HELP: &str = "see \"Tasks\" in lams' README";
 
 /// The built-in tasks, by name.
 const BUILTINS: [(&str, &str); 2] = [

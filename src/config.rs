@@ -1,0 +1,282 @@
+//! lams' settings: one TOML file in the XDG config dir (or `--config PATH`), every field with a
+//! default, unknown keys rejected with the file and line named.
+
+use crate::arm::sim::SimConfig;
+use crate::core::{Speeds, StickResponse};
+use crate::store::LineCol;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Theme name: a built-in (default-dark, light, high-contrast) or a file in
+    /// `<config dir>/themes/`.
+    pub theme: String,
+    /// Task name or path to a task file.
+    pub task: String,
+    pub layout: usize,
+    /// Switching method: manual or grouped.
+    pub method: String,
+    pub stick: StickResponse,
+    pub speeds: Speeds,
+    pub control: Control,
+    pub keyboard: Keyboard,
+    pub sim: SimConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            theme: "default-dark".into(),
+            task: "water-pouring".into(),
+            layout: 0,
+            method: "manual".into(),
+            stick: StickResponse::default(),
+            speeds: Speeds::default(),
+            control: Control::default(),
+            keyboard: Keyboard::default(),
+            sim: SimConfig::default(),
+        }
+    }
+}
+
+/// Timing of the control loop and of the method's triggers.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Control {
+    /// Commands per second sent to the arm while the stick is pushed.
+    pub rate_hz: f64,
+    /// The arm stops when no fresh stick reading came within this long.
+    pub watchdog_ms: u64,
+    /// A second D-pad press on the same direction within this long is ignored.
+    pub dpad_debounce_ms: u64,
+    /// Neutral stick for this long after a movement asks the method for a new mode.
+    pub pause_ms: u64,
+}
+
+impl Default for Control {
+    fn default() -> Self {
+        Control {
+            rate_hz: 50.0,
+            watchdog_ms: 100,
+            dpad_debounce_ms: 500,
+            pause_ms: 1500,
+        }
+    }
+}
+
+impl Control {
+    pub fn watchdog(&self) -> Duration {
+        Duration::from_millis(self.watchdog_ms)
+    }
+    pub fn dpad_debounce(&self) -> Duration {
+        Duration::from_millis(self.dpad_debounce_ms)
+    }
+    pub fn pause(&self) -> Duration {
+        Duration::from_millis(self.pause_ms)
+    }
+}
+
+/// How key presses become a held stick on terminals that report no key releases.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Keyboard {
+    /// After the first press, the direction stays pushed this long waiting for the terminal's
+    /// key repeat to start (typical repeat delays are 250–600 ms).
+    pub first_hold_ms: u64,
+    /// After each repeat, the direction stays pushed this long waiting for the next one.
+    pub repeat_hold_ms: u64,
+    /// Stick deflection a key gives (0 to 1).
+    pub deflection: f64,
+}
+
+impl Default for Keyboard {
+    fn default() -> Self {
+        Keyboard {
+            first_hold_ms: 550,
+            repeat_hold_ms: 120,
+            deflection: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{path}:{line}:{column}: {message}")]
+    Parse {
+        path: PathBuf,
+        line: usize,
+        column: usize,
+        message: String,
+    },
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// The XDG directories lams uses.
+pub fn project_dirs() -> Option<directories::ProjectDirs> {
+    directories::ProjectDirs::from("", "", "lams")
+}
+
+pub fn config_dir() -> Option<PathBuf> {
+    project_dirs().map(|d| d.config_dir().to_path_buf())
+}
+
+/// Where the log file goes: the XDG state dir (`~/.local/state/lams`), else the data dir.
+pub fn state_dir() -> Option<PathBuf> {
+    project_dirs().map(|d| d.state_dir().unwrap_or(d.data_local_dir()).to_path_buf())
+}
+
+impl Config {
+    pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| {
+            let at = LineCol::of(text, e.span().map_or(0, |s| s.start));
+            ConfigError::Parse {
+                path: path.into(),
+                line: at.line,
+                column: at.column,
+                message: e.message().to_string(),
+            }
+        })?;
+        config.validate().map_err(|message| ConfigError::Invalid {
+            path: path.into(),
+            message,
+        })?;
+        Ok(config)
+    }
+
+    /// Loads `explicit` (which must exist), else `<config dir>/config.toml` if present, else
+    /// the defaults. Returns the config and the file it came from.
+    pub fn load(explicit: Option<&Path>) -> Result<(Config, Option<PathBuf>), ConfigError> {
+        let path = match explicit {
+            Some(p) => p.to_path_buf(),
+            None => match config_dir().map(|d| d.join("config.toml")) {
+                Some(p) if p.exists() => p,
+                _ => return Ok((Config::default(), None)),
+            },
+        };
+        let text = std::fs::read_to_string(&path).map_err(|source| ConfigError::Read {
+            path: path.clone(),
+            source,
+        })?;
+        Ok((Config::parse(&text, &path)?, Some(path)))
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let s = &self.speeds;
+        for (name, v, max) in [
+            ("speeds.translation", s.translation, 0.5),
+            ("speeds.rotation", s.rotation, 90.0),
+            ("speeds.roll", s.roll, 90.0),
+            ("speeds.gripper", s.gripper, 1.0),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= max) {
+                return Err(format!(
+                    "{name} = {v} is out of range: it must be above 0 and at most {max}"
+                ));
+            }
+        }
+        if !(0.0..0.95).contains(&self.stick.deadzone) {
+            return Err(format!(
+                "stick.deadzone = {} must be at least 0 and below 0.95",
+                self.stick.deadzone
+            ));
+        }
+        let c = &self.control;
+        if !(c.rate_hz.is_finite() && (10.0..=1000.0).contains(&c.rate_hz)) {
+            return Err(format!(
+                "control.rate_hz = {} must be between 10 and 1000",
+                c.rate_hz
+            ));
+        }
+        let period_ms = 1000.0 / c.rate_hz;
+        if (c.watchdog_ms as f64) < 2.0 * period_ms || c.watchdog_ms > 1000 {
+            return Err(format!(
+                "control.watchdog_ms = {} must be at least two control periods ({:.0} ms) and at most 1000",
+                c.watchdog_ms,
+                2.0 * period_ms
+            ));
+        }
+        if !(self.keyboard.deflection > 0.0 && self.keyboard.deflection <= 1.0) {
+            return Err(format!(
+                "keyboard.deflection = {} must be above 0 and at most 1",
+                self.keyboard.deflection
+            ));
+        }
+        if !(self.sim.rate_hz.is_finite() && self.sim.rate_hz >= 10.0) {
+            return Err(format!(
+                "sim.rate_hz = {} must be at least 10",
+                self.sim.rate_hz
+            ));
+        }
+        self.sim
+            .workspace
+            .validate()
+            .map_err(|e| format!("sim.{e}"))?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_is_all_defaults() {
+        assert_eq!(
+            Config::parse("", Path::new("c.toml")).unwrap(),
+            Config::default()
+        );
+    }
+
+    #[test]
+    fn errors_name_file_and_line() {
+        let e = Config::parse(
+            "theme = \"light\"\n[speeds]\ntranslaton = 0.1\n",
+            Path::new("c.toml"),
+        )
+        .unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.starts_with("c.toml:3:1: "), "{msg}");
+        assert!(msg.contains("translaton"), "{msg}");
+        let e = Config::parse("[speeds]\ntranslation = 3.0\n", Path::new("c.toml")).unwrap_err();
+        assert!(e.to_string().contains("speeds.translation = 3"), "{e}");
+        let e = Config::parse("[control]\nwatchdog_ms = 5\n", Path::new("c.toml")).unwrap_err();
+        assert!(e.to_string().contains("watchdog_ms"), "{e}");
+    }
+
+    #[test]
+    fn the_readme_shows_the_defaults() {
+        let readme = include_str!("../README.md");
+        let start = readme
+            .find("```toml\n# config.toml")
+            .expect("README has the config block");
+        let block = &readme[start + 8..];
+        let block = &block[..block.find("```").unwrap()];
+        assert_eq!(
+            Config::parse(block, Path::new("README.md")).unwrap(),
+            Config::default()
+        );
+        // Every section of the config appears in it.
+        for section in [
+            "[stick]",
+            "[speeds]",
+            "[control]",
+            "[keyboard]",
+            "[sim]",
+            "[sim.workspace]",
+        ] {
+            assert!(
+                block.contains(section),
+                "README config block lacks {section}"
+            );
+        }
+    }
+}

@@ -1,0 +1,403 @@
+//! Grounding: the arm and the objects around it as the text the LLM reads (`l_pose`), in
+//! METHOD's discretised phrases or, for the Num-State ablation, signed numbers.
+//!
+//! Relations are measured so that they agree with the actions, whatever the Euler convention:
+//! positions are offsets in the base frame (the frame translations move in), orientations are
+//! the rotation vector of the object's orientation relative to the gripper, in the gripper's
+//! own axes (the axes pitch, yaw and roll turn about). An object "pitched more up" is reached
+//! by pitching up, and so on for all six; the tests check this in the simulator.
+
+use super::action::Action;
+use super::pose::{Pose, wrap_deg};
+use super::scene::{GRIPPER_CLOSED, Scene, SceneObject};
+use serde::{Deserialize, Serialize};
+
+/// Steps and thresholds of the grounding.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GroundingConfig {
+    /// The end effector's position is reported in steps of this many cm.
+    pub position_step_cm: f64,
+    /// The end effector's orientation is reported in steps of this many degrees (the paper:
+    /// 15; the published code's configs: 30).
+    pub angle_step_deg: f64,
+    /// An offset within this is "close".
+    pub close_cm: f64,
+    /// A rotation within this is "close".
+    pub close_deg: f64,
+}
+
+impl Default for GroundingConfig {
+    fn default() -> Self {
+        GroundingConfig {
+            position_step_cm: 5.0,
+            angle_step_deg: 15.0,
+            close_cm: 5.0,
+            close_deg: 15.0,
+        }
+    }
+}
+
+/// How relations are written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Style {
+    /// METHOD's phrases: "forward", "more up", "close".
+    Phrases,
+    /// The Num-State ablation: signed numbers.
+    Numbers,
+}
+
+/// One of the six relations of an object to the gripper.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Axis {
+    X,
+    Y,
+    Z,
+    Pitch,
+    Yaw,
+    Roll,
+}
+
+impl Axis {
+    pub const ALL: [Axis; 6] = [
+        Axis::X,
+        Axis::Y,
+        Axis::Z,
+        Axis::Pitch,
+        Axis::Yaw,
+        Axis::Roll,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Axis::X => "x",
+            Axis::Y => "y",
+            Axis::Z => "z",
+            Axis::Pitch => "pitch",
+            Axis::Yaw => "yaw",
+            Axis::Roll => "roll",
+        }
+    }
+
+    /// The action that reduces a positive offset on this axis, and the one for a negative.
+    pub fn actions(self) -> (Action, Action) {
+        match self {
+            Axis::X => (Action::MoveForward, Action::MoveBackward),
+            Axis::Y => (Action::MoveLeft, Action::MoveRight),
+            Axis::Z => (Action::MoveUp, Action::MoveDown),
+            Axis::Pitch => (Action::PitchUp, Action::PitchDown),
+            Axis::Yaw => (Action::YawLeft, Action::YawRight),
+            Axis::Roll => (Action::RollLeft, Action::RollRight),
+        }
+    }
+
+    /// The phrases for a positive offset, a negative one, and none.
+    fn phrases(self) -> (&'static str, &'static str) {
+        match self {
+            Axis::X => ("forward", "backward"),
+            Axis::Y => ("left", "right"),
+            Axis::Z => ("above", "below"),
+            Axis::Pitch => ("more up", "more down"),
+            Axis::Yaw => ("more left", "more right"),
+            Axis::Roll => ("more left", "more right"),
+        }
+    }
+
+    fn is_angle(self) -> bool {
+        matches!(self, Axis::Pitch | Axis::Yaw | Axis::Roll)
+    }
+}
+
+/// Which way an object lies from the gripper on one axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Relation {
+    /// The axis's positive side: the first action of `Axis::actions` brings them together.
+    Positive,
+    Negative,
+    Close,
+}
+
+/// An object as seen from the gripper.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObjectState {
+    pub name: String,
+    pub held: bool,
+    pub dropped: bool,
+    /// Signed offsets in `Axis::ALL` order: cm for x, y, z (positive = forward, left, above);
+    /// degrees for pitch, yaw, roll (positive = reached by pitching up, yawing left, rolling
+    /// left).
+    pub offsets: [f64; 6],
+    pub relations: [Relation; 6],
+}
+
+/// The grounded state: everything `l_pose` says, before it is written out.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroundedState {
+    /// The end effector's position in cm, in steps.
+    pub position_cm: [f64; 3],
+    /// theta_x, theta_y, theta_z in degrees, in steps.
+    pub theta_deg: [f64; 3],
+    pub gripper_closed: bool,
+    pub objects: Vec<ObjectState>,
+}
+
+fn step(v: f64, step: f64) -> f64 {
+    if step > 0.0 {
+        (v / step).round() * step + 0.0
+    } else {
+        v
+    }
+}
+
+/// Signed offsets of `object` from the gripper at `ee`, in `Axis::ALL` order.
+pub fn offsets(ee: &Pose, object: &Pose) -> [f64; 6] {
+    let d = object.position_cm() - ee.position_cm();
+    // Left-multiplying by a tool-frame rotation shrinks the matching component of this
+    // rotation vector (for any angle below 180°), which is why it is the right measure.
+    let rel = ee.rotation().inverse() * object.rotation();
+    let r = rel.scaled_axis().map(f64::to_degrees);
+    // Signs: pitch up and roll left are negative rotations about tool x and z, yaw left a
+    // positive one about tool y (see `Action::motion`).
+    [d.x, d.y, d.z, -r.x, r.y, -r.z]
+}
+
+fn relation(axis: Axis, offset: f64, cfg: &GroundingConfig) -> Relation {
+    let close = if axis.is_angle() {
+        cfg.close_deg
+    } else {
+        cfg.close_cm
+    };
+    if offset.abs() <= close {
+        Relation::Close
+    } else if offset > 0.0 {
+        Relation::Positive
+    } else {
+        Relation::Negative
+    }
+}
+
+impl GroundedState {
+    pub fn new(scene: &Scene, ee: &Pose, gripper: f64, cfg: &GroundingConfig) -> GroundedState {
+        let p = ee.position_cm();
+        let t = ee.theta_deg();
+        GroundedState {
+            position_cm: [p.x, p.y, p.z].map(|v| step(v, cfg.position_step_cm)),
+            theta_deg: t.map(|v| wrap_deg(step(v, cfg.angle_step_deg))),
+            gripper_closed: gripper >= GRIPPER_CLOSED,
+            objects: scene
+                .objects()
+                .iter()
+                .map(|o| object_state(o, ee, cfg))
+                .collect(),
+        }
+    }
+
+    /// `l_pose`: the task text and the state, as the prompt carries it.
+    pub fn text(&self, task: &str, style: Style) -> String {
+        let mut s = String::new();
+        s.push_str(&format!("Task: {}\n", task.trim()));
+        let [x, y, z] = self.position_cm;
+        let [tx, ty, tz] = self.theta_deg;
+        s.push_str(&format!(
+            "Robot arm: position (x, y, z) = ({x}, {y}, {z}) cm; orientation (theta_x, theta_y, theta_z) = ({tx}, {ty}, {tz}) degrees; gripper {}.\n",
+            if self.gripper_closed { "closed" } else { "open" }
+        ));
+        s.push_str("Objects, relative to the gripper:\n");
+        for o in &self.objects {
+            s.push_str(&format!("- {}: ", o.name));
+            if o.held {
+                s.push_str(&format!("The robot arm is holding the {}.\n", o.name));
+                continue;
+            }
+            let parts: Vec<String> = Axis::ALL
+                .iter()
+                .zip(o.relations.iter().zip(o.offsets))
+                .map(|(axis, (rel, off))| match style {
+                    Style::Phrases => {
+                        let (pos, neg) = axis.phrases();
+                        let word = match rel {
+                            Relation::Positive => pos,
+                            Relation::Negative => neg,
+                            Relation::Close => "close",
+                        };
+                        format!("{} {word}", axis.name())
+                    }
+                    Style::Numbers => {
+                        let unit = if axis.is_angle() { " deg" } else { " cm" };
+                        format!("{} {:+.0}{unit}", axis.name(), off + 0.0)
+                    }
+                })
+                .collect();
+            s.push_str(&parts.join(", "));
+            if o.dropped {
+                s.push_str(&format!("; the {} has been dropped", o.name));
+            }
+            s.push_str(".\n");
+        }
+        s
+    }
+}
+
+fn object_state(o: &SceneObject, ee: &Pose, cfg: &GroundingConfig) -> ObjectState {
+    let offsets = offsets(ee, &o.pose);
+    let mut relations = [Relation::Close; 6];
+    for (i, axis) in Axis::ALL.iter().enumerate() {
+        relations[i] = relation(*axis, offsets[i], cfg);
+    }
+    // A held object is always close in all six (it was grasped within tolerance and moves
+    // rigidly with the gripper); the scene knows it is held, so the text says so. An object
+    // merely close in all six is not called held: the gripper may still be open.
+    ObjectState {
+        name: o.name.clone(),
+        held: o.held,
+        dropped: o.dropped,
+        offsets,
+        relations,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::sim::{SimArm, SimConfig, Workspace};
+    use crate::arm::{ArmBackend, ArmCommand};
+    use crate::core::scene::GraspTolerance;
+    use crate::core::{Speeds, Twist};
+    use proptest::prelude::*;
+    use std::time::Duration;
+
+    fn scene(objects: &[(&str, [f64; 6])]) -> Scene {
+        Scene::new(
+            objects
+                .iter()
+                .map(|(n, p)| SceneObject::new(*n, Pose::from_kinova(*p), true))
+                .collect(),
+            GraspTolerance::default(),
+        )
+    }
+
+    #[test]
+    fn water_pouring_at_the_start_reads_as_method_describes() {
+        let s = scene(&[
+            ("bottle cap", [40.05, 34.77, 12.5, 180.0, 0.0, 90.0]),
+            ("bottle", [40.05, 34.77, 3.0, 90.0, 0.0, 90.0]),
+            ("bowl", [66.45, 5.0, 6.0, 90.0, 0.0, 90.0]),
+        ]);
+        let ee = Pose::from_kinova([31.0, 12.6, 29.0, 178.0, 3.0, 91.0]);
+        let g = GroundedState::new(&s, &ee, 0.0, &GroundingConfig::default());
+        assert_eq!(g.position_cm, [30.0, 15.0, 30.0]);
+        assert_eq!(g.theta_deg, [180.0, 0.0, 90.0]);
+        let text = g.text("Open the cap of a bottle.", Style::Phrases);
+        let want = "Task: Open the cap of a bottle.\n\
+Robot arm: position (x, y, z) = (30, 15, 30) cm; orientation (theta_x, theta_y, theta_z) = (180, 0, 90) degrees; gripper open.\n\
+Objects, relative to the gripper:\n\
+- bottle cap: x forward, y left, z below, pitch close, yaw close, roll close.\n\
+- bottle: x forward, y left, z below, pitch more up, yaw close, roll close.\n\
+- bowl: x forward, y right, z below, pitch more up, yaw close, roll close.\n";
+        assert_eq!(text, want);
+        let num = g.text("Open the cap of a bottle.", Style::Numbers);
+        assert!(
+            num.contains("- bottle: x +9 cm, y +22 cm, z -26 cm, pitch +88 deg"),
+            "{num}"
+        );
+    }
+
+    #[test]
+    fn held_and_dropped_objects_are_named_so() {
+        let mut s = scene(&[("book", [50.0, 20.0, 10.0, 180.0, 0.0, 15.0])]);
+        let at = Pose::from_kinova([50.0, 20.0, 10.0, 180.0, 0.0, 15.0]);
+        s.update(&at, 0.0);
+        s.update(&at, 1.0);
+        let g = GroundedState::new(&s, &at, 1.0, &GroundingConfig::default());
+        assert!(
+            g.text("t", Style::Phrases)
+                .contains("- book: The robot arm is holding the book.\n")
+        );
+        assert!(g.text("t", Style::Phrases).contains("gripper closed"));
+        let high = Pose::from_kinova([50.0, 20.0, 40.0, 180.0, 0.0, 15.0]);
+        s.update(&high, 1.0);
+        s.update(&high, 0.0);
+        let g = GroundedState::new(&s, &high, 0.0, &GroundingConfig::default());
+        let text = g.text("t", Style::Phrases);
+        assert!(text.contains("the book has been dropped"), "{text}");
+    }
+
+    #[test]
+    fn angle_offsets_wrap() {
+        // theta_z 170 and -170 are 20 degrees apart, not 340.
+        let ee = Pose::from_kinova([0.0, 0.0, 0.0, 180.0, 0.0, 170.0]);
+        let obj = Pose::from_kinova([0.0, 0.0, 0.0, 180.0, 0.0, -170.0]);
+        let o = offsets(&ee, &obj);
+        assert!((o[5].abs() - 20.0).abs() < 1e-9, "{o:?}");
+        assert!(o[3].abs() < 1e-9 && o[4].abs() < 1e-9);
+        // The book of layout 0 (theta_z 15) seen from the start (theta_z 90), gripper down:
+        // a turn about the approach axis, so a roll, to the right.
+        let ee = Pose::from_kinova([40.0, 10.0, 30.0, 180.0, 0.0, 90.0]);
+        let book = Pose::from_kinova([64.06, 15.16, 10.0, 180.0, 0.0, 15.0]);
+        let o = offsets(&ee, &book);
+        assert!((o[5] + 75.0).abs() < 1e-9, "{o:?}");
+        assert_eq!(
+            relation(Axis::Roll, o[5], &GroundingConfig::default()),
+            Relation::Negative
+        );
+    }
+
+    #[test]
+    fn the_ends_of_the_discretisation() {
+        assert_eq!(step(32.4, 5.0), 30.0);
+        assert_eq!(step(32.6, 5.0), 35.0);
+        assert_eq!(step(-2.4, 5.0), 0.0);
+        assert_eq!(step(-2.6, 5.0), -5.0);
+        let cfg = GroundingConfig::default();
+        assert_eq!(relation(Axis::X, 5.0, &cfg), Relation::Close);
+        assert_eq!(relation(Axis::X, 5.01, &cfg), Relation::Positive);
+        assert_eq!(relation(Axis::Pitch, -15.01, &cfg), Relation::Negative);
+    }
+
+    fn arb_pose() -> impl Strategy<Value = [f64; 6]> {
+        (
+            20.0..90.0f64,
+            -40.0..50.0f64,
+            5.0..70.0f64,
+            -180.0..180.0f64,
+            -85.0..85.0f64,
+            -180.0..180.0f64,
+        )
+            .prop_map(|(x, y, z, a, b, c)| [x, y, z, a, b, c])
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+
+        /// For every relation the grounding states, the action its phrase suggests reduces
+        /// that offset when the simulated arm executes it.
+        #[test]
+        fn every_phrase_suggests_an_action_that_closes_the_gap(ee in arb_pose(), obj in arb_pose()) {
+            let ee = Pose::from_kinova(ee);
+            let obj_pose = Pose::from_kinova(obj);
+            // At exactly 180 degrees apart every turn is as good as another: stay clear of it.
+            prop_assume!(ee.angle_to_deg(&obj_pose) < 170.0);
+            let s = Scene::new(vec![SceneObject::new("thing", obj_pose, false)], GraspTolerance::default());
+            let g = GroundedState::new(&s, &ee, 0.0, &GroundingConfig::default());
+            let o = &g.objects[0];
+            let big = Workspace { min_cm: [-500.0; 3], max_cm: [500.0; 3] };
+            for (i, axis) in Axis::ALL.iter().enumerate() {
+                let (pos, neg) = axis.actions();
+                let action = match o.relations[i] {
+                    Relation::Positive => pos,
+                    Relation::Negative => neg,
+                    Relation::Close => continue,
+                };
+                let mut arm = SimArm::new(SimConfig { workspace: big, ..SimConfig::default() }, ee, 0.0);
+                arm.send(&ArmCommand::Move(Twist::for_action(action, 1.0, &Speeds::default()))).unwrap();
+                let after = arm.poll(Duration::from_millis(200)).unwrap().pose;
+                let before = o.offsets[i].abs();
+                let now = offsets(&after, &obj_pose)[i].abs();
+                prop_assert!(now < before, "{} {:?}: {} -> {}", axis.name(), action, before, now);
+            }
+        }
+    }
+}

@@ -1,0 +1,128 @@
+//! Runs a session against an arm backend synchronously, in virtual time: the runtime's effect
+//! handling without tokio or a terminal. Tests drive whole trials with it, far faster than
+//! real time.
+
+use crate::arm::{ArmBackend, ArmCommand, ArmError};
+use crate::core::{Stick, Time};
+use crate::session::{Effect, Event, InputSource, LogRecord, Session};
+use std::time::Duration;
+
+pub struct Lockstep {
+    pub session: Session,
+    pub arm: Box<dyn ArmBackend>,
+    now: Time,
+    period: Duration,
+    /// Every command sent to the arm, with the time it was sent.
+    pub commands: Vec<(Time, ArmCommand)>,
+    pub logs: Vec<LogRecord>,
+    pub quit: bool,
+}
+
+impl Lockstep {
+    /// `rate_hz` is the control loop's rate (config `control.rate_hz`).
+    pub fn new(session: Session, arm: Box<dyn ArmBackend>, rate_hz: f64) -> Lockstep {
+        let rate = if rate_hz.is_finite() && rate_hz > 0.0 {
+            rate_hz
+        } else {
+            50.0
+        };
+        Lockstep {
+            session,
+            arm,
+            now: Duration::ZERO,
+            period: Duration::from_secs_f64(1.0 / rate),
+            commands: Vec::new(),
+            logs: Vec::new(),
+            quit: false,
+        }
+    }
+
+    pub fn now(&self) -> Time {
+        self.now
+    }
+
+    /// Feeds one event and performs its effects.
+    pub fn send(&mut self, event: Event) {
+        let effects = self.session.handle(event);
+        self.perform(effects);
+    }
+
+    fn perform(&mut self, effects: Vec<Effect>) {
+        for effect in effects {
+            match effect {
+                Effect::Arm(command) => {
+                    self.commands.push((self.now, command));
+                    if let Err(e) = self.arm.send(&command) {
+                        let follow = self.session.handle(arm_error_event(e));
+                        // Refusals are reported; their own effects are performed once, without
+                        // recursing into further refusals.
+                        for f in follow {
+                            if let Effect::Log(r) = f {
+                                self.logs.push(r);
+                            }
+                        }
+                    }
+                }
+                Effect::Log(record) => self.logs.push(record),
+                Effect::Redraw => {}
+                Effect::Quit => self.quit = true,
+            }
+        }
+    }
+
+    /// One control period: the arm reports, `input` (if any) arrives, the clock ticks.
+    fn period_step(&mut self, input: Option<(InputSource, Stick)>) {
+        self.now += self.period;
+        match self.arm.poll(self.now) {
+            Ok(state) => self.send(Event::Arm(state)),
+            Err(e) => self.send(arm_error_event(e)),
+        }
+        if let Some((source, stick)) = input {
+            self.send(Event::Stick(source, stick));
+        }
+        self.send(Event::Tick(self.now));
+    }
+
+    /// Holds the stick until `done` says so or `max` has passed; returns whether `done` held.
+    pub fn hold_until(
+        &mut self,
+        source: InputSource,
+        stick: Stick,
+        max: Duration,
+        mut done: impl FnMut(&Session) -> bool,
+    ) -> bool {
+        let end = self.now + max;
+        while self.now + self.period <= end {
+            if done(&self.session) {
+                return true;
+            }
+            self.period_step(Some((source, stick)));
+        }
+        done(&self.session)
+    }
+
+    /// Lets `duration` pass with no input at all.
+    pub fn advance(&mut self, duration: Duration) {
+        let end = self.now + duration;
+        while self.now + self.period <= end {
+            self.period_step(None);
+        }
+    }
+
+    /// Holds the stick at `stick` for `duration`, with a reading every control period, as a
+    /// connected input source sends them.
+    pub fn hold(&mut self, source: InputSource, stick: Stick, duration: Duration) {
+        let end = self.now + duration;
+        while self.now + self.period <= end {
+            self.period_step(Some((source, stick)));
+        }
+    }
+}
+
+/// The session event for a failed arm command.
+pub fn arm_error_event(e: ArmError) -> Event {
+    match e {
+        ArmError::LinkLost(why) => Event::ArmLost(why),
+        ArmError::Refused(why) => Event::ArmRefused(why),
+    }
+}

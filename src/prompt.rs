@@ -1,0 +1,505 @@
+//! The prompt templates (`prompts/*.md`) and how they are filled: the mode-prediction prompt
+//! `[l_pre, l_rule, l_pose]` and the rule-writing prompt. Templates are embedded and can be
+//! overridden by files of the same name in `<config dir>/prompts/`.
+
+use crate::core::action::{Action, Direction};
+use crate::core::grounding::{GroundingConfig, Style};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The templates, by file name.
+const BUILTIN: [(&str, &str); 6] = [
+    ("predict.md", include_str!("../prompts/predict.md")),
+    (
+        "legend-phrases.md",
+        include_str!("../prompts/legend-phrases.md"),
+    ),
+    (
+        "legend-numbers.md",
+        include_str!("../prompts/legend-numbers.md"),
+    ),
+    (
+        "rules-header.md",
+        include_str!("../prompts/rules-header.md"),
+    ),
+    (
+        "examples-header.md",
+        include_str!("../prompts/examples-header.md"),
+    ),
+    ("rule-writer.md", include_str!("../prompts/rule-writer.md")),
+];
+
+/// A chat prompt: the system part is the stable prefix (instructions, then rules), the user
+/// part the state, so servers' prompt caches can reuse the prefix.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Prompt {
+    pub system: String,
+    pub user: String,
+}
+
+impl Prompt {
+    /// A stable 64-bit FNV-1a hash of the whole prompt, for caches and logs.
+    pub fn hash(&self) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in self.system.bytes().chain([0u8]).chain(self.user.bytes()) {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+        h
+    }
+
+    pub fn len(&self) -> usize {
+        self.system.len() + self.user.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PromptError {
+    #[error("cannot read prompt template {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error(
+        "prompt template {name}: unknown placeholder {{{{{placeholder}}}}}; known here: {known}"
+    )]
+    UnknownPlaceholder {
+        name: String,
+        placeholder: String,
+        known: String,
+    },
+    #[error("prompt template {name}: a '{{{{' is not closed")]
+    Unclosed { name: String },
+}
+
+/// A user correction the method learns from: the state it predicted in and the actions the
+/// user chose for the directions they changed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Example {
+    /// `l_pose` of the prediction that was corrected.
+    pub state: String,
+    pub corrections: Vec<(Direction, Action)>,
+}
+
+impl Example {
+    /// The corrections as the answer format writes them: `{"Group 1": "C: Pitch up"}`.
+    pub fn answer(&self) -> String {
+        let parts: Vec<String> = self
+            .corrections
+            .iter()
+            .map(|(d, a)| {
+                format!(
+                    "\"Group {}\": \"{}: {}\"",
+                    d.group_number(),
+                    a.letter(),
+                    a.label()
+                )
+            })
+            .collect();
+        format!("{{{}}}", parts.join(", "))
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Prompts {
+    templates: BTreeMap<&'static str, String>,
+}
+
+impl Prompts {
+    pub fn builtin() -> Prompts {
+        Prompts {
+            templates: BUILTIN.iter().map(|(n, t)| (*n, t.to_string())).collect(),
+        }
+    }
+
+    /// The built-ins, each replaced by `<config_dir>/prompts/<name>` where that file exists.
+    pub fn load(config_dir: Option<&Path>) -> Result<Prompts, PromptError> {
+        let mut p = Prompts::builtin();
+        if let Some(dir) = config_dir {
+            for (name, _) in BUILTIN {
+                let path = dir.join("prompts").join(name);
+                if path.exists() {
+                    let text =
+                        std::fs::read_to_string(&path).map_err(|source| PromptError::Read {
+                            path: path.display().to_string(),
+                            source,
+                        })?;
+                    p.templates.insert(name, text);
+                }
+            }
+        }
+        // Fail at start-up, not at the first prediction.
+        p.check()?;
+        Ok(p)
+    }
+
+    pub fn names() -> impl Iterator<Item = &'static str> {
+        BUILTIN.iter().map(|(n, _)| *n)
+    }
+
+    /// Renders every template with sample values, so a broken override is found early.
+    pub fn check(&self) -> Result<(), PromptError> {
+        let g = GroundingConfig::default();
+        self.prediction(Style::Phrases, &g, &["a rule".into()], &[], "state")?;
+        self.prediction(
+            Style::Numbers,
+            &g,
+            &[],
+            &[Example {
+                state: "s".into(),
+                corrections: vec![],
+            }],
+            "state",
+        )?;
+        self.rule_writing(&[], &[], 10)?;
+        Ok(())
+    }
+
+    fn fill(&self, name: &'static str, vars: &[(&str, &str)]) -> Result<String, PromptError> {
+        fill(name, &self.templates[name], vars)
+    }
+
+    /// The mode-prediction prompt: `l_pre` (with the state legend for `style`), then the rules
+    /// (or, for Direct-Examples, the examples) in the order given, then the state.
+    pub fn prediction(
+        &self,
+        style: Style,
+        grounding: &GroundingConfig,
+        rules: &[String],
+        examples: &[Example],
+        state: &str,
+    ) -> Result<Prompt, PromptError> {
+        let legend_name = match style {
+            Style::Phrases => "legend-phrases.md",
+            Style::Numbers => "legend-numbers.md",
+        };
+        let close_cm = fmt_num(grounding.close_cm);
+        let close_deg = fmt_num(grounding.close_deg);
+        let step_cm = fmt_num(grounding.position_step_cm);
+        let step_deg = fmt_num(grounding.angle_step_deg);
+        let legend = self.fill(
+            legend_name,
+            &[
+                ("close_cm", &close_cm),
+                ("close_deg", &close_deg),
+                ("position_step_cm", &step_cm),
+                ("angle_step_deg", &step_deg),
+            ],
+        )?;
+        let mut system = self.fill(
+            "predict.md",
+            &[
+                ("state_legend", legend.trim_end()),
+                ("groups", &groups_text()),
+                ("answer_example", &answer_example()),
+            ],
+        )?;
+        if !rules.is_empty() {
+            let list: Vec<String> = rules
+                .iter()
+                .enumerate()
+                .map(|(i, r)| format!("{}. {}", i + 1, r.trim()))
+                .collect();
+            system.push('\n');
+            system.push_str(&self.fill("rules-header.md", &[("rules", &list.join("\n"))])?);
+        }
+        if !examples.is_empty() {
+            system.push('\n');
+            system.push_str(&self.fill(
+                "examples-header.md",
+                &[("examples", &examples_text(examples))],
+            )?);
+        }
+        Ok(Prompt {
+            system: system.trim_end().to_string() + "\n",
+            user: state.to_string(),
+        })
+    }
+
+    /// The rule-writing prompt (`l_pre-rule`): the current rules and all examples, in the
+    /// order given (the caller shuffles).
+    pub fn rule_writing(
+        &self,
+        rules: &[String],
+        examples: &[Example],
+        max_rules: usize,
+    ) -> Result<Prompt, PromptError> {
+        let system = self.fill(
+            "rule-writer.md",
+            &[
+                ("groups", &groups_text()),
+                ("max_rules", &max_rules.to_string()),
+            ],
+        )?;
+        let mut user = String::from("Current rules:\n");
+        if rules.is_empty() {
+            user.push_str("(none yet)\n");
+        }
+        for (i, r) in rules.iter().enumerate() {
+            user.push_str(&format!("{}. {}\n", i + 1, r.trim()));
+        }
+        user.push_str("\nExamples:\n");
+        user.push_str(&examples_text(examples));
+        Ok(Prompt { system, user })
+    }
+}
+
+fn fmt_num(v: f64) -> String {
+    if v.fract() == 0.0 {
+        format!("{v:.0}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// The four groups with their letters, as every prompt lists them.
+pub fn groups_text() -> String {
+    Direction::ALL
+        .iter()
+        .map(|d| {
+            let opts: Vec<String> = d
+                .group()
+                .iter()
+                .map(|a| format!("{}: {}", a.letter(), a.label()))
+                .collect();
+            format!(
+                "Group {} ({}): {}",
+                d.group_number(),
+                d.name(),
+                opts.join(", ")
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// A complete, valid answer: the grouped "up/down + left/right" mode.
+pub fn answer_example() -> String {
+    let pick = [
+        Action::MoveUp,
+        Action::MoveDown,
+        Action::MoveLeft,
+        Action::MoveRight,
+    ];
+    let parts: Vec<String> = pick
+        .iter()
+        .map(|a| {
+            format!(
+                "\"Group {}\": \"{}: {}\"",
+                a.direction().group_number(),
+                a.letter(),
+                a.label()
+            )
+        })
+        .collect();
+    format!("{{{}}}", parts.join(", "))
+}
+
+fn examples_text(examples: &[Example]) -> String {
+    examples
+        .iter()
+        .enumerate()
+        .map(|(i, e)| {
+            format!(
+                "Example {}:\n{}\nCorrected: {}\n",
+                i + 1,
+                e.state.trim_end(),
+                e.answer()
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// Replaces each `{{name}}` with its value; any other placeholder is an error.
+fn fill(name: &str, template: &str, vars: &[(&str, &str)]) -> Result<String, PromptError> {
+    let mut out = String::with_capacity(template.len() + 256);
+    let mut rest = template;
+    while let Some(start) = rest.find("{{") {
+        out.push_str(&rest[..start]);
+        let after = &rest[start + 2..];
+        let end = after
+            .find("}}")
+            .ok_or_else(|| PromptError::Unclosed { name: name.into() })?;
+        let key = after[..end].trim();
+        match vars.iter().find(|(k, _)| *k == key) {
+            Some((_, v)) => out.push_str(v),
+            None => {
+                return Err(PromptError::UnknownPlaceholder {
+                    name: name.into(),
+                    placeholder: key.into(),
+                    known: vars.iter().map(|(k, _)| *k).collect::<Vec<_>>().join(", "),
+                });
+            }
+        }
+        rest = &after[end + 2..];
+    }
+    out.push_str(rest);
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_template_renders_without_leftover_placeholders() {
+        let p = Prompts::builtin();
+        p.check().unwrap();
+        let g = GroundingConfig::default();
+        let ex = Example {
+            state: "Task: t\n".into(),
+            corrections: vec![(Direction::Up, Action::PitchUp)],
+        };
+        for prompt in [
+            p.prediction(
+                Style::Phrases,
+                &g,
+                &["Pitch up before grasping the bottle.".into()],
+                &[],
+                "Task: t\n",
+            )
+            .unwrap(),
+            p.prediction(
+                Style::Numbers,
+                &g,
+                &[],
+                std::slice::from_ref(&ex),
+                "Task: t\n",
+            )
+            .unwrap(),
+            p.rule_writing(&["Old rule.".into()], std::slice::from_ref(&ex), 12)
+                .unwrap(),
+        ] {
+            for text in [&prompt.system, &prompt.user] {
+                assert!(!text.contains("{{") && !text.contains("}}"), "{text}");
+            }
+        }
+        let pred = p
+            .prediction(
+                Style::Phrases,
+                &g,
+                &["Pitch up before grasping the bottle.".into()],
+                &[],
+                "S",
+            )
+            .unwrap();
+        assert!(
+            pred.system.contains(
+                "Group 1 (up): A: Move forward, B: Move up, C: Pitch up, D: Open gripper"
+            )
+        );
+        assert!(
+            pred.system
+                .contains("Group 4 (right): A: Move right, B: Roll right, C: Yaw right\n")
+        );
+        assert!(pred.system.contains("within 5 cm or 15 degrees"));
+        assert!(
+            pred.system
+                .contains("\n1. Pitch up before grasping the bottle.")
+        );
+        assert_eq!(pred.user, "S");
+        let num = p.prediction(Style::Numbers, &g, &[], &[ex], "S").unwrap();
+        assert!(num.system.contains("signed numbers"));
+        assert!(
+            num.system
+                .contains("Corrected: {\"Group 1\": \"C: Pitch up\"}")
+        );
+        let rw = p.rule_writing(&[], &[], 12).unwrap();
+        assert!(rw.system.contains("at most 12 rules"));
+        assert!(rw.user.contains("(none yet)"));
+    }
+
+    #[test]
+    fn every_json_answer_in_the_prompts_is_valid_and_names_actions_one_way() {
+        let p = Prompts::builtin();
+        let pred = p
+            .prediction(Style::Phrases, &GroundingConfig::default(), &[], &[], "S")
+            .unwrap();
+        let example = answer_example();
+        assert!(pred.system.contains(&example));
+        let v: serde_json::Value = serde_json::from_str(&example).unwrap();
+        let obj = v.as_object().unwrap();
+        assert_eq!(obj.len(), 4);
+        for (k, v) in obj {
+            let n: usize = k.strip_prefix("Group ").unwrap().parse().unwrap();
+            let s = v.as_str().unwrap();
+            let (letter, label) = s.split_once(": ").unwrap();
+            let a = Action::from_label(label).unwrap();
+            assert_eq!(a.label(), label, "one name per action");
+            assert_eq!(a.direction().group_number(), n);
+            assert_eq!(a.letter().to_string(), letter);
+        }
+        let ex = Example {
+            state: String::new(),
+            corrections: vec![(Direction::Left, Action::YawLeft)],
+        };
+        let v: serde_json::Value = serde_json::from_str(&ex.answer()).unwrap();
+        assert_eq!(v["Group 3"], "C: Yaw left");
+        // No template uses another name for an action ("Rotate up" and the like).
+        for (name, text) in BUILTIN {
+            for wrong in ["Rotate", "rotate up", "Turn left", "Increase"] {
+                assert!(!text.contains(wrong), "{name} says {wrong}");
+            }
+        }
+    }
+
+    #[test]
+    fn overrides_replace_templates_by_name_and_bad_ones_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir_all(dir.path().join("prompts")).unwrap();
+        std::fs::write(
+            dir.path().join("prompts/rules-header.md"),
+            "House rules:\n{{rules}}\n",
+        )
+        .unwrap();
+        let p = Prompts::load(Some(dir.path())).unwrap();
+        let pred = p
+            .prediction(
+                Style::Phrases,
+                &GroundingConfig::default(),
+                &["R".into()],
+                &[],
+                "S",
+            )
+            .unwrap();
+        assert!(pred.system.contains("House rules:\n1. R"));
+        std::fs::write(
+            dir.path().join("prompts/rules-header.md"),
+            "Rules: {{rulez}}",
+        )
+        .unwrap();
+        let e = Prompts::load(Some(dir.path())).unwrap_err().to_string();
+        assert!(
+            e.contains("rules-header.md") && e.contains("rulez") && e.contains("known here: rules"),
+            "{e}"
+        );
+        std::fs::write(dir.path().join("prompts/rules-header.md"), "Rules: {{rules").unwrap();
+        assert!(
+            Prompts::load(Some(dir.path()))
+                .unwrap_err()
+                .to_string()
+                .contains("not closed")
+        );
+    }
+
+    #[test]
+    fn the_prefix_is_byte_identical_for_the_same_rules() {
+        let p = Prompts::builtin();
+        let g = GroundingConfig::default();
+        let rules = vec!["A.".to_string(), "B.".to_string()];
+        let a = p
+            .prediction(Style::Phrases, &g, &rules, &[], "state one")
+            .unwrap();
+        let b = p
+            .prediction(Style::Phrases, &g, &rules, &[], "state two")
+            .unwrap();
+        assert_eq!(a.system, b.system);
+        assert_ne!(a.hash(), b.hash());
+    }
+}

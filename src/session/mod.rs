@@ -1,0 +1,709 @@
+//! The whole teleoperation logic as one deterministic state machine: events in, effects out,
+//! no I/O, no async, time only from the events. The runtime, `bench` and the tests all drive
+//! it the same way.
+
+pub mod switcher;
+
+use crate::arm::{ArmCommand, ArmState};
+use crate::config::Control;
+use crate::core::scene::{Scene, SceneEvent};
+use crate::core::twist::twist_for;
+use crate::core::{Action, Direction, Initiator, Mode, Speeds, Stick, StickResponse, Time, Twist};
+use crate::store::task::{Task, TaskError};
+use crate::tui::view::{Highlight, LinkStatus, Motion, View};
+use serde::Serialize;
+use std::time::Duration;
+pub use switcher::{Context, Correction, Decision, ModeSwitcher, Trigger};
+
+/// How long a changed direction stays highlighted.
+pub const HIGHLIGHT: Duration = Duration::from_secs(1);
+
+/// Where a stick reading came from. Each source is watched on its own, and their pushes add.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InputSource {
+    Keyboard,
+    Gamepad,
+    Script,
+}
+
+impl InputSource {
+    const ALL: [InputSource; 3] = [
+        InputSource::Keyboard,
+        InputSource::Gamepad,
+        InputSource::Script,
+    ];
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// Begin the trial: the method's start mode, then its task-start trigger.
+    Start,
+    /// The clock advanced.
+    Tick(Time),
+    /// A raw stick reading; sources send them continually while connected.
+    Stick(InputSource, Stick),
+    /// A D-pad press: cycle that direction's action.
+    DPad(Direction),
+    /// X: the next whole mode (Grouped Mapping).
+    CycleGroup,
+    EStop,
+    ReleaseStop,
+    InputConnected(InputSource, String),
+    InputLost(InputSource, String),
+    Arm(ArmState),
+    ArmLost(String),
+    /// The arm refused a command (it is still connected).
+    ArmRefused(String),
+    Quit,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Effect {
+    Arm(ArmCommand),
+    Log(LogRecord),
+    Redraw,
+    Quit,
+}
+
+/// Why motion ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StopReason {
+    Neutral,
+    Watchdog,
+    InputLost,
+    EStop,
+    ArmLost,
+    Quit,
+}
+
+/// What the session reports for the record: the runtime writes these to its log, the study
+/// workflow to session files.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "kebab-case")]
+pub enum LogRecord {
+    TrialStart {
+        at_ms: u64,
+        task: String,
+        layout: usize,
+        trial: Option<u32>,
+        method: String,
+        mode: Mode,
+    },
+    ModeChange {
+        at_ms: u64,
+        directions: Vec<Direction>,
+        mode: Mode,
+        initiator: Initiator,
+    },
+    ManualSwitches {
+        at_ms: u64,
+        directions: Vec<Direction>,
+        added: u32,
+        total: u32,
+    },
+    Trigger {
+        at_ms: u64,
+        trigger: Trigger,
+    },
+    Grasp {
+        at_ms: u64,
+        object: String,
+    },
+    Release {
+        at_ms: u64,
+        object: String,
+        dropped: bool,
+    },
+    Stop {
+        at_ms: u64,
+        reason: StopReason,
+    },
+    TaskComplete {
+        at_ms: u64,
+        switches: u32,
+    },
+    Notice {
+        at_ms: u64,
+        message: String,
+    },
+}
+
+/// Everything a session needs besides its method.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    pub task: Task,
+    pub layout: usize,
+    pub trial: Option<u32>,
+    /// The arm's name, e.g. "simulated Gen3".
+    pub arm: String,
+    pub control: Control,
+    pub stick: StickResponse,
+    pub speeds: Speeds,
+}
+
+pub struct Session {
+    setup: Setup,
+    scene: Scene,
+    switcher: Box<dyn ModeSwitcher>,
+    now: Time,
+    started: bool,
+    /// The mode the arm is driven with.
+    mode: Mode,
+    /// The mode as the method last set it (or as the last counted correction left it): the
+    /// reference for counting manual switches.
+    committed: Mode,
+    highlights: [Option<Highlight>; 4],
+    switches: u32,
+    /// The latest shaped reading of each source, with its arrival time.
+    readings: [Option<(Stick, Time)>; 3],
+    inputs: Vec<(InputSource, String)>,
+    /// The stick as it drives the arm (neutral while motion is inhibited).
+    effective: Stick,
+    moving: bool,
+    motion: Motion,
+    estop: bool,
+    /// After a safety stop the stick must come back to neutral before it moves the arm again.
+    rearm: bool,
+    /// When the stick returned to neutral after a movement, until the pause trigger fires.
+    neutral_since: Option<Time>,
+    /// D-pad presses since the last movement: the user is adjusting by hand.
+    adjusting: bool,
+    dpad_last: [Option<Time>; 4],
+    last_executed: [Option<Action>; 4],
+    arm: Option<ArmState>,
+    link: LinkStatus,
+    success: bool,
+    message: Option<String>,
+}
+
+/// The method's view of the session, borrowing fields one by one so the method itself can be
+/// borrowed mutably beside it.
+macro_rules! context {
+    ($s:ident) => {
+        Context {
+            now: $s.now,
+            task: &$s.setup.task,
+            scene: &$s.scene,
+            arm: $s.arm.as_ref(),
+            mode: &$s.mode,
+            last_executed: &$s.last_executed,
+        }
+    };
+}
+
+fn ms(t: Time) -> u64 {
+    t.as_millis() as u64
+}
+
+impl Session {
+    pub fn new(setup: Setup, switcher: Box<dyn ModeSwitcher>) -> Result<Session, TaskError> {
+        let scene = setup.task.scene(setup.layout)?;
+        let mode = switcher.start_mode();
+        Ok(Session {
+            setup,
+            scene,
+            switcher,
+            now: Duration::ZERO,
+            started: false,
+            mode,
+            committed: mode,
+            highlights: [None; 4],
+            switches: 0,
+            readings: [None; 3],
+            inputs: Vec::new(),
+            effective: Stick::NEUTRAL,
+            moving: false,
+            motion: Motion::Idle,
+            estop: false,
+            rearm: false,
+            neutral_since: None,
+            adjusting: false,
+            dpad_last: [None; 4],
+            last_executed: [None; 4],
+            arm: None,
+            link: LinkStatus::Connecting,
+            success: false,
+            message: None,
+        })
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+    pub fn switches(&self) -> u32 {
+        self.switches
+    }
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+    pub fn now(&self) -> Time {
+        self.now
+    }
+    pub fn motion(&self) -> Motion {
+        self.motion
+    }
+    pub fn is_moving(&self) -> bool {
+        self.moving
+    }
+    pub fn success(&self) -> bool {
+        self.success
+    }
+    pub fn task(&self) -> &Task {
+        &self.setup.task
+    }
+    pub fn arm_state(&self) -> Option<&ArmState> {
+        self.arm.as_ref()
+    }
+    pub fn method(&self) -> &'static str {
+        self.switcher.name()
+    }
+
+    pub fn handle(&mut self, event: Event) -> Vec<Effect> {
+        let mut fx = Vec::new();
+        match event {
+            Event::Start => self.start(&mut fx),
+            Event::Tick(t) => self.tick(t, &mut fx),
+            Event::Stick(source, raw) => {
+                let shaped = self.setup.stick.shape(raw);
+                self.readings[source.index()] = Some((shaped, self.now));
+                // Only a real neutral reading re-arms motion after a safety stop: a source
+                // that fell silent is not a stick let go.
+                if self.rearm && !self.estop && self.combined().is_neutral() {
+                    self.rearm = false;
+                }
+                self.drive(&mut fx, false);
+            }
+            Event::DPad(d) => self.dpad(d, &mut fx),
+            Event::CycleGroup => self.cycle(&mut fx),
+            Event::EStop => {
+                self.estop = true;
+                self.halt(StopReason::EStop, &mut fx);
+                fx.push(Effect::Arm(ArmCommand::EmergencyStop));
+                self.notice("EMERGENCY STOP: press Enter (or Start) to release", &mut fx);
+            }
+            Event::ReleaseStop => {
+                if self.estop {
+                    self.estop = false;
+                    self.rearm = true;
+                    self.motion = Motion::Idle;
+                    fx.push(Effect::Arm(ArmCommand::ClearFaults));
+                    self.notice(
+                        "Stop released: let go of the stick, then push it to move",
+                        &mut fx,
+                    );
+                }
+            }
+            Event::InputConnected(source, name) => {
+                if !self.inputs.iter().any(|(s, n)| *s == source && *n == name) {
+                    self.inputs.push((source, name.clone()));
+                }
+                self.notice(&format!("Input connected: {name}"), &mut fx);
+            }
+            Event::InputLost(source, name) => {
+                self.inputs.retain(|(s, n)| !(*s == source && *n == name));
+                self.readings[source.index()] = None;
+                if self.moving {
+                    self.halt(StopReason::InputLost, &mut fx);
+                }
+                self.rearm = true;
+                self.notice(&format!("Input lost: {name}; the arm was stopped"), &mut fx);
+            }
+            Event::Arm(state) => self.on_arm(state, &mut fx),
+            Event::ArmLost(reason) => {
+                self.link = LinkStatus::Lost(reason.clone());
+                if self.moving {
+                    self.halt(StopReason::ArmLost, &mut fx);
+                }
+                self.rearm = true;
+                self.notice(&format!("Arm link lost: {reason}"), &mut fx);
+            }
+            Event::ArmRefused(reason) => {
+                self.notice(&format!("The arm refused a command: {reason}"), &mut fx)
+            }
+            Event::Quit => {
+                self.halt(StopReason::Quit, &mut fx);
+                // Stop even when not moving: quitting must leave the arm still.
+                if !fx.contains(&Effect::Arm(ArmCommand::Stop)) {
+                    fx.push(Effect::Arm(ArmCommand::Stop));
+                }
+                fx.push(Effect::Quit);
+            }
+        }
+        fx
+    }
+
+    fn start(&mut self, fx: &mut Vec<Effect>) {
+        if self.started {
+            return;
+        }
+        self.started = true;
+        let mode = self.switcher.start_mode();
+        self.mode = mode;
+        self.committed = mode;
+        fx.push(Effect::Log(LogRecord::TrialStart {
+            at_ms: ms(self.now),
+            task: self.setup.task.name.clone(),
+            layout: self.setup.layout,
+            trial: self.setup.trial,
+            method: self.switcher.name().to_string(),
+            mode,
+        }));
+        self.trigger(Trigger::TaskStart, fx);
+        fx.push(Effect::Redraw);
+    }
+
+    fn tick(&mut self, t: Time, fx: &mut Vec<Effect>) {
+        let had_highlight = self
+            .highlights
+            .iter()
+            .flatten()
+            .any(|h| self.now.saturating_sub(h.at) < HIGHLIGHT);
+        self.now = self.now.max(t);
+        let watchdog = self.setup.control.watchdog();
+        let mut tripped = false;
+        for r in self.readings.iter_mut() {
+            if let Some((stick, at)) = *r
+                && self.now.saturating_sub(at) > watchdog
+            {
+                // A stale push is a fault; a stale neutral reading just means a quiet source.
+                tripped |= !stick.is_neutral();
+                *r = None;
+            }
+        }
+        if tripped && self.moving {
+            self.halt(StopReason::Watchdog, fx);
+            self.rearm = true;
+            self.notice("No fresh stick command: the arm was stopped", fx);
+        }
+        self.drive(fx, true);
+        if !self.moving
+            && !self.adjusting
+            && let Some(since) = self.neutral_since
+            && self.now.saturating_sub(since) >= self.setup.control.pause()
+        {
+            self.neutral_since = None;
+            self.trigger(Trigger::Pause, fx);
+        }
+        let has_highlight = self
+            .highlights
+            .iter()
+            .flatten()
+            .any(|h| self.now.saturating_sub(h.at) < HIGHLIGHT);
+        if had_highlight || has_highlight {
+            fx.push(Effect::Redraw);
+        }
+    }
+
+    /// The sum of all fresh sources' pushes.
+    fn combined(&self) -> Stick {
+        let (x, y) = self
+            .readings
+            .iter()
+            .flatten()
+            .fold((0.0, 0.0), |(x, y), (s, _)| (x + s.x, y + s.y));
+        Stick::new(x, y)
+    }
+
+    /// Turns the current stick into arm commands. On ticks a moving arm gets its command again,
+    /// so the arm side always has a fresh one; on readings only starts and stops are sent.
+    fn drive(&mut self, fx: &mut Vec<Effect>, on_tick: bool) {
+        let stick = self.combined();
+        let inhibited = self.estop || self.rearm || !self.started;
+        let effective = if inhibited { Stick::NEUTRAL } else { stick };
+        let was_moving = self.moving;
+        if effective.is_neutral() {
+            if was_moving {
+                self.halt(StopReason::Neutral, fx);
+            }
+            self.effective = effective;
+            return;
+        }
+        if !was_moving {
+            self.commit_corrections(fx);
+            self.moving = true;
+            self.neutral_since = None;
+            self.adjusting = false;
+            self.motion = Motion::Moving;
+        }
+        for (d, _) in effective.pushed() {
+            if let Some(a) = self.mode.get(d) {
+                self.last_executed[d.index()] = Some(a);
+            }
+        }
+        let changed = effective != self.effective;
+        self.effective = effective;
+        if on_tick || !was_moving || changed {
+            let twist = twist_for(&self.mode, effective, &self.setup.speeds);
+            fx.push(Effect::Arm(ArmCommand::Move(twist)));
+        }
+        if !was_moving || changed {
+            fx.push(Effect::Redraw);
+        }
+    }
+
+    /// Ends motion: a zero twist, then Stop.
+    fn halt(&mut self, reason: StopReason, fx: &mut Vec<Effect>) {
+        let was_moving = self.moving;
+        self.moving = false;
+        self.effective = Stick::NEUTRAL;
+        if was_moving || reason != StopReason::Neutral {
+            fx.push(Effect::Arm(ArmCommand::Move(Twist::ZERO)));
+            fx.push(Effect::Arm(ArmCommand::Stop));
+            fx.push(Effect::Log(LogRecord::Stop {
+                at_ms: ms(self.now),
+                reason,
+            }));
+        }
+        if was_moving && reason == StopReason::Neutral {
+            self.neutral_since = Some(self.now);
+        }
+        self.motion = match reason {
+            StopReason::Neutral | StopReason::Quit | StopReason::ArmLost => Motion::Idle,
+            StopReason::Watchdog => Motion::Watchdog,
+            StopReason::InputLost => Motion::InputLost,
+            StopReason::EStop => Motion::EStop,
+        };
+        fx.push(Effect::Redraw);
+    }
+
+    fn dpad(&mut self, d: Direction, fx: &mut Vec<Effect>) {
+        if !self.switcher.uses_dpad() {
+            self.notice(
+                &format!(
+                    "The D-pad is not used with {}: press X to change mode",
+                    self.switcher.name()
+                ),
+                fx,
+            );
+            return;
+        }
+        let debounce = self.setup.control.dpad_debounce();
+        if let Some(last) = self.dpad_last[d.index()]
+            && self.now.saturating_sub(last) < debounce
+        {
+            return;
+        }
+        self.dpad_last[d.index()] = Some(self.now);
+        self.mode = self.mode.cycled(d);
+        self.highlights[d.index()] = Some(Highlight {
+            initiator: Initiator::Manual,
+            at: self.now,
+        });
+        self.adjusting = true;
+        self.neutral_since = None;
+        fx.push(Effect::Log(LogRecord::ModeChange {
+            at_ms: ms(self.now),
+            directions: vec![d],
+            mode: self.mode,
+            initiator: Initiator::Manual,
+        }));
+        if self.moving {
+            // The change is in use at once: it counts now, and the twist follows it.
+            self.commit_corrections(fx);
+            let twist = twist_for(&self.mode, self.effective, &self.setup.speeds);
+            fx.push(Effect::Arm(ArmCommand::Move(twist)));
+        }
+        fx.push(Effect::Redraw);
+    }
+
+    fn cycle(&mut self, fx: &mut Vec<Effect>) {
+        let Some(next) = self.switcher.on_cycle(&self.mode) else {
+            self.notice(
+                &format!(
+                    "X changes modes only in Grouped Mapping (method: {})",
+                    self.switcher.name()
+                ),
+                fx,
+            );
+            return;
+        };
+        let directions = next.changed_directions(&self.mode);
+        self.switches += 1;
+        fx.push(Effect::Log(LogRecord::ManualSwitches {
+            at_ms: ms(self.now),
+            directions: directions.clone(),
+            added: 1,
+            total: self.switches,
+        }));
+        self.set_mode(next, Initiator::Grouped, fx);
+        if self.moving {
+            let twist = twist_for(&self.mode, self.effective, &self.setup.speeds);
+            fx.push(Effect::Arm(ArmCommand::Move(twist)));
+        }
+    }
+
+    /// Counts the directions the user changed away from the method's mode (several presses
+    /// on one direction count once) and hands the correction to the method.
+    fn commit_corrections(&mut self, fx: &mut Vec<Effect>) {
+        let directions = self.mode.changed_directions(&self.committed);
+        if directions.is_empty() {
+            return;
+        }
+        let added = directions.len() as u32;
+        self.switches += added;
+        fx.push(Effect::Log(LogRecord::ManualSwitches {
+            at_ms: ms(self.now),
+            directions: directions.clone(),
+            added,
+            total: self.switches,
+        }));
+        let correction = Correction {
+            before: self.committed,
+            after: self.mode,
+            changed: directions.iter().map(|d| (*d, self.mode.get(*d))).collect(),
+        };
+        self.committed = self.mode;
+        let decision = self.switcher.on_correction(&context!(self), &correction);
+        self.apply(decision, fx);
+    }
+
+    fn trigger(&mut self, trigger: Trigger, fx: &mut Vec<Effect>) {
+        fx.push(Effect::Log(LogRecord::Trigger {
+            at_ms: ms(self.now),
+            trigger: trigger.clone(),
+        }));
+        let decision = self.switcher.on_trigger(&context!(self), &trigger);
+        self.apply(decision, fx);
+    }
+
+    fn apply(&mut self, decision: Decision, fx: &mut Vec<Effect>) {
+        if let Decision::Switch { mode, initiator } = decision {
+            self.set_mode(mode, initiator, fx);
+            if !initiator.is_user() {
+                // A new automatic mode: what the user did before no longer counts as "just
+                // executed".
+                self.last_executed = [None; 4];
+            }
+        }
+    }
+
+    fn set_mode(&mut self, mode: Mode, initiator: Initiator, fx: &mut Vec<Effect>) {
+        let directions = mode.changed_directions(&self.mode);
+        self.mode = mode;
+        self.committed = mode;
+        if directions.is_empty() {
+            return;
+        }
+        for d in &directions {
+            self.highlights[d.index()] = Some(Highlight {
+                initiator,
+                at: self.now,
+            });
+        }
+        fx.push(Effect::Log(LogRecord::ModeChange {
+            at_ms: ms(self.now),
+            directions,
+            mode,
+            initiator,
+        }));
+        fx.push(Effect::Redraw);
+    }
+
+    fn on_arm(&mut self, state: ArmState, fx: &mut Vec<Effect>) {
+        if self.link != LinkStatus::Connected {
+            self.link = LinkStatus::Connected;
+            fx.push(Effect::Redraw);
+        }
+        if state.faults.iter().any(|f| f.contains("emergency")) && !self.estop {
+            // Stopped on the arm's side (its own e-stop button): latch here too.
+            self.estop = true;
+            self.halt(StopReason::EStop, fx);
+            self.notice("The arm reports an emergency stop", fx);
+        }
+        let changed = self
+            .arm
+            .as_ref()
+            .is_none_or(|a| a.pose != state.pose || a.gripper != state.gripper);
+        for ev in self.scene.update(&state.pose, state.gripper) {
+            match ev {
+                SceneEvent::Grasped { object } => {
+                    fx.push(Effect::Log(LogRecord::Grasp {
+                        at_ms: ms(self.now),
+                        object: object.clone(),
+                    }));
+                    self.notice(&format!("Holding the {object}"), fx);
+                    self.trigger(Trigger::Grasp { object }, fx);
+                }
+                SceneEvent::Released { object, dropped } => {
+                    fx.push(Effect::Log(LogRecord::Release {
+                        at_ms: ms(self.now),
+                        object: object.clone(),
+                        dropped,
+                    }));
+                    let what = if dropped { "Dropped" } else { "Released" };
+                    self.notice(&format!("{what} the {object}"), fx);
+                    self.trigger(Trigger::Release { object, dropped }, fx);
+                }
+            }
+        }
+        self.arm = Some(state);
+        let success = self.scene.success(&self.setup.task.success);
+        if success && !self.success {
+            fx.push(Effect::Log(LogRecord::TaskComplete {
+                at_ms: ms(self.now),
+                switches: self.switches,
+            }));
+            self.notice("Task complete", fx);
+        }
+        self.success = success;
+        if changed {
+            fx.push(Effect::Redraw);
+        }
+    }
+
+    fn notice(&mut self, message: &str, fx: &mut Vec<Effect>) {
+        self.message = Some(message.to_string());
+        fx.push(Effect::Log(LogRecord::Notice {
+            at_ms: ms(self.now),
+            message: message.to_string(),
+        }));
+        fx.push(Effect::Redraw);
+    }
+
+    /// What the screen shows. The runtime adds what only it knows (the help overlay).
+    pub fn view(&self) -> View {
+        let pending = Direction::ALL.map(|d| self.mode.get(d) != self.committed.get(d));
+        let pose = self.arm.as_ref().map_or(self.setup.task.start, |a| a.pose);
+        View {
+            now: self.now,
+            task: self.setup.task.title.clone(),
+            layout: self.setup.layout,
+            trial: self.setup.trial,
+            method: self.switcher.name().to_string(),
+            mode: self.mode,
+            highlights: self
+                .highlights
+                .map(|h| h.filter(|h| self.now.saturating_sub(h.at) < HIGHLIGHT)),
+            pending,
+            pushed: self.effective.per_direction(),
+            switches: self.switches,
+            held: self.scene.held().map(|o| o.name.clone()),
+            pose: pose.to_kinova(),
+            gripper: self
+                .arm
+                .as_ref()
+                .map_or(self.setup.task.start_gripper, |a| a.gripper),
+            motion: self.motion,
+            arm: self.setup.arm.clone(),
+            link: self.link.clone(),
+            inputs: InputSource::ALL
+                .iter()
+                .flat_map(|s| {
+                    self.inputs
+                        .iter()
+                        .filter(move |(src, _)| src == s)
+                        .map(|(_, n)| n.clone())
+                })
+                .collect(),
+            rules: self.switcher.rules(),
+            success: self.success,
+            message: self.message.clone(),
+            help: false,
+        }
+    }
+}

@@ -1,0 +1,405 @@
+//! The session in virtual time: switch counting, the watchdog, lost input, the e-stop, the
+//! pause trigger, and a whole scripted grasp on the simulated arm. No terminal, no network.
+
+use lams::arm::ArmCommand;
+use lams::arm::sim::{SimArm, SimConfig};
+use lams::config::Config;
+use lams::core::{Action, Direction, Initiator, Mode, Stick, Time};
+use lams::lockstep::Lockstep;
+use lams::session::switcher::{self, Context, Decision, ModeSwitcher, Trigger};
+use lams::session::{Effect, Event, InputSource, LogRecord, Session, Setup};
+use lams::store::task::Task;
+use lams::tui::view::Motion;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+const PAD: InputSource = InputSource::Gamepad;
+
+fn ms(v: u64) -> Duration {
+    Duration::from_millis(v)
+}
+
+fn setup(task: &str, layout: usize) -> Setup {
+    let config = Config::default();
+    Setup {
+        task: Task::load(task, None).expect("built-in task"),
+        layout,
+        trial: Some(1),
+        arm: "simulated Gen3".into(),
+        control: config.control,
+        stick: config.stick,
+        speeds: config.speeds,
+    }
+}
+
+fn rig(method: Box<dyn ModeSwitcher>) -> Lockstep {
+    let setup = setup("water-pouring", 0);
+    let arm = SimArm::new(
+        SimConfig::default(),
+        setup.task.start,
+        setup.task.start_gripper,
+    );
+    let session = Session::new(setup, method).unwrap();
+    let mut rig = Lockstep::new(session, Box::new(arm), Config::default().control.rate_hz);
+    rig.send(Event::Start);
+    // One control period, so the arm has reported its state.
+    rig.advance(ms(20));
+    rig
+}
+
+fn manual() -> Lockstep {
+    rig(switcher::method("manual").unwrap())
+}
+
+/// A short push and release: the "next joystick movement" that commits corrections.
+fn nudge(rig: &mut Lockstep, stick: Stick) {
+    rig.hold(PAD, stick, ms(100));
+    rig.hold(PAD, Stick::NEUTRAL, ms(100));
+}
+
+fn up() -> Stick {
+    Stick::new(0.0, 1.0)
+}
+
+#[test]
+fn manual_switches_count_once_per_changed_direction_at_the_next_movement() {
+    let mut rig = manual();
+    rig.send(Event::DPad(Direction::Up));
+    rig.advance(ms(600));
+    rig.send(Event::DPad(Direction::Up));
+    rig.advance(ms(600));
+    rig.send(Event::DPad(Direction::Left));
+    // Not counted until the stick moves.
+    assert_eq!(rig.session.switches(), 0);
+    assert_eq!(rig.session.view().pending, [true, false, true, false]);
+    nudge(&mut rig, up());
+    // Two presses on Up count once; Left once.
+    assert_eq!(rig.session.switches(), 2);
+    assert_eq!(rig.session.mode().get(Direction::Up), Some(Action::PitchUp));
+    assert_eq!(
+        rig.session.mode().get(Direction::Left),
+        Some(Action::RollLeft)
+    );
+    assert_eq!(rig.session.view().pending, [false; 4]);
+    // A direction cycled all the way round is no change.
+    for _ in 0..4 {
+        rig.send(Event::DPad(Direction::Up));
+        rig.advance(ms(600));
+    }
+    nudge(&mut rig, up());
+    assert_eq!(rig.session.switches(), 2);
+}
+
+#[test]
+fn dpad_presses_within_the_debounce_are_ignored() {
+    let mut rig = manual();
+    rig.send(Event::DPad(Direction::Down));
+    rig.advance(ms(200));
+    rig.send(Event::DPad(Direction::Down));
+    assert_eq!(
+        rig.session.mode().get(Direction::Down),
+        Some(Action::MoveDown)
+    );
+    rig.advance(ms(400));
+    rig.send(Event::DPad(Direction::Down));
+    assert_eq!(
+        rig.session.mode().get(Direction::Down),
+        Some(Action::PitchDown)
+    );
+}
+
+#[test]
+fn grouped_counts_one_per_x_press_and_ignores_the_dpad() {
+    let mut rig = rig(switcher::method("grouped").unwrap());
+    rig.send(Event::DPad(Direction::Up));
+    assert_eq!(rig.session.mode(), Mode::TRANSLATE);
+    for n in 1..=5 {
+        rig.send(Event::CycleGroup);
+        assert_eq!(rig.session.switches(), n);
+    }
+    // Five presses from mode 1 end in mode 2: up/down + roll.
+    assert_eq!(rig.session.mode().get(Direction::Up), Some(Action::MoveUp));
+    assert_eq!(
+        rig.session.mode().get(Direction::Left),
+        Some(Action::RollLeft)
+    );
+    let v = rig.session.view();
+    assert_eq!(
+        v.highlights[0].map(|h| h.initiator),
+        Some(Initiator::Grouped)
+    );
+}
+
+#[test]
+fn x_does_nothing_in_manual() {
+    let mut rig = manual();
+    rig.send(Event::CycleGroup);
+    assert_eq!(rig.session.mode(), Mode::TRANSLATE);
+    assert_eq!(rig.session.switches(), 0);
+    assert!(rig.session.view().message.unwrap().contains("Grouped"));
+}
+
+fn stop_times(rig: &Lockstep) -> Vec<Time> {
+    rig.commands
+        .iter()
+        .filter(|(_, c)| *c == ArmCommand::Stop)
+        .map(|(t, _)| *t)
+        .collect()
+}
+
+#[test]
+fn the_watchdog_stops_the_arm_100_ms_after_the_last_command() {
+    let mut rig = manual();
+    rig.advance(ms(1000));
+    rig.hold(PAD, up(), ms(300));
+    let last_reading = rig.now();
+    assert!(rig.session.is_moving());
+    // The source falls silent with the stick pushed.
+    rig.advance(ms(500));
+    let stops = stop_times(&rig);
+    let stop = *stops.last().expect("a stop");
+    let after = stop - last_reading;
+    // One control period (20 ms) of resolution past the 100 ms limit.
+    assert!(
+        after >= ms(100) && after <= ms(120),
+        "stopped {after:?} after the last reading"
+    );
+    // The zero twist comes first, in the same instant.
+    let i = rig
+        .commands
+        .iter()
+        .rposition(|(_, c)| *c == ArmCommand::Stop)
+        .unwrap();
+    assert_eq!(
+        rig.commands[i - 1],
+        (stop, ArmCommand::Move(lams::core::Twist::ZERO))
+    );
+    assert_eq!(rig.session.motion(), Motion::Watchdog);
+    // The arm really stopped.
+    let z = rig.session.arm_state().unwrap().pose.position_cm().z;
+    rig.advance(ms(500));
+    assert_eq!(rig.session.arm_state().unwrap().pose.position_cm().z, z);
+}
+
+#[test]
+fn after_a_safety_stop_the_stick_must_return_to_neutral_first() {
+    let mut rig = manual();
+    rig.hold(PAD, up(), ms(200));
+    rig.advance(ms(300));
+    assert!(!rig.session.is_moving());
+    // The source comes back still pushed: no motion.
+    rig.hold(PAD, up(), ms(300));
+    assert!(!rig.session.is_moving());
+    rig.hold(PAD, Stick::NEUTRAL, ms(40));
+    rig.hold(PAD, up(), ms(100));
+    assert!(rig.session.is_moving());
+}
+
+#[test]
+fn a_lost_gamepad_stops_the_arm_at_once() {
+    let mut rig = manual();
+    rig.send(Event::InputConnected(PAD, "Xbox Controller".into()));
+    rig.hold(PAD, up(), ms(300));
+    assert!(rig.session.is_moving());
+    let fx = rig
+        .session
+        .handle(Event::InputLost(PAD, "Xbox Controller".into()));
+    let arm: Vec<_> = fx
+        .iter()
+        .filter_map(|e| {
+            if let Effect::Arm(c) = e {
+                Some(*c)
+            } else {
+                None
+            }
+        })
+        .collect();
+    assert_eq!(
+        arm,
+        vec![ArmCommand::Move(lams::core::Twist::ZERO), ArmCommand::Stop]
+    );
+    assert_eq!(rig.session.motion(), Motion::InputLost);
+    assert!(rig.session.view().inputs.is_empty());
+}
+
+#[test]
+fn the_emergency_stop_latches_until_released_and_the_stick_is_let_go() {
+    let mut rig = manual();
+    rig.hold(PAD, up(), ms(200));
+    rig.send(Event::EStop);
+    assert_eq!(rig.session.motion(), Motion::EStop);
+    assert!(
+        rig.commands
+            .iter()
+            .any(|(_, c)| *c == ArmCommand::EmergencyStop)
+    );
+    rig.hold(PAD, up(), ms(500));
+    assert!(
+        !rig.session.is_moving(),
+        "the stick does nothing while stopped"
+    );
+    rig.send(Event::ReleaseStop);
+    rig.hold(PAD, up(), ms(200));
+    assert!(!rig.session.is_moving(), "still held from before the stop");
+    rig.hold(PAD, Stick::NEUTRAL, ms(40));
+    rig.hold(PAD, up(), ms(200));
+    assert!(rig.session.is_moving());
+}
+
+#[test]
+fn quit_stops_the_arm() {
+    let mut rig = manual();
+    rig.hold(PAD, up(), ms(200));
+    rig.send(Event::Quit);
+    assert!(rig.quit);
+    assert_eq!(rig.commands.last().map(|c| c.1), Some(ArmCommand::Stop));
+}
+
+#[test]
+fn a_diagonal_push_moves_two_ways() {
+    let mut rig = manual();
+    let p0 = rig.session.arm_state().unwrap().pose.position_cm();
+    rig.hold(PAD, Stick::new(-1.0, 1.0), ms(1000));
+    let p1 = rig.session.arm_state().unwrap().pose.position_cm();
+    assert!(p1.x - p0.x > 7.0, "forward");
+    assert!(p1.y - p0.y > 7.0, "and left");
+}
+
+#[test]
+fn keyboard_and_gamepad_pushes_add_and_each_is_watched() {
+    let mut rig = manual();
+    // Keyboard pushes left while the gamepad idles at neutral: the arm moves left.
+    let p0 = rig.session.arm_state().unwrap().pose.position_cm();
+    for _ in 0..25 {
+        rig.send(Event::Stick(InputSource::Gamepad, Stick::NEUTRAL));
+        rig.hold(InputSource::Keyboard, Stick::new(-1.0, 0.0), ms(20));
+    }
+    let p1 = rig.session.arm_state().unwrap().pose.position_cm();
+    assert!(p1.y - p0.y > 3.0);
+}
+
+/// Records the triggers it is asked at, and at a pause sets Up to Pitch up, as an automatic
+/// method would.
+struct Recorder {
+    triggers: Arc<Mutex<Vec<Trigger>>>,
+}
+
+impl ModeSwitcher for Recorder {
+    fn name(&self) -> &'static str {
+        "recorder"
+    }
+    fn start_mode(&self) -> Mode {
+        Mode::TRANSLATE
+    }
+    fn on_trigger(&mut self, cx: &Context, trigger: &Trigger) -> Decision {
+        self.triggers.lock().unwrap().push(trigger.clone());
+        if *trigger == Trigger::Pause {
+            let mut m = *cx.mode;
+            m.set(Direction::Up, Some(Action::PitchUp));
+            return Decision::Switch {
+                mode: m,
+                initiator: Initiator::Llm,
+            };
+        }
+        Decision::Keep
+    }
+}
+
+#[test]
+fn a_pause_of_1_5_s_after_a_movement_triggers_the_method_but_not_while_adjusting() {
+    let triggers = Arc::new(Mutex::new(vec![]));
+    let mut rig = rig(Box::new(Recorder {
+        triggers: triggers.clone(),
+    }));
+    assert_eq!(*triggers.lock().unwrap(), vec![Trigger::TaskStart]);
+    rig.hold(PAD, up(), ms(300));
+    rig.hold(PAD, Stick::NEUTRAL, ms(1400));
+    assert_eq!(triggers.lock().unwrap().len(), 1, "not yet at 1.4 s");
+    rig.hold(PAD, Stick::NEUTRAL, ms(200));
+    assert_eq!(
+        *triggers.lock().unwrap(),
+        vec![Trigger::TaskStart, Trigger::Pause]
+    );
+    // The automatic change is highlighted as automatic and is not a manual switch.
+    let v = rig.session.view();
+    assert_eq!(v.highlights[0].map(|h| h.initiator), Some(Initiator::Llm));
+    assert_eq!(rig.session.mode().get(Direction::Up), Some(Action::PitchUp));
+    rig.advance(ms(1100));
+    assert_eq!(
+        rig.session.view().highlights[0],
+        None,
+        "the highlight fades after 1 s"
+    );
+    // The user corrects it back: one manual switch, counted against the method's mode.
+    rig.send(Event::DPad(Direction::Up));
+    rig.advance(ms(600));
+    rig.send(Event::DPad(Direction::Up));
+    rig.advance(ms(600));
+    rig.send(Event::DPad(Direction::Up));
+    assert_eq!(rig.session.mode().get(Direction::Up), Some(Action::MoveUp));
+    // While adjusting, a long neutral stick asks nothing.
+    rig.hold(PAD, Stick::NEUTRAL, ms(3000));
+    assert_eq!(triggers.lock().unwrap().len(), 2);
+    nudge(&mut rig, up());
+    assert_eq!(rig.session.switches(), 1);
+}
+
+#[test]
+fn scripted_manual_driving_grasps_the_bottle_cap_in_layout_0() {
+    let mut rig = manual();
+    rig.send(Event::InputConnected(InputSource::Script, "script".into()));
+    let cap = rig
+        .session
+        .scene()
+        .objects()
+        .iter()
+        .find(|o| o.name == "bottle cap")
+        .unwrap()
+        .pose;
+    let target = cap.position_cm();
+    let s = InputSource::Script;
+    let pos = |s: &Session| s.arm_state().unwrap().pose.position_cm();
+    let max = Duration::from_secs(10);
+    // Mode A: forward and left.
+    assert!(rig.hold_until(s, Stick::new(0.0, 1.0), max, |ss| pos(ss).x
+        >= target.x - 0.2));
+    assert!(rig.hold_until(s, Stick::new(-1.0, 0.0), max, |ss| pos(ss).y
+        >= target.y - 0.2));
+    rig.hold(s, Stick::NEUTRAL, ms(100));
+    // D-pad down once: Move down.
+    rig.send(Event::DPad(Direction::Down));
+    assert!(rig.hold_until(s, Stick::new(0.0, -1.0), max, |ss| pos(ss).z
+        <= target.z + 0.2));
+    rig.hold(s, Stick::NEUTRAL, ms(100));
+    assert_eq!(rig.session.switches(), 1);
+    assert!(rig.session.scene().held().is_none());
+    // D-pad down twice more (past the debounce): Pitch down, then Close gripper.
+    rig.hold(s, Stick::NEUTRAL, ms(600));
+    rig.send(Event::DPad(Direction::Down));
+    rig.hold(s, Stick::NEUTRAL, ms(600));
+    rig.send(Event::DPad(Direction::Down));
+    assert_eq!(
+        rig.session.mode().get(Direction::Down),
+        Some(Action::CloseGripper)
+    );
+    rig.hold(s, Stick::new(0.0, -1.0), ms(1200));
+    rig.hold(s, Stick::NEUTRAL, ms(100));
+    assert_eq!(rig.session.switches(), 2);
+    let held = rig.session.scene().held().map(|o| o.name.clone());
+    assert_eq!(held.as_deref(), Some("bottle cap"));
+    assert_eq!(rig.session.view().held.as_deref(), Some("bottle cap"));
+    assert!(
+        rig.logs
+            .iter()
+            .any(|r| matches!(r, LogRecord::Grasp { object, .. } if object == "bottle cap"))
+    );
+    // Lifting carries the cap along.
+    rig.send(Event::DPad(Direction::Up));
+    assert_eq!(rig.session.mode().get(Direction::Up), Some(Action::MoveUp));
+    rig.hold(s, up(), ms(1000));
+    let cap_now = rig.session.scene().held().unwrap().pose.position_cm();
+    assert!(
+        cap_now.z > target.z + 7.0,
+        "the held cap rose with the gripper: {cap_now:?}"
+    );
+}
