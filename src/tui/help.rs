@@ -1,7 +1,7 @@
 //! The key-help overlay: a centred popup listing the keyboard and gamepad controls.
 
 use ratatui::Frame;
-use ratatui::layout::Rect;
+use ratatui::layout::{Margin, Rect};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Clear, Paragraph};
 
@@ -82,8 +82,11 @@ pub(crate) fn render(theme: &Theme, frame: &mut Frame, area: Rect) {
         .title_bottom(Line::styled(" ? or Esc closes ", theme.muted()).centered())
         .border_style(theme.accent())
         .style(theme.base());
-    let inner = block.inner(popup).inner(ratatui::layout::Margin::new(1, 0));
-    frame.render_widget(Clear, popup);
+    let inner = block.inner(popup).inner(Margin::new(1, 0));
+    // A blank column each side keeps bits of the panels below from touching the popup.
+    let margin = popup.outer(Margin::new(1, 0)).intersection(area);
+    frame.render_widget(Clear, margin);
+    frame.buffer_mut().set_style(margin, theme.base());
     frame.render_widget(block, popup);
     frame.render_widget(Paragraph::new(lines), inner);
 }
