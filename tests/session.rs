@@ -9,7 +9,7 @@ use lams::lockstep::Lockstep;
 use lams::session::switcher::{self, Context, Decision, ModeSwitcher, Trigger};
 use lams::session::{Effect, Event, InputSource, LogRecord, Session, Setup};
 use lams::store::task::Task;
-use lams::tui::view::Motion;
+use lams::tui::view::MotionState;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -174,7 +174,7 @@ fn the_watchdog_stops_the_arm_100_ms_after_the_last_command() {
         rig.commands[i - 1],
         (stop, ArmCommand::Move(lams::core::Twist::ZERO))
     );
-    assert_eq!(rig.session.motion(), Motion::Watchdog);
+    assert_eq!(rig.session.motion(), MotionState::Watchdog);
     // The arm really stopped.
     let z = rig.session.arm_state().unwrap().pose.position_cm().z;
     rig.advance(ms(500));
@@ -218,7 +218,7 @@ fn a_lost_gamepad_stops_the_arm_at_once() {
         arm,
         vec![ArmCommand::Move(lams::core::Twist::ZERO), ArmCommand::Stop]
     );
-    assert_eq!(rig.session.motion(), Motion::InputLost);
+    assert_eq!(rig.session.motion(), MotionState::InputLost);
     assert!(rig.session.view().inputs.is_empty());
 }
 
@@ -227,7 +227,7 @@ fn the_emergency_stop_latches_until_released_and_the_stick_is_let_go() {
     let mut rig = manual();
     rig.hold(PAD, up(), ms(200));
     rig.send(Event::EStop);
-    assert_eq!(rig.session.motion(), Motion::EStop);
+    assert_eq!(rig.session.motion(), MotionState::EStop);
     assert!(
         rig.commands
             .iter()

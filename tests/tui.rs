@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use lams::core::{Action, Direction, GROUPED_MODES, Initiator, Mode};
-use lams::tui::view::{Highlight, LinkStatus, Motion, View};
+use lams::tui::view::{Highlight, LinkStatus, MotionState, View};
 use lams::tui::{Theme, ThemeError, render};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
@@ -35,7 +35,7 @@ fn water_view() -> View {
         held: Some("bottle cap".to_owned()),
         pose: [40.0, 35.0, 20.0, 180.0, 0.0, 90.0],
         gripper: 0.62,
-        motion: Motion::Idle,
+        motion: MotionState::Idle,
         arm: "simulated Gen3".to_owned(),
         link: LinkStatus::Connected,
         inputs: vec!["keyboard".to_owned()],
@@ -191,7 +191,7 @@ fn help_overlay_40x12_uses_short_descriptions() {
 #[test]
 fn estop_is_shown_on_the_mode_map_and_status_line() {
     let mut view = water_view();
-    view.motion = Motion::EStop;
+    view.motion = MotionState::EStop;
     let buffer = draw(&view, &Theme::default(), 80, 24);
     let screen = text(&buffer);
     assert_eq!(screen.matches("E-STOP").count(), 2, "{screen}");
@@ -206,7 +206,7 @@ fn grouped_gripper_mode_watchdog_stop_compact() {
     let mut view = water_view();
     view.method = "grouped".to_owned();
     view.mode = GROUPED_MODES[3];
-    view.motion = Motion::Watchdog;
+    view.motion = MotionState::Watchdog;
     view.held = None;
     view.link = LinkStatus::Lost("no reply in 500 ms".to_owned());
     insta::assert_snapshot!(text(&draw(&view, &Theme::default(), 60, 16)));
@@ -221,7 +221,7 @@ fn marked_view() -> View {
         initiator: Initiator::Llm,
         at: view.now - Duration::from_millis(200),
     });
-    view.motion = Motion::Moving;
+    view.motion = MotionState::Moving;
     view
 }
 
@@ -362,7 +362,7 @@ fn no_panic_at_any_size() {
     let mut views = vec![water_view(), with_rules(marked_view())];
     let mut odd = after_manual_switch(Duration::ZERO);
     odd.mode = GROUPED_MODES[3];
-    odd.motion = Motion::EStop;
+    odd.motion = MotionState::EStop;
     odd.trial = None;
     odd.task = "A task with a very long title that cannot fit anywhere on any screen".repeat(3);
     odd.switches = u32::MAX;

@@ -10,7 +10,7 @@ use crate::core::scene::{Scene, SceneEvent};
 use crate::core::twist::twist_for;
 use crate::core::{Action, Direction, Initiator, Mode, Speeds, Stick, StickResponse, Time, Twist};
 use crate::store::task::{Task, TaskError};
-use crate::tui::view::{Highlight, LinkStatus, Motion, View};
+use crate::tui::view::{Highlight, LinkStatus, MotionState, View};
 use serde::Serialize;
 use std::time::Duration;
 pub use switcher::{Context, Correction, Decision, ModeSwitcher, Trigger};
@@ -165,7 +165,7 @@ pub struct Session {
     /// The stick as it drives the arm (neutral while motion is inhibited).
     effective: Stick,
     moving: bool,
-    motion: Motion,
+    motion: MotionState,
     estop: bool,
     /// After a safety stop the stick must come back to neutral before it moves the arm again.
     rearm: bool,
@@ -218,7 +218,7 @@ impl Session {
             inputs: Vec::new(),
             effective: Stick::NEUTRAL,
             moving: false,
-            motion: Motion::Idle,
+            motion: MotionState::Idle,
             estop: false,
             rearm: false,
             neutral_since: None,
@@ -244,7 +244,7 @@ impl Session {
     pub fn now(&self) -> Time {
         self.now
     }
-    pub fn motion(&self) -> Motion {
+    pub fn motion(&self) -> MotionState {
         self.motion
     }
     pub fn is_moving(&self) -> bool {
@@ -290,7 +290,7 @@ impl Session {
                 if self.estop {
                     self.estop = false;
                     self.rearm = true;
-                    self.motion = Motion::Idle;
+                    self.motion = MotionState::Idle;
                     fx.push(Effect::Arm(ArmCommand::ClearFaults));
                     self.notice(
                         "Stop released: let go of the stick, then push it to move",
@@ -428,7 +428,7 @@ impl Session {
             self.moving = true;
             self.neutral_since = None;
             self.adjusting = false;
-            self.motion = Motion::Moving;
+            self.motion = MotionState::Moving;
         }
         for (d, _) in effective.pushed() {
             if let Some(a) = self.mode.get(d) {
@@ -463,10 +463,10 @@ impl Session {
             self.neutral_since = Some(self.now);
         }
         self.motion = match reason {
-            StopReason::Neutral | StopReason::Quit | StopReason::ArmLost => Motion::Idle,
-            StopReason::Watchdog => Motion::Watchdog,
-            StopReason::InputLost => Motion::InputLost,
-            StopReason::EStop => Motion::EStop,
+            StopReason::Neutral | StopReason::Quit | StopReason::ArmLost => MotionState::Idle,
+            StopReason::Watchdog => MotionState::Watchdog,
+            StopReason::InputLost => MotionState::InputLost,
+            StopReason::EStop => MotionState::EStop,
         };
         fx.push(Effect::Redraw);
     }

@@ -12,7 +12,7 @@ use ratatui::widgets::{Block, BorderType, Paragraph, Wrap};
 
 use crate::core::Initiator;
 use crate::tui::theme::Theme;
-use crate::tui::view::{LinkStatus, Motion, View};
+use crate::tui::view::{LinkStatus, MotionState, View};
 use crate::tui::{help, mode_map};
 
 /// Smallest terminal the compact layout fits in.
@@ -59,7 +59,7 @@ fn full(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
     let mut map_block = match stop_banner(view.motion, theme) {
         Some((text, style)) => Block::bordered()
             .border_type(BorderType::Thick)
-            .border_style(if view.motion == Motion::EStop {
+            .border_style(if view.motion == MotionState::EStop {
                 theme.error()
             } else {
                 theme.warning()
@@ -221,22 +221,22 @@ fn render_with_hint(frame: &mut Frame, row: Rect, left: Line, hint: Line) {
 }
 
 /// The text and style of a stop worth shouting about, if the arm is in one.
-fn stop_banner(motion: Motion, theme: &Theme) -> Option<(&'static str, Style)> {
+fn stop_banner(motion: MotionState, theme: &Theme) -> Option<(&'static str, Style)> {
     stop_texts(motion).map(|(long, _)| (long, stop_style(motion, theme)))
 }
 
 /// Long and short texts of a stop: the short one goes where the long one is already shown.
-fn stop_texts(motion: Motion) -> Option<(&'static str, &'static str)> {
+fn stop_texts(motion: MotionState) -> Option<(&'static str, &'static str)> {
     match motion {
-        Motion::Moving | Motion::Idle => None,
-        Motion::Watchdog => Some(("■ STOPPED: no fresh input (watchdog)", "■ STOPPED")),
-        Motion::InputLost => Some(("■ STOPPED: input device lost", "■ STOPPED")),
-        Motion::EStop => Some(("■ E-STOP — Enter releases", "■ E-STOP")),
+        MotionState::Moving | MotionState::Idle => None,
+        MotionState::Watchdog => Some(("■ STOPPED: no fresh input (watchdog)", "■ STOPPED")),
+        MotionState::InputLost => Some(("■ STOPPED: input device lost", "■ STOPPED")),
+        MotionState::EStop => Some(("■ E-STOP — Enter releases", "■ E-STOP")),
     }
 }
 
-fn stop_style(motion: Motion, theme: &Theme) -> Style {
-    if motion == Motion::EStop {
+fn stop_style(motion: MotionState, theme: &Theme) -> Style {
+    if motion == MotionState::EStop {
         theme.error_badge()
     } else {
         theme.warning_badge()
@@ -248,7 +248,7 @@ fn status_line<'a>(view: &'a View, theme: &Theme, compact: bool) -> Line<'a> {
     let badge = stop_texts(view.motion).map(|(long, short)| if compact { short } else { long });
     let mut spans = vec![match badge {
         Some(text) => Span::styled(format!(" {text} "), stop_style(view.motion, theme)),
-        None if view.motion == Motion::Moving => Span::styled(" ● moving ", theme.ok()),
+        None if view.motion == MotionState::Moving => Span::styled(" ● moving ", theme.ok()),
         None => Span::styled(" ○ idle ", theme.muted()),
     }];
     spans.push(Span::styled("│ ", theme.muted()));

@@ -20,7 +20,7 @@ pub enum LinkStatus {
 
 /// Why the arm is not moving, when it is not.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Motion {
+pub enum MotionState {
     /// Moving on a fresh stick command.
     Moving,
     /// Stick neutral.
@@ -29,7 +29,7 @@ pub enum Motion {
     Watchdog,
     /// Stopped because the input device was lost.
     InputLost,
-    /// Emergency stop engaged; cleared only by the experimenter.
+    /// Emergency stop engaged; latched until released (Enter or the gamepad's Start).
     EStop,
 }
 
@@ -59,7 +59,7 @@ pub struct View {
     pub pose: [f64; 6],
     /// Gripper position, 0 = open, 1 = closed.
     pub gripper: f64,
-    pub motion: Motion,
+    pub motion: MotionState,
     /// E.g. "simulated Gen3".
     pub arm: String,
     pub link: LinkStatus,
