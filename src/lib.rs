@@ -5,4 +5,5 @@
 //! `core` (plain types and pure functions); `tui` renders a `tui::View` of the session.
 
 pub mod core;
+pub mod llm;
 pub mod tui;
