@@ -91,8 +91,9 @@ pub enum LlmError {
         retry_after: Option<Duration>,
     },
     #[error(
-        "the LLM server's answer is larger than {limit} bytes; that is no chat completion of \
-         this size (is max_tokens far too high, or the base URL wrong?)"
+        "the LLM server's answer is larger than {}; no chat completion of ours is that big \
+         (is max_tokens far too high, or the base URL wrong?)",
+        human_bytes(*limit)
     )]
     BodyTooLarge { limit: usize },
     #[error("the LLM server's answer is not chat-completions JSON: {reason}")]
@@ -102,6 +103,14 @@ pub enum LlmError {
         message.as_ref().map(|m| format!(": {m}")).unwrap_or_default()
     )]
     NoChoices { message: Option<String> },
+}
+
+fn human_bytes(n: usize) -> String {
+    match n {
+        n if n >= 1 << 20 && n % (1 << 20) == 0 => format!("{} MiB", n >> 20),
+        n if n >= 1 << 10 && n % (1 << 10) == 0 => format!("{} KiB", n >> 10),
+        n => format!("{n} bytes"),
+    }
 }
 
 fn status_hint(status: u16) -> &'static str {
@@ -441,19 +450,21 @@ fn retry_after(headers: &HeaderMap) -> Option<Duration> {
     )
 }
 
-/// An error and its sources, joined: reqwest's top-level message alone ("error sending
-/// request") does not say that the connection was refused.
+/// The cause of a reqwest error, for a message: reqwest's own text ("error sending request
+/// for url …") does not say that the connection was refused, its innermost sources do.
 fn error_chain(e: &reqwest::Error) -> String {
     let mut parts: Vec<String> = Vec::new();
-    let mut current: Option<&dyn std::error::Error> = Some(e);
+    let mut current = std::error::Error::source(e);
     while let Some(err) = current {
-        let s = err.to_string();
-        if !parts.iter().any(|p| p.contains(&s)) {
-            parts.push(s);
-        }
+        parts.push(err.to_string());
         current = err.source();
     }
-    excerpt(&parts.join(": "))
+    if parts.is_empty() {
+        parts.push(e.to_string());
+    }
+    // The last two levels are the specific ones ("tcp connect error: Connection refused").
+    let start = parts.len().saturating_sub(2);
+    excerpt(&parts[start..].join(": "))
 }
 
 /// reqwest is built without a crypto provider (so aws-lc's C build stays out); rustls needs
