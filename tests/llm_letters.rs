@@ -220,6 +220,9 @@ fn every_fixture_parses_and_no_reading_panics() {
     let mut n = 0;
     for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "json") {
+            continue;
+        }
         let body = std::fs::read(&path).unwrap();
         let c = Completion::from_json(&body).unwrap();
         let _ = read_letters(&c);

@@ -230,7 +230,8 @@ impl LlmClient {
         })
     }
 
-    /// Asks for the next mode: the answer with its token log-probabilities.
+    /// Asks for the next mode: the answer with its token log-probabilities. Dropping the
+    /// future cancels the call (and any wait between retries).
     pub async fn complete(&self, messages: &[Message]) -> Result<Completion, LlmError> {
         self.send(&self.prediction_body(messages)).await
     }
@@ -482,6 +483,17 @@ fn install_crypto_provider() {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The runtime spawns calls on tokio and shares one client between tasks.
+    #[allow(dead_code)]
+    fn calls_can_be_spawned(client: &LlmClient, messages: &[Message]) {
+        fn is_send<T: Send>(_: &T) {}
+        fn is_shared<T: Send + Sync + Clone + 'static>() {}
+        is_send(&client.complete(messages));
+        is_send(&client.complete_plain(messages, 10));
+        is_shared::<LlmClient>();
+        is_shared::<LlmError>();
+    }
 
     #[test]
     fn backoff_doubles_up_to_the_cap() {

@@ -5,6 +5,7 @@
 //! oddly typed field is skipped instead of failing the whole answer.
 
 use super::client::LlmError;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::time::Duration;
 
@@ -36,7 +37,7 @@ pub fn to_prob(logprob: f64) -> f64 {
 }
 
 /// Token counts as the server reported them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct Usage {
     pub prompt_tokens: u32,
     pub completion_tokens: u32,

@@ -10,9 +10,11 @@
 
 use super::completion::{Completion, to_prob};
 use crate::core::{Action, Direction};
+use serde::{Deserialize, Serialize};
 
 /// What the answer said for one direction, with the probability the model gave each action.
-#[derive(Debug, Clone, PartialEq)]
+/// Serialisable, so session logs can carry it and `shadow` can replay it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GroupReading {
     pub direction: Direction,
     /// Every action of the group, in group order, summing to 1.
@@ -62,7 +64,8 @@ impl GroupReading {
 }
 
 /// Why one group of the answer could not be read. The direction keeps its mapping.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
 pub enum ReadError {
     #[error("the answer has no \"Group {group}\" ({} direction)", direction_name(*group))]
     MissingGroup { group: usize },
@@ -118,7 +121,9 @@ enum Slot {
 }
 
 /// Finds each group's answer letter in `text`. A quoted key (`"Group 1":`) beats an unquoted
-/// one (prose such as `Group 1: C`); among equals, the first wins.
+/// one (prose such as `Group 1: C`), a complete value beats one the text ends in, and among
+/// equals the last wins: a model that drafts or corrects its answer (or reasons first, as
+/// thinking models do) gives its final word last.
 fn scan(text: &str) -> [Slot; 4] {
     let b = text.as_bytes();
     // (quoted, slot) per group
@@ -142,9 +147,10 @@ fn scan(text: &str) -> [Slot; 4] {
             continue;
         };
         let entry = &mut best[group - 1];
+        let rank = |quoted: bool, slot: &Slot| (quoted, *slot != Slot::Cut);
         let better = match entry {
             None => true,
-            Some((q, s)) => (quoted && !*q) || (*s == Slot::Cut && slot != Slot::Cut),
+            Some((q, s)) => rank(quoted, &slot) >= rank(*q, s),
         };
         if better {
             *entry = Some((quoted, slot));
@@ -356,6 +362,9 @@ mod tests {
         assert_eq!(got[3], Ok(Action::MoveRight));
         // Unquoted prose counts when there is nothing better.
         assert_eq!(parse_answer("Group 3: B")[2], Ok(Action::RollLeft));
+        // A corrected answer: the last complete one counts.
+        let text = r#"<think>maybe {"Group 1": "A: Move forward"}</think> {"Group 1": "B: Move up"} {"Group 1": "#;
+        assert_eq!(parse_answer(text)[0], Ok(Action::MoveUp));
     }
 
     #[test]
@@ -406,5 +415,19 @@ mod tests {
             parse_answer("")[3],
             Err(ReadError::MissingGroup { group: 4 })
         );
+    }
+
+    #[test]
+    fn readings_and_errors_round_trip_through_json_logs() {
+        let r = GroupReading::one_hot(Direction::Left, Action::YawLeft, 0.5, false);
+        let back: GroupReading = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
+        assert_eq!(back, r);
+        let e = ReadError::InvalidLetter {
+            group: 3,
+            letter: 'D',
+        };
+        let json = serde_json::to_string(&e).unwrap();
+        assert!(json.contains("invalid-letter"), "{json}");
+        assert_eq!(serde_json::from_str::<ReadError>(&json).unwrap(), e);
     }
 }
