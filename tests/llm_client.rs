@@ -548,3 +548,46 @@ async fn plain_calls_ask_for_no_logprobs() {
     assert_eq!(body["max_tokens"], 400);
     assert!(body.get("logprobs").is_none() && body.get("response_format").is_none());
 }
+
+#[tokio::test]
+async fn an_exhausted_quota_is_not_waited_out() {
+    let body = format!(
+        r#"{{"error":{{"message":"You exceeded your current quota, please check your plan and billing details. {}","type":"insufficient_quota","code":"insufficient_quota"}}}}"#,
+        "x".repeat(300)
+    );
+    let server = MockServer::start(vec![status(429, body)]).await;
+    let client = LlmClient::new(config(server.base_url())).unwrap();
+    let e = client.complete(&prompt()).await.unwrap_err();
+    assert!(
+        matches!(
+            e,
+            LlmError::Status {
+                status: 429,
+                attempts: 1,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("exceeded your current quota"), "{e}");
+    assert_eq!(server.seen().len(), 1);
+}
+
+#[tokio::test]
+async fn a_huge_error_body_still_gives_an_excerpt() {
+    let body = format!("upstream failed {}", "!".repeat(2 * 1024 * 1024));
+    let server = MockServer::start(vec![status(400, body)]).await;
+    let client = LlmClient::new(config(server.base_url())).unwrap();
+    let e = client.complete(&prompt()).await.unwrap_err();
+    match &e {
+        LlmError::Status {
+            status: 400,
+            excerpt,
+            ..
+        } => {
+            assert!(excerpt.starts_with("upstream failed"), "{excerpt}");
+            assert!(excerpt.chars().count() <= 201);
+        }
+        other => panic!("{other:?}"),
+    }
+}

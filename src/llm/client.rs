@@ -263,16 +263,16 @@ impl LlmClient {
                 Err(f) => f,
             };
             let hint = match failure.retry {
-                Retry::No => return Err(with_attempts(failure.error, attempts, None)),
+                Retry::No => return Err(with_attempts(failure.error, attempts)),
                 Retry::Yes(hint) => hint,
             };
             if attempts > self.config.max_retries {
-                return Err(with_attempts(failure.error, attempts, hint));
+                return Err(with_attempts(failure.error, attempts));
             }
             let wait = match hint {
                 // Waiting longer than the cap would stall the user; say so instead.
                 Some(d) if d > self.config.max_retry_after => {
-                    return Err(with_attempts(failure.error, attempts, hint));
+                    return Err(with_attempts(failure.error, attempts));
                 }
                 Some(d) => d,
                 None => backoff(&self.config, attempts),
@@ -301,26 +301,28 @@ impl LlmClient {
             });
         }
         let retry_after = retry_after(response.headers());
-        // An error body is only read for its excerpt; a huge one is cut, not an error.
-        let bytes = self
-            .read_limited(response, ERROR_BODY_BYTES)
-            .await
-            .unwrap_or_default();
-        let mut text = String::from_utf8_lossy(&bytes).into_owned();
+        let mut text =
+            String::from_utf8_lossy(&read_prefix(response, ERROR_BODY_BYTES).await).into_owned();
         if let Some(key) = &self.config.api_key {
             text = text.replace(key.expose(), "***");
         }
-        let error = LlmError::Status {
-            status: status.as_u16(),
-            excerpt: excerpt(&text),
-            attempts: 1,
-        };
-        let retryable = status == StatusCode::TOO_MANY_REQUESTS
-            && !text.contains("insufficient_quota")
-            || status.is_server_error();
+        // OpenAI answers 429 for an exhausted quota too; waiting does not help there.
+        if status == StatusCode::TOO_MANY_REQUESTS && !text.contains("insufficient_quota") {
+            return Err(Failure {
+                error: LlmError::RateLimited {
+                    attempts: 1,
+                    retry_after,
+                },
+                retry: Retry::Yes(retry_after),
+            });
+        }
         Err(Failure {
-            error,
-            retry: if retryable {
+            error: LlmError::Status {
+                status: status.as_u16(),
+                excerpt: excerpt(&text),
+                attempts: 1,
+            },
+            retry: if status.is_server_error() {
                 Retry::Yes(retry_after)
             } else {
                 Retry::No
@@ -396,15 +398,10 @@ impl LlmClient {
     }
 }
 
-/// Sets the final attempt count, and turns a 429 that outlasted the retries into
-/// [`LlmError::RateLimited`].
-fn with_attempts(error: LlmError, n: u32, retry_after: Option<Duration>) -> LlmError {
+/// Sets the final attempt count.
+fn with_attempts(error: LlmError, n: u32) -> LlmError {
     match error {
-        LlmError::Status {
-            status: 429,
-            excerpt,
-            ..
-        } if !excerpt.contains("insufficient_quota") => LlmError::RateLimited {
+        LlmError::RateLimited { retry_after, .. } => LlmError::RateLimited {
             attempts: n,
             retry_after,
         },
@@ -427,6 +424,20 @@ fn with_attempts(error: LlmError, n: u32, retry_after: Option<Duration>) -> LlmE
         },
         other => other,
     }
+}
+
+/// Up to `limit` bytes of an error body, for its excerpt; the rest is never read.
+async fn read_prefix(mut response: reqwest::Response, limit: usize) -> Vec<u8> {
+    let mut body = Vec::new();
+    while body.len() < limit {
+        match response.chunk().await {
+            Ok(Some(chunk)) => {
+                body.extend_from_slice(&chunk[..chunk.len().min(limit - body.len())])
+            }
+            _ => break,
+        }
+    }
+    body
 }
 
 /// The wait before retry `n` (1-based): `backoff · 2^(n-1)`, at most `max_backoff`.
