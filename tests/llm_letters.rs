@@ -234,3 +234,63 @@ fn every_fixture_parses_and_no_reading_panics() {
     }
     assert!(n >= 10);
 }
+
+/// A small deterministic generator, so the test needs no dependency and repeats exactly.
+struct Lcg(u64);
+
+impl Lcg {
+    fn below(&mut self, n: usize) -> usize {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((self.0 >> 33) % n as u64) as usize
+    }
+}
+
+#[test]
+fn any_token_split_reads_the_same_letters_as_the_text() {
+    let texts = [
+        fixture("openai.json").text,
+        fixture("llamacpp_free_text.json").text,
+        fixture("vllm.json").text,
+        fixture("truncated.json").text,
+        "Sure: ```json\n{ \"group 3\":'B: Roll left', \"Group 1\" : \" D: Open gripper\"}```"
+            .to_owned(),
+    ];
+    let mut rng = Lcg(7);
+    for text in &texts {
+        let want = parse_answer(text);
+        for _ in 0..200 {
+            // Cut the text at random character boundaries into tokens.
+            let mut tokens = Vec::new();
+            let mut rest = text.as_str();
+            while !rest.is_empty() {
+                let mut n = 1 + rng.below(6);
+                while n < rest.len() && !rest.is_char_boundary(n) {
+                    n += 1;
+                }
+                let n = n.min(rest.len());
+                tokens.push(serde_json::json!({"token": &rest[..n], "logprob": -0.1}));
+                rest = &rest[n..];
+            }
+            let body = serde_json::json!({"choices": [{
+                "message": {"content": text},
+                "logprobs": {"content": tokens},
+            }]});
+            let c = Completion::from_json(body.to_string().as_bytes()).unwrap();
+            let got = read_letters(&c);
+            for (g, w) in got.iter().zip(&want) {
+                assert_eq!(
+                    g.as_ref().map(|r| r.chosen),
+                    w.as_ref().map(|a| *a),
+                    "{text:?}"
+                );
+                if let Ok(r) = g {
+                    // The letter's token spells the letter, so it carries its own mass.
+                    assert!((r.covered_mass - (-0.1f64).exp()).abs() < 1e-9, "{r:?}");
+                }
+            }
+        }
+    }
+}
