@@ -166,9 +166,14 @@ impl LlmConfig {
         Ok(())
     }
 
-    /// `{base_url}/chat/completions`.
+    /// `{base_url}/chat/completions` (a base URL that already ends so is taken as it is).
     pub fn chat_url(&self) -> String {
-        format!("{}/chat/completions", self.base_url.trim_end_matches('/'))
+        let base = self.base_url.trim_end_matches('/');
+        if base.ends_with("/chat/completions") {
+            base.to_owned()
+        } else {
+            format!("{base}/chat/completions")
+        }
     }
 }
 
@@ -238,6 +243,11 @@ mod tests {
         .unwrap();
         assert_eq!(cfg.base_url, "http://127.0.0.1:8080/v1");
         assert_eq!(cfg.chat_url(), "http://127.0.0.1:8080/v1/chat/completions");
+        let full = LlmConfig {
+            base_url: "http://127.0.0.1:8080/v1/chat/completions".into(),
+            ..LlmConfig::default()
+        };
+        assert_eq!(full.chat_url(), "http://127.0.0.1:8080/v1/chat/completions");
         assert_eq!(cfg.model, "qwen2.5-7b");
         assert!(cfg.api_key.is_none());
         for local in ["http://localhost:11434/v1", "http://[::1]:8000/v1"] {
