@@ -8,6 +8,7 @@
 pub mod arm;
 pub mod config;
 pub mod core;
+pub mod llm;
 pub mod lockstep;
 pub mod prompt;
 pub mod runtime;
