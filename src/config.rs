@@ -3,6 +3,8 @@
 
 use crate::arm::sim::SimConfig;
 use crate::core::{Speeds, StickResponse};
+use crate::llm::LlmConfig;
+use crate::session::lams::LamsConfig;
 use crate::store::LineCol;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -24,6 +26,8 @@ pub struct Config {
     pub control: Control,
     pub keyboard: Keyboard,
     pub sim: SimConfig,
+    pub llm: LlmSettings,
+    pub lams: LamsConfig,
 }
 
 impl Default for Config {
@@ -38,6 +42,8 @@ impl Default for Config {
             control: Control::default(),
             keyboard: Keyboard::default(),
             sim: SimConfig::default(),
+            llm: LlmSettings::default(),
+            lams: LamsConfig::default(),
         }
     }
 }
@@ -54,6 +60,11 @@ pub struct Control {
     pub dpad_debounce_ms: u64,
     /// Neutral stick for this long after a movement asks the method for a new mode.
     pub pause_ms: u64,
+    /// Ask an LLM method as soon as the stick has settled at rest, and apply its answer at the
+    /// pause mark, so a slow LLM costs no visible latency.
+    pub prefetch: bool,
+    /// How long the stick must rest before a prefetch is sent.
+    pub prefetch_settle_ms: u64,
 }
 
 impl Default for Control {
@@ -63,6 +74,8 @@ impl Default for Control {
             watchdog_ms: 100,
             dpad_debounce_ms: 500,
             pause_ms: 1500,
+            prefetch: true,
+            prefetch_settle_ms: 200,
         }
     }
 }
@@ -76,6 +89,9 @@ impl Control {
     }
     pub fn pause(&self) -> Duration {
         Duration::from_millis(self.pause_ms)
+    }
+    pub fn prefetch_settle(&self) -> Duration {
+        Duration::from_millis(self.prefetch_settle_ms)
     }
 }
 
@@ -99,6 +115,71 @@ impl Default for Keyboard {
             repeat_hold_ms: 120,
             deflection: 1.0,
         }
+    }
+}
+
+/// The LLM server. Empty strings defer to the environment (`OPENAI_BASE_URL`, `LAMS_MODEL`,
+/// `OPENAI_API_KEY`, `LAMS_API_KEY_FILE`); command-line flags beat both.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LlmSettings {
+    pub base_url: String,
+    pub model: String,
+    /// A file holding the API key (the key itself never goes in this file).
+    pub key_file: String,
+    /// Constrain answers with a JSON schema (`response_format`).
+    pub json_schema: bool,
+    /// Alternatives per token (at most 20).
+    pub top_logprobs: u8,
+    pub connect_timeout_ms: u64,
+    pub request_timeout_ms: u64,
+    pub max_retries: u32,
+}
+
+impl Default for LlmSettings {
+    fn default() -> Self {
+        let d = LlmConfig::default();
+        LlmSettings {
+            base_url: String::new(),
+            model: String::new(),
+            key_file: String::new(),
+            json_schema: d.json_schema,
+            top_logprobs: d.top_logprobs,
+            connect_timeout_ms: d.connect_timeout.as_millis() as u64,
+            request_timeout_ms: d.request_timeout.as_millis() as u64,
+            max_retries: d.max_retries,
+        }
+    }
+}
+
+impl LlmSettings {
+    /// The client's configuration: `flags` (base URL, model) over the environment over this
+    /// file. An error says why lams runs without an LLM.
+    pub fn resolve(
+        &self,
+        url_flag: Option<&str>,
+        model_flag: Option<&str>,
+        env: impl Fn(&str) -> Option<String>,
+    ) -> Result<LlmConfig, String> {
+        use crate::llm::config::{ENV_API_KEY_FILE, ENV_BASE_URL, ENV_MODEL};
+        let file = |v: &str| Some(v.to_string()).filter(|v| !v.trim().is_empty());
+        let lookup = |name: &str| -> Option<String> {
+            let (flag, from_file) = match name {
+                n if n == ENV_BASE_URL => (url_flag.map(str::to_string), file(&self.base_url)),
+                n if n == ENV_MODEL => (model_flag.map(str::to_string), file(&self.model)),
+                n if n == ENV_API_KEY_FILE => (None, file(&self.key_file)),
+                _ => (None, None),
+            };
+            flag.or_else(|| env(name).filter(|v| !v.trim().is_empty()))
+                .or(from_file)
+        };
+        let mut cfg = LlmConfig::from_lookup(lookup).map_err(|e| e.to_string())?;
+        cfg.json_schema = self.json_schema;
+        cfg.top_logprobs = self.top_logprobs.min(crate::llm::config::MAX_TOP_LOGPROBS);
+        cfg.connect_timeout = Duration::from_millis(self.connect_timeout_ms);
+        cfg.request_timeout = Duration::from_millis(self.request_timeout_ms);
+        cfg.max_retries = self.max_retries;
+        Ok(cfg)
     }
 }
 
@@ -127,6 +208,11 @@ pub fn project_dirs() -> Option<directories::ProjectDirs> {
 
 pub fn config_dir() -> Option<PathBuf> {
     project_dirs().map(|d| d.config_dir().to_path_buf())
+}
+
+/// Where learned rules are kept: the XDG data dir (`~/.local/share/lams`).
+pub fn data_dir() -> Option<PathBuf> {
+    project_dirs().map(|d| d.data_dir().to_path_buf())
 }
 
 /// Where the log file goes: the XDG state dir (`~/.local/state/lams`), else the data dir.
@@ -220,6 +306,33 @@ impl Config {
             .workspace
             .validate()
             .map_err(|e| format!("sim.{e}"))?;
+        let l = &self.llm;
+        if l.connect_timeout_ms == 0 || l.request_timeout_ms == 0 || l.max_retries > 10 {
+            return Err("llm: timeouts must be above 0 ms and max_retries at most 10".into());
+        }
+        let t = self.lams.selection.second_choice_threshold;
+        if !(0.0..1.0).contains(&t) {
+            return Err(format!(
+                "lams.selection.second_choice_threshold = {t} must be at least 0 and below 1"
+            ));
+        }
+        let g = &self.lams.grounding;
+        for (name, v) in [
+            ("position_step_cm", g.position_step_cm),
+            ("angle_step_deg", g.angle_step_deg),
+            ("close_cm", g.close_cm),
+            ("close_deg", g.close_deg),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("lams.grounding.{name} = {v} must be above 0"));
+            }
+        }
+        if self.lams.max_rules == 0 || self.lams.max_rules > 100 {
+            return Err(format!(
+                "lams.max_rules = {} must be between 1 and 100",
+                self.lams.max_rules
+            ));
+        }
         Ok(())
     }
 }
@@ -272,6 +385,10 @@ mod tests {
             "[keyboard]",
             "[sim]",
             "[sim.workspace]",
+            "[llm]",
+            "[lams]",
+            "[lams.grounding]",
+            "[lams.selection]",
         ] {
             assert!(
                 block.contains(section),

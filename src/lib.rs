@@ -10,6 +10,7 @@ pub mod config;
 pub mod core;
 pub mod llm;
 pub mod lockstep;
+pub mod oneshot;
 pub mod prompt;
 pub mod runtime;
 pub mod session;

@@ -3,9 +3,20 @@
 //! real time.
 
 use crate::arm::{ArmBackend, ArmCommand, ArmError};
+use crate::core::learning::Learning;
+use crate::core::selection::Prediction;
 use crate::core::{Stick, Time};
-use crate::session::{Effect, Event, InputSource, LogRecord, Session};
+use crate::prompt::Prompt;
+use crate::session::{Effect, Event, InputSource, LogRecord, RequestId, Session};
 use std::time::Duration;
+
+/// Answers a session's LLM requests in virtual time: a scripted or simulated LLM.
+pub trait Responder {
+    /// The answer to a mode request, and how long it takes to come.
+    fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, String>);
+    /// The rule writer's answer, and how long it takes to come.
+    fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, String>);
+}
 
 pub struct Lockstep {
     pub session: Session,
@@ -16,6 +27,13 @@ pub struct Lockstep {
     pub commands: Vec<(Time, ArmCommand)>,
     pub logs: Vec<LogRecord>,
     pub quit: bool,
+    responder: Option<Box<dyn Responder>>,
+    /// Answers on their way, due at their time.
+    in_flight: Vec<(Time, RequestId, Event)>,
+    /// Every prompt sent, with its request id.
+    pub prompts: Vec<(RequestId, Prompt)>,
+    /// Every learning state the session asked to save.
+    pub saved: Vec<Learning>,
 }
 
 impl Lockstep {
@@ -34,7 +52,17 @@ impl Lockstep {
             commands: Vec::new(),
             logs: Vec::new(),
             quit: false,
+            responder: None,
+            in_flight: Vec::new(),
+            prompts: Vec::new(),
+            saved: Vec::new(),
         }
+    }
+
+    /// Answers LLM requests with `responder`; without one they fail at once.
+    pub fn with_responder(mut self, responder: Box<dyn Responder>) -> Lockstep {
+        self.responder = Some(responder);
+        self
     }
 
     pub fn now(&self) -> Time {
@@ -63,6 +91,26 @@ impl Lockstep {
                         }
                     }
                 }
+                Effect::Predict { id, prompt } => {
+                    let (delay, result) = match self.responder.as_mut() {
+                        Some(r) => r.predict(&prompt),
+                        None => (Duration::ZERO, Err("no LLM in this run".to_string())),
+                    };
+                    self.prompts.push((id, prompt));
+                    self.in_flight
+                        .push((self.now + delay, id, Event::Predicted { id, result }));
+                }
+                Effect::WriteRules { id, prompt } => {
+                    let (delay, result) = match self.responder.as_mut() {
+                        Some(r) => r.write_rules(&prompt),
+                        None => (Duration::ZERO, Err("no LLM in this run".to_string())),
+                    };
+                    self.prompts.push((id, prompt));
+                    self.in_flight
+                        .push((self.now + delay, id, Event::RulesWritten { id, result }));
+                }
+                Effect::Cancel(id) => self.in_flight.retain(|(_, i, _)| *i != id),
+                Effect::SaveLearning(learning) => self.saved.push(learning),
                 Effect::Log(record) => self.logs.push(record),
                 Effect::Redraw => {}
                 Effect::Quit => self.quit = true,
@@ -81,6 +129,7 @@ impl Lockstep {
             self.send(Event::Stick(source, stick));
         }
         self.send(Event::Tick(self.now));
+        self.deliver_due();
     }
 
     /// Holds the stick until `done` says so or `max` has passed; returns whether `done` held.
@@ -99,6 +148,22 @@ impl Lockstep {
             self.period_step(Some((source, stick)));
         }
         done(&self.session)
+    }
+
+    /// Delivers the answers that are due, oldest first.
+    fn deliver_due(&mut self) {
+        loop {
+            let due = self
+                .in_flight
+                .iter()
+                .enumerate()
+                .filter(|(_, (t, _, _))| *t <= self.now)
+                .min_by_key(|(_, (t, id, _))| (*t, *id))
+                .map(|(i, _)| i);
+            let Some(i) = due else { break };
+            let (_, _, event) = self.in_flight.remove(i);
+            self.send(event);
+        }
     }
 
     /// Lets `duration` pass with no input at all.

@@ -3,7 +3,12 @@
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use color_eyre::eyre::{Result, WrapErr, eyre};
 use lams::config::{self, Config};
+use lams::llm::LlmClient;
+use lams::oneshot::{self, Situation};
+use lams::prompt::Prompts;
 use lams::runtime::{self, RunOptions};
+use lams::session::switcher::MethodSetup;
+use lams::store::learning;
 use lams::store::task::Task;
 use lams::tui::theme::Theme;
 use std::path::{Path, PathBuf};
@@ -29,10 +34,13 @@ struct Cli {
 enum Command {
     /// Drive the arm in the terminal UI (the default).
     Run(RunArgs),
+    /// One mode prediction for a stated situation, printed as JSON on stdout.
+    Predict(PredictArgs),
 }
 
+/// What `run` and `predict` share: where settings, tasks and the LLM come from.
 #[derive(Args, Clone)]
-struct RunArgs {
+struct CommonArgs {
     /// Config file (default: $XDG_CONFIG_HOME/lams/config.toml if it exists).
     #[arg(long, value_name = "PATH")]
     config: Option<PathBuf>,
@@ -43,18 +51,68 @@ struct RunArgs {
     /// Study layout of the task (0-based).
     #[arg(long)]
     layout: Option<usize>,
-    /// Trial number, shown on screen and written to the logs.
-    #[arg(long)]
-    trial: Option<u32>,
     /// Switching method.
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(lams::session::switcher::METHODS))]
     method: Option<String>,
+    /// Participant id: learned rules are kept per participant and task.
+    #[arg(long, default_value = "default")]
+    participant: String,
+    /// OpenAI-compatible server, e.g. http://127.0.0.1:8080/v1 (default: $OPENAI_BASE_URL,
+    /// else the config file, else OpenAI's). The key comes from $OPENAI_API_KEY or
+    /// $LAMS_API_KEY_FILE; a server on loopback needs none.
+    #[arg(long, value_name = "URL")]
+    llm_url: Option<String>,
+    /// Model name (default: $LAMS_MODEL, else the config file, else gpt-4o).
+    #[arg(long)]
+    model: Option<String>,
+}
+
+#[derive(Args, Clone)]
+struct RunArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Trial number, shown on screen and written to the logs.
+    #[arg(long)]
+    trial: Option<u32>,
     /// Theme: default-dark, light, high-contrast, or a file name in <config dir>/themes/.
     #[arg(long)]
     theme: Option<String>,
     /// Arm backend.
     #[arg(long, value_enum, default_value_t = ArmKind::Sim)]
     arm: ArmKind,
+}
+
+#[derive(Args, Clone)]
+struct PredictArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// End-effector pose "x,y,z,theta_x,theta_y,theta_z" in cm and degrees (default: the
+    /// task's start).
+    #[arg(long, value_name = "X,Y,Z,TX,TY,TZ", value_parser = parse_pose, allow_hyphen_values = true)]
+    pose: Option<[f64; 6]>,
+    /// Gripper position, 0 = open to 1 = closed.
+    #[arg(long)]
+    gripper: Option<f64>,
+    /// The object in the gripper.
+    #[arg(long, value_name = "OBJECT")]
+    held: Option<String>,
+    /// Print the exact prompt on stderr.
+    #[arg(long)]
+    show_prompt: bool,
+}
+
+fn parse_pose(s: &str) -> Result<[f64; 6], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>().map_err(|e| format!("'{p}': {e}")))
+        .collect::<Result<_, _>>()?;
+    let arr: [f64; 6] = v
+        .try_into()
+        .map_err(|v: Vec<f64>| format!("a pose has 6 numbers, not {}", v.len()))?;
+    if arr.iter().any(|x| !x.is_finite()) {
+        return Err("a pose's numbers must be finite".into());
+    }
+    Ok(arr)
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -66,15 +124,29 @@ enum ArmKind {
 fn main() -> Result<()> {
     color_eyre::install()?;
     let cli = Cli::parse();
-    let args = match cli.command {
-        Some(Command::Run(a)) => a,
-        None => cli.run,
-    };
     let _log = init_logging();
-    run(args)
+    match cli.command {
+        Some(Command::Run(a)) => run(a),
+        Some(Command::Predict(a)) => predict(a),
+        None => run(cli.run),
+    }
 }
 
-fn run(args: RunArgs) -> Result<()> {
+/// Settings, task and method resolved from the command line and the config.
+struct Resolved {
+    config: Config,
+    config_dir: Option<PathBuf>,
+    task: Task,
+    layout: usize,
+    method: String,
+    method_setup: MethodSetup,
+    llm: std::result::Result<LlmClient, String>,
+    learning_path: Option<PathBuf>,
+    /// Things to tell the user once the screen is up.
+    notices: Vec<String>,
+}
+
+fn resolve(args: &CommonArgs) -> Result<Resolved> {
     let (config, config_path) = Config::load(args.config.as_deref())?;
     let config_dir = match &config_path {
         Some(p) if args.config.is_some() => p.parent().map(Path::to_path_buf),
@@ -86,7 +158,7 @@ fn run(args: RunArgs) -> Result<()> {
             .as_deref()
             .map_or("defaults".into(), |p| p.display().to_string())
     );
-    let task_name = args.task.unwrap_or_else(|| config.task.clone());
+    let task_name = args.task.clone().unwrap_or_else(|| config.task.clone());
     let task = Task::load(&task_name, config_dir.as_deref())?;
     let layout = args.layout.unwrap_or(config.layout);
     if layout >= task.layouts.len() {
@@ -97,29 +169,110 @@ fn run(args: RunArgs) -> Result<()> {
             task.layouts.len().saturating_sub(1)
         ));
     }
-    let method = args.method.unwrap_or_else(|| config.method.clone());
+    let method = args.method.clone().unwrap_or_else(|| config.method.clone());
     if !lams::session::switcher::METHODS.contains(&method.as_str()) {
         return Err(eyre!(
             "unknown method '{method}' in the config; methods: {}",
             lams::session::switcher::METHODS.join(", ")
         ));
     }
-    let theme_name = args.theme.unwrap_or_else(|| config.theme.clone());
-    let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
-    let theme = Theme::resolve(&theme_name, config_dir.as_deref(), no_color)?;
-    match args.arm {
-        ArmKind::Sim => {}
+    let prompts = Prompts::load(config_dir.as_deref())?;
+    let mut notices = Vec::new();
+    let learning_path =
+        config::data_dir().map(|d| learning::path(&d, &args.participant, &task.name));
+    let learning = match &learning_path {
+        Some(p) => learning::load(p, &task.name).unwrap_or_else(|e| {
+            tracing::error!("{e}");
+            notices.push(e.to_string());
+            Default::default()
+        }),
+        None => Default::default(),
+    };
+    let llm = config
+        .llm
+        .resolve(args.llm_url.as_deref(), args.model.as_deref(), |n| {
+            std::env::var(n).ok()
+        })
+        .and_then(|c| LlmClient::new(c).map_err(|e| e.to_string()));
+    if let Err(why) = &llm
+        && lams::session::switcher::uses_llm(&method)
+    {
+        tracing::warn!("no LLM: {why}");
+        notices.push(format!("No LLM, the mode stays as you set it: {why}"));
     }
-    runtime::run(RunOptions {
+    let method_setup = MethodSetup {
+        prompts,
+        lams: config.lams,
+        learning,
+    };
+    Ok(Resolved {
         config,
         config_dir,
         task,
         layout,
-        trial: args.trial,
         method,
+        method_setup,
+        llm,
+        learning_path,
+        notices,
+    })
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    let r = resolve(&args.common)?;
+    let theme_name = args.theme.unwrap_or_else(|| r.config.theme.clone());
+    let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
+    let theme = Theme::resolve(&theme_name, r.config_dir.as_deref(), no_color)?;
+    match args.arm {
+        ArmKind::Sim => {}
+    }
+    runtime::run(RunOptions {
+        config: r.config,
+        config_dir: r.config_dir,
+        task: r.task,
+        layout: r.layout,
+        trial: args.trial,
+        method: r.method,
         theme,
+        method_setup: r.method_setup,
+        llm: r.llm,
+        learning_path: r.learning_path,
+        notices: r.notices,
     })
     .wrap_err("lams stopped with an error (the arm was stopped)")
+}
+
+fn predict(args: PredictArgs) -> Result<()> {
+    let r = resolve(&args.common)?;
+    for n in &r.notices {
+        eprintln!("lams: {n}");
+    }
+    let situation = Situation {
+        task: r.task,
+        layout: r.layout,
+        pose: args.pose,
+        gripper: args.gripper,
+        held: args.held,
+    };
+    let show = args.show_prompt;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let answer = rt
+        .block_on(oneshot::predict(
+            &situation,
+            &r.method,
+            &r.method_setup,
+            &r.llm,
+            |p| {
+                if show {
+                    eprintln!("--- system ---\n{}\n--- user ---\n{}", p.system, p.user);
+                }
+            },
+        ))
+        .map_err(|e| eyre!(e))?;
+    println!("{}", serde_json::to_string_pretty(&answer)?);
+    Ok(())
 }
 
 /// Logs go to a file, never to the screen (the screen is the TUI).

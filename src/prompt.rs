@@ -4,6 +4,7 @@
 
 use crate::core::action::{Action, Direction};
 use crate::core::grounding::{GroundingConfig, Style};
+pub use crate::core::learning::Example;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -77,34 +78,6 @@ pub enum PromptError {
     Unclosed { name: String },
 }
 
-/// A user correction the method learns from: the state it predicted in and the actions the
-/// user chose for the directions they changed.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Example {
-    /// `l_pose` of the prediction that was corrected.
-    pub state: String,
-    pub corrections: Vec<(Direction, Action)>,
-}
-
-impl Example {
-    /// The corrections as the answer format writes them: `{"Group 1": "C: Pitch up"}`.
-    pub fn answer(&self) -> String {
-        let parts: Vec<String> = self
-            .corrections
-            .iter()
-            .map(|(d, a)| {
-                format!(
-                    "\"Group {}\": \"{}: {}\"",
-                    d.group_number(),
-                    a.letter(),
-                    a.label()
-                )
-            })
-            .collect();
-        format!("{{{}}}", parts.join(", "))
-    }
-}
-
 #[derive(Debug, Clone)]
 pub struct Prompts {
     templates: BTreeMap<&'static str, String>,
@@ -151,6 +124,7 @@ impl Prompts {
             &g,
             &[],
             &[Example {
+                grounded: None,
                 state: "s".into(),
                 corrections: vec![],
             }],
@@ -353,6 +327,7 @@ mod tests {
         p.check().unwrap();
         let g = GroundingConfig::default();
         let ex = Example {
+            grounded: None,
             state: "Task: t\n".into(),
             corrections: vec![(Direction::Up, Action::PitchUp)],
         };
@@ -436,6 +411,7 @@ mod tests {
             assert_eq!(a.letter().to_string(), letter);
         }
         let ex = Example {
+            grounded: None,
             state: String::new(),
             corrections: vec![(Direction::Left, Action::YawLeft)],
         };

@@ -29,6 +29,7 @@ fn setup(task: &str, layout: usize) -> Setup {
         control: config.control,
         stick: config.stick,
         speeds: config.speeds,
+        predictor: "test".into(),
     }
 }
 
@@ -48,7 +49,7 @@ fn rig(method: Box<dyn ModeSwitcher>) -> Lockstep {
 }
 
 fn manual() -> Lockstep {
-    rig(switcher::method("manual").unwrap())
+    rig(switcher::method("manual", &Default::default()).unwrap())
 }
 
 /// A short push and release: the "next joystick movement" that commits corrections.
@@ -110,7 +111,7 @@ fn dpad_presses_within_the_debounce_are_ignored() {
 
 #[test]
 fn grouped_counts_one_per_x_press_and_ignores_the_dpad() {
-    let mut rig = rig(switcher::method("grouped").unwrap());
+    let mut rig = rig(switcher::method("grouped", &Default::default()).unwrap());
     rig.send(Event::DPad(Direction::Up));
     assert_eq!(rig.session.mode(), Mode::TRANSLATE);
     for n in 1..=5 {
@@ -296,10 +297,7 @@ impl ModeSwitcher for Recorder {
         if *trigger == Trigger::Pause {
             let mut m = *cx.mode;
             m.set(Direction::Up, Some(Action::PitchUp));
-            return Decision::Switch {
-                mode: m,
-                initiator: Initiator::Llm,
-            };
+            return Decision::switch(m, Initiator::Llm);
         }
         Decision::Keep
     }

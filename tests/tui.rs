@@ -43,6 +43,7 @@ fn water_view() -> View {
         success: false,
         message: Some("Grasped the bottle cap".to_owned()),
         help: false,
+        predictor: None,
     }
 }
 

@@ -3,6 +3,7 @@
 
 pub mod action;
 pub mod grounding;
+pub mod learning;
 pub mod pose;
 pub mod scene;
 pub mod selection;
@@ -32,6 +33,8 @@ pub enum Initiator {
     Grouped,
     /// The heuristic baseline, at a kinematic event.
     Heuristic,
+    /// The offline `memory` method: the nearest stored example.
+    Memory,
 }
 
 impl Initiator {

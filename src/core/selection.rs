@@ -5,9 +5,42 @@
 use super::Initiator;
 use super::action::{Action, Direction, Mode};
 use serde::{Deserialize, Serialize};
+use std::time::Duration;
 
 /// The probability of each of a direction's actions, in group order, summing to 1.
 pub type Distribution = Vec<(Action, f64)>;
+
+/// A prediction as the session receives it: per direction (`Direction::ALL` order) the
+/// probability of each action of its group, or why that direction could not be read.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Prediction {
+    pub distributions: [Option<Distribution>; 4],
+    pub errors: [Option<String>; 4],
+    /// Time from request to answer.
+    pub latency: Duration,
+    /// Tokens the call used (prompt and completion), when the server said.
+    pub tokens: Option<u32>,
+    /// Served from the cache of identical prompts, without a call.
+    pub cached: bool,
+}
+
+impl Prediction {
+    /// A prediction that puts all probability on one mode (the `memory` method, tests).
+    pub fn certain(mode: &Mode) -> Prediction {
+        let mut p = Prediction::default();
+        for d in Direction::ALL {
+            if let Some(a) = mode.get(d) {
+                p.distributions[d.index()] = Some(
+                    d.group()
+                        .iter()
+                        .map(|g| (*g, if *g == a { 1.0 } else { 0.0 }))
+                        .collect(),
+                );
+            }
+        }
+        p
+    }
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

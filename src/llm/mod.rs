@@ -10,6 +10,7 @@ pub mod client;
 pub mod completion;
 pub mod config;
 pub mod letters;
+pub mod predict;
 pub mod schema;
 
 pub use client::{LlmClient, LlmError, Message, Role};

@@ -10,7 +10,13 @@ pub mod keyboard;
 use crate::arm::StopOnDrop;
 use crate::arm::sim::SimArm;
 use crate::config::Config;
-use crate::session::{Effect, Event, InputSource, Session, Setup};
+use crate::core::learning::Learning;
+use crate::llm::LlmClient;
+use crate::llm::predict::{predict, write_rules};
+use crate::prompt::Prompt;
+use crate::session::switcher::MethodSetup;
+use crate::session::{Effect, Event, InputSource, RequestId, Session, Setup};
+use crate::store::learning;
 use crate::store::task::Task;
 use crate::tui::theme::Theme;
 use crate::tui::{self};
@@ -18,9 +24,11 @@ use color_eyre::eyre::{Result, WrapErr};
 use crossterm::event::{Event as TermEvent, EventStream, KeyEventKind, KeyboardEnhancementFlags};
 use futures_util::StreamExt;
 use keyboard::{KeyCommand, KeyStick, command_for};
+use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tokio::signal::unix::{SignalKind, signal};
+use tokio::sync::mpsc::UnboundedSender;
 
 /// Frames are drawn at most this often (SSH links are slow).
 const FRAME: Duration = Duration::from_millis(33);
@@ -34,6 +42,104 @@ pub struct RunOptions {
     pub trial: Option<u32>,
     pub method: String,
     pub theme: Theme,
+    /// What the method starts from (prompts, settings, what was learned before).
+    pub method_setup: MethodSetup,
+    /// The LLM, or why there is none (lams then runs offline: LLM methods keep their mode).
+    pub llm: std::result::Result<LlmClient, String>,
+    /// Where the method's learning is saved (per participant and task).
+    pub learning_path: Option<PathBuf>,
+    /// Shown on the status line once the screen is up.
+    pub notices: Vec<String>,
+}
+
+/// The LLM calls in flight: each runs as its own task and answers through the channel, so the
+/// control loop never waits on one.
+struct LlmLink {
+    client: std::result::Result<LlmClient, String>,
+    calls: HashMap<RequestId, tokio::task::AbortHandle>,
+    answers: UnboundedSender<Event>,
+}
+
+impl LlmLink {
+    fn start(
+        &mut self,
+        id: RequestId,
+        call: impl std::future::Future<Output = Event> + Send + 'static,
+    ) {
+        let answers = self.answers.clone();
+        let handle = tokio::spawn(async move {
+            let _ = answers.send(call.await);
+        });
+        self.calls.retain(|_, h| !h.is_finished());
+        self.calls.insert(id, handle.abort_handle());
+    }
+
+    fn predict(&mut self, id: RequestId, prompt: Prompt) {
+        match self.client.clone() {
+            Ok(client) => self.start(id, async move {
+                let result = predict(&client, &prompt).await.map_err(|e| e.to_string());
+                Event::Predicted { id, result }
+            }),
+            Err(why) => {
+                let _ = self.answers.send(Event::Predicted {
+                    id,
+                    result: Err(why),
+                });
+            }
+        }
+    }
+
+    fn write_rules(&mut self, id: RequestId, prompt: Prompt) {
+        match self.client.clone() {
+            Ok(client) => self.start(id, async move {
+                let result = write_rules(&client, &prompt)
+                    .await
+                    .map_err(|e| e.to_string());
+                Event::RulesWritten { id, result }
+            }),
+            Err(why) => {
+                let _ = self.answers.send(Event::RulesWritten {
+                    id,
+                    result: Err(why),
+                });
+            }
+        }
+    }
+
+    fn cancel(&mut self, id: RequestId) {
+        if let Some(h) = self.calls.remove(&id) {
+            h.abort();
+        }
+    }
+}
+
+/// Saves learning files on a thread of their own, in order, so a slow disk never stalls the
+/// control loop.
+fn spawn_saver(path: PathBuf, task: String) -> std::sync::mpsc::Sender<Learning> {
+    let (tx, rx) = std::sync::mpsc::channel::<Learning>();
+    let spawned = std::thread::Builder::new()
+        .name("lams-save".into())
+        .spawn(move || {
+            while let Ok(mut learning) = rx.recv() {
+                // Only the newest of a burst matters.
+                while let Ok(newer) = rx.try_recv() {
+                    learning = newer;
+                }
+                match learning::save(&path, &task, &learning) {
+                    Ok(()) => tracing::info!(
+                        "saved {} rules, {} examples to {}",
+                        learning.rules.len(),
+                        learning.examples.len(),
+                        path.display()
+                    ),
+                    Err(e) => tracing::error!("{e}"),
+                }
+            }
+        });
+    if let Err(e) = spawned {
+        tracing::error!("no saver thread, learning will not be saved: {e}");
+    }
+    tx
 }
 
 pub fn run(opts: RunOptions) -> Result<()> {
@@ -67,6 +173,8 @@ fn restore_terminal(enhanced: bool) {
 struct App {
     session: Session,
     arm: StopOnDrop,
+    llm: LlmLink,
+    saver: Option<std::sync::mpsc::Sender<Learning>>,
     help: bool,
     dirty: bool,
     quit: bool,
@@ -94,6 +202,17 @@ impl App {
                     Ok(line) => tracing::info!(target: "lams::record", "{line}"),
                     Err(e) => tracing::warn!("could not serialise a log record: {e}"),
                 },
+                Effect::Predict { id, prompt } => self.llm.predict(id, prompt),
+                Effect::WriteRules { id, prompt } => self.llm.write_rules(id, prompt),
+                Effect::Cancel(id) => self.llm.cancel(id),
+                Effect::SaveLearning(learning) => match &self.saver {
+                    Some(tx) => {
+                        if tx.send(learning).is_err() {
+                            tracing::error!("the saver thread is gone; learning not saved");
+                        }
+                    }
+                    None => tracing::info!("learning not saved: no data folder"),
+                },
                 Effect::Redraw => self.dirty = true,
                 Effect::Quit => self.quit = true,
             }
@@ -115,13 +234,26 @@ async fn run_async(opts: RunOptions) -> Result<()> {
         control: config.control,
         stick: config.stick,
         speeds: config.speeds,
+        predictor: match &opts.llm {
+            Ok(c) => describe(c),
+            Err(why) => format!("offline: {why}"),
+        },
     };
-    let switcher =
-        crate::session::switcher::method(&opts.method).map_err(color_eyre::eyre::Report::msg)?;
+    let switcher = crate::session::switcher::method(&opts.method, &opts.method_setup)
+        .map_err(color_eyre::eyre::Report::msg)?;
+    let task_name = setup.task.name.clone();
     let session = Session::new(setup, switcher).wrap_err("cannot start the session")?;
+    let (answers, mut answers_rx) = tokio::sync::mpsc::unbounded_channel();
+    let saver = opts.learning_path.map(|p| spawn_saver(p, task_name));
     let mut app = App {
         session,
         arm,
+        llm: LlmLink {
+            client: opts.llm,
+            calls: HashMap::new(),
+            answers,
+        },
+        saver,
         help: false,
         dirty: true,
         quit: false,
@@ -168,6 +300,9 @@ async fn run_async(opts: RunOptions) -> Result<()> {
         "keyboard".into(),
     ));
     app.feed(Event::Start);
+    for n in opts.notices {
+        app.feed(Event::Notice(n));
+    }
 
     let period = Duration::from_secs_f64(1.0 / config.control.rate_hz);
     let mut tick = tokio::time::interval(period);
@@ -239,6 +374,7 @@ async fn run_async(opts: RunOptions) -> Result<()> {
                 }
                 None => app.feed(Event::Quit),
             },
+            Some(answer) = answers_rx.recv() => app.feed(answer),
             pad = pad_rx.recv(), if pad_open => match pad {
                 Some(ev) => feed_pad(&mut app, ev),
                 None => pad_open = false,
@@ -270,4 +406,14 @@ fn feed_pad(app: &mut App, ev: gamepad::PadEvent) {
 #[cfg(not(feature = "gamepad"))]
 fn feed_pad(_app: &mut App, ev: std::convert::Infallible) {
     match ev {}
+}
+
+/// "gpt-4o at 127.0.0.1:8080/v1", for the status line (never the key).
+pub fn describe(client: &LlmClient) -> String {
+    let c = client.config();
+    let url = c
+        .base_url
+        .trim_start_matches("https://")
+        .trim_start_matches("http://");
+    format!("{} at {}", c.model, url)
 }

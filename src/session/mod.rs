@@ -2,18 +2,26 @@
 //! no I/O, no async, time only from the events. The runtime, `bench` and the tests all drive
 //! it the same way.
 
+pub mod lams;
+pub mod memory;
 pub mod switcher;
 
 use crate::arm::{ArmCommand, ArmState};
 use crate::config::Control;
+use crate::core::learning::Learning;
 use crate::core::scene::{Scene, SceneEvent};
+use crate::core::selection::Prediction;
 use crate::core::twist::twist_for;
 use crate::core::{Action, Direction, Initiator, Mode, Speeds, Stick, StickResponse, Time, Twist};
+use crate::prompt::Prompt;
 use crate::store::task::{Task, TaskError};
-use crate::tui::view::{Highlight, LinkStatus, MotionState, View};
+use crate::tui::view::{Highlight, LinkStatus, MotionState, PredictorView, View};
 use serde::Serialize;
 use std::time::Duration;
 pub use switcher::{Context, Correction, Decision, ModeSwitcher, Trigger};
+
+/// Identifies an LLM request, so its answer finds its question (and a late one is dropped).
+pub type RequestId = u64;
 
 /// How long a changed direction stays highlighted.
 pub const HIGHLIGHT: Duration = Duration::from_secs(1);
@@ -58,12 +66,38 @@ pub enum Event {
     ArmLost(String),
     /// The arm refused a command (it is still connected).
     ArmRefused(String),
+    /// Something to tell the user (from outside the session: a file that could not be read).
+    Notice(String),
+    /// The answer to `Effect::Predict`: the letter probabilities, or what went wrong.
+    Predicted {
+        id: RequestId,
+        result: Result<Prediction, String>,
+    },
+    /// The answer to `Effect::WriteRules`: the rule writer's text, or what went wrong.
+    RulesWritten {
+        id: RequestId,
+        result: Result<String, String>,
+    },
     Quit,
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Effect {
     Arm(ArmCommand),
+    /// Ask the LLM for a mode; answer with `Event::Predicted` carrying the same id.
+    Predict {
+        id: RequestId,
+        prompt: Prompt,
+    },
+    /// Ask the LLM to rewrite the rules; answer with `Event::RulesWritten`.
+    WriteRules {
+        id: RequestId,
+        prompt: Prompt,
+    },
+    /// The answer to this request is no longer wanted.
+    Cancel(RequestId),
+    /// Save what the method learned (rules and examples) for this participant and task.
+    SaveLearning(Learning),
     Log(LogRecord),
     Redraw,
     Quit,
@@ -127,10 +161,53 @@ pub enum LogRecord {
         at_ms: u64,
         switches: u32,
     },
+    LlmRequest {
+        at_ms: u64,
+        id: RequestId,
+        kind: RequestKind,
+        prompt_hash: String,
+        prompt_chars: usize,
+    },
+    LlmAnswer {
+        at_ms: u64,
+        id: RequestId,
+        kind: RequestKind,
+        latency_ms: Option<u64>,
+        tokens: Option<u32>,
+        cached: bool,
+        error: Option<String>,
+        /// For mode requests: per direction, the action probabilities (`Direction::ALL` order).
+        #[serde(skip_serializing_if = "Option::is_none")]
+        prediction: Option<Box<Prediction>>,
+    },
+    RulesChanged {
+        at_ms: u64,
+        rules: Vec<String>,
+        examples: usize,
+    },
     Notice {
         at_ms: u64,
         message: String,
     },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RequestKind {
+    Mode,
+    Rules,
+}
+
+/// A mode request in flight, or an answer waiting for the pause mark.
+#[derive(Debug, Clone)]
+struct PendingMode {
+    id: Option<RequestId>,
+    sent_at: Time,
+    /// The answer is applied no earlier than this (the pause mark, when prefetching).
+    apply_at: Time,
+    /// A method that answered at once (from its cache, say).
+    decided: Option<Decision>,
+    answer: Option<Prediction>,
 }
 
 /// Everything a session needs besides its method.
@@ -144,6 +221,8 @@ pub struct Setup {
     pub control: Control,
     pub stick: StickResponse,
     pub speeds: Speeds,
+    /// Where the LLM predictor runs, or why there is none (shown on screen).
+    pub predictor: String,
 }
 
 pub struct Session {
@@ -179,6 +258,10 @@ pub struct Session {
     link: LinkStatus,
     success: bool,
     message: Option<String>,
+    next_request: RequestId,
+    pending_mode: Option<PendingMode>,
+    pending_rules: Option<RequestId>,
+    predictor: PredictorView,
 }
 
 /// The method's view of the session, borrowing fields one by one so the method itself can be
@@ -229,6 +312,10 @@ impl Session {
             link: LinkStatus::Connecting,
             success: false,
             message: None,
+            next_request: 1,
+            pending_mode: None,
+            pending_rules: None,
+            predictor: PredictorView::default(),
         })
     }
 
@@ -282,6 +369,7 @@ impl Session {
             Event::CycleGroup => self.cycle(&mut fx),
             Event::EStop => {
                 self.estop = true;
+                self.drop_pending_mode(&mut fx);
                 self.halt(StopReason::EStop, &mut fx);
                 fx.push(Effect::Arm(ArmCommand::EmergencyStop));
                 self.notice("EMERGENCY STOP: press Enter (or Start) to release", &mut fx);
@@ -322,6 +410,9 @@ impl Session {
                 self.rearm = true;
                 self.notice(&format!("Arm link lost: {reason}"), &mut fx);
             }
+            Event::Notice(message) => self.notice(&message, &mut fx),
+            Event::Predicted { id, result } => self.on_predicted(id, result, &mut fx),
+            Event::RulesWritten { id, result } => self.on_rules_written(id, result, &mut fx),
             Event::ArmRefused(reason) => {
                 self.notice(&format!("The arm refused a command: {reason}"), &mut fx)
             }
@@ -384,11 +475,22 @@ impl Session {
         if !self.moving
             && !self.adjusting
             && let Some(since) = self.neutral_since
-            && self.now.saturating_sub(since) >= self.setup.control.pause()
         {
-            self.neutral_since = None;
-            self.trigger(Trigger::Pause, fx);
+            let pause = self.setup.control.pause();
+            let prefetch = self.setup.control.prefetch && self.switcher.prefetches();
+            // With prefetch the stick at rest freezes the state, so the method is asked right
+            // after a short settle and its answer waits for the pause mark.
+            let ask_at = if prefetch {
+                self.setup.control.prefetch_settle().min(pause)
+            } else {
+                pause
+            };
+            if self.now.saturating_sub(since) >= ask_at {
+                self.neutral_since = None;
+                self.trigger_at(Trigger::Pause, since + pause, fx);
+            }
         }
+        self.apply_due(fx);
         let has_highlight = self
             .highlights
             .iter()
@@ -424,6 +526,8 @@ impl Session {
             return;
         }
         if !was_moving {
+            // Moving leaves the state a request was about.
+            self.drop_pending_mode(fx);
             self.commit_corrections(fx);
             self.moving = true;
             self.neutral_since = None;
@@ -495,6 +599,7 @@ impl Session {
             at: self.now,
         });
         self.adjusting = true;
+        self.drop_pending_mode(fx);
         self.neutral_since = None;
         fx.push(Effect::Log(LogRecord::ModeChange {
             at_ms: ms(self.now),
@@ -530,7 +635,7 @@ impl Session {
             added: 1,
             total: self.switches,
         }));
-        self.set_mode(next, Initiator::Grouped, fx);
+        self.set_mode(next, [Initiator::Grouped; 4], fx);
         if self.moving {
             let twist = twist_for(&self.mode, self.effective, &self.setup.speeds);
             fx.push(Effect::Arm(ArmCommand::Move(twist)));
@@ -560,29 +665,232 @@ impl Session {
         self.committed = self.mode;
         let decision = self.switcher.on_correction(&context!(self), &correction);
         self.apply(decision, fx);
+        self.save_learning(fx);
     }
 
     fn trigger(&mut self, trigger: Trigger, fx: &mut Vec<Effect>) {
+        self.trigger_at(trigger, self.now, fx);
+    }
+
+    /// Asks the method at `trigger`; whatever it decides takes effect no earlier than
+    /// `apply_at`. A new trigger supersedes a request still out.
+    fn trigger_at(&mut self, trigger: Trigger, apply_at: Time, fx: &mut Vec<Effect>) {
         fx.push(Effect::Log(LogRecord::Trigger {
             at_ms: ms(self.now),
             trigger: trigger.clone(),
         }));
+        self.drop_pending_mode(fx);
         let decision = self.switcher.on_trigger(&context!(self), &trigger);
+        match decision {
+            Decision::Keep => {}
+            Decision::Ask(prompt) => {
+                let id = self.request(RequestKind::Mode, &prompt, fx);
+                fx.push(Effect::Predict { id, prompt });
+                self.pending_mode = Some(PendingMode {
+                    id: Some(id),
+                    sent_at: self.now,
+                    apply_at,
+                    decided: None,
+                    answer: None,
+                });
+                self.predictor.querying_since = Some(self.now);
+                fx.push(Effect::Redraw);
+            }
+            d @ Decision::Switch { .. } if apply_at > self.now => {
+                self.pending_mode = Some(PendingMode {
+                    id: None,
+                    sent_at: self.now,
+                    apply_at,
+                    decided: Some(d),
+                    answer: None,
+                });
+            }
+            other => self.apply(other, fx),
+        }
+    }
+
+    fn request(&mut self, kind: RequestKind, prompt: &Prompt, fx: &mut Vec<Effect>) -> RequestId {
+        let id = self.next_request;
+        self.next_request += 1;
+        self.predictor.calls += 1;
+        fx.push(Effect::Log(LogRecord::LlmRequest {
+            at_ms: ms(self.now),
+            id,
+            kind,
+            prompt_hash: format!("{:016x}", prompt.hash()),
+            prompt_chars: prompt.len(),
+        }));
+        id
+    }
+
+    /// The state the request was about is gone (the user moved, adjusted by hand, or a new
+    /// trigger came): its answer must not be applied.
+    fn drop_pending_mode(&mut self, fx: &mut Vec<Effect>) {
+        if let Some(p) = self.pending_mode.take() {
+            if let Some(id) = p.id
+                && p.answer.is_none()
+            {
+                fx.push(Effect::Cancel(id));
+            }
+            self.predictor.querying_since = None;
+            fx.push(Effect::Redraw);
+        }
+    }
+
+    fn on_predicted(
+        &mut self,
+        id: RequestId,
+        result: Result<Prediction, String>,
+        fx: &mut Vec<Effect>,
+    ) {
+        let current = self
+            .pending_mode
+            .as_ref()
+            .is_some_and(|p| p.id == Some(id) && p.answer.is_none());
+        let latency = result.as_ref().ok().map(|p| p.latency);
+        fx.push(Effect::Log(LogRecord::LlmAnswer {
+            at_ms: ms(self.now),
+            id,
+            kind: RequestKind::Mode,
+            latency_ms: latency.map(|l| l.as_millis() as u64),
+            tokens: result.as_ref().ok().and_then(|p| p.tokens),
+            cached: result.as_ref().is_ok_and(|p| p.cached),
+            error: result.as_ref().err().cloned(),
+            prediction: result.as_ref().ok().cloned().map(Box::new),
+        }));
+        if !current {
+            // An answer for a state the user has since left.
+            return;
+        }
+        self.predictor.querying_since = None;
+        if let Some(l) = latency {
+            self.predictor.last_latency = Some(l);
+        }
+        match result {
+            Err(e) => {
+                self.pending_mode = None;
+                self.predictor.last_error = Some(e.clone());
+                self.notice(&format!("Prediction failed, mode unchanged: {e}"), fx);
+            }
+            Ok(prediction) => {
+                self.predictor.unread = Direction::ALL
+                    .into_iter()
+                    .filter(|d| prediction.errors[d.index()].is_some())
+                    .collect();
+                self.predictor.last_error = prediction.errors.iter().flatten().next().cloned();
+                if let Some(p) = self.pending_mode.as_mut() {
+                    p.answer = Some(prediction);
+                }
+                self.apply_due(fx);
+            }
+        }
+        fx.push(Effect::Redraw);
+    }
+
+    /// Applies a pending answer once its time has come and the stick is at rest.
+    fn apply_due(&mut self, fx: &mut Vec<Effect>) {
+        let due = self.pending_mode.as_ref().is_some_and(|p| {
+            self.now >= p.apply_at
+                && (p.decided.is_some() || p.answer.is_some())
+                && !self.moving
+                && !self.adjusting
+        });
+        if !due {
+            return;
+        }
+        let Some(p) = self.pending_mode.take() else {
+            return;
+        };
+        let decision = match (p.decided, p.answer) {
+            (Some(d), _) => d,
+            (None, Some(prediction)) => self.switcher.on_prediction(&context!(self), &prediction),
+            (None, None) => Decision::Keep,
+        };
+        let _ = p.sent_at;
         self.apply(decision, fx);
     }
 
+    fn on_rules_written(
+        &mut self,
+        id: RequestId,
+        result: Result<String, String>,
+        fx: &mut Vec<Effect>,
+    ) {
+        fx.push(Effect::Log(LogRecord::LlmAnswer {
+            at_ms: ms(self.now),
+            id,
+            kind: RequestKind::Rules,
+            latency_ms: None,
+            tokens: None,
+            cached: false,
+            error: result.as_ref().err().cloned(),
+            prediction: None,
+        }));
+        if self.pending_rules != Some(id) {
+            return;
+        }
+        self.pending_rules = None;
+        let outcome = match result {
+            Ok(text) => self.switcher.on_rules_written(&context!(self), &text),
+            Err(e) => Err(e),
+        };
+        if let Err(e) = outcome {
+            self.predictor.last_error = Some(format!("rule writing: {e}"));
+            self.notice(&format!("Rule writing failed, rules unchanged: {e}"), fx);
+        }
+        self.save_learning(fx);
+        fx.push(Effect::Redraw);
+    }
+
+    fn save_learning(&mut self, fx: &mut Vec<Effect>) {
+        if let Some(learning) = self.switcher.take_learning() {
+            fx.push(Effect::Log(LogRecord::RulesChanged {
+                at_ms: ms(self.now),
+                rules: learning.rules.clone(),
+                examples: learning.examples.len(),
+            }));
+            fx.push(Effect::SaveLearning(learning));
+        }
+    }
+
     fn apply(&mut self, decision: Decision, fx: &mut Vec<Effect>) {
-        if let Decision::Switch { mode, initiator } = decision {
-            self.set_mode(mode, initiator, fx);
-            if !initiator.is_user() {
-                // A new automatic mode: what the user did before no longer counts as "just
-                // executed".
-                self.last_executed = [None; 4];
+        match decision {
+            Decision::Keep => {}
+            Decision::Switch { mode, initiators } => {
+                self.set_mode(mode, initiators, fx);
+                if initiators.iter().all(|i| !i.is_user()) {
+                    // A new automatic mode: what the user did before no longer counts as "just
+                    // executed".
+                    self.last_executed = [None; 4];
+                }
+            }
+            Decision::Ask(prompt) => {
+                // Asked outside a trigger (after a correction, say): applied when it comes.
+                self.drop_pending_mode(fx);
+                let id = self.request(RequestKind::Mode, &prompt, fx);
+                fx.push(Effect::Predict { id, prompt });
+                self.pending_mode = Some(PendingMode {
+                    id: Some(id),
+                    sent_at: self.now,
+                    apply_at: self.now,
+                    decided: None,
+                    answer: None,
+                });
+                self.predictor.querying_since = Some(self.now);
+            }
+            Decision::WriteRules(prompt) => {
+                if let Some(old) = self.pending_rules.take() {
+                    // The new prompt holds every example, the old one's among them.
+                    fx.push(Effect::Cancel(old));
+                }
+                let id = self.request(RequestKind::Rules, &prompt, fx);
+                fx.push(Effect::WriteRules { id, prompt });
+                self.pending_rules = Some(id);
             }
         }
     }
 
-    fn set_mode(&mut self, mode: Mode, initiator: Initiator, fx: &mut Vec<Effect>) {
+    fn set_mode(&mut self, mode: Mode, initiators: [Initiator; 4], fx: &mut Vec<Effect>) {
         let directions = mode.changed_directions(&self.mode);
         self.mode = mode;
         self.committed = mode;
@@ -591,16 +899,27 @@ impl Session {
         }
         for d in &directions {
             self.highlights[d.index()] = Some(Highlight {
-                initiator,
+                initiator: initiators[d.index()],
                 at: self.now,
             });
         }
-        fx.push(Effect::Log(LogRecord::ModeChange {
-            at_ms: ms(self.now),
-            directions,
-            mode,
-            initiator,
-        }));
+        // One record per initiator, so the log says who changed what.
+        let mut by: Vec<(Initiator, Vec<Direction>)> = Vec::new();
+        for d in &directions {
+            let i = initiators[d.index()];
+            match by.iter_mut().find(|(x, _)| *x == i) {
+                Some((_, ds)) => ds.push(*d),
+                None => by.push((i, vec![*d])),
+            }
+        }
+        for (initiator, directions) in by {
+            fx.push(Effect::Log(LogRecord::ModeChange {
+                at_ms: ms(self.now),
+                directions,
+                mode,
+                initiator,
+            }));
+        }
         fx.push(Effect::Redraw);
     }
 
@@ -704,6 +1023,10 @@ impl Session {
             success: self.success,
             message: self.message.clone(),
             help: false,
+            predictor: self.switcher.prefetches_or_asks().then(|| PredictorView {
+                endpoint: self.setup.predictor.clone(),
+                ..self.predictor.clone()
+            }),
         }
     }
 }

@@ -1,10 +1,14 @@
-//! The methods that choose modes, behind one trait: the session asks them at its triggers and
-//! tells them about the user's corrections. This module ships the baselines without a
-//! predictor: Manual (D-pad only) and Grouped Mapping (X cycles four fixed modes).
+//! The methods that choose modes, behind one trait: the session asks them at its triggers,
+//! hands them the LLM's answers, and tells them about the user's corrections. This module has
+//! the trait and the baselines without a predictor: Manual (D-pad only) and Grouped Mapping
+//! (X cycles four fixed modes).
 
 use crate::arm::ArmState;
+use crate::core::learning::Learning;
 use crate::core::scene::Scene;
+use crate::core::selection::Prediction;
 use crate::core::{Action, Direction, GROUPED_MODES, Initiator, Mode, Time};
+use crate::prompt::Prompt;
 use crate::store::task::Task;
 use serde::Serialize;
 
@@ -49,7 +53,26 @@ pub struct Correction {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Decision {
     Keep,
-    Switch { mode: Mode, initiator: Initiator },
+    /// Set this mode; `initiators` says who chose each direction (`Direction::ALL` order).
+    Switch {
+        mode: Mode,
+        initiators: [Initiator; 4],
+    },
+    /// Ask the LLM for a mode with this prompt; the answer comes to `on_prediction`.
+    Ask(Prompt),
+    /// Ask the LLM to rewrite the rules with this prompt; the answer comes to
+    /// `on_rules_written`.
+    WriteRules(Prompt),
+}
+
+impl Decision {
+    /// A switch in which one initiator chose every direction.
+    pub fn switch(mode: Mode, initiator: Initiator) -> Decision {
+        Decision::Switch {
+            mode,
+            initiators: [initiator; 4],
+        }
+    }
 }
 
 pub trait ModeSwitcher: Send {
@@ -70,9 +93,31 @@ pub trait ModeSwitcher: Send {
     fn on_correction(&mut self, _cx: &Context, _correction: &Correction) -> Decision {
         Decision::Keep
     }
+    /// The LLM answered an `Ask`. Returns the mode to set (or `Keep`).
+    fn on_prediction(&mut self, _cx: &Context, _prediction: &Prediction) -> Decision {
+        Decision::Keep
+    }
+    /// The rule writer answered a `WriteRules` with this text. An error says why the answer
+    /// was not used (the rules stay as they were).
+    fn on_rules_written(&mut self, _cx: &Context, _text: &str) -> Result<(), String> {
+        Ok(())
+    }
+    /// Whether the method may be asked as soon as the stick is let go (its answer is applied at
+    /// the pause mark), so that a slow LLM costs no visible latency.
+    fn prefetches(&self) -> bool {
+        false
+    }
+    /// Whether the method asks an LLM (the screen then shows the predictor's state).
+    fn prefetches_or_asks(&self) -> bool {
+        self.prefetches()
+    }
     /// The rules the method has learned, in prompt order.
     fn rules(&self) -> Vec<String> {
         Vec::new()
+    }
+    /// What the method learned, when it changed since the last call: the session saves it.
+    fn take_learning(&mut self) -> Option<Learning> {
+        None
     }
 }
 
@@ -119,14 +164,59 @@ impl ModeSwitcher for Grouped {
 }
 
 /// The methods lams knows, by name.
-pub const METHODS: &[&str] = &["manual", "grouped"];
+pub const METHODS: &[&str] = &[
+    "manual",
+    "grouped",
+    "lams",
+    "static-llm",
+    "top-action",
+    "num-state",
+    "direct-examples",
+    "memory",
+];
 
-pub fn method(name: &str) -> Result<Box<dyn ModeSwitcher>, String> {
+/// Whether a method asks an LLM.
+pub fn uses_llm(name: &str) -> bool {
+    super::lams::Variant::from_name(name).is_some()
+}
+
+/// What the methods that learn or ask need besides their name.
+#[derive(Clone)]
+pub struct MethodSetup {
+    pub prompts: crate::prompt::Prompts,
+    pub lams: super::lams::LamsConfig,
+    /// What was learned before, for this participant and task.
+    pub learning: Learning,
+}
+
+impl Default for MethodSetup {
+    fn default() -> Self {
+        MethodSetup {
+            prompts: crate::prompt::Prompts::builtin(),
+            lams: super::lams::LamsConfig::default(),
+            learning: Learning::default(),
+        }
+    }
+}
+
+pub fn method(name: &str, setup: &MethodSetup) -> Result<Box<dyn ModeSwitcher>, String> {
+    if let Some(variant) = super::lams::Variant::from_name(name) {
+        return Ok(Box::new(super::lams::Lams::new(
+            variant,
+            setup.prompts.clone(),
+            setup.lams,
+            setup.learning.clone(),
+        )));
+    }
     match name {
         "manual" => Ok(Box::new(Manual {
             start: Mode::TRANSLATE,
         })),
         "grouped" => Ok(Box::new(Grouped::default())),
+        "memory" => Ok(Box::new(super::memory::Memory::new(
+            setup.lams.grounding,
+            setup.learning.clone(),
+        ))),
         other => Err(format!(
             "unknown method '{other}'; methods: {}",
             METHODS.join(", ")

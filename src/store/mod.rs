@@ -1,6 +1,7 @@
 //! The files lams reads and writes: task definitions so far; rule and example files, session
 //! logs and config belong here too.
 
+pub mod learning;
 pub mod task;
 
 pub use task::{Layout, LineCol, ObjectSpec, Task, TaskError};

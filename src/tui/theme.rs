@@ -346,7 +346,7 @@ impl Default for Theme {
 
 fn highlight_colour(p: &Palette, initiator: Initiator) -> Color {
     match initiator {
-        Initiator::Llm | Initiator::Heuristic => p.highlight_auto,
+        Initiator::Llm | Initiator::Heuristic | Initiator::Memory => p.highlight_auto,
         Initiator::SecondChoice => p.highlight_second,
         Initiator::Manual | Initiator::Grouped => p.highlight_manual,
     }
@@ -355,7 +355,7 @@ fn highlight_colour(p: &Palette, initiator: Initiator) -> Color {
 /// Without colour, who changed a direction is told apart by a modifier of its own.
 fn mono(initiator: Initiator) -> Modifier {
     match initiator {
-        Initiator::Llm | Initiator::Heuristic => Modifier::empty(),
+        Initiator::Llm | Initiator::Heuristic | Initiator::Memory => Modifier::empty(),
         Initiator::SecondChoice => Modifier::UNDERLINED,
         Initiator::Manual | Initiator::Grouped => Modifier::BOLD,
     }

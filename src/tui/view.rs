@@ -73,4 +73,23 @@ pub struct View {
     pub message: Option<String>,
     /// The key-help overlay is open.
     pub help: bool,
+    /// The LLM predictor's state, for methods that have one.
+    pub predictor: Option<PredictorView>,
+}
+
+/// What the screen shows of the LLM predictor.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PredictorView {
+    /// A mode request is out since then.
+    pub querying_since: Option<Time>,
+    /// Time the last answer took.
+    pub last_latency: Option<std::time::Duration>,
+    /// The last failure (a call that failed, or a direction that could not be read).
+    pub last_error: Option<String>,
+    /// Directions the last answer did not cover (they kept their mapping).
+    pub unread: Vec<crate::core::Direction>,
+    /// Requests made so far (mode and rules).
+    pub calls: u32,
+    /// Where the predictor runs, e.g. "gpt-4o at 127.0.0.1:8080", or why there is none.
+    pub endpoint: String,
 }

@@ -1,0 +1,341 @@
+//! The LLM methods: LAMS (rules learned from corrections), its ablations (Top-Action,
+//! Num-State, Direct-Examples) and the Static LLM baseline, all one `ModeSwitcher` that differs
+//! only in what it puts in the prompt, how it selects, and what it learns.
+
+use super::switcher::{Context, Correction, Decision, ModeSwitcher, Trigger};
+use crate::core::grounding::{GroundedState, GroundingConfig, Style};
+use crate::core::learning::{Example, Learning, parse_rules};
+use crate::core::selection::{Prediction, SelectionConfig, select};
+use crate::core::{Initiator, Mode};
+use crate::prompt::Prompts;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// Which of the LLM methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Variant {
+    /// The full method: rules from corrections, second choice, phrases.
+    Lams,
+    /// No rules: never learns.
+    StaticLlm,
+    /// Always the most likely action (no second choice).
+    TopAction,
+    /// Signed numbers instead of phrases in the state.
+    NumState,
+    /// The examples themselves in the prompt instead of rules.
+    DirectExamples,
+}
+
+impl Variant {
+    pub const ALL: [Variant; 5] = [
+        Variant::Lams,
+        Variant::StaticLlm,
+        Variant::TopAction,
+        Variant::NumState,
+        Variant::DirectExamples,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Lams => "lams",
+            Variant::StaticLlm => "static-llm",
+            Variant::TopAction => "top-action",
+            Variant::NumState => "num-state",
+            Variant::DirectExamples => "direct-examples",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Variant> {
+        Variant::ALL.into_iter().find(|v| v.name() == name)
+    }
+
+    fn style(self) -> Style {
+        if self == Variant::NumState {
+            Style::Numbers
+        } else {
+            Style::Phrases
+        }
+    }
+
+    fn writes_rules(self) -> bool {
+        matches!(self, Variant::Lams | Variant::TopAction | Variant::NumState)
+    }
+
+    fn learns(self) -> bool {
+        self != Variant::StaticLlm
+    }
+}
+
+/// Settings of the LLM methods.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LamsConfig {
+    pub grounding: GroundingConfig,
+    pub selection: SelectionConfig,
+    /// The rule list R never grows beyond this.
+    pub max_rules: usize,
+    /// The rule writer sees at most this many of the latest examples.
+    pub max_examples_for_rules: usize,
+    /// Seeds the shuffles of rules and examples, so a run can be repeated.
+    pub seed: u64,
+}
+
+impl Default for LamsConfig {
+    fn default() -> Self {
+        LamsConfig {
+            grounding: GroundingConfig::default(),
+            selection: SelectionConfig::default(),
+            max_rules: 12,
+            max_examples_for_rules: 40,
+            seed: 0x1a45,
+        }
+    }
+}
+
+/// Identical prompts are answered from here, without a call.
+const CACHE_SIZE: usize = 256;
+
+pub struct Lams {
+    variant: Variant,
+    prompts: Prompts,
+    cfg: LamsConfig,
+    learning: Learning,
+    /// The order the rules (or, for Direct-Examples, the examples) stand in the prompt. It
+    /// changes only when they change, so the prompt's prefix stays byte-identical between
+    /// predictions and servers' prompt caches hit.
+    order: Vec<usize>,
+    rng: u64,
+    /// The state of the last prediction: corrections become examples with it.
+    last_state: Option<(String, GroundedState)>,
+    /// The hash of the prompt whose answer is awaited.
+    asked: Option<u64>,
+    cache: HashMap<u64, Prediction>,
+    dirty: bool,
+}
+
+impl Lams {
+    pub fn new(variant: Variant, prompts: Prompts, cfg: LamsConfig, learning: Learning) -> Lams {
+        let mut lams = Lams {
+            variant,
+            prompts,
+            rng: cfg.seed ^ 0x9e37_79b9_7f4a_7c15,
+            cfg,
+            learning,
+            order: Vec::new(),
+            last_state: None,
+            asked: None,
+            cache: HashMap::new(),
+            dirty: false,
+        };
+        if !variant.learns() {
+            lams.learning = Learning::default();
+        }
+        lams.learning.rules.truncate(cfg.max_rules);
+        lams.reshuffle();
+        lams
+    }
+
+    pub fn learning(&self) -> &Learning {
+        &self.learning
+    }
+
+    /// splitmix64: a small, seeded generator for the shuffles.
+    fn next_u64(&mut self) -> u64 {
+        self.rng = self.rng.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.rng;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    fn shuffled(&mut self, n: usize) -> Vec<usize> {
+        let mut v: Vec<usize> = (0..n).collect();
+        for i in (1..n).rev() {
+            let j = (self.next_u64() % (i as u64 + 1)) as usize;
+            v.swap(i, j);
+        }
+        v
+    }
+
+    fn reshuffle(&mut self) {
+        let n = if self.variant == Variant::DirectExamples {
+            self.learning.examples.len()
+        } else {
+            self.learning.rules.len()
+        };
+        self.order = self.shuffled(n);
+    }
+
+    fn prompt_rules(&self) -> Vec<String> {
+        if !self.variant.writes_rules() {
+            return Vec::new();
+        }
+        self.order
+            .iter()
+            .filter_map(|i| self.learning.rules.get(*i).cloned())
+            .collect()
+    }
+
+    fn prompt_examples(&self) -> Vec<Example> {
+        if self.variant != Variant::DirectExamples {
+            return Vec::new();
+        }
+        self.order
+            .iter()
+            .filter_map(|i| self.learning.examples.get(*i).cloned())
+            .collect()
+    }
+
+    fn state(&self, cx: &Context) -> (String, GroundedState) {
+        let (pose, gripper) = cx.arm.map_or((cx.task.start, cx.task.start_gripper), |a| {
+            (a.pose, a.gripper)
+        });
+        let grounded = GroundedState::new(cx.scene, &pose, gripper, &self.cfg.grounding);
+        (
+            grounded.text(&cx.task.description, self.variant.style()),
+            grounded,
+        )
+    }
+
+    fn decide(&self, cx: &Context, prediction: &Prediction) -> Decision {
+        let mut selection = self.cfg.selection;
+        if self.variant == Variant::TopAction {
+            selection.top_action = true;
+        }
+        let (mode, choices) = select(
+            cx.mode,
+            &prediction.distributions,
+            cx.last_executed,
+            &selection,
+        );
+        let initiators = choices.map(|c| c.map_or(Initiator::Llm, |c| c.initiator));
+        Decision::Switch { mode, initiators }
+    }
+}
+
+impl ModeSwitcher for Lams {
+    fn name(&self) -> &'static str {
+        self.variant.name()
+    }
+
+    fn start_mode(&self) -> Mode {
+        Mode::TRANSLATE
+    }
+
+    fn on_trigger(&mut self, cx: &Context, _trigger: &Trigger) -> Decision {
+        let (text, grounded) = self.state(cx);
+        let prompt = match self.prompts.prediction(
+            self.variant.style(),
+            &self.cfg.grounding,
+            &self.prompt_rules(),
+            &self.prompt_examples(),
+            &text,
+        ) {
+            Ok(p) => p,
+            // Templates are checked at start-up; should one still fail, keep the mode.
+            Err(e) => {
+                tracing::error!("cannot build the prompt: {e}");
+                return Decision::Keep;
+            }
+        };
+        self.last_state = Some((text, grounded));
+        let hash = prompt.hash();
+        if let Some(cached) = self.cache.get(&hash) {
+            let mut p = cached.clone();
+            p.cached = true;
+            return self.decide(cx, &p);
+        }
+        self.asked = Some(hash);
+        Decision::Ask(prompt)
+    }
+
+    fn on_prediction(&mut self, cx: &Context, prediction: &Prediction) -> Decision {
+        if let Some(hash) = self.asked.take()
+            && prediction.errors.iter().all(Option::is_none)
+        {
+            if self.cache.len() >= CACHE_SIZE {
+                self.cache.clear();
+            }
+            self.cache.insert(hash, prediction.clone());
+        }
+        self.decide(cx, prediction)
+    }
+
+    fn on_correction(&mut self, cx: &Context, correction: &Correction) -> Decision {
+        if !self.variant.learns() {
+            return Decision::Keep;
+        }
+        let corrections: Vec<_> = correction
+            .changed
+            .iter()
+            .filter_map(|(d, a)| a.map(|a| (*d, a)))
+            .collect();
+        if corrections.is_empty() {
+            return Decision::Keep;
+        }
+        let (state, grounded) = self.last_state.clone().unwrap_or_else(|| self.state(cx));
+        self.learning.examples.push(Example {
+            state,
+            grounded: Some(grounded),
+            corrections,
+        });
+        self.dirty = true;
+        if !self.variant.writes_rules() {
+            self.reshuffle();
+            return Decision::Keep;
+        }
+        let start = self
+            .learning
+            .examples
+            .len()
+            .saturating_sub(self.cfg.max_examples_for_rules);
+        let order = self.shuffled(self.learning.examples.len() - start);
+        let shuffled: Vec<Example> = order
+            .iter()
+            .map(|i| self.learning.examples[start + *i].clone())
+            .collect();
+        match self
+            .prompts
+            .rule_writing(&self.learning.rules, &shuffled, self.cfg.max_rules)
+        {
+            Ok(prompt) => Decision::WriteRules(prompt),
+            Err(e) => {
+                tracing::error!("cannot build the rule-writing prompt: {e}");
+                Decision::Keep
+            }
+        }
+    }
+
+    fn on_rules_written(&mut self, _cx: &Context, text: &str) -> Result<(), String> {
+        let rules = parse_rules(text, self.cfg.max_rules);
+        if rules.is_empty() {
+            return Err("the rule writer's answer held no rules".into());
+        }
+        if rules != self.learning.rules {
+            self.learning.rules = rules;
+            self.reshuffle();
+            self.dirty = true;
+        }
+        Ok(())
+    }
+
+    fn prefetches(&self) -> bool {
+        true
+    }
+
+    fn rules(&self) -> Vec<String> {
+        if self.variant == Variant::DirectExamples {
+            return self
+                .prompt_examples()
+                .iter()
+                .map(|e| format!("example: {}", e.answer()))
+                .collect();
+        }
+        self.prompt_rules()
+    }
+
+    fn take_learning(&mut self) -> Option<Learning> {
+        std::mem::take(&mut self.dirty).then(|| self.learning.clone())
+    }
+}
