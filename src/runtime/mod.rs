@@ -3,32 +3,28 @@
 //! Every way out — quit, Ctrl-C, SIGTERM, SIGHUP, an error, a panic — stops the arm first and
 //! restores the terminal.
 
+pub mod engine;
 #[cfg(feature = "gamepad")]
 pub mod gamepad;
+pub mod headless;
 pub mod keyboard;
 
-use crate::arm::StopOnDrop;
 use crate::arm::sim::SimArm;
 use crate::config::Config;
-use crate::core::learning::Learning;
 use crate::llm::LlmClient;
-use crate::llm::predict::{predict, write_rules};
-use crate::prompt::Prompt;
 use crate::session::switcher::MethodSetup;
-use crate::session::{Effect, Event, InputSource, RequestId, Session, Setup};
-use crate::store::learning;
+use crate::session::{Event, InputSource};
 use crate::store::task::Task;
+use engine::{Engine, EngineOptions};
 use crate::tui::theme::Theme;
 use crate::tui::{self};
 use color_eyre::eyre::{Result, WrapErr};
 use crossterm::event::{Event as TermEvent, EventStream, KeyEventKind, KeyboardEnhancementFlags};
 use futures_util::StreamExt;
 use keyboard::{KeyCommand, KeyStick, command_for};
-use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tokio::signal::unix::{SignalKind, signal};
-use tokio::sync::mpsc::UnboundedSender;
 
 /// Frames are drawn at most this often (SSH links are slow).
 const FRAME: Duration = Duration::from_millis(33);
@@ -50,96 +46,6 @@ pub struct RunOptions {
     pub learning_path: Option<PathBuf>,
     /// Shown on the status line once the screen is up.
     pub notices: Vec<String>,
-}
-
-/// The LLM calls in flight: each runs as its own task and answers through the channel, so the
-/// control loop never waits on one.
-struct LlmLink {
-    client: std::result::Result<LlmClient, String>,
-    calls: HashMap<RequestId, tokio::task::AbortHandle>,
-    answers: UnboundedSender<Event>,
-}
-
-impl LlmLink {
-    fn start(
-        &mut self,
-        id: RequestId,
-        call: impl std::future::Future<Output = Event> + Send + 'static,
-    ) {
-        let answers = self.answers.clone();
-        let handle = tokio::spawn(async move {
-            let _ = answers.send(call.await);
-        });
-        self.calls.retain(|_, h| !h.is_finished());
-        self.calls.insert(id, handle.abort_handle());
-    }
-
-    fn predict(&mut self, id: RequestId, prompt: Prompt) {
-        match self.client.clone() {
-            Ok(client) => self.start(id, async move {
-                let result = predict(&client, &prompt).await.map_err(|e| e.to_string());
-                Event::Predicted { id, result }
-            }),
-            Err(why) => {
-                let _ = self.answers.send(Event::Predicted {
-                    id,
-                    result: Err(why),
-                });
-            }
-        }
-    }
-
-    fn write_rules(&mut self, id: RequestId, prompt: Prompt) {
-        match self.client.clone() {
-            Ok(client) => self.start(id, async move {
-                let result = write_rules(&client, &prompt)
-                    .await
-                    .map_err(|e| e.to_string());
-                Event::RulesWritten { id, result }
-            }),
-            Err(why) => {
-                let _ = self.answers.send(Event::RulesWritten {
-                    id,
-                    result: Err(why),
-                });
-            }
-        }
-    }
-
-    fn cancel(&mut self, id: RequestId) {
-        if let Some(h) = self.calls.remove(&id) {
-            h.abort();
-        }
-    }
-}
-
-/// Saves learning files on a thread of their own, in order, so a slow disk never stalls the
-/// control loop.
-fn spawn_saver(path: PathBuf, task: String) -> std::sync::mpsc::Sender<Learning> {
-    let (tx, rx) = std::sync::mpsc::channel::<Learning>();
-    let spawned = std::thread::Builder::new()
-        .name("lams-save".into())
-        .spawn(move || {
-            while let Ok(mut learning) = rx.recv() {
-                // Only the newest of a burst matters.
-                while let Ok(newer) = rx.try_recv() {
-                    learning = newer;
-                }
-                match learning::save(&path, &task, &learning) {
-                    Ok(()) => tracing::info!(
-                        "saved {} rules, {} examples to {}",
-                        learning.rules.len(),
-                        learning.examples.len(),
-                        path.display()
-                    ),
-                    Err(e) => tracing::error!("{e}"),
-                }
-            }
-        });
-    if let Err(e) = spawned {
-        tracing::error!("no saver thread, learning will not be saved: {e}");
-    }
-    tx
 }
 
 pub fn run(opts: RunOptions) -> Result<()> {
@@ -170,94 +76,26 @@ fn restore_terminal(enhanced: bool) {
     ratatui::restore();
 }
 
-struct App {
-    session: Session,
-    arm: StopOnDrop,
-    llm: LlmLink,
-    saver: Option<std::sync::mpsc::Sender<Learning>>,
-    help: bool,
-    dirty: bool,
-    quit: bool,
-}
-
-impl App {
-    fn feed(&mut self, event: Event) {
-        let effects = self.session.handle(event);
-        self.perform(effects, true);
-    }
-
-    fn perform(&mut self, effects: Vec<Effect>, report_failures: bool) {
-        for effect in effects {
-            match effect {
-                Effect::Arm(command) => {
-                    if let Err(e) = self.arm.send(&command) {
-                        tracing::warn!("arm command {command:?} failed: {e}");
-                        if report_failures {
-                            let follow = self.session.handle(crate::lockstep::arm_error_event(e));
-                            self.perform(follow, false);
-                        }
-                    }
-                }
-                Effect::Log(record) => match serde_json::to_string(&record) {
-                    Ok(line) => tracing::info!(target: "lams::record", "{line}"),
-                    Err(e) => tracing::warn!("could not serialise a log record: {e}"),
-                },
-                Effect::Predict { id, prompt } => self.llm.predict(id, prompt),
-                Effect::WriteRules { id, prompt } => self.llm.write_rules(id, prompt),
-                Effect::Cancel(id) => self.llm.cancel(id),
-                Effect::SaveLearning(learning) => match &self.saver {
-                    Some(tx) => {
-                        if tx.send(learning).is_err() {
-                            tracing::error!("the saver thread is gone; learning not saved");
-                        }
-                    }
-                    None => tracing::info!("learning not saved: no data folder"),
-                },
-                Effect::Redraw => self.dirty = true,
-                Effect::Quit => self.quit = true,
-            }
-        }
-    }
-}
-
 async fn run_async(opts: RunOptions) -> Result<()> {
     let t0 = Instant::now();
     let now = move || t0.elapsed();
     let config = opts.config;
     let sim = SimArm::new(config.sim, opts.task.start, opts.task.start_gripper).starting_at(now());
-    let arm = StopOnDrop(Box::new(sim));
-    let setup = Setup {
+    let (mut app, mut answers_rx) = Engine::new(EngineOptions {
         task: opts.task,
         layout: opts.layout,
         trial: opts.trial,
-        arm: arm.name().to_string(),
+        method: opts.method,
+        method_setup: opts.method_setup,
         control: config.control,
         stick: config.stick,
         speeds: config.speeds,
-        predictor: match &opts.llm {
-            Ok(c) => describe(c),
-            Err(why) => format!("offline: {why}"),
-        },
-    };
-    let switcher = crate::session::switcher::method(&opts.method, &opts.method_setup)
-        .map_err(color_eyre::eyre::Report::msg)?;
-    let task_name = setup.task.name.clone();
-    let session = Session::new(setup, switcher).wrap_err("cannot start the session")?;
-    let (answers, mut answers_rx) = tokio::sync::mpsc::unbounded_channel();
-    let saver = opts.learning_path.map(|p| spawn_saver(p, task_name));
-    let mut app = App {
-        session,
-        arm,
-        llm: LlmLink {
-            client: opts.llm,
-            calls: HashMap::new(),
-            answers,
-        },
-        saver,
-        help: false,
-        dirty: true,
-        quit: false,
-    };
+        arm: Box::new(sim),
+        llm: opts.llm,
+        learning_path: opts.learning_path,
+    })
+    .wrap_err("cannot start the session")?;
+    let mut help = false;
 
     let mut sigterm = signal(SignalKind::terminate())?;
     let mut sighup = signal(SignalKind::hangup())?;
@@ -313,16 +151,13 @@ async fn run_async(opts: RunOptions) -> Result<()> {
         tokio::select! {
             _ = tick.tick() => {
                 let t = now();
-                match app.arm.poll(t) {
-                    Ok(state) => app.feed(Event::Arm(state)),
-                    Err(e) => app.feed(crate::lockstep::arm_error_event(e)),
-                }
+                app.poll_arm(t);
                 let stick = keys.stick(t);
                 app.feed(Event::Stick(InputSource::Keyboard, stick));
                 app.feed(Event::Tick(t));
                 if app.dirty && last_draw.is_none_or(|d| d.elapsed() >= FRAME) {
                     let mut view = app.session.view();
-                    view.help = app.help;
+                    view.help = help;
                     terminal.draw(|f| tui::render(&view, &opts.theme, f))?;
                     app.dirty = false;
                     last_draw = Some(Instant::now());
@@ -334,7 +169,7 @@ async fn run_async(opts: RunOptions) -> Result<()> {
                     let t = now();
                     match command {
                         KeyCommand::Push(d) => {
-                            if !app.help {
+                            if !help {
                                 keys.key(d, key.kind, t);
                             }
                         }
@@ -347,17 +182,17 @@ async fn run_async(opts: RunOptions) -> Result<()> {
                         }
                         KeyCommand::ReleaseStop => app.feed(Event::ReleaseStop),
                         KeyCommand::ToggleHelp => {
-                            app.help = !app.help;
+                            help = !help;
                             keys.release_all();
                             app.dirty = true;
                         }
                         KeyCommand::CloseHelp => {
-                            app.help = false;
+                            help = false;
                             app.dirty = true;
                         }
                         KeyCommand::Quit => {
-                            if app.help && key.code != crossterm::event::KeyCode::Char('c') {
-                                app.help = false;
+                            if help && key.code != crossterm::event::KeyCode::Char('c') {
+                                help = false;
                                 app.dirty = true;
                             } else {
                                 app.feed(Event::Quit);
@@ -389,7 +224,7 @@ async fn run_async(opts: RunOptions) -> Result<()> {
 }
 
 #[cfg(feature = "gamepad")]
-fn feed_pad(app: &mut App, ev: gamepad::PadEvent) {
+fn feed_pad(app: &mut Engine, ev: gamepad::PadEvent) {
     use gamepad::PadEvent;
     match ev {
         PadEvent::Connected(name) => app.feed(Event::InputConnected(InputSource::Gamepad, name)),
@@ -404,16 +239,7 @@ fn feed_pad(app: &mut App, ev: gamepad::PadEvent) {
 }
 
 #[cfg(not(feature = "gamepad"))]
-fn feed_pad(_app: &mut App, ev: std::convert::Infallible) {
+fn feed_pad(_app: &mut Engine, ev: std::convert::Infallible) {
     match ev {}
 }
 
-/// "gpt-4o at 127.0.0.1:8080/v1", for the status line (never the key).
-pub fn describe(client: &LlmClient) -> String {
-    let c = client.config();
-    let url = c
-        .base_url
-        .trim_start_matches("https://")
-        .trim_start_matches("http://");
-    format!("{} at {}", c.model, url)
-}

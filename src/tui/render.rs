@@ -12,7 +12,7 @@ use ratatui::widgets::{Block, BorderType, Paragraph, Wrap};
 
 use crate::core::Initiator;
 use crate::tui::theme::Theme;
-use crate::tui::view::{LinkStatus, MotionState, View};
+use crate::tui::view::{LinkStatus, MotionState, PredictorView, View};
 use crate::tui::{help, mode_map};
 
 /// Smallest terminal the compact layout fits in.
@@ -275,7 +275,34 @@ fn status_line<'a>(view: &'a View, theme: &Theme, compact: bool) -> Line<'a> {
             spans.push(Span::raw(view.inputs.join(", ")));
         }
     }
+    if let Some(p) = &view.predictor {
+        spans.push(sep());
+        spans.push(predictor_span(view, p, theme, compact));
+    }
     Line::from(spans)
+}
+
+/// The LLM predictor's state: asking (and for how long), the last failure, or the last
+/// answer's latency.
+fn predictor_span<'a>(view: &View, p: &PredictorView, theme: &Theme, compact: bool) -> Span<'a> {
+    if let Some(since) = p.querying_since {
+        let secs = view.now.saturating_sub(since).as_secs_f64();
+        return Span::styled(format!("LLM asking {secs:.1} s"), theme.warning());
+    }
+    if p.endpoint.starts_with("offline") {
+        let text = if compact { "LLM offline".to_string() } else { format!("LLM {}", p.endpoint) };
+        return Span::styled(text, theme.warning());
+    }
+    if let Some(e) = &p.last_error {
+        let text = if compact { "LLM error".to_string() } else { format!("LLM error: {e}") };
+        return Span::styled(text, theme.error());
+    }
+    match p.last_latency {
+        Some(l) if compact => Span::styled(format!("LLM {} ms", l.as_millis()), theme.muted()),
+        Some(l) => Span::styled(format!("LLM {} ms ({})", l.as_millis(), p.endpoint), theme.muted()),
+        None if compact => Span::styled("LLM ready", theme.muted()),
+        None => Span::styled(format!("LLM {}", p.endpoint), theme.muted()),
+    }
 }
 
 fn render_counter(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {

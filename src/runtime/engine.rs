@@ -1,0 +1,232 @@
+//! The part of the runtime that needs no terminal: the session, the arm, the LLM calls in
+//! flight and the saver, with the effects performed. The terminal loop drives it; tests drive
+//! it headless with real time and a real (mock) LLM server.
+
+use crate::arm::{ArmBackend, StopOnDrop};
+use crate::config::Control;
+use crate::core::learning::Learning;
+use crate::core::{Speeds, StickResponse};
+use crate::llm::LlmClient;
+use crate::llm::predict::{predict, write_rules};
+use crate::prompt::Prompt;
+use crate::session::switcher::MethodSetup;
+use crate::session::{Effect, Event, RequestId, Session, Setup};
+use crate::store::learning;
+use crate::store::task::{Task, TaskError};
+use std::collections::HashMap;
+use std::path::PathBuf;
+use tokio::sync::mpsc::{UnboundedReceiver, UnboundedSender};
+
+/// Everything a `Engine` is made from.
+pub struct EngineOptions {
+    pub task: Task,
+    pub layout: usize,
+    pub trial: Option<u32>,
+    pub method: String,
+    pub method_setup: MethodSetup,
+    pub control: Control,
+    pub stick: StickResponse,
+    pub speeds: Speeds,
+    pub arm: Box<dyn ArmBackend>,
+    /// The LLM, or why there is none (LLM methods then keep their mode and say so).
+    pub llm: Result<LlmClient, String>,
+    /// Where the method's learning is saved (per participant and task).
+    pub learning_path: Option<PathBuf>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    #[error("{0}")]
+    Method(String),
+    #[error(transparent)]
+    Task(#[from] TaskError),
+}
+
+/// The LLM calls in flight: each runs as its own task and answers through the channel, so the
+/// control loop never waits on one.
+pub(crate) struct LlmLink {
+    client: std::result::Result<LlmClient, String>,
+    calls: HashMap<RequestId, tokio::task::AbortHandle>,
+    answers: UnboundedSender<Event>,
+}
+
+impl LlmLink {
+    fn start(
+        &mut self,
+        id: RequestId,
+        call: impl std::future::Future<Output = Event> + Send + 'static,
+    ) {
+        let answers = self.answers.clone();
+        let handle = tokio::spawn(async move {
+            let _ = answers.send(call.await);
+        });
+        self.calls.retain(|_, h| !h.is_finished());
+        self.calls.insert(id, handle.abort_handle());
+    }
+
+    fn predict(&mut self, id: RequestId, prompt: Prompt) {
+        match self.client.clone() {
+            Ok(client) => self.start(id, async move {
+                let result = predict(&client, &prompt).await.map_err(|e| e.to_string());
+                Event::Predicted { id, result }
+            }),
+            Err(why) => {
+                let _ = self.answers.send(Event::Predicted {
+                    id,
+                    result: Err(why),
+                });
+            }
+        }
+    }
+
+    fn write_rules(&mut self, id: RequestId, prompt: Prompt) {
+        match self.client.clone() {
+            Ok(client) => self.start(id, async move {
+                let result = write_rules(&client, &prompt)
+                    .await
+                    .map_err(|e| e.to_string());
+                Event::RulesWritten { id, result }
+            }),
+            Err(why) => {
+                let _ = self.answers.send(Event::RulesWritten {
+                    id,
+                    result: Err(why),
+                });
+            }
+        }
+    }
+
+    fn cancel(&mut self, id: RequestId) {
+        if let Some(h) = self.calls.remove(&id) {
+            h.abort();
+        }
+    }
+}
+
+/// Saves learning files on a thread of their own, in order, so a slow disk never stalls the
+/// control loop.
+fn spawn_saver(path: PathBuf, task: String) -> std::sync::mpsc::Sender<Learning> {
+    let (tx, rx) = std::sync::mpsc::channel::<Learning>();
+    let spawned = std::thread::Builder::new()
+        .name("lams-save".into())
+        .spawn(move || {
+            while let Ok(mut learning) = rx.recv() {
+                // Only the newest of a burst matters.
+                while let Ok(newer) = rx.try_recv() {
+                    learning = newer;
+                }
+                match learning::save(&path, &task, &learning) {
+                    Ok(()) => tracing::info!(
+                        "saved {} rules, {} examples to {}",
+                        learning.rules.len(),
+                        learning.examples.len(),
+                        path.display()
+                    ),
+                    Err(e) => tracing::error!("{e}"),
+                }
+            }
+        });
+    if let Err(e) = spawned {
+        tracing::error!("no saver thread, learning will not be saved: {e}");
+    }
+    tx
+}
+
+/// The session with its arm and its LLM link: feed it events, and it performs what the session
+/// asks for. LLM answers arrive on the receiver `Engine::new` returns; feed them back in.
+pub struct Engine {
+    pub session: Session,
+    pub arm: StopOnDrop,
+    llm: LlmLink,
+    saver: Option<std::sync::mpsc::Sender<Learning>>,
+    /// Something visible changed since the last draw.
+    pub dirty: bool,
+    pub quit: bool,
+}
+
+impl Engine {
+    pub fn new(o: EngineOptions) -> Result<(Engine, UnboundedReceiver<Event>), EngineError> {
+        let setup = Setup {
+            task: o.task,
+            layout: o.layout,
+            trial: o.trial,
+            arm: o.arm.name().to_string(),
+            control: o.control,
+            stick: o.stick,
+            speeds: o.speeds,
+            predictor: match &o.llm {
+                Ok(c) => describe(c),
+                Err(why) => format!("offline: {why}"),
+            },
+        };
+        let switcher = crate::session::switcher::method(&o.method, &o.method_setup).map_err(EngineError::Method)?;
+        let task_name = setup.task.name.clone();
+        let session = Session::new(setup, switcher)?;
+        let (answers, answers_rx) = tokio::sync::mpsc::unbounded_channel();
+        let core = Engine {
+            session,
+            arm: StopOnDrop(o.arm),
+            llm: LlmLink { client: o.llm, calls: HashMap::new(), answers },
+            saver: o.learning_path.map(|p| spawn_saver(p, task_name)),
+            dirty: true,
+            quit: false,
+        };
+        Ok((core, answers_rx))
+    }
+
+    /// Polls the arm and passes its state (or its loss) to the session.
+    pub fn poll_arm(&mut self, now: crate::core::Time) {
+        match self.arm.poll(now) {
+            Ok(state) => self.feed(Event::Arm(state)),
+            Err(e) => self.feed(crate::lockstep::arm_error_event(e)),
+        }
+    }
+
+    pub fn feed(&mut self, event: Event) {
+        let effects = self.session.handle(event);
+        self.perform(effects, true);
+    }
+
+    fn perform(&mut self, effects: Vec<Effect>, report_failures: bool) {
+        for effect in effects {
+            match effect {
+                Effect::Arm(command) => {
+                    if let Err(e) = self.arm.send(&command) {
+                        tracing::warn!("arm command {command:?} failed: {e}");
+                        if report_failures {
+                            let follow = self.session.handle(crate::lockstep::arm_error_event(e));
+                            self.perform(follow, false);
+                        }
+                    }
+                }
+                Effect::Log(record) => match serde_json::to_string(&record) {
+                    Ok(line) => tracing::info!(target: "lams::record", "{line}"),
+                    Err(e) => tracing::warn!("could not serialise a log record: {e}"),
+                },
+                Effect::Predict { id, prompt } => self.llm.predict(id, prompt),
+                Effect::WriteRules { id, prompt } => self.llm.write_rules(id, prompt),
+                Effect::Cancel(id) => self.llm.cancel(id),
+                Effect::SaveLearning(learning) => match &self.saver {
+                    Some(tx) => {
+                        if tx.send(learning).is_err() {
+                            tracing::error!("the saver thread is gone; learning not saved");
+                        }
+                    }
+                    None => tracing::info!("learning not saved: no data folder"),
+                },
+                Effect::Redraw => self.dirty = true,
+                Effect::Quit => self.quit = true,
+            }
+        }
+    }
+}
+
+/// "gpt-4o at 127.0.0.1:8080/v1", for the status line (never the key).
+pub fn describe(client: &LlmClient) -> String {
+    let c = client.config();
+    let url = c
+        .base_url
+        .trim_start_matches("https://")
+        .trim_start_matches("http://");
+    format!("{} at {}", c.model, url)
+}
