@@ -19,6 +19,13 @@ pub fn to_prediction(c: &Completion) -> Prediction {
     };
     for (d, reading) in Direction::ALL.into_iter().zip(read_letters(c)) {
         match reading {
+            // Without token probabilities there is nothing to select by, and a guess from the
+            // text alone would be a silently weaker method: keep the mapping and say so.
+            Ok(r) if r.from_text_only => {
+                p.errors[d.index()] = Some(format!(
+                    "{d}: the server sent no token probabilities (does it support logprobs?)"
+                ))
+            }
             Ok(r) => p.distributions[d.index()] = Some(r.probabilities),
             Err(e) => p.errors[d.index()] = Some(format!("{d}: {e}")),
         }
@@ -47,4 +54,35 @@ pub async fn write_rules(client: &LlmClient, prompt: &Prompt) -> Result<String, 
         .complete_plain(&messages(prompt), RULES_MAX_TOKENS)
         .await
         .map(|c| c.text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn completion(fixture: &str) -> Completion {
+        let path = format!(
+            "{}/tests/fixtures/llm/{fixture}",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        Completion::from_json(&std::fs::read(path).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn an_answer_without_token_probabilities_is_an_error_for_every_direction() {
+        let p = to_prediction(&completion("no_logprobs.json"));
+        assert!(p.distributions.iter().all(Option::is_none));
+        assert!(p.errors.iter().all(|e| {
+            e.as_deref()
+                .is_some_and(|e| e.contains("no token probabilities"))
+        }));
+    }
+
+    #[test]
+    fn a_missing_group_fails_only_its_direction() {
+        let p = to_prediction(&completion("missing_group.json"));
+        assert!(p.distributions[0].is_some() && p.distributions[2].is_some());
+        assert!(p.distributions[3].is_none());
+        assert!(p.errors[3].as_deref().unwrap().starts_with("right: "));
+    }
 }

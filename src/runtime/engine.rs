@@ -159,14 +159,19 @@ impl Engine {
                 Err(why) => format!("offline: {why}"),
             },
         };
-        let switcher = crate::session::switcher::method(&o.method, &o.method_setup).map_err(EngineError::Method)?;
+        let switcher = crate::session::switcher::method(&o.method, &o.method_setup)
+            .map_err(EngineError::Method)?;
         let task_name = setup.task.name.clone();
         let session = Session::new(setup, switcher)?;
         let (answers, answers_rx) = tokio::sync::mpsc::unbounded_channel();
         let core = Engine {
             session,
             arm: StopOnDrop(o.arm),
-            llm: LlmLink { client: o.llm, calls: HashMap::new(), answers },
+            llm: LlmLink {
+                client: o.llm,
+                calls: HashMap::new(),
+                answers,
+            },
             saver: o.learning_path.map(|p| spawn_saver(p, task_name)),
             dirty: true,
             quit: false,

@@ -15,11 +15,11 @@ use crate::llm::LlmClient;
 use crate::session::switcher::MethodSetup;
 use crate::session::{Event, InputSource};
 use crate::store::task::Task;
-use engine::{Engine, EngineOptions};
 use crate::tui::theme::Theme;
 use crate::tui::{self};
 use color_eyre::eyre::{Result, WrapErr};
 use crossterm::event::{Event as TermEvent, EventStream, KeyEventKind, KeyboardEnhancementFlags};
+use engine::{Engine, EngineOptions};
 use futures_util::StreamExt;
 use keyboard::{KeyCommand, KeyStick, command_for};
 use std::path::PathBuf;
@@ -242,4 +242,3 @@ fn feed_pad(app: &mut Engine, ev: gamepad::PadEvent) {
 fn feed_pad(_app: &mut Engine, ev: std::convert::Infallible) {
     match ev {}
 }
-

@@ -290,16 +290,27 @@ fn predictor_span<'a>(view: &View, p: &PredictorView, theme: &Theme, compact: bo
         return Span::styled(format!("LLM asking {secs:.1} s"), theme.warning());
     }
     if p.endpoint.starts_with("offline") {
-        let text = if compact { "LLM offline".to_string() } else { format!("LLM {}", p.endpoint) };
+        let text = if compact {
+            "LLM offline".to_string()
+        } else {
+            format!("LLM {}", p.endpoint)
+        };
         return Span::styled(text, theme.warning());
     }
     if let Some(e) = &p.last_error {
-        let text = if compact { "LLM error".to_string() } else { format!("LLM error: {e}") };
+        let text = if compact {
+            "LLM error".to_string()
+        } else {
+            format!("LLM error: {e}")
+        };
         return Span::styled(text, theme.error());
     }
     match p.last_latency {
         Some(l) if compact => Span::styled(format!("LLM {} ms", l.as_millis()), theme.muted()),
-        Some(l) => Span::styled(format!("LLM {} ms ({})", l.as_millis(), p.endpoint), theme.muted()),
+        Some(l) => Span::styled(
+            format!("LLM {} ms ({})", l.as_millis(), p.endpoint),
+            theme.muted(),
+        ),
         None if compact => Span::styled("LLM ready", theme.muted()),
         None => Span::styled(format!("LLM {}", p.endpoint), theme.muted()),
     }

@@ -1,0 +1,363 @@
+//! The LAMS method end to end in real time: the engine (session, simulated arm, LLM calls as
+//! tasks) against an OpenAI-compatible mock server on loopback. Predictions set the mode,
+//! faults keep it and say why while the control loop keeps its rate, and corrections become
+//! rules that reach the next prompt and survive a restart.
+
+mod support;
+
+use lams::arm::sim::{SimArm, SimConfig};
+use lams::config::Config;
+use lams::core::{Action, Direction, Initiator, Mode, Stick};
+use lams::llm::{LlmClient, LlmConfig};
+use lams::runtime::engine::{Engine, EngineOptions};
+use lams::runtime::headless;
+use lams::session::switcher::MethodSetup;
+use lams::session::{Event, InputSource};
+use lams::store::learning;
+use lams::store::task::Task;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use support::mock_llm::{
+    MockServer, Reply, fixture, is_mode_request, messages, mode_answer, ok, status, text_answer,
+};
+
+const PAD: InputSource = InputSource::Gamepad;
+const RATE: f64 = 50.0;
+
+fn ms(v: u64) -> Duration {
+    Duration::from_millis(v)
+}
+
+fn llm(base_url: String) -> Result<LlmClient, String> {
+    let cfg = LlmConfig {
+        base_url,
+        model: "test-model".into(),
+        connect_timeout: ms(300),
+        request_timeout: ms(600),
+        max_retries: 1,
+        backoff: ms(10),
+        max_backoff: ms(20),
+        max_retry_after: ms(1500),
+        ..LlmConfig::default()
+    };
+    LlmClient::new(cfg).map_err(|e| e.to_string())
+}
+
+type Answers = tokio::sync::mpsc::UnboundedReceiver<Event>;
+
+fn engine(
+    method: &str,
+    llm: Result<LlmClient, String>,
+    learning_path: Option<PathBuf>,
+) -> (Engine, Answers) {
+    let task = Task::load("water-pouring", None).unwrap();
+    let mut config = Config::default();
+    // A shorter pause keeps the tests short; the logic is the same at 1.5 s.
+    config.control.pause_ms = 500;
+    config.control.prefetch_settle_ms = 100;
+    let learning = learning_path
+        .as_deref()
+        .map(|p| learning::load(p, &task.name).unwrap())
+        .unwrap_or_default();
+    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
+    let (mut engine, answers) = Engine::new(EngineOptions {
+        task,
+        layout: 0,
+        trial: Some(1),
+        method: method.into(),
+        method_setup: MethodSetup {
+            learning,
+            ..MethodSetup::default()
+        },
+        control: config.control,
+        stick: config.stick,
+        speeds: config.speeds,
+        arm: Box::new(arm),
+        llm,
+        learning_path,
+    })
+    .unwrap();
+    engine.feed(Event::Start);
+    (engine, answers)
+}
+
+async fn run(
+    (engine, answers): &mut (Engine, Answers),
+    script: Vec<(Duration, Event)>,
+    total: Duration,
+    probe: impl FnMut(Duration, &Engine),
+) -> headless::Report {
+    headless::run(engine, answers, script, total, RATE, probe).await
+}
+
+/// Push the stick up for `hold`, starting at `at`, with readings every 20 ms as a gamepad
+/// sends them; then neutral readings until `until`.
+fn push(at: u64, hold: u64, until: u64, stick: Stick) -> Vec<(Duration, Event)> {
+    let mut v = Vec::new();
+    let mut t = at;
+    while t < until {
+        let s = if t < at + hold { stick } else { Stick::NEUTRAL };
+        v.push((ms(t), Event::Stick(PAD, s)));
+        t += 20;
+    }
+    v
+}
+
+const TRANSLATE_ANSWER: [(char, &[(char, f64)]); 4] = [
+    ('A', &[('A', 1.0)]),
+    ('A', &[('A', 1.0)]),
+    ('A', &[('A', 1.0)]),
+    ('A', &[('A', 1.0)]),
+];
+
+#[tokio::test]
+async fn a_pause_asks_the_llm_and_its_answer_sets_the_mode_with_the_second_choice() {
+    let modes = Arc::new(AtomicUsize::new(0));
+    let m = modes.clone();
+    let server = MockServer::answering(move |seen| {
+        assert!(is_mode_request(seen));
+        let n = m.fetch_add(1, Ordering::SeqCst);
+        let body = if n == 0 {
+            mode_answer(TRANSLATE_ANSWER)
+        } else {
+            // Up: A (Move forward, which the user just did) at 0.6, B at 0.35 > 0.2: take B.
+            mode_answer([
+                ('A', &[('A', 0.6), ('B', 0.35), ('C', 0.05)]),
+                ('B', &[('B', 0.9), ('A', 0.1)]),
+                ('A', &[('A', 1.0)]),
+                ('A', &[('A', 1.0)]),
+            ])
+        };
+        Reply::Delay(ms(150), Box::new(ok(body)))
+    })
+    .await;
+    let mut rig = engine("lams", llm(server.base_url()), None);
+    let changed_by = Arc::new(Mutex::new(None));
+    let c = changed_by.clone();
+    // Forward for 0.8 s (6 cm): the grounded state changes, so the prompt is a new one and
+    // not served from the cache.
+    let report = run(
+        &mut rig,
+        push(200, 800, 2500, Stick::new(0.0, 1.0)),
+        ms(2500),
+        move |_, e| {
+            let v = e.session.view();
+            if v.mode.get(Direction::Up) == Some(Action::MoveUp) && c.lock().unwrap().is_none() {
+                *c.lock().unwrap() = Some((
+                    v.highlights[0].map(|h| h.initiator),
+                    v.highlights[1].map(|h| h.initiator),
+                ));
+            }
+        },
+    )
+    .await;
+    let e = &rig.0;
+    assert_eq!(e.session.mode().get(Direction::Up), Some(Action::MoveUp));
+    assert_eq!(
+        e.session.mode().get(Direction::Down),
+        Some(Action::MoveDown)
+    );
+    assert_eq!(
+        *changed_by.lock().unwrap(),
+        Some((Some(Initiator::SecondChoice), Some(Initiator::Llm)))
+    );
+    assert_eq!(modes.load(Ordering::SeqCst), 2, "task start and one pause");
+    let p = e.session.view().predictor.unwrap();
+    assert!(p.last_latency.unwrap() >= ms(150));
+    assert!(p.last_error.is_none());
+    // A switch the method made is not a manual one.
+    assert_eq!(e.session.switches(), 0);
+    assert!(report.max_tick_gap < ms(400), "{report:?}");
+}
+
+/// Runs a trial whose every LLM answer is `reply`, and returns the engine.
+async fn faulty(reply: Reply, base_url: Option<String>) -> (Engine, headless::Report) {
+    let server = MockServer::answering(move |_| reply.clone()).await;
+    let url = base_url.unwrap_or_else(|| server.base_url());
+    let mut rig = engine("lams", llm(url), None);
+    let report = run(
+        &mut rig,
+        push(100, 300, 2500, Stick::new(0.0, 1.0)),
+        ms(2500),
+        |_, _| {},
+    )
+    .await;
+    drop(server);
+    (rig.0, report)
+}
+
+#[track_caller]
+fn assert_kept_and_told(
+    e: &Engine,
+    report: &headless::Report,
+    directions: &[Direction],
+    what: &str,
+) {
+    for d in directions {
+        assert_eq!(
+            e.session.mode().get(*d),
+            Mode::TRANSLATE.get(*d),
+            "{what}: {d} changed"
+        );
+    }
+    let v = e.session.view();
+    let p = v.predictor.clone().unwrap();
+    let shown = format!("{:?} {:?}", p.last_error, v.message);
+    assert!(p.last_error.is_some(), "{what}: no error shown: {shown}");
+    // The loop kept its 20 ms rate while the requests were out: no gap near a request's
+    // length (generous, for a loaded machine).
+    assert!(report.max_tick_gap < ms(300), "{what}: {report:?}");
+    assert!(report.ticks > 80, "{what}: {report:?}");
+}
+
+const ALL: [Direction; 4] = Direction::ALL;
+
+#[tokio::test]
+async fn a_timeout_keeps_the_mode_and_says_so() {
+    let (e, r) = faulty(
+        Reply::Delay(ms(2000), Box::new(ok(mode_answer(TRANSLATE_ANSWER)))),
+        None,
+    )
+    .await;
+    assert_kept_and_told(&e, &r, &ALL, "timeout");
+    assert!(
+        e.session
+            .view()
+            .predictor
+            .unwrap()
+            .last_error
+            .unwrap()
+            .contains("time")
+    );
+}
+
+#[tokio::test]
+async fn a_refused_connection_keeps_the_mode_and_says_so() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let (e, r) = faulty(ok(vec![]), Some(format!("http://127.0.0.1:{port}/v1"))).await;
+    assert_kept_and_told(&e, &r, &ALL, "refused");
+}
+
+#[tokio::test]
+async fn server_errors_and_rate_limits_keep_the_mode() {
+    let limited = Reply::Http {
+        status: 429,
+        headers: vec![("Retry-After", "1".into())],
+        body: b"{\"error\": {\"message\": \"slow down\"}}".to_vec(),
+    };
+    let ((e1, r1), (e2, r2)) = tokio::join!(
+        faulty(status(500, "{\"error\": \"boom\"}"), None),
+        faulty(limited, None)
+    );
+    assert_kept_and_told(&e1, &r1, &ALL, "500");
+    assert_kept_and_told(&e2, &r2, &ALL, "429");
+}
+
+#[tokio::test]
+async fn broken_answers_keep_the_mode_where_they_are_broken() {
+    let (e, r) = faulty(ok("{\"choices\": [ {\"message\": "), None).await;
+    assert_kept_and_told(&e, &r, &ALL, "malformed JSON");
+    let (e, r) = faulty(ok(fixture("no_logprobs.json")), None).await;
+    assert_kept_and_told(&e, &r, &ALL, "no logprobs");
+    let (e, r) = faulty(ok(fixture("missing_group.json")), None).await;
+    assert_kept_and_told(&e, &r, &[Direction::Right], "missing group");
+    assert_eq!(
+        e.session.view().predictor.unwrap().unread,
+        vec![Direction::Right]
+    );
+    let (e, r) = faulty(ok(fixture("invalid_letter.json")), None).await;
+    assert_kept_and_told(&e, &r, &[Direction::Left], "invalid letter");
+    let (e, r) = faulty(ok(fixture("truncated.json")), None).await;
+    assert_kept_and_told(
+        &e,
+        &r,
+        &[Direction::Left, Direction::Right],
+        "finish_reason length",
+    );
+    let (e, r) = faulty(
+        Reply::Flood {
+            len: 10 << 20,
+            chunked: false,
+        },
+        None,
+    )
+    .await;
+    assert_kept_and_told(&e, &r, &ALL, "10 MB body");
+}
+
+#[tokio::test]
+async fn without_an_llm_lams_runs_and_manual_switching_works() {
+    let mut rig = engine("lams", Err("no LLM configured".into()), None);
+    let mut script = vec![(ms(100), Event::DPad(Direction::Up))];
+    script.extend(push(300, 200, 1500, Stick::new(0.0, 1.0)));
+    run(&mut rig, script, ms(1500), |_, _| {}).await;
+    let e = &rig.0;
+    assert_eq!(e.session.mode().get(Direction::Up), Some(Action::MoveUp));
+    assert_eq!(e.session.switches(), 1);
+    let p = e.session.view().predictor.unwrap();
+    assert!(
+        p.endpoint.starts_with("offline: no LLM configured"),
+        "{p:?}"
+    );
+}
+
+#[tokio::test]
+async fn a_correction_becomes_a_rule_in_the_next_prompt_and_survives_a_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = learning::path(dir.path(), "P07", "water-pouring");
+    const RULE: &str = "Use Move up for the up direction while the gripper is above the cap.";
+    let server = MockServer::answering(|seen| {
+        if is_mode_request(seen) {
+            ok(mode_answer(TRANSLATE_ANSWER))
+        } else {
+            ok(text_answer(&format!("Here are the rules:\n1. {RULE}\n")))
+        }
+    })
+    .await;
+    let mut rig = engine("lams", llm(server.base_url()), Some(path.clone()));
+    // The user corrects Up to Move up with the D-pad, then moves, then pauses.
+    let mut script = vec![(ms(300), Event::DPad(Direction::Up))];
+    script.extend(push(500, 200, 2200, Stick::new(0.0, 1.0)));
+    run(&mut rig, script, ms(2200), |_, _| {}).await;
+    let e = &rig.0;
+    assert_eq!(e.session.switches(), 1);
+    let seen = server.seen();
+    let rules_request = seen
+        .iter()
+        .find(|s| !is_mode_request(s))
+        .expect("a rule-writer request");
+    let (_, user) = messages(rules_request);
+    assert!(
+        user.contains("Corrected: {\"Group 1\": \"B: Move up\"}"),
+        "{user}"
+    );
+    assert!(user.contains("Task: Open the cap of a bottle"), "{user}");
+    // The prediction after the rule was written carries it.
+    let after: Vec<_> = seen
+        .iter()
+        .skip_while(|s| is_mode_request(s) || s.at < rules_request.at)
+        .filter(|s| is_mode_request(s))
+        .collect();
+    let last = after.last().expect("a prediction after the rules came");
+    let (system, _) = messages(last);
+    assert!(system.contains(&format!("1. {RULE}")), "{system}");
+    assert_eq!(e.session.view().rules, vec![RULE.to_string()]);
+    // Saved, and back after a restart.
+    drop(rig);
+    std::thread::sleep(ms(200));
+    let saved = learning::load(&path, "water-pouring").unwrap();
+    assert_eq!(saved.rules, vec![RULE.to_string()]);
+    assert_eq!(saved.examples.len(), 1);
+    assert_eq!(
+        saved.examples[0].corrections,
+        vec![(Direction::Up, Action::MoveUp)]
+    );
+    let (e2, _) = engine("lams", llm(server.base_url()), Some(path.clone()));
+    assert_eq!(e2.session.view().rules, vec![RULE.to_string()]);
+}

@@ -1,0 +1,180 @@
+//! When predictions are asked and applied, in virtual time: with prefetch a slow answer
+//! costs nothing visible at the pause mark; without it the user waits for the call; answers
+//! for a state the user has left are dropped; identical prompts are not asked twice.
+
+use lams::arm::sim::{SimArm, SimConfig};
+use lams::config::Config;
+use lams::core::selection::Prediction;
+use lams::core::{Action, Direction, Initiator, Mode, Stick};
+use lams::lockstep::{Lockstep, Responder};
+use lams::prompt::Prompt;
+use lams::session::switcher::{self, MethodSetup};
+use lams::session::{Event, InputSource, LogRecord, Session, Setup, StopReason};
+use lams::store::task::Task;
+use std::time::Duration;
+
+fn ms(v: u64) -> Duration {
+    Duration::from_millis(v)
+}
+
+/// Answers the first mode request (task start) with the start mode and every later one with
+/// "Up: Move up", after `latency`.
+struct Slow {
+    latency: Duration,
+    calls: usize,
+}
+
+impl Responder for Slow {
+    fn predict(&mut self, _prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
+        let mut m = Mode::TRANSLATE;
+        if self.calls > 0 {
+            m.set(Direction::Up, Some(Action::MoveUp));
+        }
+        self.calls += 1;
+        let mut p = Prediction::certain(&m);
+        p.latency = self.latency;
+        (self.latency, Ok(p))
+    }
+    fn write_rules(&mut self, _prompt: &Prompt) -> (Duration, Result<String, String>) {
+        (self.latency, Ok("1. A rule.".into()))
+    }
+}
+
+fn rig(prefetch: bool, latency: u64) -> Lockstep {
+    let mut config = Config::default();
+    config.control.prefetch = prefetch;
+    let task = Task::load("water-pouring", None).unwrap();
+    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
+    let setup = Setup {
+        task,
+        layout: 0,
+        trial: Some(1),
+        arm: "simulated Gen3".into(),
+        control: config.control,
+        stick: config.stick,
+        speeds: config.speeds,
+        predictor: "slow mock".into(),
+    };
+    let method = switcher::method("lams", &MethodSetup::default()).unwrap();
+    let session = Session::new(setup, method).unwrap();
+    let mut rig = Lockstep::new(session, Box::new(arm), config.control.rate_hz).with_responder(
+        Box::new(Slow {
+            latency: ms(latency),
+            calls: 0,
+        }),
+    );
+    rig.send(Event::Start);
+    // Let the task-start answer come and go.
+    rig.advance(ms(latency + 100));
+    rig
+}
+
+const PAD: InputSource = InputSource::Gamepad;
+
+/// Moves left for a second (a new state), then lets go; returns the release time.
+fn move_and_release(rig: &mut Lockstep) -> Duration {
+    rig.hold(PAD, Stick::new(-1.0, 0.0), ms(1000));
+    rig.hold(PAD, Stick::NEUTRAL, ms(20));
+    stop_time(rig)
+}
+
+fn stop_time(rig: &Lockstep) -> Duration {
+    rig.logs
+        .iter()
+        .rev()
+        .find_map(|r| match r {
+            LogRecord::Stop {
+                at_ms,
+                reason: StopReason::Neutral,
+            } => Some(ms(*at_ms)),
+            _ => None,
+        })
+        .expect("a stop")
+}
+
+fn up_switched_at(rig: &Lockstep) -> Option<Duration> {
+    rig.logs.iter().find_map(|r| match r {
+        LogRecord::ModeChange {
+            at_ms,
+            directions,
+            initiator: Initiator::Llm,
+            ..
+        } if directions.contains(&Direction::Up) => Some(ms(*at_ms)),
+        _ => None,
+    })
+}
+
+fn mode_requests(rig: &Lockstep) -> Vec<Duration> {
+    rig.logs
+        .iter()
+        .filter_map(|r| match r {
+            LogRecord::LlmRequest {
+                at_ms,
+                kind: lams::session::RequestKind::Mode,
+                ..
+            } => Some(ms(*at_ms)),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn with_prefetch_an_800_ms_answer_is_applied_at_the_pause_mark() {
+    let mut rig = rig(true, 800);
+    let released = move_and_release(&mut rig);
+    rig.hold(PAD, Stick::NEUTRAL, ms(2500));
+    let asked = *mode_requests(&rig).last().unwrap();
+    assert_eq!(asked - released, ms(200), "asked once the stick settled");
+    let applied = up_switched_at(&rig).expect("the answer was applied");
+    let late = applied - (released + ms(1500));
+    assert!(
+        late <= ms(20),
+        "applied {late:?} after the 1.5 s mark (one control period at most)"
+    );
+}
+
+#[test]
+fn without_prefetch_the_user_waits_for_the_call() {
+    let mut rig = rig(false, 800);
+    let released = move_and_release(&mut rig);
+    rig.hold(PAD, Stick::NEUTRAL, ms(3000));
+    let asked = *mode_requests(&rig).last().unwrap();
+    assert!(asked - released >= ms(1500) && asked - released <= ms(1520));
+    let applied = up_switched_at(&rig).unwrap();
+    let late = applied - (released + ms(1500));
+    assert!(late >= ms(800) && late <= ms(820), "{late:?}");
+}
+
+#[test]
+fn an_answer_for_a_state_the_user_left_is_dropped() {
+    let mut rig = rig(true, 800);
+    move_and_release(&mut rig);
+    // The user moves again before the answer is due: the request is cancelled.
+    rig.hold(PAD, Stick::NEUTRAL, ms(600));
+    rig.hold(PAD, Stick::new(-1.0, 0.0), ms(200));
+    assert_eq!(up_switched_at(&rig), None);
+    assert_eq!(
+        rig.session.mode().get(Direction::Up),
+        Some(Action::MoveForward)
+    );
+    // A D-pad press while waiting cancels too.
+    rig.hold(PAD, Stick::NEUTRAL, ms(400));
+    rig.send(Event::DPad(Direction::Left));
+    rig.hold(PAD, Stick::NEUTRAL, ms(2000));
+    assert_eq!(up_switched_at(&rig), None);
+}
+
+#[test]
+fn an_identical_prompt_is_served_from_the_cache() {
+    let mut rig = rig(true, 300);
+    let before = mode_requests(&rig).len();
+    // A tiny nudge does not change the grounded state: the same prompt.
+    rig.hold(PAD, Stick::new(0.2, 0.0), ms(60));
+    rig.hold(PAD, Stick::NEUTRAL, ms(2000));
+    if mode_requests(&rig).len() != before {
+        let p: Vec<_> = rig.prompts.iter().map(|(_, p)| p.user.clone()).collect();
+        panic!("asked again: {p:#?}");
+    }
+    // The cached answer (the start mode) stands.
+    assert_eq!(rig.session.mode(), Mode::TRANSLATE);
+}

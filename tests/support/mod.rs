@@ -1,0 +1,3 @@
+//! Test support shared by the integration test files.
+
+pub mod mock_llm;
