@@ -72,6 +72,11 @@ impl Completion {
     /// Parses a chat-completions response body. Latency and attempts are left at zero for the
     /// caller to fill in.
     pub fn from_json(body: &[u8]) -> Result<Completion, LlmError> {
+        // The common, well-formed shape parses straight into borrowed structs (several times
+        // faster than a `Value` walk); anything it does not fit goes the tolerant way.
+        if let Some(c) = fast::parse(body) {
+            return Ok(c);
+        }
         let root: Value = serde_json::from_slice(body).map_err(|e| LlmError::MalformedJson {
             reason: e.to_string(),
         })?;
@@ -216,9 +221,205 @@ fn token(v: &Value) -> Option<TokenLogprob> {
     })
 }
 
+/// The typed fast path of `Completion::from_json`. It gives exactly what the `Value` walk
+/// gives, or `None` when the body has a shape it does not expect (then the walk decides).
+mod fast {
+    use super::{Completion, TokenLogprob, UNLISTED, Usage};
+    use serde::Deserialize;
+    use std::borrow::Cow;
+    use std::time::Duration;
+
+    #[derive(Deserialize)]
+    struct Root<'a> {
+        #[serde(borrow)]
+        choices: Vec<Choice<'a>>,
+        #[serde(default)]
+        usage: Option<RawUsage>,
+        #[serde(default)]
+        timings: Option<serde_json::Value>,
+    }
+
+    #[derive(Deserialize)]
+    struct Choice<'a> {
+        #[serde(default, borrow)]
+        message: Option<Message<'a>>,
+        #[serde(default, borrow)]
+        text: Option<Cow<'a, str>>,
+        #[serde(default, borrow)]
+        finish_reason: Option<Cow<'a, str>>,
+        #[serde(default, borrow)]
+        logprobs: Option<Logprobs<'a>>,
+    }
+
+    #[derive(Deserialize)]
+    struct Message<'a> {
+        #[serde(default, borrow)]
+        content: Option<Cow<'a, str>>,
+    }
+
+    #[derive(Deserialize)]
+    struct Logprobs<'a> {
+        #[serde(default, borrow)]
+        content: Option<Vec<Entry<'a>>>,
+    }
+
+    #[derive(Deserialize)]
+    struct Entry<'a> {
+        #[serde(default, borrow)]
+        token: Option<Cow<'a, str>>,
+        #[serde(default)]
+        logprob: Option<f64>,
+        #[serde(default)]
+        prob: Option<f64>,
+        #[serde(default)]
+        bytes: Option<Vec<u8>>,
+        #[serde(default, borrow)]
+        top_logprobs: Option<Vec<Entry<'a>>>,
+        #[serde(default, borrow)]
+        top_probs: Option<Vec<Entry<'a>>>,
+    }
+
+    #[derive(Deserialize)]
+    struct RawUsage {
+        #[serde(default)]
+        prompt_tokens: Option<u64>,
+        #[serde(default)]
+        completion_tokens: Option<u64>,
+        #[serde(default)]
+        total_tokens: Option<u64>,
+        #[serde(default)]
+        prompt_tokens_details: Option<Details>,
+    }
+
+    #[derive(Deserialize)]
+    struct Details {
+        #[serde(default)]
+        cached_tokens: Option<u64>,
+    }
+
+    fn u32_of(v: Option<u64>) -> u32 {
+        v.map_or(0, |n| n.min(u32::MAX as u64) as u32)
+    }
+
+    fn text(e: &Entry) -> Option<String> {
+        match &e.token {
+            Some(t) if !t.starts_with("bytes:") => Some(t.to_string()),
+            t => match &e.bytes {
+                Some(b) => Some(String::from_utf8_lossy(b).into_owned()),
+                None => t.as_ref().map(|t| t.to_string()),
+            },
+        }
+    }
+
+    fn text_and_logprob(e: &Entry) -> Option<(String, f64)> {
+        let text = text(e)?;
+        let logprob = match (e.logprob, e.prob) {
+            (Some(lp), _) if lp <= UNLISTED => f64::NEG_INFINITY,
+            (Some(lp), _) => lp.min(0.0),
+            (None, Some(p)) if p > 0.0 => p.min(1.0).ln(),
+            (None, Some(_)) => f64::NEG_INFINITY,
+            (None, None) => f64::NAN,
+        };
+        Some((text, logprob))
+    }
+
+    pub(super) fn parse(body: &[u8]) -> Option<Completion> {
+        let root: Root = serde_json::from_slice(body).ok()?;
+        let server_timings = root.timings.filter(|t| t.is_object());
+        let cache_n = server_timings
+            .as_ref()
+            .and_then(|t| t.get("cache_n"))
+            .and_then(super::as_u32);
+        let choice = root.choices.into_iter().next()?;
+        let tokens: Vec<TokenLogprob> = choice
+            .logprobs
+            .and_then(|l| l.content)
+            .unwrap_or_default()
+            .iter()
+            .filter_map(|e| {
+                let (token, logprob) = text_and_logprob(e)?;
+                let top = e
+                    .top_logprobs
+                    .as_ref()
+                    .or(e.top_probs.as_ref())
+                    .map(|alts| alts.iter().filter_map(text_and_logprob).collect())
+                    .unwrap_or_default();
+                Some(TokenLogprob {
+                    token,
+                    logprob,
+                    top,
+                })
+            })
+            .collect();
+        let content = choice.message.and_then(|m| m.content).or(choice.text);
+        let text = match content {
+            Some(t) if !t.is_empty() => t.into_owned(),
+            _ => tokens.iter().map(|t| t.token.as_str()).collect(),
+        };
+        let usage = root.usage.map(|u| Usage {
+            prompt_tokens: u32_of(u.prompt_tokens),
+            completion_tokens: u32_of(u.completion_tokens),
+            total_tokens: u32_of(u.total_tokens),
+            cached_tokens: u
+                .prompt_tokens_details
+                .and_then(|d| d.cached_tokens)
+                .map(|n| n.min(u32::MAX as u64) as u32)
+                .or(cache_n),
+        });
+        Some(Completion {
+            text,
+            tokens,
+            finish_reason: choice.finish_reason.map(Cow::into_owned),
+            usage,
+            latency: Duration::ZERO,
+            attempts: 0,
+            server_timings,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fast path and the tolerant walk read every fixture the same.
+    #[test]
+    fn the_fast_path_agrees_with_the_tolerant_walk() {
+        let dir = format!("{}/tests/fixtures/llm", env!("CARGO_MANIFEST_DIR"));
+        let mut compared = 0;
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_none_or(|e| e != "json") {
+                continue;
+            }
+            let body = std::fs::read(&path).unwrap();
+            if let Some(fast) = fast::parse(&body) {
+                let slow = slow_parse(&body);
+                assert_eq!(
+                    format!("{fast:?}"),
+                    format!("{slow:?}"),
+                    "{}",
+                    path.display()
+                );
+                compared += 1;
+            }
+        }
+        assert!(compared >= 5, "only {compared} fixtures took the fast path");
+    }
+
+    fn slow_parse(body: &[u8]) -> Completion {
+        // Force the walk: a `choices` entry the typed structs refuse (a number for `text`)
+        // sends the fast path away; the walk ignores the field.
+        let v: Value = serde_json::from_slice(body).unwrap();
+        let mut wrapped = v.clone();
+        if wrapped["choices"][0]["message"]["content"].is_string() {
+            wrapped["choices"][0]["text"] = Value::from(7);
+        } else {
+            wrapped["choices"][0]["message"] = Value::from(7);
+        }
+        assert!(fast::parse(&serde_json::to_vec(&wrapped).unwrap()).is_none());
+        Completion::from_json(&serde_json::to_vec(&wrapped).unwrap()).unwrap()
+    }
 
     #[test]
     fn shapes_normalise_to_one_form() {

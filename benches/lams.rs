@@ -1,0 +1,270 @@
+//! lams' speed and size targets (figures in the README):
+//! - grounding + prompt building, and response parsing: each under 100 µs for the water task;
+//! - with a mock LLM answering after 800 ms, the time from letting go of the stick to the new
+//!   mode, in real time over HTTP: 1.5 s of pause plus under 50 ms with prefetch (the goal),
+//!   plus ≈ 800 ms without;
+//! - the prediction prompt after 0, 10 and 50 corrections (goal: bounded, at most twice the
+//!   size at 0), printed, and its building time.
+//!
+//! Run: `cargo bench --bench lams`.
+
+#[path = "../tests/support/mock_llm.rs"]
+mod mock_llm;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use lams::arm::sim::{SimArm, SimConfig};
+use lams::config::Config;
+use lams::core::grounding::{GroundedState, GroundingConfig, Style};
+use lams::core::selection::Prediction;
+use lams::core::{Action, Direction, Mode, Pose, Stick};
+use lams::llm::predict::to_prediction;
+use lams::llm::{Completion, LlmClient, LlmConfig};
+use lams::lockstep::{Lockstep, Responder};
+use lams::prompt::{Prompt, Prompts};
+use lams::runtime::engine::{Engine, EngineOptions};
+use lams::runtime::headless;
+use lams::session::switcher::{self, MethodSetup};
+use lams::session::{Event, InputSource, Session, Setup};
+use lams::store::task::Task;
+use std::hint::black_box;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+fn rules(n: usize) -> Vec<String> {
+    (0..n)
+        .map(|i| format!("When the gripper is above the bottle cap and open (case {i}), map up to Move up and down to Move down."))
+        .collect()
+}
+
+fn grounding_and_prompt(c: &mut Criterion) {
+    let task = Task::load("water-pouring", None).unwrap();
+    let scene = task.scene(0).unwrap();
+    let prompts = Prompts::builtin();
+    let g = GroundingConfig::default();
+    let ee = Pose::from_kinova([38.0, 22.0, 21.0, 165.0, 10.0, 80.0]);
+    let r = rules(12);
+    c.bench_function("grounding + prompt (water, 12 rules)", |b| {
+        b.iter(|| {
+            let state = GroundedState::new(black_box(&scene), black_box(&ee), 0.0, &g);
+            let text = state.text(&task.description, Style::Phrases);
+            black_box(
+                prompts
+                    .prediction(Style::Phrases, &g, &r, &[], &text)
+                    .unwrap(),
+            )
+        })
+    });
+}
+
+fn response_parsing(c: &mut Criterion) {
+    for name in ["openai.json", "llamacpp_schema.json"] {
+        let body = mock_llm::fixture(name);
+        c.bench_function(&format!("response parsing ({name})"), |b| {
+            b.iter(|| to_prediction(&Completion::from_json(black_box(&body)).unwrap()))
+        });
+    }
+}
+
+/// Answers every mode request with the start mode, and the rule writer with the published
+/// code's behaviour: the rules so far plus one new one per example — lams must keep it bounded.
+struct Growing {
+    rules_written: usize,
+}
+
+impl Responder for Growing {
+    fn predict(&mut self, _prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
+        (
+            Duration::from_millis(300),
+            Ok(Prediction::certain(&Mode::TRANSLATE)),
+        )
+    }
+    fn write_rules(&mut self, _prompt: &Prompt) -> (Duration, Result<String, String>) {
+        self.rules_written += 1;
+        let text: Vec<String> = rules(self.rules_written)
+            .iter()
+            .enumerate()
+            .map(|(i, r)| format!("{}. {r}", i + 1))
+            .collect();
+        (Duration::from_millis(500), Ok(text.join("\n")))
+    }
+}
+
+/// The last prediction prompt after `n` corrections, made in virtual time.
+fn prompt_after(n: usize) -> Prompt {
+    let config = Config::default();
+    let task = Task::load("water-pouring", None).unwrap();
+    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
+    let setup = Setup {
+        task,
+        layout: 0,
+        trial: Some(1),
+        arm: "sim".into(),
+        control: config.control,
+        stick: config.stick,
+        speeds: config.speeds,
+        predictor: "bench".into(),
+    };
+    let method = switcher::method("lams", &MethodSetup::default()).unwrap();
+    let session = Session::new(setup, method).unwrap();
+    let mut rig = Lockstep::new(session, Box::new(arm), 50.0)
+        .with_responder(Box::new(Growing { rules_written: 0 }));
+    rig.send(Event::Start);
+    let pad = InputSource::Gamepad;
+    for i in 0..n {
+        // Each round: the user corrects Up by hand, moves a little, and pauses.
+        rig.hold(pad, Stick::NEUTRAL, Duration::from_millis(600));
+        rig.send(Event::DPad(Direction::Up));
+        let stick = if i % 2 == 0 {
+            Stick::new(-1.0, 0.0)
+        } else {
+            Stick::new(1.0, 0.0)
+        };
+        rig.hold(pad, stick, Duration::from_millis(700));
+        rig.hold(pad, Stick::NEUTRAL, Duration::from_millis(2000));
+    }
+    rig.hold(pad, Stick::new(0.0, -0.5), Duration::from_millis(200));
+    rig.hold(pad, Stick::NEUTRAL, Duration::from_millis(2000));
+    assert_eq!(rig.session.switches() as usize, n);
+    rig.prompts
+        .iter()
+        .rev()
+        .find(|(_, p)| p.system.contains("Answer with one JSON object"))
+        .unwrap()
+        .1
+        .clone()
+}
+
+fn prompt_size(c: &mut Criterion) {
+    let base = prompt_after(0).len();
+    for n in [0, 10, 50] {
+        let p = prompt_after(n);
+        eprintln!(
+            "prompt size after {n:>2} corrections: {} chars ({:.2}x the size at 0)",
+            p.len(),
+            p.len() as f64 / base as f64
+        );
+    }
+    c.bench_function(
+        "50 corrections in virtual time (switching, learning, prompts)",
+        |b| b.iter(|| black_box(prompt_after(50).len())),
+    );
+}
+
+/// Real time over HTTP: the engine against a mock that answers after 800 ms. Returns the time
+/// from letting go of the stick to the new mode: the 1.5 s pause plus whatever the LLM adds.
+fn pause_to_mode(prefetch: bool) -> Duration {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async move {
+        let calls = Arc::new(Mutex::new(0usize));
+        let c = calls.clone();
+        let server = mock_llm::MockServer::answering(move |_| {
+            let mut n = c.lock().unwrap();
+            *n += 1;
+            let up = if *n == 1 { 'A' } else { 'B' };
+            mock_llm::Reply::Delay(
+                Duration::from_millis(800),
+                Box::new(mock_llm::ok(mock_llm::mode_answer([
+                    (up, &[('A', 0.5), ('B', 0.5)]),
+                    ('A', &[('A', 1.0)]),
+                    ('A', &[('A', 1.0)]),
+                    ('A', &[('A', 1.0)]),
+                ]))),
+            )
+        })
+        .await;
+        let mut config = Config::default();
+        config.control.prefetch = prefetch;
+        let task = Task::load("water-pouring", None).unwrap();
+        let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
+        let llm = LlmClient::new(LlmConfig {
+            base_url: server.base_url(),
+            model: "bench".into(),
+            ..LlmConfig::default()
+        })
+        .map_err(|e| e.to_string());
+        let (mut engine, mut answers) = Engine::new(EngineOptions {
+            task,
+            layout: 0,
+            trial: None,
+            method: "lams".into(),
+            method_setup: MethodSetup::default(),
+            control: config.control,
+            stick: config.stick,
+            speeds: config.speeds,
+            arm: Box::new(arm),
+            llm,
+            learning_path: None,
+        })
+        .unwrap();
+        engine.feed(Event::Start);
+        // Wait out the task-start call, push forward for a second, let go.
+        let mut script = Vec::new();
+        let mut t = 1000;
+        while t < 5000 {
+            let s = if t < 2000 {
+                Stick::new(0.0, 1.0)
+            } else {
+                Stick::NEUTRAL
+            };
+            script.push((
+                Duration::from_millis(t),
+                Event::Stick(InputSource::Gamepad, s),
+            ));
+            t += 20;
+        }
+        let released: Arc<Mutex<Option<Instant>>> = Arc::default();
+        let applied: Arc<Mutex<Option<Instant>>> = Arc::default();
+        let (r, a) = (released.clone(), applied.clone());
+        let mut was_moving = false;
+        headless::run(
+            &mut engine,
+            &mut answers,
+            script,
+            Duration::from_millis(5000),
+            50.0,
+            move |_, e| {
+                let moving = e.session.is_moving();
+                if was_moving && !moving && r.lock().unwrap().is_none() {
+                    *r.lock().unwrap() = Some(Instant::now());
+                }
+                was_moving = moving;
+                if e.session.mode().get(Direction::Up) == Some(Action::MoveUp)
+                    && a.lock().unwrap().is_none()
+                {
+                    *a.lock().unwrap() = Some(Instant::now());
+                }
+            },
+        )
+        .await;
+        let released = released.lock().unwrap().expect("released");
+        let applied = applied.lock().unwrap().expect("the answer was applied");
+        applied.saturating_duration_since(released)
+    })
+}
+
+fn prefetch_latency(c: &mut Criterion) {
+    let mut g =
+        c.benchmark_group("stick released to new mode (1.5 s pause), LLM answering in 800 ms");
+    // Each sample is a real 5 s trial: few samples, short warm-up.
+    g.sample_size(10);
+    g.warm_up_time(Duration::from_millis(1));
+    g.measurement_time(Duration::from_secs(1));
+    for (name, prefetch) in [("with prefetch", true), ("without prefetch", false)] {
+        g.bench_function(name, |b| {
+            b.iter_custom(|iters| (0..iters).map(|_| pause_to_mode(prefetch)).sum())
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(
+    benches,
+    grounding_and_prompt,
+    response_parsing,
+    prompt_size,
+    prefetch_latency
+);
+criterion_main!(benches);

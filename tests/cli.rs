@@ -1,0 +1,153 @@
+//! The `lams` binary's one-shot commands, run as a user would: `lams predict` against a mock
+//! LLM on loopback, with its JSON on stdout and the prompt on stderr.
+
+mod support;
+
+use serde_json::Value;
+use std::process::Command;
+use support::mock_llm::{MockServer, fixture, mode_answer, ok};
+
+/// `lams` with a private home, so no user config, rules or logs are read or written, and no
+/// key or server from the environment.
+fn lams(home: &std::path::Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_lams"));
+    c.env_clear()
+        .env("PATH", std::env::var_os("PATH").unwrap_or_default())
+        .env("HOME", home)
+        .env("XDG_CONFIG_HOME", home.join("config"))
+        .env("XDG_DATA_HOME", home.join("data"))
+        .env("XDG_STATE_HOME", home.join("state"));
+    c
+}
+
+async fn output(mut c: Command) -> (i32, Value, String) {
+    let out = tokio::task::spawn_blocking(move || c.output().unwrap())
+        .await
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let json = serde_json::from_str(&stdout).unwrap_or(Value::Null);
+    (out.status.code().unwrap_or(-1), json, stderr)
+}
+
+#[tokio::test]
+async fn predict_prints_the_mode_and_the_probabilities_as_json() {
+    let server = MockServer::start(vec![ok(mode_answer([
+        ('B', &[('B', 0.7), ('A', 0.2), ('C', 0.1)]),
+        ('B', &[('B', 1.0)]),
+        ('C', &[('C', 0.6), ('B', 0.4)]),
+        ('C', &[('C', 1.0)]),
+    ]))])
+    .await;
+    let home = tempfile::tempdir().unwrap();
+    let mut c = lams(home.path());
+    c.args([
+        "predict",
+        "--task",
+        "water-pouring",
+        "--layout",
+        "0",
+        "--method",
+        "lams",
+    ])
+    .args([
+        "--llm-url",
+        &server.base_url(),
+        "--model",
+        "test-model",
+        "--show-prompt",
+    ])
+    .args(["--pose", "40,35,20,180,0,90", "--gripper", "0"]);
+    let (code, json, stderr) = output(c).await;
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(json["mode"]["up"], "move up");
+    assert_eq!(json["mode"]["down"], "move down");
+    assert_eq!(json["mode"]["left"], "yaw left");
+    assert_eq!(json["mode"]["right"], "yaw right");
+    let p = |d: &str, a: &str| json["probabilities"][d][a].as_f64().unwrap();
+    assert!((p("up", "move up") - 0.7).abs() < 1e-6);
+    assert!((p("up", "move forward") - 0.2).abs() < 1e-6);
+    assert!((p("left", "roll left") - 0.4).abs() < 1e-6);
+    assert!(json["latency_ms"].is_u64());
+    assert_eq!(json["errors"], serde_json::json!([]));
+    // The exact prompt, on stderr.
+    assert!(stderr.contains("--- system ---") && stderr.contains("Group 1 (up): A: Move forward"));
+    assert!(
+        stderr.contains("Robot arm: position (x, y, z) = (40, 35, 20) cm"),
+        "{stderr}"
+    );
+    // What the server got is that prompt.
+    let seen = server.seen();
+    assert_eq!(seen.len(), 1);
+    let body = seen[0].json();
+    assert_eq!(body["model"], "test-model");
+    assert_eq!(body["logprobs"], true);
+}
+
+#[tokio::test]
+async fn predict_lists_an_unreadable_direction_and_keeps_its_start_mapping() {
+    let server = MockServer::start(vec![ok(fixture("missing_group.json"))]).await;
+    let home = tempfile::tempdir().unwrap();
+    let mut c = lams(home.path());
+    c.args([
+        "predict",
+        "--task",
+        "water-pouring",
+        "--method",
+        "lams",
+        "--held",
+        "bottle cap",
+    ])
+    .args(["--llm-url", &server.base_url()]);
+    let (code, json, stderr) = output(c).await;
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(json["mode"]["up"], "pitch up");
+    assert_eq!(json["mode"]["right"], "move right");
+    let errors = json["errors"].as_array().unwrap();
+    assert_eq!(errors.len(), 1);
+    assert!(
+        errors[0].as_str().unwrap().starts_with("right: "),
+        "{errors:?}"
+    );
+    // The held object is said so in the prompt.
+    let (_, user) = support::mock_llm::messages(&server.seen()[0]);
+    assert!(
+        user.contains("The robot arm is holding the bottle cap."),
+        "{user}"
+    );
+    assert!(user.contains("gripper closed"), "{user}");
+}
+
+#[tokio::test]
+async fn predict_without_a_server_says_why_and_keeps_the_start_mode() {
+    let home = tempfile::tempdir().unwrap();
+    let mut c = lams(home.path());
+    c.args([
+        "predict",
+        "--task",
+        "book-storage",
+        "--layout",
+        "2",
+        "--method",
+        "lams",
+    ]);
+    let (code, json, stderr) = output(c).await;
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(json["mode"]["up"], "move forward");
+    let e = json["errors"][0].as_str().unwrap();
+    assert!(
+        e.contains("no prediction") && e.contains("OPENAI_API_KEY"),
+        "{e}"
+    );
+    // A bad argument is a clear error, not a panic.
+    let mut c = lams(home.path());
+    c.args(["predict", "--pose", "1,2,3"]);
+    let (code, _, stderr) = output(c).await;
+    assert_eq!(code, 2);
+    assert!(stderr.contains("a pose has 6 numbers, not 3"), "{stderr}");
+    let mut c = lams(home.path());
+    c.args(["predict", "--held", "teapot"]);
+    let (code, _, stderr) = output(c).await;
+    assert_ne!(code, 0);
+    assert!(stderr.contains("no object 'teapot'"), "{stderr}");
+}
