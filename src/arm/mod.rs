@@ -1,6 +1,8 @@
 //! The arm behind one trait: commands go in, the measured state comes out. Backends: the
 //! simulated Gen3 (`sim`); real ones plug in behind the same trait.
 
+pub mod kortex;
+pub mod safety;
 pub mod sim;
 
 use crate::core::{Pose, Time, Twist};

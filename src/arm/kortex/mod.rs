@@ -1,0 +1,459 @@
+//! A Kinova Gen3 driven natively over the Kortex protocol (TCP port 10000): `KortexArm`
+//! implements `ArmBackend` without blocking. A background thread runs a tokio client task
+//! that logs in, sets single-level servoing, forwards commands, polls the pose and gripper,
+//! and reconnects with backoff; the caller only queues commands and reads the latest state.
+//!
+//! Kortex executes the last twist until told otherwise, so the client never replays a twist
+//! across a reconnect, sends Stop after every (re)connect, and stops the arm itself when the
+//! caller goes quiet; the session's short inactivity timeout is the arm's own backstop when
+//! this whole process freezes.
+
+mod client;
+pub mod frame;
+pub mod messages;
+
+use crate::arm::{ArmBackend, ArmCommand, ArmError, ArmState};
+use crate::core::{Pose, Time, Twist};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+use tokio::sync::mpsc;
+
+/// The environment variables that override the configured credentials.
+pub const ENV_USER: &str = "LAMS_ARM_USER";
+pub const ENV_PASSWORD: &str = "LAMS_ARM_PASSWORD";
+
+/// A password that never shows: `Debug`, `Display` and `Serialize` all redact it.
+#[derive(Clone, Default, PartialEq, Eq)]
+pub struct Password(String);
+
+impl Password {
+    pub const REDACTED: &'static str = "<redacted>";
+
+    pub fn new(secret: impl Into<String>) -> Password {
+        Password(secret.into())
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// The secret itself, for the login message only.
+    pub fn expose(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Debug for Password {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(Password::REDACTED)
+    }
+}
+
+impl std::fmt::Display for Password {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(Password::REDACTED)
+    }
+}
+
+/// An empty password serialises as empty (so a default config round-trips); any other as the
+/// redaction marker, so a written-out config never holds the secret.
+impl Serialize for Password {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        if self.0.is_empty() {
+            s.serialize_str("")
+        } else {
+            s.serialize_str(Password::REDACTED)
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Password {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        String::deserialize(d).map(Password)
+    }
+}
+
+/// How to reach and log in to the arm. Every field has a default; credentials may also come
+/// from `LAMS_ARM_USER` / `LAMS_ARM_PASSWORD` (see [`KortexConfig::apply_env`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct KortexConfig {
+    /// The arm's address (Kinova's factory default is 192.168.1.10).
+    pub ip: String,
+    pub port: u16,
+    pub username: String,
+    pub password: Password,
+    /// The session and connection inactivity timeouts given to the arm at login: when it
+    /// hears nothing from lams for this long it closes the session. 500 to 2000 ms.
+    pub inactivity_timeout_ms: u64,
+    /// How long a TCP connect may take.
+    pub connect_timeout_ms: u64,
+    /// An RPC unanswered for this long means the link is lost.
+    pub rpc_timeout_ms: u64,
+    /// Pose and gripper polls per second (at least 40).
+    pub poll_hz: f64,
+    /// The client stops the arm itself when the caller sent no motion command for this long
+    /// while the arm moves: the backstop for a hung control loop in a live process.
+    pub command_timeout_ms: u64,
+    /// Reconnect backoff: the first wait, doubling up to the maximum.
+    pub reconnect_min_ms: u64,
+    pub reconnect_max_ms: u64,
+    /// The finger id gripper commands address (Kinova's examples use 1).
+    pub gripper_finger: u32,
+}
+
+impl Default for KortexConfig {
+    fn default() -> Self {
+        KortexConfig {
+            ip: "192.168.1.10".into(),
+            port: 10000,
+            username: "admin".into(),
+            password: Password::default(),
+            inactivity_timeout_ms: 1000,
+            connect_timeout_ms: 2000,
+            rpc_timeout_ms: 1000,
+            poll_hz: 50.0,
+            command_timeout_ms: 250,
+            reconnect_min_ms: 100,
+            reconnect_max_ms: 2000,
+            gripper_finger: 1,
+        }
+    }
+}
+
+impl KortexConfig {
+    /// Takes the user name and password from `LAMS_ARM_USER` / `LAMS_ARM_PASSWORD` when set
+    /// and not empty; they win over the config file.
+    pub fn apply_env(&mut self) {
+        self.apply_env_with(|k| std::env::var(k).ok());
+    }
+
+    /// [`apply_env`](Self::apply_env) with the environment passed in (for tests).
+    pub fn apply_env_with(&mut self, lookup: impl Fn(&str) -> Option<String>) {
+        if let Some(u) = lookup(ENV_USER).filter(|u| !u.is_empty()) {
+            self.username = u;
+        }
+        if let Some(p) = lookup(ENV_PASSWORD).filter(|p| !p.is_empty()) {
+            self.password = Password(p);
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), KortexError> {
+        let bad = |m: String| Err(KortexError::Config(m));
+        if self.ip.trim().is_empty() {
+            return bad("kortex.ip is empty: give the arm's address (--arm-ip)".into());
+        }
+        if self.port == 0 {
+            return bad("kortex.port must not be 0 (the arm listens on 10000)".into());
+        }
+        if self.username.is_empty() {
+            return bad(format!("kortex.username is empty: set it or {ENV_USER}"));
+        }
+        if self.password.is_empty() {
+            return bad(format!(
+                "no password for the arm: set {ENV_PASSWORD} or kortex.password"
+            ));
+        }
+        if !(500..=2000).contains(&self.inactivity_timeout_ms) {
+            return bad(format!(
+                "kortex.inactivity_timeout_ms is {}: it must be 500 to 2000, short enough to \
+                 stop a frozen client's arm",
+                self.inactivity_timeout_ms
+            ));
+        }
+        if !(self.poll_hz.is_finite() && (40.0..=500.0).contains(&self.poll_hz)) {
+            return bad(format!(
+                "kortex.poll_hz is {}: it must be 40 to 500",
+                self.poll_hz
+            ));
+        }
+        if !(100..=10_000).contains(&self.rpc_timeout_ms) {
+            return bad(format!(
+                "kortex.rpc_timeout_ms is {}: it must be 100 to 10000",
+                self.rpc_timeout_ms
+            ));
+        }
+        if !(50..=1000).contains(&self.command_timeout_ms) {
+            return bad(format!(
+                "kortex.command_timeout_ms is {}: it must be 50 to 1000",
+                self.command_timeout_ms
+            ));
+        }
+        if !(100..=30_000).contains(&self.connect_timeout_ms) {
+            return bad(format!(
+                "kortex.connect_timeout_ms is {}: it must be 100 to 30000",
+                self.connect_timeout_ms
+            ));
+        }
+        if self.reconnect_min_ms < 10 || self.reconnect_max_ms < self.reconnect_min_ms {
+            return bad(format!(
+                "kortex.reconnect_min_ms ({}) must be at least 10 and at most \
+                 kortex.reconnect_max_ms ({})",
+                self.reconnect_min_ms, self.reconnect_max_ms
+            ));
+        }
+        Ok(())
+    }
+
+    pub fn address(&self) -> String {
+        format!("{}:{}", self.ip, self.port)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum KortexError {
+    #[error("invalid arm configuration: {0}")]
+    Config(String),
+    #[error("cannot start the arm client: {0}")]
+    Spawn(String),
+    #[error("not connected to the arm at {address} after {waited_ms} ms: {reason}")]
+    NotConnected {
+        address: String,
+        waited_ms: u64,
+        reason: String,
+    },
+}
+
+/// Whether the client is talking to the arm.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LinkState {
+    /// Logged in, servoing set, and a pose measured.
+    Up,
+    /// Not (yet, or no longer) connected, and why.
+    Down(String),
+}
+
+/// What the client task and the caller share: the latest measurements and the link.
+struct Shared {
+    link: LinkState,
+    /// Counts connections; commands queued on an earlier one are never executed on a later.
+    epoch: u64,
+    pose: Option<Pose>,
+    gripper: f64,
+    measured_at: Option<Instant>,
+    /// The twist the arm was last told to execute.
+    twist: Twist,
+    faults: Vec<String>,
+}
+
+impl Shared {
+    /// Records a fault once; the list stays short enough for a status panel.
+    fn fault(&mut self, text: String) {
+        if !self.faults.contains(&text) {
+            if self.faults.len() >= 8 {
+                self.faults.remove(0);
+            }
+            self.faults.push(text);
+        }
+    }
+}
+
+type SharedRef = Arc<Mutex<Shared>>;
+
+fn lock(s: &SharedRef) -> MutexGuard<'_, Shared> {
+    // A panic elsewhere must not take the e-stop path down with it.
+    s.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+enum ToClient {
+    Command { epoch: u64, command: ArmCommand },
+    Shutdown,
+}
+
+/// The Kortex backend. Dropping it stops the arm, closes the session and ends the client
+/// thread (waiting at most about a second).
+pub struct KortexArm {
+    name: String,
+    address: String,
+    shared: SharedRef,
+    tx: mpsc::UnboundedSender<ToClient>,
+    done: Option<std::sync::mpsc::Receiver<()>>,
+}
+
+impl KortexArm {
+    /// Starts the client thread, which connects in the background; returns at once. Errors
+    /// only for an invalid config or a thread that cannot start.
+    pub fn spawn(config: KortexConfig) -> Result<KortexArm, KortexError> {
+        config.validate()?;
+        let address = config.address();
+        let shared = Arc::new(Mutex::new(Shared {
+            link: LinkState::Down(format!("connecting to {address}")),
+            epoch: 0,
+            pose: None,
+            gripper: 0.0,
+            measured_at: None,
+            twist: Twist::ZERO,
+            faults: Vec::new(),
+        }));
+        let (tx, rx) = mpsc::unbounded_channel();
+        let (done_tx, done) = std::sync::mpsc::channel();
+        let task_shared = shared.clone();
+        std::thread::Builder::new()
+            .name("lams-kortex".into())
+            .spawn(move || {
+                match tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                {
+                    Ok(rt) => rt.block_on(client::run(config, rx, task_shared)),
+                    Err(e) => {
+                        lock(&task_shared).link =
+                            LinkState::Down(format!("cannot start the client runtime: {e}"))
+                    }
+                }
+                let _ = done_tx.send(());
+            })
+            .map_err(|e| KortexError::Spawn(e.to_string()))?;
+        Ok(KortexArm {
+            name: format!("Kinova Gen3 at {address}"),
+            address,
+            shared,
+            tx,
+            done: Some(done),
+        })
+    }
+
+    /// Blocks until the link is up or `timeout` has passed: for start-up, before the control
+    /// loop runs, so a wrong address or password is reported before the TUI opens.
+    pub fn wait_connected(&self, timeout: Duration) -> Result<(), KortexError> {
+        let start = Instant::now();
+        loop {
+            let link = self.link();
+            match link {
+                LinkState::Up => return Ok(()),
+                LinkState::Down(reason) if start.elapsed() >= timeout => {
+                    return Err(KortexError::NotConnected {
+                        address: self.address.clone(),
+                        waited_ms: start.elapsed().as_millis() as u64,
+                        reason,
+                    });
+                }
+                LinkState::Down(_) => std::thread::sleep(Duration::from_millis(10)),
+            }
+        }
+    }
+
+    pub fn link(&self) -> LinkState {
+        lock(&self.shared).link.clone()
+    }
+
+    fn queue(&self, epoch: u64, command: ArmCommand) -> Result<(), ArmError> {
+        self.tx
+            .send(ToClient::Command { epoch, command })
+            .map_err(|_| ArmError::LinkLost("the arm client has stopped".into()))
+    }
+}
+
+impl ArmBackend for KortexArm {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn send(&mut self, command: &ArmCommand) -> Result<(), ArmError> {
+        let (link, epoch) = {
+            let mut s = lock(&self.shared);
+            if *command == ArmCommand::ClearFaults {
+                // Cleared at once so that the next poll does not report the old e-stop again
+                // (the session would latch it anew); a fault that persists comes back with the
+                // arm's next refusal.
+                s.faults.clear();
+            }
+            (s.link.clone(), s.epoch)
+        };
+        match (command, link) {
+            (_, LinkState::Up) => self.queue(epoch, *command),
+            // Queued even while down: the client applies a pending e-stop right after it
+            // reconnects, and a ClearFaults cancels it.
+            (ArmCommand::EmergencyStop | ArmCommand::ClearFaults, LinkState::Down(reason)) => {
+                self.queue(epoch, *command)?;
+                Err(ArmError::LinkLost(reason))
+            }
+            // Motion and Stop are never queued while down: nothing old is replayed later.
+            (_, LinkState::Down(reason)) => Err(ArmError::LinkLost(reason)),
+        }
+    }
+
+    fn poll(&mut self, now: Time) -> Result<ArmState, ArmError> {
+        let s = lock(&self.shared);
+        match (&s.link, s.pose) {
+            (LinkState::Up, Some(pose)) => {
+                let age = s.measured_at.map_or(Duration::ZERO, |t| t.elapsed());
+                Ok(ArmState {
+                    time: now.saturating_sub(age),
+                    pose,
+                    gripper: s.gripper,
+                    twist: s.twist,
+                    faults: s.faults.clone(),
+                })
+            }
+            (LinkState::Down(reason), _) => Err(ArmError::LinkLost(reason.clone())),
+            (LinkState::Up, None) => Err(ArmError::LinkLost("no pose measured yet".into())),
+        }
+    }
+}
+
+impl Drop for KortexArm {
+    fn drop(&mut self) {
+        let _ = self.tx.send(ToClient::Shutdown);
+        if let Some(done) = self.done.take() {
+            // Bounded: Stop and CloseSession get their chance, but exiting never hangs on a
+            // dead link.
+            let _ = done.recv_timeout(Duration::from_millis(1500));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_password_never_shows() {
+        let mut c = KortexConfig {
+            password: Password::new("hunter2"),
+            ..KortexConfig::default()
+        };
+        assert!(!format!("{c:?}").contains("hunter2"));
+        assert!(!format!("{}", c.password).contains("hunter2"));
+        let toml = toml::to_string(&c).unwrap();
+        assert!(!toml.contains("hunter2") && toml.contains("<redacted>"));
+        c.password = Password::default();
+        let back: KortexConfig = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+        assert_eq!(back, c);
+    }
+
+    #[test]
+    fn environment_credentials_win_over_the_file() {
+        let mut c = KortexConfig::default();
+        c.apply_env_with(|k| match k {
+            ENV_USER => Some("operator".into()),
+            ENV_PASSWORD => Some("s3cret".into()),
+            _ => None,
+        });
+        assert_eq!(c.username, "operator");
+        assert_eq!(c.password.expose(), "s3cret");
+        // Empty variables do not wipe configured values.
+        c.apply_env_with(|_| Some(String::new()));
+        assert_eq!(c.username, "operator");
+    }
+
+    #[test]
+    fn config_parses_with_defaults_and_rejects_what_would_be_unsafe() {
+        let c: KortexConfig = toml::from_str("ip = \"10.0.0.5\"\npassword = \"x\"").unwrap();
+        assert_eq!(c.port, 10000);
+        assert_eq!(c.inactivity_timeout_ms, 1000);
+        c.validate().unwrap();
+        assert!(toml::from_str::<KortexConfig>("colour = 1").is_err());
+        let no_pw = KortexConfig::default();
+        let e = no_pw.validate().unwrap_err().to_string();
+        assert!(e.contains(ENV_PASSWORD), "{e}");
+        let slow = KortexConfig {
+            inactivity_timeout_ms: 60_000,
+            ..c.clone()
+        };
+        assert!(slow.validate().is_err());
+        let rare = KortexConfig { poll_hz: 10.0, ..c };
+        assert!(rare.validate().is_err());
+    }
+}
