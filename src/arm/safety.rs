@@ -152,10 +152,6 @@ impl<B: ArmBackend> Safe<B> {
         &mut self.inner
     }
 
-    pub fn into_inner(self) -> B {
-        self.inner
-    }
-
     pub fn config(&self) -> &SafetyConfig {
         &self.config
     }
@@ -350,6 +346,15 @@ impl<B: ArmBackend> ArmBackend for Safe<B> {
                 Err(ArmError::LinkLost(reason))
             }
             Err(e) => Err(e),
+        }
+    }
+}
+
+/// Every way out stops the arm, also when the layer is held without `StopOnDrop`.
+impl<B: ArmBackend> Drop for Safe<B> {
+    fn drop(&mut self) {
+        if let Err(e) = self.inner.send(&ArmCommand::Stop) {
+            tracing::warn!("could not stop {} on exit: {e}", self.inner.name());
         }
     }
 }

@@ -394,12 +394,11 @@ impl Conn {
             self.set_twist(Twist::ZERO, shared);
             commands.drain(..=last_estop);
         }
-        let n = commands.len();
         for (i, c) in commands.iter().enumerate() {
             match c {
                 ArmCommand::Move(t) => {
                     // Of several twists in a row only the newest matters.
-                    if matches!(commands.get(i + 1), Some(ArmCommand::Move(_))) && i + 1 < n {
+                    if matches!(commands.get(i + 1), Some(ArmCommand::Move(_))) {
                         continue;
                     }
                     self.motion(*t, config, shared).await?;

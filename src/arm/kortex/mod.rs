@@ -267,6 +267,8 @@ pub struct KortexArm {
     name: String,
     address: String,
     shared: SharedRef,
+    /// A measurement older than this means the client is not getting answers.
+    stale_after: Duration,
     tx: mpsc::UnboundedSender<ToClient>,
     done: Option<std::sync::mpsc::Receiver<()>>,
 }
@@ -286,21 +288,28 @@ impl KortexArm {
             twist: Twist::ZERO,
             faults: Vec::new(),
         }));
+        let stale_after = Duration::from_millis(2 * config.rpc_timeout_ms);
         let (tx, rx) = mpsc::unbounded_channel();
         let (done_tx, done) = std::sync::mpsc::channel();
         let task_shared = shared.clone();
         std::thread::Builder::new()
             .name("lams-kortex".into())
             .spawn(move || {
-                match tokio::runtime::Builder::new_current_thread()
-                    .enable_all()
-                    .build()
-                {
-                    Ok(rt) => rt.block_on(client::run(config, rx, task_shared)),
-                    Err(e) => {
-                        lock(&task_shared).link =
-                            LinkState::Down(format!("cannot start the client runtime: {e}"))
+                let run = std::panic::AssertUnwindSafe(|| {
+                    match tokio::runtime::Builder::new_current_thread()
+                        .enable_all()
+                        .build()
+                    {
+                        Ok(rt) => rt.block_on(client::run(config, rx, task_shared.clone())),
+                        Err(e) => {
+                            lock(&task_shared).link =
+                                LinkState::Down(format!("cannot start the client runtime: {e}"))
+                        }
                     }
+                });
+                // A bug in the client must not leave the link looking up with a frozen pose.
+                if std::panic::catch_unwind(run).is_err() {
+                    lock(&task_shared).link = LinkState::Down("the arm client failed".into());
                 }
                 let _ = done_tx.send(());
             })
@@ -308,6 +317,7 @@ impl KortexArm {
         Ok(KortexArm {
             name: format!("Kinova Gen3 at {address}"),
             address,
+            stale_after,
             shared,
             tx,
             done: Some(done),
@@ -379,6 +389,12 @@ impl ArmBackend for KortexArm {
         match (&s.link, s.pose) {
             (LinkState::Up, Some(pose)) => {
                 let age = s.measured_at.map_or(Duration::ZERO, |t| t.elapsed());
+                if age > self.stale_after {
+                    return Err(ArmError::LinkLost(format!(
+                        "no measurement from the arm for {} ms",
+                        age.as_millis()
+                    )));
+                }
                 Ok(ArmState {
                     time: now.saturating_sub(age),
                     pose,

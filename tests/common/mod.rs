@@ -1,0 +1,5 @@
+//! Code the integration tests share.
+
+#![allow(dead_code)]
+
+pub mod fake_kortex;
