@@ -689,3 +689,34 @@ fn an_arm_that_goes_silent_is_a_lost_link() {
     fake.delay(FunctionUid::GET_MEASURED_CARTESIAN_POSE, Duration::ZERO);
     arm.wait_connected(WAIT).unwrap();
 }
+
+#[test]
+fn an_e_stop_pressed_while_the_link_is_down_is_applied_on_reconnect() {
+    let fake = FakeKortex::start(START);
+    let mut arm = connected(&fake);
+    fake.state().reject_logins = true;
+    fake.drop_connections();
+    let t = Instant::now();
+    while arm.link() == LinkState::Up && t.elapsed() < WAIT {
+        std::thread::sleep(ms(2));
+    }
+    assert!(matches!(
+        arm.send(&ArmCommand::EmergencyStop),
+        Err(ArmError::LinkLost(_))
+    ));
+    // Motion is not queued meanwhile.
+    assert!(arm.send(&ArmCommand::Move(up(0.05))).is_err());
+    fake.state().reject_logins = false;
+    arm.wait_connected(WAIT).unwrap();
+    let conn = *fake.state().sessions().last().unwrap();
+    let m = fake.state().motion_on(conn);
+    assert_eq!(m, vec![Request::Stop, Request::EmergencyStop]);
+    let s = arm.poll(Duration::ZERO).unwrap();
+    assert_eq!(s.faults, vec!["emergency stop".to_string()]);
+    assert!(
+        fake.state()
+            .arm_state()
+            .faults
+            .contains(&"emergency stop".to_string())
+    );
+}

@@ -102,6 +102,8 @@ pub struct State {
     delays: HashMap<FunctionUid, Duration>,
     misbehave: Option<Misbehave>,
     next_conn: u32,
+    /// Refuse every login (as if the password were wrong) while set.
+    pub reject_logins: bool,
 }
 
 impl State {
@@ -197,6 +199,7 @@ impl FakeKortex {
             delays: HashMap::new(),
             misbehave: None,
             next_conn: 1,
+            reject_logins: false,
         }));
         let std_listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind loopback");
         std_listener.set_nonblocking(true).unwrap();
@@ -394,7 +397,7 @@ fn handle(st: &mut State, conn: u32, session: &mut Option<u16>, req: Frame) -> R
         return refuse(1, 5, &format!("unsupported function {uid:#x}"), true);
     }
     if let Request::CreateSession { password_ok, .. } = &request {
-        if !password_ok {
+        if !password_ok || st.reject_logins {
             return refuse(3, 15, "invalid user name or password", true);
         }
         *session = Some(SESSION_BASE + conn as u16);

@@ -18,7 +18,7 @@ use tokio::io::AsyncWriteExt;
 use tokio::net::TcpStream;
 use tokio::net::tcp::OwnedWriteHalf;
 use tokio::sync::mpsc;
-use tokio::time::{Instant, MissedTickBehavior, interval, sleep, timeout};
+use tokio::time::{Instant, MissedTickBehavior, interval, timeout};
 
 /// Kinova's SDK sends a KeepAlive when it has sent nothing for this long.
 const KEEP_ALIVE: Duration = Duration::from_millis(150);
@@ -588,8 +588,6 @@ impl Conn {
             }
         }
         let _ = self.writer.shutdown().await;
-        // Give the arm a moment to see the orderly close before the socket goes.
-        sleep(Duration::from_millis(1)).await;
     }
 }
 
