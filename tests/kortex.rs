@@ -159,7 +159,7 @@ fn trial(fake: &FakeKortex) -> Lockstep {
         speeds: config.speeds,
     };
     let session = Session::new(setup, switcher::method("manual").unwrap()).unwrap();
-    let arm = Safe::new(connected(fake), SafetyConfig::default());
+    let arm = Safe::new(connected(fake), SafetyConfig::default()).unwrap();
     let mut rig = Lockstep::new(session, Box::new(arm), config.control.rate_hz);
     rig.send(SessionEvent::Start);
     paced(&mut rig, None, ms(40));
@@ -258,7 +258,7 @@ fn a_scripted_trial_teleoperates_the_fake_arm() {
 #[test]
 fn when_the_stick_stops_the_fake_sees_a_zero_twist_and_stop() {
     let fake = FakeKortex::start(START);
-    let mut safe = Safe::new(connected(&fake), SafetyConfig::default());
+    let mut safe = Safe::new(connected(&fake), SafetyConfig::default()).unwrap();
     let t0 = Instant::now();
     safe.poll(t0.elapsed()).unwrap();
     for _ in 0..10 {
@@ -339,7 +339,7 @@ fn child_process_holding_a_connection() {
     };
     let arm = KortexArm::spawn(config).unwrap();
     arm.wait_connected(WAIT).unwrap();
-    let mut safe = Safe::new(arm, SafetyConfig::default());
+    let mut safe = Safe::new(arm, SafetyConfig::default()).unwrap();
     let t0 = Instant::now();
     let mut told = false;
     // Bounded, should the parent fail to kill it.
@@ -583,7 +583,7 @@ fn bad_frames_from_a_client_close_the_connection_and_the_fake_carries_on() {
 #[test]
 fn the_e_stop_goes_out_while_a_twist_is_unanswered() {
     let fake = FakeKortex::start(START);
-    let mut safe = Safe::new(connected(&fake), SafetyConfig::default());
+    let mut safe = Safe::new(connected(&fake), SafetyConfig::default()).unwrap();
     safe.poll(Duration::ZERO).unwrap();
     // The arm takes 600 ms to answer twists (and, answering in order, everything after them).
     fake.delay(FunctionUid::SEND_TWIST_COMMAND, ms(600));

@@ -50,7 +50,8 @@ fn rig_at(config: SafetyConfig, start: [f64; 6]) -> Safe<Recorder> {
             link_down: None,
         },
         config,
-    );
+    )
+    .expect("a valid config");
     safe.poll(Duration::ZERO).unwrap();
     safe
 }
@@ -323,7 +324,8 @@ fn no_motion_before_the_arm_has_reported_its_pose() {
             link_down: None,
         },
         SafetyConfig::default(),
-    );
+    )
+    .unwrap();
     let e = s.send(&mv(linear(0.0, 0.0, 0.05))).unwrap_err();
     assert!(e.to_string().contains("pose is not known"), "{e}");
     s.poll(Duration::ZERO).unwrap();
@@ -350,7 +352,7 @@ fn a_whole_session_runs_through_the_layer() {
         speeds: config.speeds,
     };
     let session = Session::new(setup, switcher::method("manual").unwrap()).unwrap();
-    let safe: Box<dyn ArmBackend> = Box::new(Safe::new(arm, SafetyConfig::default()));
+    let safe: Box<dyn ArmBackend> = Box::new(Safe::new(arm, SafetyConfig::default()).unwrap());
     let mut rig = Lockstep::new(session, safe, config.control.rate_hz);
     rig.send(Event::Start);
     rig.advance(ms(20));
@@ -369,4 +371,41 @@ fn a_whole_session_runs_through_the_layer() {
     // And then stands still.
     rig.advance(ms(1000));
     assert_eq!(rig.session.arm_state().unwrap().pose.position_cm(), p);
+}
+
+#[test]
+fn a_config_that_would_disable_a_rule_is_refused() {
+    let arm = || SimArm::new(SimConfig::default(), Pose::from_kinova(START), 0.5);
+    for bad in [
+        SafetyConfig {
+            max_linear: f64::NAN,
+            ..SafetyConfig::default()
+        },
+        SafetyConfig {
+            max_angular: 0.0,
+            ..SafetyConfig::default()
+        },
+        SafetyConfig {
+            watchdog_ms: 0,
+            ..SafetyConfig::default()
+        },
+        SafetyConfig {
+            workspace: Workspace {
+                min_cm: [0.0; 3],
+                max_cm: [0.0; 3],
+            },
+            ..SafetyConfig::default()
+        },
+    ] {
+        let e = Safe::new(arm(), bad).err().expect("refused");
+        assert!(
+            e.to_string()
+                .starts_with("invalid safety configuration: safety."),
+            "{e}"
+        );
+    }
+    // The defaults parse from an empty table and are valid.
+    let c: SafetyConfig = toml::from_str("").unwrap();
+    assert_eq!(c, SafetyConfig::default());
+    assert!(toml::from_str::<SafetyConfig>("watchdog = 5").is_err());
 }

@@ -128,9 +128,18 @@ pub struct Safe<B: ArmBackend> {
     last: Option<(Time, Intervention)>,
 }
 
+/// A safety configuration that cannot be enforced (a limit that is not a positive number
+/// would silently disable its clamp).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid safety configuration: {0}")]
+pub struct SafetyConfigError(pub String);
+
 impl<B: ArmBackend> Safe<B> {
-    pub fn new(inner: B, config: SafetyConfig) -> Safe<B> {
-        Safe {
+    /// Puts `inner` under `config`'s rules; refuses a config that fails
+    /// [`SafetyConfig::validate`] (the backend is then dropped, which stops it).
+    pub fn new(inner: B, config: SafetyConfig) -> Result<Safe<B>, SafetyConfigError> {
+        config.validate().map_err(SafetyConfigError)?;
+        Ok(Safe {
             inner,
             config,
             now: Duration::ZERO,
@@ -141,7 +150,7 @@ impl<B: ArmBackend> Safe<B> {
             link: Ok(()),
             deadman_held: false,
             last: None,
-        }
+        })
     }
 
     pub fn inner(&self) -> &B {

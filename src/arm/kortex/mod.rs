@@ -186,10 +186,13 @@ impl KortexConfig {
                 self.connect_timeout_ms
             ));
         }
-        if self.reconnect_min_ms < 10 || self.reconnect_max_ms < self.reconnect_min_ms {
+        if self.reconnect_min_ms < 10
+            || self.reconnect_max_ms < self.reconnect_min_ms
+            || self.reconnect_max_ms > 60_000
+        {
             return bad(format!(
                 "kortex.reconnect_min_ms ({}) must be at least 10 and at most \
-                 kortex.reconnect_max_ms ({})",
+                 kortex.reconnect_max_ms ({}), which must be at most 60000",
                 self.reconnect_min_ms, self.reconnect_max_ms
             ));
         }
