@@ -503,8 +503,10 @@ impl Conn {
         };
         if let Some(r) = refusal(function, &f) {
             if !(function == FunctionUid::STOP && r.sub == ROBOT_NOT_MOVING) {
-                tracing::warn!("{}", r.text);
-                lock(shared).fault(r.text);
+                let text = r.text.clone();
+                if lock(shared).note_fault(r.text) {
+                    tracing::warn!("{text}");
+                }
             }
             return Ok(false);
         }

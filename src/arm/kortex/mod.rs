@@ -243,12 +243,20 @@ struct Shared {
 impl Shared {
     /// Records a fault once; the list stays short enough for a status panel.
     fn fault(&mut self, text: String) {
-        if !self.faults.contains(&text) {
-            if self.faults.len() >= 8 {
-                self.faults.remove(0);
-            }
-            self.faults.push(text);
+        self.note_fault(text);
+    }
+
+    /// [`fault`](Self::fault), telling whether it is new (so that a refusal repeated at the
+    /// control rate is logged once).
+    fn note_fault(&mut self, text: String) -> bool {
+        if self.faults.contains(&text) {
+            return false;
         }
+        if self.faults.len() >= 8 {
+            self.faults.remove(0);
+        }
+        self.faults.push(text);
+        true
     }
 }
 
