@@ -47,10 +47,7 @@ fn config(fake: &FakeKortex) -> KortexConfig {
 }
 
 fn connected(fake: &FakeKortex) -> KortexArm {
-    let arm = KortexArm::spawn(config(fake)).expect("valid config");
-    arm.wait_connected(WAIT)
-        .expect("the fake accepts the login");
-    arm
+    KortexArm::connect(config(fake), WAIT).expect("the fake accepts the login")
 }
 
 fn up(v: f64) -> Twist {

@@ -335,6 +335,14 @@ impl KortexArm {
         })
     }
 
+    /// [`spawn`](Self::spawn), then [`wait_connected`](Self::wait_connected): the start-up
+    /// path of `lams run --arm kortex`. On failure the client is dropped (it stops trying).
+    pub fn connect(config: KortexConfig, timeout: Duration) -> Result<KortexArm, KortexError> {
+        let arm = KortexArm::spawn(config)?;
+        arm.wait_connected(timeout)?;
+        Ok(arm)
+    }
+
     /// Blocks until the link is up or `timeout` has passed: for start-up, before the control
     /// loop runs, so a wrong address or password is reported before the TUI opens.
     pub fn wait_connected(&self, timeout: Duration) -> Result<(), KortexError> {
