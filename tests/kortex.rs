@@ -154,8 +154,13 @@ fn trial(fake: &FakeKortex) -> Lockstep {
         control: config.control,
         stick: config.stick,
         speeds: config.speeds,
+        predictor: "none".into(),
     };
-    let session = Session::new(setup, switcher::method("manual").unwrap()).unwrap();
+    let session = Session::new(
+        setup,
+        switcher::method("manual", &Default::default()).unwrap(),
+    )
+    .unwrap();
     let arm = Safe::new(connected(fake), SafetyConfig::default()).unwrap();
     let mut rig = Lockstep::new(session, Box::new(arm), config.control.rate_hz);
     rig.send(SessionEvent::Start);

@@ -350,8 +350,13 @@ fn a_whole_session_runs_through_the_layer() {
         control: config.control,
         stick: config.stick,
         speeds: config.speeds,
+        predictor: "none".into(),
     };
-    let session = Session::new(setup, switcher::method("manual").unwrap()).unwrap();
+    let session = Session::new(
+        setup,
+        switcher::method("manual", &Default::default()).unwrap(),
+    )
+    .unwrap();
     let safe: Box<dyn ArmBackend> = Box::new(Safe::new(arm, SafetyConfig::default()).unwrap());
     let mut rig = Lockstep::new(session, safe, config.control.rate_hz);
     rig.send(Event::Start);
