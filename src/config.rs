@@ -1,6 +1,8 @@
 //! lams' settings: one TOML file in the XDG config dir (or `--config PATH`), every field with a
 //! default, unknown keys rejected with the file and line named.
 
+use crate::arm::kortex::KortexConfig;
+use crate::arm::safety::SafetyConfig;
 use crate::arm::sim::SimConfig;
 use crate::core::{Speeds, StickResponse};
 use crate::llm::LlmConfig;
@@ -28,6 +30,10 @@ pub struct Config {
     pub sim: SimConfig,
     pub llm: LlmSettings,
     pub lams: LamsConfig,
+    /// The arm backend: "sim" or "kortex".
+    pub arm: String,
+    pub kortex: KortexConfig,
+    pub safety: SafetyConfig,
 }
 
 impl Default for Config {
@@ -44,6 +50,9 @@ impl Default for Config {
             sim: SimConfig::default(),
             llm: LlmSettings::default(),
             lams: LamsConfig::default(),
+            arm: "sim".into(),
+            kortex: KortexConfig::default(),
+            safety: SafetyConfig::default(),
         }
     }
 }
@@ -327,6 +336,13 @@ impl Config {
                 return Err(format!("lams.grounding.{name} = {v} must be above 0"));
             }
         }
+        if !["sim", "kortex"].contains(&self.arm.as_str()) {
+            return Err(format!(
+                "arm = \"{}\": the arm backends are \"sim\" and \"kortex\"",
+                self.arm
+            ));
+        }
+        self.safety.validate().map_err(|e| format!("safety: {e}"))?;
         if self.lams.max_rules == 0 || self.lams.max_rules > 100 {
             return Err(format!(
                 "lams.max_rules = {} must be between 1 and 100",
@@ -389,6 +405,9 @@ mod tests {
             "[lams]",
             "[lams.grounding]",
             "[lams.selection]",
+            "[kortex]",
+            "[safety]",
+            "[safety.workspace]",
         ] {
             assert!(
                 block.contains(section),

@@ -77,9 +77,13 @@ struct RunArgs {
     /// Theme: default-dark, light, high-contrast, or a file name in <config dir>/themes/.
     #[arg(long)]
     theme: Option<String>,
-    /// Arm backend.
-    #[arg(long, value_enum, default_value_t = ArmKind::Sim)]
-    arm: ArmKind,
+    /// Arm backend (default: the config's `arm`, else the simulated Gen3).
+    #[arg(long, value_enum)]
+    arm: Option<ArmKind>,
+    /// The Kinova arm's address (with --arm kortex); the login comes from LAMS_ARM_USER and
+    /// LAMS_ARM_PASSWORD or the config's [kortex] section.
+    #[arg(long, value_name = "IP")]
+    arm_ip: Option<String>,
 }
 
 #[derive(Args, Clone)]
@@ -119,6 +123,8 @@ fn parse_pose(s: &str) -> Result<[f64; 6], String> {
 enum ArmKind {
     /// The simulated Gen3.
     Sim,
+    /// A real Kinova Gen3 over the Kortex protocol.
+    Kortex,
 }
 
 fn main() -> Result<()> {
@@ -223,11 +229,17 @@ fn run(args: RunArgs) -> Result<()> {
     let theme_name = args.theme.unwrap_or_else(|| r.config.theme.clone());
     let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
     let theme = Theme::resolve(&theme_name, r.config_dir.as_deref(), no_color)?;
+    let mut config = r.config;
     match args.arm {
-        ArmKind::Sim => {}
+        Some(ArmKind::Sim) => config.arm = "sim".into(),
+        Some(ArmKind::Kortex) => config.arm = "kortex".into(),
+        None => {}
+    }
+    if let Some(ip) = args.arm_ip {
+        config.kortex.ip = ip;
     }
     runtime::run(RunOptions {
-        config: r.config,
+        config,
         config_dir: r.config_dir,
         task: r.task,
         layout: r.layout,

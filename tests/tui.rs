@@ -44,6 +44,7 @@ fn water_view() -> View {
         message: Some("Grasped the bottle cap".to_owned()),
         help: false,
         predictor: None,
+        faults: vec![],
     }
 }
 

@@ -53,6 +53,8 @@ pub trait ArmBackend: Send {
     /// Brings the backend up to `now` (a simulation integrates; a real arm just reports) and
     /// returns its latest state.
     fn poll(&mut self, now: Time) -> Result<ArmState, ArmError>;
+    /// The dead-man button's state, for a safety layer that requires it; others ignore it.
+    fn set_deadman(&mut self, _held: bool) {}
 }
 
 /// Owns a backend and stops the arm when dropped, so that every exit path — return, error,

@@ -256,6 +256,9 @@ impl<B: ArmBackend> Safe<B> {
 }
 
 impl<B: ArmBackend> ArmBackend for Safe<B> {
+    fn set_deadman(&mut self, held: bool) {
+        Safe::set_deadman(self, held);
+    }
     fn name(&self) -> &str {
         self.inner.name()
     }
@@ -378,5 +381,8 @@ impl ArmBackend for Box<dyn ArmBackend> {
     }
     fn poll(&mut self, now: Time) -> Result<ArmState, ArmError> {
         (**self).poll(now)
+    }
+    fn set_deadman(&mut self, held: bool) {
+        (**self).set_deadman(held)
     }
 }

@@ -19,6 +19,8 @@ pub enum PadEvent {
     CycleGroup,
     EStop,
     ReleaseStop,
+    /// The dead-man button (LB) was pressed (true) or let go (false).
+    Deadman(bool),
     /// gilrs could not start (no udev access, say): keyboard only.
     Unavailable(String),
 }
@@ -79,6 +81,8 @@ fn run(tx: UnboundedSender<PadEvent>) {
                     }
                     Some(PadEvent::Disconnected(name))
                 }
+                EventType::ButtonPressed(Button::LeftTrigger, _) => Some(PadEvent::Deadman(true)),
+                EventType::ButtonReleased(Button::LeftTrigger, _) => Some(PadEvent::Deadman(false)),
                 EventType::ButtonPressed(button, _) => {
                     active = Some(ev.id);
                     map_button(button)

@@ -9,6 +9,9 @@ pub mod gamepad;
 pub mod headless;
 pub mod keyboard;
 
+use crate::arm::ArmBackend;
+use crate::arm::kortex::KortexArm;
+use crate::arm::safety::Safe;
 use crate::arm::sim::SimArm;
 use crate::config::Config;
 use crate::llm::LlmClient;
@@ -49,10 +52,26 @@ pub struct RunOptions {
 }
 
 pub fn run(opts: RunOptions) -> Result<()> {
+    // The arm is reached before the screen is taken, so a wrong address or password is said
+    // plainly; every backend runs under the safety layer.
+    let backend: Box<dyn ArmBackend> = match &opts.config.arm[..] {
+        "kortex" => {
+            let mut k = opts.config.kortex.clone();
+            k.apply_env();
+            eprintln!("lams: connecting to the arm at {}…", k.address());
+            Box::new(KortexArm::connect(k, Duration::from_secs(5))?)
+        }
+        _ => Box::new(SimArm::new(
+            opts.config.sim,
+            opts.task.start,
+            opts.task.start_gripper,
+        )),
+    };
+    let arm = Safe::new(backend, opts.config.safety)?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    rt.block_on(run_async(opts))
+    rt.block_on(run_async(opts, Box::new(arm)))
 }
 
 /// Restores the terminal when dropped, also during a panic's unwinding.
@@ -76,11 +95,10 @@ fn restore_terminal(enhanced: bool) {
     ratatui::restore();
 }
 
-async fn run_async(opts: RunOptions) -> Result<()> {
+async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
     let t0 = Instant::now();
     let now = move || t0.elapsed();
     let config = opts.config;
-    let sim = SimArm::new(config.sim, opts.task.start, opts.task.start_gripper).starting_at(now());
     let (mut app, mut answers_rx) = Engine::new(EngineOptions {
         task: opts.task,
         layout: opts.layout,
@@ -90,7 +108,7 @@ async fn run_async(opts: RunOptions) -> Result<()> {
         control: config.control,
         stick: config.stick,
         speeds: config.speeds,
-        arm: Box::new(sim),
+        arm,
         llm: opts.llm,
         learning_path: opts.learning_path,
     })
@@ -228,12 +246,16 @@ fn feed_pad(app: &mut Engine, ev: gamepad::PadEvent) {
     use gamepad::PadEvent;
     match ev {
         PadEvent::Connected(name) => app.feed(Event::InputConnected(InputSource::Gamepad, name)),
-        PadEvent::Disconnected(name) => app.feed(Event::InputLost(InputSource::Gamepad, name)),
+        PadEvent::Disconnected(name) => {
+            app.arm.set_deadman(false);
+            app.feed(Event::InputLost(InputSource::Gamepad, name))
+        }
         PadEvent::Stick(s) => app.feed(Event::Stick(InputSource::Gamepad, s)),
         PadEvent::DPad(d) => app.feed(Event::DPad(d)),
         PadEvent::CycleGroup => app.feed(Event::CycleGroup),
         PadEvent::EStop => app.feed(Event::EStop),
         PadEvent::ReleaseStop => app.feed(Event::ReleaseStop),
+        PadEvent::Deadman(held) => app.arm.set_deadman(held),
         PadEvent::Unavailable(why) => tracing::warn!("no gamepad support: {why}"),
     }
 }

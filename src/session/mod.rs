@@ -112,6 +112,8 @@ pub enum StopReason {
     InputLost,
     EStop,
     ArmLost,
+    /// The arm (or its safety layer) refused the motion.
+    Refused,
     Quit,
 }
 
@@ -262,6 +264,8 @@ pub struct Session {
     pending_mode: Option<PendingMode>,
     pending_rules: Option<RequestId>,
     predictor: PredictorView,
+    /// The last refusal told, so a refusal repeated every tick is told once.
+    last_refusal: Option<String>,
 }
 
 /// The method's view of the session, borrowing fields one by one so the method itself can be
@@ -316,6 +320,7 @@ impl Session {
             pending_mode: None,
             pending_rules: None,
             predictor: PredictorView::default(),
+            last_refusal: None,
         })
     }
 
@@ -375,6 +380,16 @@ impl Session {
                 self.notice("EMERGENCY STOP: press Enter (or Start) to release", &mut fx);
             }
             Event::ReleaseStop => {
+                let faults = self.arm.as_ref().is_some_and(|a| !a.faults.is_empty());
+                if faults && !self.estop {
+                    // Clearing the arm's faults is an explicit act of the experimenter.
+                    fx.push(Effect::Arm(ArmCommand::ClearFaults));
+                    self.rearm = true;
+                    self.notice(
+                        "Faults cleared: let go of the stick, then push it to move",
+                        &mut fx,
+                    );
+                }
                 if self.estop {
                     self.estop = false;
                     self.rearm = true;
@@ -403,18 +418,30 @@ impl Session {
             }
             Event::Arm(state) => self.on_arm(state, &mut fx),
             Event::ArmLost(reason) => {
-                self.link = LinkStatus::Lost(reason.clone());
                 if self.moving {
                     self.halt(StopReason::ArmLost, &mut fx);
                 }
                 self.rearm = true;
-                self.notice(&format!("Arm link lost: {reason}"), &mut fx);
+                // A backend reports a lost link on every call while it lasts: tell once.
+                let lost = LinkStatus::Lost(reason.clone());
+                if self.link != lost {
+                    self.link = lost;
+                    self.notice(&format!("Arm link lost: {reason}"), &mut fx);
+                }
             }
             Event::Notice(message) => self.notice(&message, &mut fx),
             Event::Predicted { id, result } => self.on_predicted(id, result, &mut fx),
             Event::RulesWritten { id, result } => self.on_rules_written(id, result, &mut fx),
             Event::ArmRefused(reason) => {
-                self.notice(&format!("The arm refused a command: {reason}"), &mut fx)
+                if self.moving {
+                    self.halt(StopReason::Refused, &mut fx);
+                    self.rearm = true;
+                }
+                // Refused on every tick while it lasts: tell once.
+                if self.last_refusal.as_deref() != Some(reason.as_str()) {
+                    self.notice(&format!("The arm refused a command: {reason}"), &mut fx);
+                    self.last_refusal = Some(reason);
+                }
             }
             Event::Quit => {
                 self.halt(StopReason::Quit, &mut fx);
@@ -526,6 +553,7 @@ impl Session {
             return;
         }
         if !was_moving {
+            self.last_refusal = None;
             // Moving leaves the state a request was about.
             self.drop_pending_mode(fx);
             self.commit_corrections(fx);
@@ -567,7 +595,9 @@ impl Session {
             self.neutral_since = Some(self.now);
         }
         self.motion = match reason {
-            StopReason::Neutral | StopReason::Quit | StopReason::ArmLost => MotionState::Idle,
+            StopReason::Neutral | StopReason::Quit | StopReason::ArmLost | StopReason::Refused => {
+                MotionState::Idle
+            }
             StopReason::Watchdog => MotionState::Watchdog,
             StopReason::InputLost => MotionState::InputLost,
             StopReason::EStop => MotionState::EStop,
@@ -1023,6 +1053,11 @@ impl Session {
             success: self.success,
             message: self.message.clone(),
             help: false,
+            faults: self
+                .arm
+                .as_ref()
+                .map(|a| a.faults.clone())
+                .unwrap_or_default(),
             predictor: self.switcher.prefetches_or_asks().then(|| PredictorView {
                 endpoint: self.setup.predictor.clone(),
                 ..self.predictor.clone()

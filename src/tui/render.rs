@@ -279,6 +279,20 @@ fn status_line<'a>(view: &'a View, theme: &Theme, compact: bool) -> Line<'a> {
         spans.push(sep());
         spans.push(predictor_span(view, p, theme, compact));
     }
+    if let Some(first) = view.faults.first() {
+        spans.push(sep());
+        let more = if view.faults.len() > 1 {
+            format!(" (+{})", view.faults.len() - 1)
+        } else {
+            String::new()
+        };
+        let text = if compact {
+            format!("FAULT{more}")
+        } else {
+            format!("FAULT: {first}{more} — Enter clears")
+        };
+        spans.push(Span::styled(text, theme.error_badge()));
+    }
     Line::from(spans)
 }
 

@@ -75,6 +75,8 @@ pub struct View {
     pub help: bool,
     /// The LLM predictor's state, for methods that have one.
     pub predictor: Option<PredictorView>,
+    /// Faults the arm reports; Enter (the gamepad's Start) clears them.
+    pub faults: Vec<String>,
 }
 
 /// What the screen shows of the LLM predictor.
