@@ -95,14 +95,8 @@ fn prompt_after(n: usize) -> Prompt {
     let task = Task::load("water-pouring", None).unwrap();
     let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
     let setup = Setup {
-        task,
-        layout: 0,
         trial: Some(1),
-        arm: "sim".into(),
-        control: config.control,
-        stick: config.stick,
-        speeds: config.speeds,
-        predictor: "bench".into(),
+        ..Setup::new(task, 0, &config)
     };
     let method = switcher::method("lams", &MethodSetup::default()).unwrap();
     let session = Session::new(setup, method).unwrap();

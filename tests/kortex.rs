@@ -147,14 +147,9 @@ fn trial(fake: &FakeKortex) -> Lockstep {
     let config = Config::default();
     let task = Task::load("water-pouring", None).unwrap();
     let setup = Setup {
-        task,
-        layout: 0,
         trial: Some(1),
         arm: "Kinova Gen3 (fake)".into(),
-        control: config.control,
-        stick: config.stick,
-        speeds: config.speeds,
-        predictor: "none".into(),
+        ..Setup::new(task, 0, &config)
     };
     let session = Session::new(
         setup,

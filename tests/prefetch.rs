@@ -46,14 +46,8 @@ fn rig(prefetch: bool, latency: u64) -> Lockstep {
     let task = Task::load("water-pouring", None).unwrap();
     let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
     let setup = Setup {
-        task,
-        layout: 0,
         trial: Some(1),
-        arm: "simulated Gen3".into(),
-        control: config.control,
-        stick: config.stick,
-        speeds: config.speeds,
-        predictor: "slow mock".into(),
+        ..Setup::new(task, 0, &config)
     };
     let method = switcher::method("lams", &MethodSetup::default()).unwrap();
     let session = Session::new(setup, method).unwrap();

@@ -343,14 +343,8 @@ fn a_whole_session_runs_through_the_layer() {
     let task = Task::load("water-pouring", None).unwrap();
     let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
     let setup = Setup {
-        task,
-        layout: 0,
         trial: Some(1),
-        arm: "simulated Gen3".into(),
-        control: config.control,
-        stick: config.stick,
-        speeds: config.speeds,
-        predictor: "none".into(),
+        ..Setup::new(task, 0, &config)
     };
     let session = Session::new(
         setup,

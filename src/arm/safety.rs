@@ -281,12 +281,7 @@ impl<B: ArmBackend> ArmBackend for Safe<B> {
                 self.inner.send(command)
             }
             ArmCommand::Move(t) => {
-                let finite = t
-                    .linear
-                    .iter()
-                    .chain(t.angular.iter())
-                    .all(|v| v.is_finite())
-                    && t.gripper.is_finite();
+                let finite = t.is_finite();
                 if !finite {
                     self.halt(Intervention::Clamped);
                     return Err(ArmError::Refused(

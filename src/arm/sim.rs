@@ -153,12 +153,7 @@ impl ArmBackend for SimArm {
                         "emergency stop engaged; clear faults first".into(),
                     ));
                 }
-                let finite = t
-                    .linear
-                    .iter()
-                    .chain(t.angular.iter())
-                    .all(|v| v.is_finite())
-                    && t.gripper.is_finite();
+                let finite = t.is_finite();
                 if !finite {
                     self.twist = Twist::ZERO;
                     return Err(ArmError::Refused(

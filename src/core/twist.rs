@@ -143,6 +143,15 @@ impl Twist {
         gripper: 0.0,
     };
 
+    /// No component is NaN or infinite.
+    pub fn is_finite(&self) -> bool {
+        self.linear
+            .iter()
+            .chain(self.angular.iter())
+            .all(|v| v.is_finite())
+            && self.gripper.is_finite()
+    }
+
     pub fn is_zero(&self) -> bool {
         self.linear == Vector3::zeros() && self.angular == Vector3::zeros() && self.gripper == 0.0
     }

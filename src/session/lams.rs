@@ -2,7 +2,7 @@
 //! Num-State, Direct-Examples) and the Static LLM baseline, all one `ModeSwitcher` that differs
 //! only in what it puts in the prompt, how it selects, and what it learns.
 
-use super::switcher::{Context, Correction, Decision, ModeSwitcher, Trigger};
+use super::switcher::{Context, Correction, Decision, ModeSwitcher, Trigger, ground};
 use crate::core::grounding::{GroundedState, GroundingConfig, Style};
 use crate::core::learning::{Example, Learning, parse_rules};
 use crate::core::selection::{Prediction, SelectionConfig, select};
@@ -188,14 +188,7 @@ impl Lams {
     }
 
     fn state(&self, cx: &Context) -> (String, GroundedState) {
-        let (pose, gripper) = cx.arm.map_or((cx.task.start, cx.task.start_gripper), |a| {
-            (a.pose, a.gripper)
-        });
-        let grounded = GroundedState::new(cx.scene, &pose, gripper, &self.cfg.grounding);
-        (
-            grounded.text(&cx.task.description, self.variant.style()),
-            grounded,
-        )
+        ground(cx, &self.cfg.grounding, self.variant.style())
     }
 
     fn decide(&self, cx: &Context, prediction: &Prediction) -> Decision {
@@ -266,20 +259,11 @@ impl ModeSwitcher for Lams {
         if !self.variant.learns() {
             return Decision::Keep;
         }
-        let corrections: Vec<_> = correction
-            .changed
-            .iter()
-            .filter_map(|(d, a)| a.map(|a| (*d, a)))
-            .collect();
-        if corrections.is_empty() {
+        let state = self.last_state.clone().unwrap_or_else(|| self.state(cx));
+        let Some(example) = correction.example(state) else {
             return Decision::Keep;
-        }
-        let (state, grounded) = self.last_state.clone().unwrap_or_else(|| self.state(cx));
-        self.learning.examples.push(Example {
-            state,
-            grounded: Some(grounded),
-            corrections,
-        });
+        };
+        self.learning.examples.push(example);
         self.dirty = true;
         if !self.variant.writes_rules() {
             self.reshuffle();

@@ -2,9 +2,9 @@
 //! grounded state is nearest the current one and applies its actions; with nothing near, the
 //! mapping stays as it is.
 
-use super::switcher::{Context, Correction, Decision, ModeSwitcher, Trigger};
-use crate::core::grounding::{GroundedState, GroundingConfig};
-use crate::core::learning::{Example, Learning};
+use super::switcher::{Context, Correction, Decision, ModeSwitcher, Trigger, ground};
+use crate::core::grounding::{GroundedState, GroundingConfig, Style};
+use crate::core::learning::Learning;
 use crate::core::{Initiator, Mode};
 
 /// States further apart than this (in mismatches) are not "near".
@@ -28,14 +28,7 @@ impl Memory {
     }
 
     fn state(&self, cx: &Context) -> (String, GroundedState) {
-        let (pose, gripper) = cx.arm.map_or((cx.task.start, cx.task.start_gripper), |a| {
-            (a.pose, a.gripper)
-        });
-        let g = GroundedState::new(cx.scene, &pose, gripper, &self.grounding);
-        (
-            g.text(&cx.task.description, crate::core::grounding::Style::Phrases),
-            g,
-        )
+        ground(cx, &self.grounding, Style::Phrases)
     }
 }
 
@@ -102,20 +95,11 @@ impl ModeSwitcher for Memory {
     }
 
     fn on_correction(&mut self, cx: &Context, correction: &Correction) -> Decision {
-        let corrections: Vec<_> = correction
-            .changed
-            .iter()
-            .filter_map(|(d, a)| a.map(|a| (*d, a)))
-            .collect();
-        if corrections.is_empty() {
+        let state = self.last.clone().unwrap_or_else(|| self.state(cx));
+        let Some(example) = correction.example(state) else {
             return Decision::Keep;
-        }
-        let (state, grounded) = self.last.clone().unwrap_or_else(|| self.state(cx));
-        self.learning.examples.push(Example {
-            state,
-            grounded: Some(grounded),
-            corrections,
-        });
+        };
+        self.learning.examples.push(example);
         self.dirty = true;
         Decision::Keep
     }

@@ -227,6 +227,23 @@ pub struct Setup {
     pub predictor: String,
 }
 
+impl Setup {
+    /// A setup for `task` and `layout` with `config`'s control, stick and speeds, no trial
+    /// number, and the simulated arm's name.
+    pub fn new(task: Task, layout: usize, config: &crate::config::Config) -> Setup {
+        Setup {
+            task,
+            layout,
+            trial: None,
+            arm: "simulated Gen3".into(),
+            control: config.control,
+            stick: config.stick,
+            speeds: config.speeds,
+            predictor: "none".into(),
+        }
+    }
+}
+
 pub struct Session {
     setup: Setup,
     scene: Scene,

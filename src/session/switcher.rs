@@ -4,7 +4,8 @@
 //! (X cycles four fixed modes).
 
 use crate::arm::ArmState;
-use crate::core::learning::Learning;
+use crate::core::grounding::{GroundedState, GroundingConfig, Style};
+use crate::core::learning::{Example, Learning};
 use crate::core::scene::Scene;
 use crate::core::selection::Prediction;
 use crate::core::{Action, Direction, GROUPED_MODES, Initiator, Mode, Time};
@@ -47,6 +48,34 @@ pub struct Correction {
     pub after: Mode,
     /// The changed directions and their new actions.
     pub changed: Vec<(Direction, Option<Action>)>,
+}
+
+/// The state as a method grounds it: `l_pose` (in `style`) and the same as data. Before the
+/// arm has reported, the task's start stands in for it.
+pub fn ground(cx: &Context, cfg: &GroundingConfig, style: Style) -> (String, GroundedState) {
+    let (pose, gripper) = cx.arm.map_or((cx.task.start, cx.task.start_gripper), |a| {
+        (a.pose, a.gripper)
+    });
+    let grounded = GroundedState::new(cx.scene, &pose, gripper, cfg);
+    (grounded.text(&cx.task.description, style), grounded)
+}
+
+impl Correction {
+    /// The example this correction makes in `state` (the state of the prediction it
+    /// corrected): only the changed directions, each with the action the user chose. `None`
+    /// when nothing was changed to an action.
+    pub fn example(&self, (state, grounded): (String, GroundedState)) -> Option<Example> {
+        let corrections: Vec<(Direction, Action)> = self
+            .changed
+            .iter()
+            .filter_map(|(d, a)| a.map(|a| (*d, a)))
+            .collect();
+        (!corrections.is_empty()).then_some(Example {
+            state,
+            grounded: Some(grounded),
+            corrections,
+        })
+    }
 }
 
 /// A method's answer.

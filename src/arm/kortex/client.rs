@@ -428,12 +428,7 @@ impl Conn {
         config: &KortexConfig,
         shared: &SharedRef,
     ) -> Result<(), String> {
-        let finite = t
-            .linear
-            .iter()
-            .chain(t.angular.iter())
-            .all(|v| v.is_finite())
-            && t.gripper.is_finite();
+        let finite = t.is_finite();
         if !finite {
             // The safety layer refuses these already; here they can only mean "stop".
             return self.stop(config, shared).await;
