@@ -361,3 +361,41 @@ async fn a_correction_becomes_a_rule_in_the_next_prompt_and_survives_a_restart()
     let (e2, _) = engine("lams", llm(server.base_url()), Some(path.clone()));
     assert_eq!(e2.session.view().rules, vec![RULE.to_string()]);
 }
+
+#[tokio::test]
+async fn the_emergency_stop_works_while_an_llm_request_hangs() {
+    // Every call hangs far longer than the test, and the client waits for it.
+    let server = MockServer::answering(|_| Reply::Delay(ms(30_000), Box::new(ok(vec![])))).await;
+    let patient = LlmClient::new(LlmConfig {
+        base_url: server.base_url(),
+        model: "test-model".into(),
+        request_timeout: ms(20_000),
+        ..LlmConfig::default()
+    })
+    .map_err(|e| e.to_string());
+    let mut rig = engine("lams", patient, None);
+    // Left for 0.3 s, then at rest: the pause's request goes out at 0.6 s and hangs.
+    let mut script = push(100, 300, 1500, Stick::new(-1.0, 0.0));
+    script.push((ms(900), Event::EStop));
+    let seen: Arc<Mutex<(bool, Option<Duration>)>> = Arc::default();
+    let s = seen.clone();
+    run(&mut rig, script, ms(1500), move |now, e| {
+        let v = e.session.view();
+        let mut s = s.lock().unwrap();
+        if now > ms(800) && now < ms(900) && v.predictor.as_ref().unwrap().querying_since.is_some()
+        {
+            s.0 = true;
+        }
+        if v.faults.iter().any(|f| f.contains("emergency")) && s.1.is_none() {
+            s.1 = Some(now);
+        }
+    })
+    .await;
+    let (asking, stopped_at) = *seen.lock().unwrap();
+    assert!(asking, "a request was out when the e-stop came");
+    let at = stopped_at.expect("the arm reports the e-stop");
+    assert!(at >= ms(900) && at < ms(1000), "e-stop seen at {at:?}");
+    let e = &rig.0;
+    assert_eq!(e.session.motion(), lams::tui::view::MotionState::EStop);
+    assert!(!e.session.is_moving());
+}

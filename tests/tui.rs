@@ -588,3 +588,68 @@ fn rules_wrap_when_room_and_count_the_hidden_ones() {
     }
     insta::assert_snapshot!(format!("{}\n\n{}", panel(&two), panel(&many)));
 }
+
+/// A LAMS trial: the predictor is asking, the last answer failed for one direction, and the
+/// arm reports a fault.
+fn lams_view() -> View {
+    let mut v = with_rules(water_view());
+    v.method = "lams".to_owned();
+    v.highlights[0] = Some(Highlight {
+        initiator: Initiator::SecondChoice,
+        at: v.now,
+    });
+    v.predictor = Some(lams::tui::view::PredictorView {
+        querying_since: Some(v.now - Duration::from_millis(400)),
+        last_latency: Some(Duration::from_millis(812)),
+        last_error: None,
+        unread: vec![],
+        calls: 7,
+        endpoint: "gpt-4o at api.openai.com/v1".to_owned(),
+    });
+    v.faults = vec!["SendTwistCommand refused: robot in emergency stop".to_owned()];
+    v
+}
+
+#[test]
+fn the_status_line_shows_the_predictor_and_the_arms_faults() {
+    let theme = Theme::resolve("default-dark", None, false).unwrap();
+    let v = lams_view();
+    let full = text(&draw(&v, &theme, 160, 40));
+    let status = full
+        .lines()
+        .rev()
+        .find(|l| l.contains("connected"))
+        .unwrap();
+    assert!(status.contains("LLM asking 0.4 s"), "{status}");
+    assert!(
+        status.contains("FAULT: SendTwistCommand refused"),
+        "{status}"
+    );
+    let compact = text(&draw(&v, &theme, 60, 16));
+    let status = compact
+        .lines()
+        .rev()
+        .find(|l| l.contains("connected"))
+        .unwrap();
+    assert!(
+        status.contains("LLM asking") && status.contains("FAULT"),
+        "{status}"
+    );
+    // After the answer: its latency; after a failure: the error; offline: why.
+    let mut done = v.clone();
+    done.faults.clear();
+    let p = done.predictor.as_mut().unwrap();
+    p.querying_since = None;
+    let t = text(&draw(&done, &theme, 160, 40));
+    assert!(
+        t.contains("LLM 812 ms (gpt-4o at api.openai.com/v1)"),
+        "{t}"
+    );
+    done.predictor.as_mut().unwrap().last_error = Some("up: no letter".to_owned());
+    assert!(text(&draw(&done, &theme, 160, 40)).contains("LLM error: up: no letter"));
+    done.predictor.as_mut().unwrap().endpoint = "offline: no API key".to_owned();
+    assert!(text(&draw(&done, &theme, 160, 40)).contains("LLM offline: no API key"));
+    // The second choice is marked in its own colour (yellow in default-dark).
+    let s = styles(&draw(&v, &theme, 120, 40), &theme);
+    assert!(s.contains("Yellow") || s.contains("LightYellow"), "{s}");
+}

@@ -122,3 +122,70 @@ impl ModeSwitcher for Memory {
         std::mem::take(&mut self.dirty).then(|| self.learning.clone())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::ArmState;
+    use crate::core::{Action, Direction, Pose, Twist};
+    use crate::store::task::Task;
+    use std::time::Duration;
+
+    fn arm(pose: [f64; 6]) -> ArmState {
+        let pose = Pose::from_kinova(pose);
+        ArmState {
+            time: Duration::ZERO,
+            pose,
+            gripper: 0.0,
+            twist: Twist::ZERO,
+            faults: vec![],
+        }
+    }
+
+    #[test]
+    fn repeats_the_nearest_correction_and_keeps_the_mode_when_nothing_is_near() {
+        let task = Task::load("water-pouring", None).unwrap();
+        let scene = task.scene(0).unwrap();
+        let mut m = Memory::new(GroundingConfig::default(), Learning::default());
+        let none = [None; 4];
+        let above_cap = arm([40.0, 35.0, 20.0, 180.0, 0.0, 90.0]);
+        let mode = Mode::TRANSLATE;
+        let cx = Context {
+            now: Duration::ZERO,
+            task: &task,
+            scene: &scene,
+            arm: Some(&above_cap),
+            mode: &mode,
+            last_executed: &none,
+        };
+        // Nothing remembered yet: keep.
+        assert_eq!(m.on_trigger(&cx, &Trigger::Pause), Decision::Keep);
+        // Above the cap the user wanted Move down on Down.
+        let mut after = mode;
+        after.set(Direction::Down, Some(Action::MoveDown));
+        let correction = Correction {
+            before: mode,
+            after,
+            changed: vec![(Direction::Down, Some(Action::MoveDown))],
+        };
+        assert_eq!(m.on_correction(&cx, &correction), Decision::Keep);
+        assert_eq!(m.take_learning().unwrap().examples.len(), 1);
+        // A little off the same spot, the same correction comes back, as the memory's.
+        let near = arm([41.0, 34.0, 21.0, 180.0, 0.0, 90.0]);
+        let cx = Context {
+            arm: Some(&near),
+            ..cx
+        };
+        assert_eq!(
+            m.on_trigger(&cx, &Trigger::Pause),
+            Decision::switch(after, Initiator::Memory)
+        );
+        // Far away, holding nothing near, with the gripper turned: nothing is near enough.
+        let far = arm([80.0, -30.0, 60.0, 90.0, 0.0, 0.0]);
+        let cx = Context {
+            arm: Some(&far),
+            ..cx
+        };
+        assert_eq!(m.on_trigger(&cx, &Trigger::Pause), Decision::Keep);
+    }
+}
