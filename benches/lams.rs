@@ -191,6 +191,7 @@ fn pause_to_mode(prefetch: bool) -> Duration {
             arm: Box::new(arm),
             llm,
             learning_path: None,
+            session_log: None,
         })
         .unwrap();
         engine.feed(Event::Start);

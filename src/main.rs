@@ -9,6 +9,7 @@ use lams::prompt::Prompts;
 use lams::runtime::{self, RunOptions};
 use lams::session::switcher::MethodSetup;
 use lams::store::learning;
+use lams::store::session_log::{LogHeader, SessionLog};
 use lams::store::task::Task;
 use lams::tui::theme::Theme;
 use std::path::{Path, PathBuf};
@@ -84,6 +85,9 @@ struct RunArgs {
     /// LAMS_ARM_PASSWORD or the config's [kortex] section.
     #[arg(long, value_name = "IP")]
     arm_ip: Option<String>,
+    /// Where session logs go (default: $XDG_DATA_HOME/lams/sessions); one JSONL file per trial.
+    #[arg(long, value_name = "DIR")]
+    log_dir: Option<PathBuf>,
 }
 
 #[derive(Args, Clone)]
@@ -238,6 +242,30 @@ fn run(args: RunArgs) -> Result<()> {
     if let Some(ip) = args.arm_ip {
         config.kortex.ip = ip;
     }
+    let log_dir = args
+        .log_dir
+        .or_else(|| config::data_dir().map(|d| d.join("sessions")));
+    let header = LogHeader {
+        participant: args.common.participant.clone(),
+        task: r.task.name.clone(),
+        layout: r.layout,
+        trial: args.trial,
+        method: r.method.clone(),
+    };
+    let mut notices = r.notices;
+    let session_log = log_dir.and_then(|dir| match SessionLog::create(&dir, &header) {
+        Ok(log) => {
+            tracing::info!("session log: {}", log.path().display());
+            Some(log)
+        }
+        Err(e) => {
+            notices.push(format!(
+                "No session log: cannot write in {}: {e}",
+                dir.display()
+            ));
+            None
+        }
+    });
     runtime::run(RunOptions {
         config,
         config_dir: r.config_dir,
@@ -249,7 +277,8 @@ fn run(args: RunArgs) -> Result<()> {
         method_setup: r.method_setup,
         llm: r.llm,
         learning_path: r.learning_path,
-        notices: r.notices,
+        notices,
+        session_log,
     })
     .wrap_err("lams stopped with an error (the arm was stopped)")
 }

@@ -77,6 +77,7 @@ fn engine(
         arm: Box::new(arm),
         llm,
         learning_path,
+        session_log: None,
     })
     .unwrap();
     engine.feed(Event::Start);
@@ -398,4 +399,79 @@ async fn the_emergency_stop_works_while_an_llm_request_hangs() {
     let e = &rig.0;
     assert_eq!(e.session.motion(), lams::tui::view::MotionState::EStop);
     assert!(!e.session.is_moving());
+}
+
+#[tokio::test]
+async fn a_trial_is_logged_line_by_line_with_prompts_once() {
+    use lams::store::session_log::{LogHeader, SessionLog};
+    let server = MockServer::answering(|_| ok(mode_answer(TRANSLATE_ANSWER))).await;
+    let dir = tempfile::tempdir().unwrap();
+    let header = LogHeader {
+        participant: "P01".into(),
+        task: "water-pouring".into(),
+        layout: 0,
+        trial: Some(1),
+        method: "lams".into(),
+    };
+    let log = SessionLog::create(dir.path(), &header).unwrap();
+    let path = log.path().to_path_buf();
+    let task = Task::load("water-pouring", None).unwrap();
+    let config = Config::default();
+    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
+    let (e, a) = Engine::new(EngineOptions {
+        task,
+        layout: 0,
+        trial: Some(1),
+        method: "lams".into(),
+        method_setup: MethodSetup::default(),
+        control: config.control,
+        stick: config.stick,
+        speeds: config.speeds,
+        arm: Box::new(arm),
+        llm: llm(server.base_url()),
+        learning_path: None,
+        session_log: Some(log),
+    })
+    .unwrap();
+    let mut rig = (e, a);
+    rig.0.feed(Event::Start);
+    let mut script = vec![(ms(100), Event::DPad(Direction::Up))];
+    script.extend(push(300, 500, 2600, Stick::new(0.0, 1.0)));
+    script.push((ms(2600), Event::Quit));
+    run(&mut rig, script, ms(3000), |_, _| {}).await;
+    drop(rig);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let events: Vec<&str> = lines.iter().map(|l| l["event"].as_str().unwrap()).collect();
+    assert_eq!(events[0], "log-start");
+    assert_eq!(events[1], "trial-start");
+    for e in [
+        "mode-change",
+        "manual-switches",
+        "stick",
+        "stop",
+        "llm-request",
+        "llm-answer",
+        "prompt",
+    ] {
+        assert!(events.contains(&e), "no {e} in {events:?}");
+    }
+    assert_eq!(*events.last().unwrap(), "trial-end");
+    let end = lines.last().unwrap();
+    assert_eq!(end["switches"], 1);
+    assert_eq!(end["reason"], "quit");
+    // Sticks at most ten a second: 0.5 s of pushing gives no more than 6.
+    assert!(events.iter().filter(|e| **e == "stick").count() <= 6);
+    // Each distinct prompt once.
+    let hashes: Vec<&str> = lines
+        .iter()
+        .filter(|l| l["event"] == "prompt")
+        .map(|l| l["hash"].as_str().unwrap())
+        .collect();
+    let mut unique = hashes.clone();
+    unique.dedup();
+    assert_eq!(hashes.len(), unique.len());
 }

@@ -9,9 +9,11 @@ use crate::core::{Speeds, StickResponse};
 use crate::llm::LlmClient;
 use crate::llm::predict::{predict, write_rules};
 use crate::prompt::Prompt;
+use crate::session::LogRecord;
 use crate::session::switcher::MethodSetup;
 use crate::session::{Effect, Event, RequestId, Session, Setup};
 use crate::store::learning;
+use crate::store::session_log::SessionLog;
 use crate::store::task::{Task, TaskError};
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -32,6 +34,8 @@ pub struct EngineOptions {
     pub llm: Result<LlmClient, String>,
     /// Where the method's learning is saved (per participant and task).
     pub learning_path: Option<PathBuf>,
+    /// The trial's session log, if one is kept.
+    pub session_log: Option<SessionLog>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -139,6 +143,7 @@ pub struct Engine {
     pub arm: StopOnDrop,
     llm: LlmLink,
     saver: Option<std::sync::mpsc::Sender<Learning>>,
+    session_log: Option<SessionLog>,
     /// Something visible changed since the last draw.
     pub dirty: bool,
     pub quit: bool,
@@ -173,10 +178,30 @@ impl Engine {
                 answers,
             },
             saver: o.learning_path.map(|p| spawn_saver(p, task_name)),
+            session_log: o.session_log,
             dirty: true,
             quit: false,
         };
         Ok((core, answers_rx))
+    }
+
+    /// Writes to the session log; a failing log is reported once and then given up, never
+    /// allowed to stop the arm's control.
+    fn write_log(&mut self, write: impl FnOnce(&mut SessionLog) -> std::io::Result<()>) {
+        if let Some(log) = self.session_log.as_mut()
+            && let Err(e) = write(log)
+        {
+            let path = log.path().display().to_string();
+            tracing::error!("session log {path}: {e}; no longer written");
+            self.session_log = None;
+            self.feed(Event::Notice(format!(
+                "The session log {path} cannot be written: {e}"
+            )));
+        }
+    }
+
+    pub fn session_log_path(&self) -> Option<&std::path::Path> {
+        self.session_log.as_ref().map(SessionLog::path)
     }
 
     /// Polls the arm and passes its state (or its loss) to the session.
@@ -204,12 +229,24 @@ impl Engine {
                         }
                     }
                 }
-                Effect::Log(record) => match serde_json::to_string(&record) {
-                    Ok(line) => tracing::info!(target: "lams::record", "{line}"),
-                    Err(e) => tracing::warn!("could not serialise a log record: {e}"),
-                },
-                Effect::Predict { id, prompt } => self.llm.predict(id, prompt),
-                Effect::WriteRules { id, prompt } => self.llm.write_rules(id, prompt),
+                Effect::Log(record) => {
+                    if !matches!(record, LogRecord::Stick { .. })
+                        && let Ok(line) = serde_json::to_string(&record)
+                    {
+                        tracing::info!(target: "lams::record", "{line}");
+                    }
+                    self.write_log(|log| log.record(&record));
+                }
+                Effect::Predict { id, prompt } => {
+                    let at = self.session.now().as_millis() as u64;
+                    self.write_log(|log| log.prompt(at, &prompt));
+                    self.llm.predict(id, prompt)
+                }
+                Effect::WriteRules { id, prompt } => {
+                    let at = self.session.now().as_millis() as u64;
+                    self.write_log(|log| log.prompt(at, &prompt));
+                    self.llm.write_rules(id, prompt)
+                }
                 Effect::Cancel(id) => self.llm.cancel(id),
                 Effect::SaveLearning(learning) => match &self.saver {
                     Some(tx) => {

@@ -49,6 +49,8 @@ pub struct RunOptions {
     pub learning_path: Option<PathBuf>,
     /// Shown on the status line once the screen is up.
     pub notices: Vec<String>,
+    /// The trial's session log.
+    pub session_log: Option<crate::store::session_log::SessionLog>,
 }
 
 pub fn run(opts: RunOptions) -> Result<()> {
@@ -111,6 +113,7 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
         arm,
         llm: opts.llm,
         learning_path: opts.learning_path,
+        session_log: opts.session_log,
     })
     .wrap_err("cannot start the session")?;
     let mut help = false;

@@ -68,6 +68,8 @@ pub enum Event {
     ArmRefused(String),
     /// Something to tell the user (from outside the session: a file that could not be read).
     Notice(String),
+    /// The experimenter ends the trial.
+    EndTrial,
     /// The answer to `Effect::Predict`: the letter probabilities, or what went wrong.
     Predicted {
         id: RequestId,
@@ -191,7 +193,31 @@ pub enum LogRecord {
         at_ms: u64,
         message: String,
     },
+    /// The stick while moving, at most ten a second.
+    Stick {
+        at_ms: u64,
+        x: f64,
+        y: f64,
+    },
+    TrialEnd {
+        at_ms: u64,
+        switches: u32,
+        success: bool,
+        reason: EndReason,
+    },
 }
+
+/// Why a trial ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EndReason {
+    TaskComplete,
+    Experimenter,
+    Quit,
+}
+
+/// Stick records are written at most this often while moving.
+const STICK_LOG_PERIOD: Duration = Duration::from_millis(100);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -283,6 +309,8 @@ pub struct Session {
     predictor: PredictorView,
     /// The last refusal told, so a refusal repeated every tick is told once.
     last_refusal: Option<String>,
+    last_stick_log: Option<Time>,
+    ended: bool,
 }
 
 /// The method's view of the session, borrowing fields one by one so the method itself can be
@@ -338,6 +366,8 @@ impl Session {
             pending_rules: None,
             predictor: PredictorView::default(),
             last_refusal: None,
+            last_stick_log: None,
+            ended: false,
         })
     }
 
@@ -460,12 +490,19 @@ impl Session {
                     self.last_refusal = Some(reason);
                 }
             }
+            Event::EndTrial => {
+                if self.moving {
+                    self.halt(StopReason::Quit, &mut fx);
+                }
+                self.end_trial(EndReason::Experimenter, &mut fx)
+            }
             Event::Quit => {
                 self.halt(StopReason::Quit, &mut fx);
                 // Stop even when not moving: quitting must leave the arm still.
                 if !fx.contains(&Effect::Arm(ArmCommand::Stop)) {
                     fx.push(Effect::Arm(ArmCommand::Stop));
                 }
+                self.end_trial(EndReason::Quit, &mut fx);
                 fx.push(Effect::Quit);
             }
         }
@@ -586,6 +623,17 @@ impl Session {
         }
         let changed = effective != self.effective;
         self.effective = effective;
+        if self
+            .last_stick_log
+            .is_none_or(|t| self.now.saturating_sub(t) >= STICK_LOG_PERIOD)
+        {
+            self.last_stick_log = Some(self.now);
+            fx.push(Effect::Log(LogRecord::Stick {
+                at_ms: ms(self.now),
+                x: effective.x,
+                y: effective.y,
+            }));
+        }
         if on_tick || !was_moving || changed {
             let twist = twist_for(&self.mode, effective, &self.setup.speeds);
             fx.push(Effect::Arm(ArmCommand::Move(twist)));
@@ -1020,6 +1068,27 @@ impl Session {
         if changed {
             fx.push(Effect::Redraw);
         }
+    }
+
+    /// Writes the trial's end, once.
+    fn end_trial(&mut self, reason: EndReason, fx: &mut Vec<Effect>) {
+        if self.ended || !self.started {
+            return;
+        }
+        self.ended = true;
+        fx.push(Effect::Log(LogRecord::TrialEnd {
+            at_ms: ms(self.now),
+            switches: self.switches,
+            success: self.success,
+            reason,
+        }));
+        if reason == EndReason::Experimenter {
+            self.notice("Trial ended", fx);
+        }
+    }
+
+    pub fn ended(&self) -> bool {
+        self.ended
     }
 
     fn notice(&mut self, message: &str, fx: &mut Vec<Effect>) {

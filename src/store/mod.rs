@@ -2,6 +2,7 @@
 //! logs and config belong here too.
 
 pub mod learning;
+pub mod session_log;
 pub mod task;
 
 pub use task::{Layout, LineCol, ObjectSpec, Task, TaskError};
