@@ -214,6 +214,7 @@ fn resolve(args: &CommonArgs) -> Result<Resolved> {
         prompts,
         lams: config.lams,
         learning,
+        subtasks: task.subtasks.clone(),
     };
     Ok(Resolved {
         config,

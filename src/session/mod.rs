@@ -2,6 +2,7 @@
 //! no I/O, no async, time only from the events. The runtime, `bench` and the tests all drive
 //! it the same way.
 
+pub mod heuristic;
 pub mod lams;
 pub mod memory;
 pub mod switcher;

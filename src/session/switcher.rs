@@ -202,6 +202,7 @@ pub const METHODS: &[&str] = &[
     "num-state",
     "direct-examples",
     "memory",
+    "heuristic",
 ];
 
 /// Whether a method asks an LLM.
@@ -216,6 +217,8 @@ pub struct MethodSetup {
     pub lams: super::lams::LamsConfig,
     /// What was learned before, for this participant and task.
     pub learning: Learning,
+    /// The task's subtasks, for the heuristic baseline.
+    pub subtasks: Vec<crate::store::task::Subtask>,
 }
 
 impl Default for MethodSetup {
@@ -224,6 +227,7 @@ impl Default for MethodSetup {
             prompts: crate::prompt::Prompts::builtin(),
             lams: super::lams::LamsConfig::default(),
             learning: Learning::default(),
+            subtasks: Vec::new(),
         }
     }
 }
@@ -242,6 +246,12 @@ pub fn method(name: &str, setup: &MethodSetup) -> Result<Box<dyn ModeSwitcher>, 
             start: Mode::TRANSLATE,
         })),
         "grouped" => Ok(Box::new(Grouped::default())),
+        "heuristic" if setup.subtasks.is_empty() => {
+            Err("the heuristic method needs subtasks: this task file declares none".into())
+        }
+        "heuristic" => Ok(Box::new(super::heuristic::Heuristic::new(
+            setup.subtasks.clone(),
+        ))),
         "memory" => Ok(Box::new(super::memory::Memory::new(
             setup.lams.grounding,
             setup.learning.clone(),

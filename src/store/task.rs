@@ -4,6 +4,7 @@
 
 use crate::core::pose::Pose;
 use crate::core::scene::{Condition, GraspTolerance, Scene, SceneObject};
+use crate::core::{Action, Direction, Mode};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
@@ -45,6 +46,45 @@ pub struct Task {
     pub grasp: GraspTolerance,
     /// All must hold for the task to be done.
     pub success: Vec<Condition>,
+    /// The task split by hand into steps, for the heuristic baseline (may be empty).
+    pub subtasks: Vec<Subtask>,
+}
+
+/// One step of the task for the heuristic baseline: the mode it needs and the kinematic event
+/// that ends it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Subtask {
+    pub name: String,
+    pub mode: Mode,
+    /// `None` for the last step: it lasts to the end.
+    pub until: Option<SubtaskEnd>,
+}
+
+/// What ends a subtask.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum SubtaskEnd {
+    /// The gripper closed on the object (any object when none is named).
+    Grasp {
+        #[serde(default)]
+        object: Option<String>,
+    },
+    /// The gripper opened and let the object go (any object when none is named).
+    Release {
+        #[serde(default)]
+        object: Option<String>,
+    },
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSubtask {
+    name: String,
+    /// up, down, left, right: action names as in `Action`'s kebab-case (move-up, pitch-down,
+    /// …); a direction left out does nothing.
+    mode: BTreeMap<String, String>,
+    #[serde(default)]
+    until: Option<SubtaskEnd>,
 }
 
 /// An object on the table.
@@ -256,6 +296,8 @@ struct RawTask {
     objects: Spanned<Vec<Spanned<ObjectSpec>>>,
     layouts: Spanned<Vec<Spanned<RawLayout>>>,
     success: Spanned<Vec<Spanned<Condition>>>,
+    #[serde(default)]
+    subtasks: Vec<Spanned<RawSubtask>>,
 }
 
 /// Object names keep their places, for "not a declared object".
@@ -491,6 +533,66 @@ impl Check<'_> {
             success.push(c);
         }
 
+        let mut subtasks = Vec::with_capacity(raw.subtasks.len());
+        let count = raw.subtasks.len();
+        for (index, st) in raw.subtasks.into_iter().enumerate() {
+            let span = st.span();
+            let st = st.into_inner();
+            let which = format!("subtask {index} (\"{}\")", st.name);
+            let mut mode = Mode([None; 4]);
+            for (key, action) in &st.mode {
+                let Some(d) = Direction::ALL.into_iter().find(|d| d.name() == key) else {
+                    return Err(self.error(
+                        span,
+                        format!(
+                            "{which}: mode has \"{key}\"; the directions are up, down, left, right"
+                        ),
+                    ));
+                };
+                let a = Action::from_label(action).filter(|a| a.direction() == d);
+                let Some(a) = a else {
+                    let options: Vec<String> = d
+                        .group()
+                        .iter()
+                        .map(|a| a.label().to_lowercase().replace(' ', "-"))
+                        .collect();
+                    return Err(self.error(
+                        span,
+                        format!(
+                            "{which}: \"{action}\" is not an action of the {key} direction; \
+                             its actions are {}",
+                            options.join(", ")
+                        ),
+                    ));
+                };
+                mode.set(d, Some(a));
+            }
+            match &st.until {
+                Some(
+                    SubtaskEnd::Grasp { object: Some(o) } | SubtaskEnd::Release { object: Some(o) },
+                ) if declared(o).is_none() => {
+                    return Err(self.error(
+                        span,
+                        format!("{which} ends on \"{o}\", which is not a declared object (the objects are {names})"),
+                    ));
+                }
+                None if index + 1 < count => {
+                    return Err(self.error(
+                        span,
+                        format!(
+                            "{which} has no `until`: only the last subtask may last to the end"
+                        ),
+                    ));
+                }
+                _ => {}
+            }
+            subtasks.push(Subtask {
+                name: st.name,
+                mode,
+                until: st.until,
+            });
+        }
+
         Ok(Task {
             name: raw.name.into_inner(),
             title: raw.title.into_inner(),
@@ -501,6 +603,7 @@ impl Check<'_> {
             start_gripper,
             grasp,
             success,
+            subtasks,
         })
     }
 
