@@ -15,4 +15,5 @@ pub mod prompt;
 pub mod runtime;
 pub mod session;
 pub mod store;
+pub mod study;
 pub mod tui;

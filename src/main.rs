@@ -37,6 +37,39 @@ enum Command {
     Run(RunArgs),
     /// One mode prediction for a stated situation, printed as JSON on stdout.
     Predict(PredictArgs),
+    /// Plan a study.
+    #[command(subcommand)]
+    Study(StudyCommand),
+}
+
+#[derive(Subcommand)]
+enum StudyCommand {
+    /// A counterbalanced method order (balanced Latin square) per participant and trial.
+    Plan {
+        /// How many participants.
+        #[arg(long)]
+        participants: usize,
+        /// The methods to compare, comma-separated.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "lams,static-llm,heuristic,grouped"
+        )]
+        methods: Vec<String>,
+        /// Trials per task.
+        #[arg(long, default_value_t = 3)]
+        trials: u32,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = PlanFormat::Table)]
+        format: PlanFormat,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum PlanFormat {
+    Table,
+    Csv,
+    Json,
 }
 
 /// What `run` and `predict` share: where settings, tasks and the LLM come from.
@@ -138,6 +171,12 @@ fn main() -> Result<()> {
     match cli.command {
         Some(Command::Run(a)) => run(a),
         Some(Command::Predict(a)) => predict(a),
+        Some(Command::Study(StudyCommand::Plan {
+            participants,
+            methods,
+            trials,
+            format,
+        })) => study_plan(participants, &methods, trials, format),
         None => run(cli.run),
     }
 }
@@ -282,6 +321,41 @@ fn run(args: RunArgs) -> Result<()> {
         session_log,
     })
     .wrap_err("lams stopped with an error (the arm was stopped)")
+}
+
+fn study_plan(
+    participants: usize,
+    methods: &[String],
+    trials: u32,
+    format: PlanFormat,
+) -> Result<()> {
+    for m in methods {
+        if !lams::session::switcher::METHODS.contains(&m.as_str()) {
+            return Err(eyre!(
+                "unknown method '{m}'; methods: {}",
+                lams::session::switcher::METHODS.join(", ")
+            ));
+        }
+    }
+    if participants == 0 || methods.is_empty() || trials == 0 {
+        return Err(eyre!(
+            "a plan needs at least one participant, method and trial"
+        ));
+    }
+    let rows = lams::study::plan(methods, participants, trials);
+    let square = lams::study::balanced_latin_square(methods.len()).len();
+    match format {
+        PlanFormat::Table => print!("{}", lams::study::plan_table(&rows, methods.len())),
+        PlanFormat::Csv => print!("{}", lams::study::plan_csv(&rows)),
+        PlanFormat::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
+    }
+    if participants % square != 0 {
+        eprintln!(
+            "lams: {participants} participants do not fill the square's {square} orders evenly; \
+             use a multiple of {square} for full counterbalancing"
+        );
+    }
+    Ok(())
 }
 
 fn predict(args: PredictArgs) -> Result<()> {
