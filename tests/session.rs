@@ -401,3 +401,49 @@ fn scripted_manual_driving_grasps_the_bottle_cap_in_layout_0() {
         "the held cap rose with the gripper: {cap_now:?}"
     );
 }
+
+#[test]
+fn the_experimenter_marks_a_missed_grasp_and_release_resets_the_layout_and_ends_the_trial() {
+    use lams::session::Command;
+    let mut rig = manual();
+    // Far from any object's grasp tolerance the detection would never fire; the mark does.
+    rig.send(Event::Experimenter(Command::MarkGrasp));
+    let held = rig.session.scene().held().map(|o| o.name.clone());
+    assert!(held.is_some());
+    assert!(
+        rig.logs
+            .iter()
+            .any(|r| matches!(r, LogRecord::Grasp { .. }))
+    );
+    // The marked object rides along with the gripper.
+    let before = rig.session.scene().held().unwrap().pose.position_cm();
+    rig.hold(PAD, Stick::new(0.0, 1.0), ms(500));
+    let after = rig.session.scene().held().unwrap().pose.position_cm();
+    assert!(after.x - before.x > 3.0);
+    rig.send(Event::Experimenter(Command::MarkRelease));
+    assert!(rig.session.scene().held().is_none());
+    rig.send(Event::Experimenter(Command::MarkRelease));
+    assert!(
+        rig.session
+            .view()
+            .message
+            .unwrap()
+            .contains("no object is held")
+    );
+    // Reset puts everything back.
+    rig.send(Event::Experimenter(Command::ResetLayout));
+    let task = Task::load("water-pouring", None).unwrap();
+    let layout = task.scene(0).unwrap();
+    for (a, b) in rig.session.scene().objects().iter().zip(layout.objects()) {
+        assert_eq!(a.pose, b.pose, "{}", a.name);
+    }
+    rig.send(Event::Experimenter(Command::EndTrial));
+    assert!(rig.session.ended());
+    assert!(rig.logs.iter().any(|r| matches!(
+        r,
+        LogRecord::TrialEnd {
+            reason: lams::session::EndReason::Experimenter,
+            ..
+        }
+    )));
+}

@@ -295,6 +295,43 @@ impl Scene {
         events
     }
 
+    /// The experimenter's mark when the detection missed a grasp: the nearest graspable object
+    /// counts as held from now on, wherever it is, keeping its pose relative to the gripper.
+    pub fn mark_grasp(&mut self, ee: &Pose) -> Option<SceneEvent> {
+        if self.grip.is_some() {
+            return None;
+        }
+        let index = self
+            .objects
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.graspable)
+            .min_by(|(_, a), (_, b)| ee.distance_cm(&a.pose).total_cmp(&ee.distance_cm(&b.pose)))
+            .map(|(i, _)| i)?;
+        let object = &mut self.objects[index];
+        object.held = true;
+        object.dropped = false;
+        self.grip = Some(Grip {
+            index,
+            offset: ee.0.inverse() * object.pose.0,
+        });
+        Some(SceneEvent::Grasped {
+            object: object.name.clone(),
+        })
+    }
+
+    /// The experimenter's mark when the detection missed a release: the held object is let go
+    /// where it is (it is not dropped: the experimenter put it there).
+    pub fn mark_release(&mut self) -> Option<SceneEvent> {
+        let grip = self.grip.take()?;
+        let object = &mut self.objects[grip.index];
+        object.held = false;
+        Some(SceneEvent::Released {
+            object: object.name.clone(),
+            dropped: false,
+        })
+    }
+
     fn nearest_graspable(&self, ee: &Pose) -> Option<usize> {
         self.objects
             .iter()

@@ -20,6 +20,11 @@ pub enum KeyCommand {
     ToggleHelp,
     CloseHelp,
     Quit,
+    /// The experimenter's controls.
+    EndTrial,
+    MarkGraspOrRelease,
+    ResetLayout,
+    ToggleBlind,
 }
 
 /// The key map (also shown by the help overlay).
@@ -49,6 +54,10 @@ pub fn command_for(key: &KeyEvent) -> Option<KeyCommand> {
             ' ' => KeyCommand::EStop,
             '?' => KeyCommand::ToggleHelp,
             'q' => KeyCommand::Quit,
+            't' => KeyCommand::EndTrial,
+            'g' => KeyCommand::MarkGraspOrRelease,
+            '0' => KeyCommand::ResetLayout,
+            'b' => KeyCommand::ToggleBlind,
             _ => return None,
         },
         KeyCode::Enter => KeyCommand::ReleaseStop,

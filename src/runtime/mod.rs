@@ -16,7 +16,7 @@ use crate::arm::sim::SimArm;
 use crate::config::Config;
 use crate::llm::LlmClient;
 use crate::session::switcher::MethodSetup;
-use crate::session::{Event, InputSource};
+use crate::session::{Command, Event, InputSource};
 use crate::store::task::Task;
 use crate::tui::theme::Theme;
 use crate::tui::{self};
@@ -117,6 +117,7 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
     })
     .wrap_err("cannot start the session")?;
     let mut help = false;
+    let mut blind = false;
 
     let mut sigterm = signal(SignalKind::terminate())?;
     let mut sighup = signal(SignalKind::hangup())?;
@@ -179,6 +180,10 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
                 if app.dirty && last_draw.is_none_or(|d| d.elapsed() >= FRAME) {
                     let mut view = app.session.view();
                     view.help = help;
+                    if blind {
+                        // The participant must not know which method runs.
+                        view.method = "hidden".into();
+                    }
                     terminal.draw(|f| tui::render(&view, &opts.theme, f))?;
                     app.dirty = false;
                     last_draw = Some(Instant::now());
@@ -205,6 +210,17 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
                         KeyCommand::ToggleHelp => {
                             help = !help;
                             keys.release_all();
+                            app.dirty = true;
+                        }
+                        KeyCommand::EndTrial => app.feed(Event::Experimenter(Command::EndTrial)),
+                        KeyCommand::MarkGraspOrRelease => {
+                            let held = app.session.scene().held().is_some();
+                            let c = if held { Command::MarkRelease } else { Command::MarkGrasp };
+                            app.feed(Event::Experimenter(c));
+                        }
+                        KeyCommand::ResetLayout => app.feed(Event::Experimenter(Command::ResetLayout)),
+                        KeyCommand::ToggleBlind => {
+                            blind = !blind;
                             app.dirty = true;
                         }
                         KeyCommand::CloseHelp => {

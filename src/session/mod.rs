@@ -69,8 +69,8 @@ pub enum Event {
     ArmRefused(String),
     /// Something to tell the user (from outside the session: a file that could not be read).
     Notice(String),
-    /// The experimenter ends the trial.
-    EndTrial,
+    /// The experimenter's controls.
+    Experimenter(Command),
     /// The answer to `Effect::Predict`: the letter probabilities, or what went wrong.
     Predicted {
         id: RequestId,
@@ -206,6 +206,18 @@ pub enum LogRecord {
         success: bool,
         reason: EndReason,
     },
+}
+
+/// What the experimenter can do during a trial.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Command {
+    EndTrial,
+    /// The detection missed a grasp: the nearest graspable object is now held.
+    MarkGrasp,
+    /// The detection missed a release: the held object is let go.
+    MarkRelease,
+    /// Put the objects back where the layout has them.
+    ResetLayout,
 }
 
 /// Why a trial ended.
@@ -491,12 +503,7 @@ impl Session {
                     self.last_refusal = Some(reason);
                 }
             }
-            Event::EndTrial => {
-                if self.moving {
-                    self.halt(StopReason::Quit, &mut fx);
-                }
-                self.end_trial(EndReason::Experimenter, &mut fx)
-            }
+            Event::Experimenter(command) => self.experimenter(command, &mut fx),
             Event::Quit => {
                 self.halt(StopReason::Quit, &mut fx);
                 // Stop even when not moving: quitting must leave the arm still.
@@ -1035,28 +1042,40 @@ impl Session {
             .as_ref()
             .is_none_or(|a| a.pose != state.pose || a.gripper != state.gripper);
         for ev in self.scene.update(&state.pose, state.gripper) {
-            match ev {
-                SceneEvent::Grasped { object } => {
-                    fx.push(Effect::Log(LogRecord::Grasp {
-                        at_ms: ms(self.now),
-                        object: object.clone(),
-                    }));
-                    self.notice(&format!("Holding the {object}"), fx);
-                    self.trigger(Trigger::Grasp { object }, fx);
-                }
-                SceneEvent::Released { object, dropped } => {
-                    fx.push(Effect::Log(LogRecord::Release {
-                        at_ms: ms(self.now),
-                        object: object.clone(),
-                        dropped,
-                    }));
-                    let what = if dropped { "Dropped" } else { "Released" };
-                    self.notice(&format!("{what} the {object}"), fx);
-                    self.trigger(Trigger::Release { object, dropped }, fx);
-                }
-            }
+            self.scene_event(ev, fx);
         }
         self.arm = Some(state);
+        self.check_success(fx);
+        if changed {
+            fx.push(Effect::Redraw);
+        }
+    }
+
+    /// A grasp or a release: logged, told, and a trigger for the method.
+    fn scene_event(&mut self, ev: SceneEvent, fx: &mut Vec<Effect>) {
+        match ev {
+            SceneEvent::Grasped { object } => {
+                fx.push(Effect::Log(LogRecord::Grasp {
+                    at_ms: ms(self.now),
+                    object: object.clone(),
+                }));
+                self.notice(&format!("Holding the {object}"), fx);
+                self.trigger(Trigger::Grasp { object }, fx);
+            }
+            SceneEvent::Released { object, dropped } => {
+                fx.push(Effect::Log(LogRecord::Release {
+                    at_ms: ms(self.now),
+                    object: object.clone(),
+                    dropped,
+                }));
+                let what = if dropped { "Dropped" } else { "Released" };
+                self.notice(&format!("{what} the {object}"), fx);
+                self.trigger(Trigger::Release { object, dropped }, fx);
+            }
+        }
+    }
+
+    fn check_success(&mut self, fx: &mut Vec<Effect>) {
         let success = self.scene.success(&self.setup.task.success);
         if success && !self.success {
             fx.push(Effect::Log(LogRecord::TaskComplete {
@@ -1066,8 +1085,43 @@ impl Session {
             self.notice("Task complete", fx);
         }
         self.success = success;
-        if changed {
-            fx.push(Effect::Redraw);
+    }
+
+    fn experimenter(&mut self, command: Command, fx: &mut Vec<Effect>) {
+        match command {
+            Command::EndTrial => {
+                if self.moving {
+                    self.halt(StopReason::Quit, fx);
+                }
+                self.end_trial(EndReason::Experimenter, fx)
+            }
+            Command::MarkGrasp | Command::MarkRelease => {
+                let pose = self.arm.as_ref().map_or(self.setup.task.start, |a| a.pose);
+                let event = match command {
+                    Command::MarkGrasp => self.scene.mark_grasp(&pose),
+                    _ => self.scene.mark_release(),
+                };
+                match event {
+                    Some(e) => {
+                        self.notice("Marked by the experimenter", fx);
+                        self.scene_event(e, fx);
+                        self.check_success(fx);
+                    }
+                    None => self.notice(
+                        if command == Command::MarkGrasp {
+                            "Nothing to mark: an object is already held"
+                        } else {
+                            "Nothing to mark: no object is held"
+                        },
+                        fx,
+                    ),
+                }
+            }
+            Command::ResetLayout => {
+                self.scene.reset();
+                self.success = false;
+                self.notice("Layout reset: the objects are back in place", fx);
+            }
         }
     }
 

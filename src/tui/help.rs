@@ -8,7 +8,7 @@ use ratatui::widgets::{Block, Clear, Paragraph};
 use crate::tui::theme::Theme;
 
 /// Key, full description, short description (for popups narrower than the full one).
-const KEYS: [(&str, &str, &str); 9] = [
+const KEYS: [(&str, &str, &str); 10] = [
     (
         "arrows, WASD",
         "push the stick (left/up/down/right) while held",
@@ -21,13 +21,22 @@ const KEYS: [(&str, &str, &str); 9] = [
     ),
     ("X", "next mode (Grouped Mapping)", "next mode (grouped)"),
     ("Space", "emergency stop (latched)", "emergency stop"),
-    ("Enter", "release the stop", "release the stop"),
+    (
+        "Enter",
+        "release the stop, clear arm faults",
+        "release the stop",
+    ),
     ("?", "this help", "this help"),
     ("Esc", "close it", "close it"),
     (
         "q / Ctrl-C",
         "quit (the arm stops first)",
         "quit (arm stops)",
+    ),
+    (
+        "t g 0 b",
+        "experimenter: end trial, mark grasp, reset, blind view",
+        "experimenter keys",
     ),
     (
         "Gamepad",
