@@ -349,7 +349,7 @@ fn study_plan(
         PlanFormat::Csv => print!("{}", lams::study::plan_csv(&rows)),
         PlanFormat::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
     }
-    if participants % square != 0 {
+    if !participants.is_multiple_of(square) {
         eprintln!(
             "lams: {participants} participants do not fill the square's {square} orders evenly; \
              use a multiple of {square} for full counterbalancing"
