@@ -45,6 +45,8 @@ fn water_view() -> View {
         help: false,
         predictor: None,
         faults: vec![],
+        objects: vec![],
+        heading: [0.0, 0.0],
     }
 }
 
@@ -652,4 +654,38 @@ fn the_status_line_shows_the_predictor_and_the_arms_faults() {
     // The second choice is marked in its own colour (yellow in default-dark).
     let s = styles(&draw(&v, &theme, 120, 40), &theme);
     assert!(s.contains("Yellow") || s.contains("LightYellow"), "{s}");
+}
+
+#[test]
+fn a_wide_terminal_shows_the_table_from_above() {
+    use lams::tui::view::ObjectView;
+    let theme = Theme::resolve("default-dark", None, false).unwrap();
+    let mut v = water_view();
+    v.objects = vec![
+        ObjectView {
+            name: "bottle cap".into(),
+            x: 40.0,
+            y: 35.0,
+            held: true,
+        },
+        ObjectView {
+            name: "bowl".into(),
+            x: 66.0,
+            y: 5.0,
+            held: false,
+        },
+    ];
+    v.heading = [1.0, 0.0];
+    let t = text(&draw(&v, &theme, 150, 40));
+    assert!(t.contains("Top view"), "{t}");
+    assert!(t.contains("BC") && t.contains('B'), "{t}");
+    // Not on an 80-column screen, where the rules need the room.
+    assert!(!text(&draw(&v, &theme, 80, 24)).contains("Top view"));
+    // Bad numbers draw nothing odd and never panic.
+    v.pose = [f64::NAN, f64::INFINITY, 0.0, 0.0, 0.0, 0.0];
+    v.objects[1].x = f64::NEG_INFINITY;
+    v.heading = [f64::NAN, 1e300];
+    for (w, h) in [(110, 30), (150, 40), (300, 80)] {
+        draw(&v, &theme, w, h);
+    }
 }

@@ -16,7 +16,7 @@ use crate::core::twist::twist_for;
 use crate::core::{Action, Direction, Initiator, Mode, Speeds, Stick, StickResponse, Time, Twist};
 use crate::prompt::Prompt;
 use crate::store::task::{Task, TaskError};
-use crate::tui::view::{Highlight, LinkStatus, MotionState, PredictorView, View};
+use crate::tui::view::{Highlight, LinkStatus, MotionState, ObjectView, PredictorView, View};
 use serde::Serialize;
 use std::time::Duration;
 pub use switcher::{Context, Correction, Decision, ModeSwitcher, Trigger};
@@ -1199,6 +1199,24 @@ impl Session {
                 .as_ref()
                 .map(|a| a.faults.clone())
                 .unwrap_or_default(),
+            objects: self
+                .scene
+                .objects()
+                .iter()
+                .map(|o| {
+                    let p = o.pose.position_cm();
+                    ObjectView {
+                        name: o.name.clone(),
+                        x: p.x,
+                        y: p.y,
+                        held: o.held,
+                    }
+                })
+                .collect(),
+            heading: {
+                let z = pose.tool_axis(2);
+                [z.x, z.y]
+            },
             predictor: self.switcher.prefetches_or_asks().then(|| PredictorView {
                 endpoint: self.setup.predictor.clone(),
                 ..self.predictor.clone()

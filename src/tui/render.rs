@@ -88,6 +88,12 @@ fn full(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
         render_legend(theme, frame, side);
     }
 
+    // A wide experimenter's terminal has room for a top-down sketch beside the rules.
+    let mut rules_area = rules_area;
+    if area.width >= 110 && rules_area.height >= 6 && !view.objects.is_empty() {
+        let sketch = take_right(&mut rules_area, side_w);
+        render_sketch(view, theme, frame, sketch);
+    }
     render_rules(view, theme, frame, rules_area);
     frame.render_widget(Paragraph::new(status_line(view, theme, false)), status_row);
     render_message(view, theme, frame, message_row);
@@ -423,6 +429,62 @@ fn render_arm(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
         ]),
     ];
     frame.render_widget(Paragraph::new(lines), inner);
+}
+
+/// The table seen from above, for the experimenter: forward is up, left is left; objects by
+/// their initials, the gripper as a cross with a stroke the way it points.
+fn render_sketch(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
+    use ratatui::widgets::canvas::{Canvas, Line as CanvasLine};
+    let finite = |v: f64| {
+        if v.is_finite() {
+            v.clamp(-1e4, 1e4)
+        } else {
+            0.0
+        }
+    };
+    let (ex, ey) = (finite(view.pose[0]), finite(view.pose[1]));
+    // Bounds that hold the study's tables and everything on screen, with a margin.
+    let xs = view
+        .objects
+        .iter()
+        .map(|o| finite(o.x))
+        .chain([ex, 15.0, 95.0]);
+    let ys = view
+        .objects
+        .iter()
+        .map(|o| finite(o.y))
+        .chain([ey, -20.0, 60.0]);
+    let (x0, x1) = xs.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
+    let (y0, y1) = ys.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
+    let held = theme.highlight(crate::core::Initiator::Manual);
+    let pointer = theme.accent().fg.unwrap_or_default();
+    let canvas = Canvas::default()
+        .block(panel(" Top view ", theme))
+        // Screen x is the base frame's -y (left is left), screen y its x (forward is up).
+        .x_bounds([-(y1 + 5.0), -(y0 - 5.0)])
+        .y_bounds([x0 - 5.0, x1 + 5.0])
+        .paint(move |ctx| {
+            let [hx, hy] = view.heading.map(finite);
+            ctx.draw(&CanvasLine {
+                x1: -ey,
+                y1: ex,
+                x2: -ey - hy * 15.0,
+                y2: ex + hx * 15.0,
+                color: pointer,
+            });
+            ctx.print(-ey, ex, Line::styled("+", theme.accent()));
+            for o in &view.objects {
+                let style = if o.held { held } else { theme.base() };
+                let initials: String = o
+                    .name
+                    .split_whitespace()
+                    .filter_map(|w| w.chars().next())
+                    .collect::<String>()
+                    .to_uppercase();
+                ctx.print(-finite(o.y), finite(o.x), Line::styled(initials, style));
+            }
+        });
+    frame.render_widget(canvas, area);
 }
 
 fn render_legend(theme: &Theme, frame: &mut Frame, area: Rect) {

@@ -77,6 +77,21 @@ pub struct View {
     pub predictor: Option<PredictorView>,
     /// Faults the arm reports; Enter (the gamepad's Start) clears them.
     pub faults: Vec<String>,
+    /// The objects on the table, for the experimenter's top-down sketch.
+    pub objects: Vec<ObjectView>,
+    /// The gripper's pointing direction seen from above (x forward, y left; zero when it
+    /// points straight down).
+    pub heading: [f64; 2],
+}
+
+/// An object as the sketch shows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectView {
+    pub name: String,
+    /// Position in cm, base frame.
+    pub x: f64,
+    pub y: f64,
+    pub held: bool,
 }
 
 /// What the screen shows of the LLM predictor.
