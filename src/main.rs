@@ -121,6 +121,9 @@ struct RunArgs {
     /// Where session logs go (default: $XDG_DATA_HOME/lams/sessions); one JSONL file per trial.
     #[arg(long, value_name = "DIR")]
     log_dir: Option<PathBuf>,
+    /// Do not start the trial until the experimenter presses t (t again ends it).
+    #[arg(long)]
+    wait: bool,
 }
 
 #[derive(Args, Clone)]
@@ -319,6 +322,7 @@ fn run(args: RunArgs) -> Result<()> {
         learning_path: r.learning_path,
         notices,
         session_log,
+        wait_start: args.wait,
     })
     .wrap_err("lams stopped with an error (the arm was stopped)")
 }

@@ -456,6 +456,8 @@ async fn a_trial_is_logged_line_by_line_with_prompts_once() {
         "llm-request",
         "llm-answer",
         "prompt",
+        "example",
+        "rules-changed",
     ] {
         assert!(events.contains(&e), "no {e} in {events:?}");
     }

@@ -53,7 +53,12 @@ pub fn parse_rules(text: &str, max: usize) -> Vec<String> {
     let mut seen: Vec<String> = Vec::new();
     for line in text.lines() {
         let mut l = line.trim();
-        if l.is_empty() || l.starts_with("```") || l.ends_with(':') || l.starts_with('#') {
+        // Fences, headings, JSON and the like are not rules.
+        if l.is_empty()
+            || l.starts_with("```")
+            || l.ends_with(':')
+            || l.starts_with(['#', '{', '[', '}', ']'])
+        {
             continue;
         }
         // Strip "12. ", "12) ", "- ", "* ", "• ".
@@ -105,6 +110,7 @@ mod tests {
         assert_eq!(parse_rules(text, 2).len(), 2);
         assert!(parse_rules("", 10).is_empty());
         assert!(parse_rules("```\n```", 10).is_empty());
+        assert!(parse_rules("{\"Group 1\": \"A: Move forward\"}", 10).is_empty());
     }
 
     #[test]

@@ -51,6 +51,8 @@ pub struct RunOptions {
     pub notices: Vec<String>,
     /// The trial's session log.
     pub session_log: Option<crate::store::session_log::SessionLog>,
+    /// Wait for the experimenter (t) before the trial starts.
+    pub wait_start: bool,
 }
 
 pub fn run(opts: RunOptions) -> Result<()> {
@@ -159,7 +161,11 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
         InputSource::Keyboard,
         "keyboard".into(),
     ));
-    app.feed(Event::Start);
+    if opts.wait_start {
+        app.feed(Event::Notice("Waiting: press t to start the trial".into()));
+    } else {
+        app.feed(Event::Start);
+    }
     for n in opts.notices {
         app.feed(Event::Notice(n));
     }
@@ -212,6 +218,7 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
                             keys.release_all();
                             app.dirty = true;
                         }
+                        KeyCommand::EndTrial if !app.session.started() => app.feed(Event::Start),
                         KeyCommand::EndTrial => app.feed(Event::Experimenter(Command::EndTrial)),
                         KeyCommand::MarkGraspOrRelease => {
                             let held = app.session.scene().held().is_some();

@@ -194,6 +194,12 @@ pub enum LogRecord {
         at_ms: u64,
         message: String,
     },
+    /// A correction the method learns from.
+    Example {
+        at_ms: u64,
+        state: String,
+        corrections: Vec<(Direction, Action)>,
+    },
     /// The stick while moving, at most ten a second.
     Stick {
         at_ms: u64,
@@ -324,6 +330,8 @@ pub struct Session {
     last_refusal: Option<String>,
     last_stick_log: Option<Time>,
     ended: bool,
+    /// How many of the method's examples the log has seen.
+    examples_logged: Option<usize>,
 }
 
 /// The method's view of the session, borrowing fields one by one so the method itself can be
@@ -381,6 +389,7 @@ impl Session {
             last_refusal: None,
             last_stick_log: None,
             ended: false,
+            examples_logged: None,
         })
     }
 
@@ -947,6 +956,19 @@ impl Session {
 
     fn save_learning(&mut self, fx: &mut Vec<Effect>) {
         if let Some(learning) = self.switcher.take_learning() {
+            // New examples go to the record one by one; the examples before this trial are in
+            // the learning file already.
+            let known = self
+                .examples_logged
+                .unwrap_or(learning.examples.len().saturating_sub(1));
+            for example in learning.examples.iter().skip(known) {
+                fx.push(Effect::Log(LogRecord::Example {
+                    at_ms: ms(self.now),
+                    state: example.state.clone(),
+                    corrections: example.corrections.clone(),
+                }));
+            }
+            self.examples_logged = Some(learning.examples.len());
             fx.push(Effect::Log(LogRecord::RulesChanged {
                 at_ms: ms(self.now),
                 rules: learning.rules.clone(),
@@ -1144,6 +1166,10 @@ impl Session {
 
     pub fn ended(&self) -> bool {
         self.ended
+    }
+
+    pub fn started(&self) -> bool {
+        self.started
     }
 
     fn notice(&mut self, message: &str, fx: &mut Vec<Effect>) {
