@@ -11,6 +11,7 @@ use lams::session::switcher::MethodSetup;
 use lams::store::learning;
 use lams::store::session_log::{LogHeader, SessionLog};
 use lams::store::task::Task;
+use lams::tui::setup_form::SetupForm;
 use lams::tui::theme::Theme;
 use std::path::{Path, PathBuf};
 
@@ -124,6 +125,9 @@ struct RunArgs {
     /// Do not start the trial until the experimenter presses t (t again ends it).
     #[arg(long)]
     wait: bool,
+    /// Choose participant, task, layout, trial and method on screen first.
+    #[arg(long)]
+    setup: bool,
 }
 
 #[derive(Args, Clone)]
@@ -271,7 +275,48 @@ fn resolve(args: &CommonArgs) -> Result<Resolved> {
     })
 }
 
-fn run(args: RunArgs) -> Result<()> {
+fn run(mut args: RunArgs) -> Result<()> {
+    if args.setup {
+        let (config, config_path) = Config::load(args.common.config.as_deref())?;
+        let config_dir = match &config_path {
+            Some(p) if args.common.config.is_some() => p.parent().map(Path::to_path_buf),
+            _ => config::config_dir(),
+        };
+        let tasks: Vec<(String, usize)> = Task::builtin_names()
+            .into_iter()
+            .filter_map(|n| Task::load(n, config_dir.as_deref()).ok())
+            .map(|t| (t.name.clone(), t.layouts.len()))
+            .collect();
+        let methods = lams::session::switcher::METHODS
+            .iter()
+            .map(|m| m.to_string())
+            .collect();
+        let form = SetupForm::new(
+            tasks,
+            methods,
+            // The default id is for runs outside a study: ask for a real one.
+            if args.common.participant == "default" {
+                ""
+            } else {
+                &args.common.participant
+            },
+            args.common.task.as_deref().unwrap_or(&config.task),
+            args.common.layout.unwrap_or(config.layout),
+            args.trial.unwrap_or(1),
+            args.common.method.as_deref().unwrap_or(&config.method),
+        );
+        let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
+        let theme_name = args.theme.clone().unwrap_or_else(|| config.theme.clone());
+        let theme = Theme::resolve(&theme_name, config_dir.as_deref(), no_color)?;
+        let Some(chosen) = runtime::choose(form, &theme)? else {
+            return Ok(());
+        };
+        args.common.participant = chosen.participant.clone();
+        args.common.task = Some(chosen.task().to_string());
+        args.common.layout = Some(chosen.layout);
+        args.common.method = Some(chosen.method().to_string());
+        args.trial = Some(chosen.trial);
+    }
     let r = resolve(&args.common)?;
     let theme_name = args.theme.unwrap_or_else(|| r.config.theme.clone());
     let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());

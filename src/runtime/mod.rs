@@ -290,3 +290,25 @@ fn feed_pad(app: &mut Engine, ev: gamepad::PadEvent) {
 fn feed_pad(_app: &mut Engine, ev: std::convert::Infallible) {
     match ev {}
 }
+
+/// Shows the set-up form until the experimenter starts (the chosen form) or cancels (`None`).
+pub fn choose(
+    mut form: crate::tui::setup_form::SetupForm,
+    theme: &Theme,
+) -> Result<Option<crate::tui::setup_form::SetupForm>> {
+    use crate::tui::setup_form::FormOutcome;
+    let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
+    let _guard = TerminalGuard { enhanced: false };
+    loop {
+        terminal.draw(|f| form.render(theme, f))?;
+        if let TermEvent::Key(key) = crossterm::event::read()?
+            && key.kind == KeyEventKind::Press
+        {
+            match form.key(key) {
+                FormOutcome::Start => return Ok(Some(form)),
+                FormOutcome::Cancel => return Ok(None),
+                FormOutcome::Nothing => {}
+            }
+        }
+    }
+}
