@@ -172,3 +172,30 @@ fn an_identical_prompt_is_served_from_the_cache() {
     // The cached answer (the start mode) stands.
     assert_eq!(rig.session.mode(), Mode::TRANSLATE);
 }
+
+#[test]
+fn rules_edited_by_the_experimenter_are_in_the_next_prompt_and_saved() {
+    use lams::session::Command;
+    let mut rig = rig(true, 100);
+    rig.send(Event::Experimenter(Command::SetRules(vec![
+        "  Pitch up before grasping the bottle.  ".into(),
+        String::new(),
+    ])));
+    assert_eq!(
+        rig.session.view().rules,
+        vec!["Pitch up before grasping the bottle.".to_string()]
+    );
+    assert_eq!(
+        rig.saved.last().unwrap().rules,
+        vec!["Pitch up before grasping the bottle.".to_string()]
+    );
+    move_and_release(&mut rig);
+    rig.hold(PAD, Stick::NEUTRAL, ms(1000));
+    let (_, last) = rig.prompts.last().unwrap();
+    assert!(
+        last.system
+            .contains("1. Pitch up before grasping the bottle."),
+        "{}",
+        last.system
+    );
+}

@@ -319,6 +319,28 @@ impl ModeSwitcher for Lams {
         self.prompt_rules()
     }
 
+    fn set_rules(&mut self, rules: Vec<String>) -> bool {
+        if !self.variant.writes_rules() {
+            return false;
+        }
+        let rules: Vec<String> = rules
+            .into_iter()
+            .map(|r| r.trim().to_string())
+            .filter(|r| !r.is_empty())
+            .take(self.cfg.max_rules)
+            .collect();
+        if rules != self.learning.rules {
+            self.learning.rules = rules;
+            self.reshuffle();
+            self.dirty = true;
+        }
+        true
+    }
+
+    fn examples(&self) -> Vec<Example> {
+        self.learning.examples.clone()
+    }
+
     fn take_learning(&mut self) -> Option<Learning> {
         std::mem::take(&mut self.dirty).then(|| self.learning.clone())
     }

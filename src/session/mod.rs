@@ -215,8 +215,10 @@ pub enum LogRecord {
 }
 
 /// What the experimenter can do during a trial.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Command {
+    /// The rules as edited in the rule editor; used from the next prediction on.
+    SetRules(Vec<String>),
     EndTrial,
     /// The detection missed a grasp: the nearest graspable object is now held.
     MarkGrasp,
@@ -1139,6 +1141,17 @@ impl Session {
                     ),
                 }
             }
+            Command::SetRules(rules) => {
+                if self.switcher.set_rules(rules) {
+                    self.notice("Rules saved; the next prediction uses them", fx);
+                    self.save_learning(fx);
+                } else {
+                    self.notice(
+                        &format!("The {} method has no rules to edit", self.switcher.name()),
+                        fx,
+                    );
+                }
+            }
             Command::ResetLayout => {
                 self.scene.reset();
                 self.success = false;
@@ -1166,6 +1179,11 @@ impl Session {
 
     pub fn ended(&self) -> bool {
         self.ended
+    }
+
+    /// The examples the method learned from (for the rule editor).
+    pub fn examples(&self) -> Vec<crate::core::learning::Example> {
+        self.switcher.examples()
     }
 
     pub fn started(&self) -> bool {

@@ -148,6 +148,15 @@ pub trait ModeSwitcher: Send {
     fn take_learning(&mut self) -> Option<Learning> {
         None
     }
+    /// The experimenter edited the rules: use these from the next prediction on. Returns
+    /// whether the method has rules at all.
+    fn set_rules(&mut self, _rules: Vec<String>) -> bool {
+        false
+    }
+    /// The examples the method learned from, for the experimenter to look at.
+    fn examples(&self) -> Vec<Example> {
+        Vec::new()
+    }
 }
 
 /// No automatic switching: a fixed start mode and the D-pad.
