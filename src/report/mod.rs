@@ -1,0 +1,361 @@
+//! `lams report`: turns a folder of session logs into the study's table (Markdown and CSV), the
+//! paper's figure (SVG and PNG) and, on request, paired Wilcoxon tests with Holm correction.
+//!
+//! # Metrics, per trial (one log file)
+//! - **Manual switches**: `trial-end.switches`; without a `trial-end` (crash), the `total` of
+//!   the last `manual-switches` record; without either, 0.
+//! - **Task time**: `at_ms` of the first `task-complete`, else of `trial-end`, else the largest
+//!   `at_ms` in the log, minus `at_ms` of `trial-start` (0 if there is none). The trial counts as
+//!   *not completed* unless it has a `task-complete` event or `trial-end.success` is true.
+//! - **Time spent switching**: the sum of the durations of the *switching runs*. A run opens at
+//!   a `mode-change` whose `initiator` is `manual` or `grouped` while no run is open; it
+//!   starts at the latest `stop` (any reason) logged since the last movement or the last run,
+//!   or at that mode change itself if there is none. Further `manual`/`grouped` changes extend
+//!   it. It closes at the first of: a `manual-switches` record or a `stick` event with a
+//!   deflection (the movement that counts the switches: the run ends there if it holds a
+//!   `manual` change, else at its last `grouped` change); a `mode-change` by any other
+//!   initiator, `task-complete`, `trial-end` or the end of the log (ending at its last change).
+//! - **LLM calls**: the number of `llm-request` events (both kinds, mode and rules).
+//! - **Tokens**: the sum of `llm-answer.tokens`.
+//!
+//! Table cells are mean ± sample sd (n − 1) over the participants of a task × method × trial;
+//! the sd of a single trial is left out. Logs are read tolerantly: see [`log`].
+
+pub mod figure;
+pub mod log;
+pub mod stats;
+pub mod table;
+
+pub use figure::{Figure, layout_figure, render_png, render_svg};
+pub use log::{TrialId, TrialMetrics, TrialRecord, parse_log, read_log};
+pub use stats::{PairTest, Wilcoxon, erfc, holm, pairwise_tests, wilcoxon};
+pub use table::{StudyTable, Summary, render_csv, render_markdown, render_trials_csv};
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// Something in a log that the report worked around.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogWarning {
+    pub file: PathBuf,
+    /// 1-based; `None` for the file as a whole.
+    pub line: Option<usize>,
+    pub message: String,
+}
+
+impl fmt::Display for LogWarning {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.line {
+            Some(line) => write!(f, "{}:{line}: {}", self.file.display(), self.message),
+            None => write!(f, "{}: {}", self.file.display(), self.message),
+        }
+    }
+}
+
+/// Why a report could not be made (a log that cannot be used is a warning, not an error).
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error("{}: cannot read: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}:{line}: not a lams session log: {message}", path.display())]
+    NotALog {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+    #[error("{}: no usable session logs (*.jsonl) found{}", dir.display(),
+        if *skipped > 0 { format!("; {skipped} skipped, see the warnings") } else { String::new() })]
+    NoTrials {
+        dir: PathBuf,
+        skipped: usize,
+        warnings: Vec<LogWarning>,
+    },
+    #[error("{}: cannot write: {source}", path.display())]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: {source}", path.display())]
+    Png {
+        path: PathBuf,
+        source: figure::PngError,
+    },
+    #[error("{}: cannot use this font (not a TrueType/OpenType file?)", path.display())]
+    Font { path: PathBuf },
+    #[error("figure size {width}×{height} is outside 200..=8000 pixels a side")]
+    FigureSize { width: u32, height: u32 },
+}
+
+/// Where the PNG's text font comes from.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum FontSource {
+    /// The first of [`figure::FONT_CANDIDATES`] that exists; none: a PNG without text.
+    #[default]
+    System,
+    /// This TTF/OTF file (an error if it cannot be used).
+    File(PathBuf),
+    /// A PNG without text.
+    NoText,
+}
+
+/// What `lams report` makes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ReportOptions {
+    /// Also run the Wilcoxon tests (`--stats`).
+    pub stats: bool,
+    /// Figure size in pixels.
+    pub width: u32,
+    pub height: u32,
+    pub font: FontSource,
+}
+
+impl Default for ReportOptions {
+    fn default() -> Self {
+        ReportOptions {
+            stats: false,
+            width: 960,
+            height: 480,
+            font: FontSource::System,
+        }
+    }
+}
+
+/// What a report read and wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReportSummary {
+    /// Trials in the table.
+    pub trials: usize,
+    /// Files skipped whole (not a log, unreadable, duplicate trial).
+    pub skipped: usize,
+    pub warnings: Vec<LogWarning>,
+    /// Files written, in order.
+    pub written: Vec<PathBuf>,
+    /// The font used for the PNG's text; `None`: the PNG has no text.
+    pub png_font: Option<PathBuf>,
+    pub table: StudyTable,
+    pub tests: Option<Vec<PairTest>>,
+}
+
+impl fmt::Display for ReportSummary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for w in &self.warnings {
+            writeln!(f, "warning: {w}")?;
+        }
+        writeln!(
+            f,
+            "{} trials read{}",
+            self.trials,
+            match self.skipped {
+                0 => String::new(),
+                1 => ", 1 file skipped".into(),
+                n => format!(", {n} files skipped"),
+            }
+        )?;
+        if self.png_font.is_none() {
+            writeln!(
+                f,
+                "note: no TrueType font found (install fonts-dejavu-core or pass one); \
+                 the PNG has no text, the SVG has"
+            )?;
+        }
+        for p in &self.written {
+            writeln!(f, "wrote {}", p.display())?;
+        }
+        Ok(())
+    }
+}
+
+/// Every `*.jsonl` file under `dir`, recursively, sorted. Unreadable sub-folders are warnings.
+pub fn find_logs(dir: &Path) -> Result<(Vec<PathBuf>, Vec<LogWarning>), ReportError> {
+    let mut files = Vec::new();
+    let mut warnings = Vec::new();
+    let mut pending = vec![dir.to_path_buf()];
+    let mut first = true;
+    while let Some(folder) = pending.pop() {
+        let entries = match std::fs::read_dir(&folder) {
+            Ok(entries) => entries,
+            Err(source) if first => {
+                return Err(ReportError::Read {
+                    path: folder,
+                    source,
+                });
+            }
+            Err(e) => {
+                warnings.push(LogWarning {
+                    file: folder,
+                    line: None,
+                    message: format!("cannot read this folder: {e}; skipped"),
+                });
+                continue;
+            }
+        };
+        first = false;
+        for entry in entries.flatten() {
+            let path = entry.path();
+            let Ok(kind) = entry.file_type() else {
+                continue;
+            };
+            // Follow symlinked files but not symlinked folders (no loops).
+            if kind.is_dir() {
+                pending.push(path);
+            } else if path.extension().is_some_and(|e| e == "jsonl") && path.is_file() {
+                files.push(path);
+            }
+        }
+    }
+    files.sort();
+    Ok((files, warnings))
+}
+
+/// Reads every log under `dir`. Unusable files and duplicate trials (same participant, task,
+/// trial and method: the first file in path order is kept) become warnings.
+pub fn read_logs(dir: &Path) -> Result<(Vec<TrialRecord>, usize, Vec<LogWarning>), ReportError> {
+    let (files, mut warnings) = find_logs(dir)?;
+    let mut trials: Vec<TrialRecord> = Vec::new();
+    let mut skipped = 0;
+    for file in files {
+        match read_log(&file) {
+            Ok((record, mut w)) => {
+                warnings.append(&mut w);
+                let same = |t: &&TrialRecord| {
+                    t.id.participant == record.id.participant
+                        && t.id.task == record.id.task
+                        && t.id.trial == record.id.trial
+                        && t.id.method == record.id.method
+                };
+                if let Some(kept) = trials.iter().find(same) {
+                    warnings.push(LogWarning {
+                        file: file.clone(),
+                        line: None,
+                        message: format!(
+                            "same participant, task, trial and method as {}; skipped",
+                            kept.file.display()
+                        ),
+                    });
+                    skipped += 1;
+                } else {
+                    trials.push(record);
+                }
+            }
+            Err(ReportError::NotALog { line, message, .. }) => {
+                warnings.push(LogWarning {
+                    file,
+                    line: Some(line),
+                    message: format!("not a lams session log ({message}); skipped"),
+                });
+                skipped += 1;
+            }
+            Err(ReportError::Read { source, .. }) => {
+                warnings.push(LogWarning {
+                    file,
+                    line: None,
+                    message: format!("cannot read: {source}; skipped"),
+                });
+                skipped += 1;
+            }
+            Err(e) => {
+                warnings.push(LogWarning {
+                    file,
+                    line: None,
+                    message: format!("{e}; skipped"),
+                });
+                skipped += 1;
+            }
+        }
+    }
+    Ok((trials, skipped, warnings))
+}
+
+/// File names the report writes into its output folder.
+pub const OUTPUTS: &[&str] = &[
+    "report.md",
+    "report.csv",
+    "trials.csv",
+    "switches.svg",
+    "switches.png",
+    "stats.csv",
+];
+
+/// Reads the logs under `logs`, writes the report into the folder `out` (created if needed):
+/// `report.md` (table, and the tests with `stats`), `report.csv`, `trials.csv` (one row per
+/// trial), `switches.svg`, `switches.png` and, with `stats`, `stats.csv`.
+pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSummary, ReportError> {
+    if !figure::SIZE_RANGE.contains(&opts.width) || !figure::SIZE_RANGE.contains(&opts.height) {
+        return Err(ReportError::FigureSize {
+            width: opts.width,
+            height: opts.height,
+        });
+    }
+    let (trials, skipped, warnings) = read_logs(logs)?;
+    if trials.is_empty() {
+        return Err(ReportError::NoTrials {
+            dir: logs.to_path_buf(),
+            skipped,
+            warnings,
+        });
+    }
+    let (png_font, font_bytes) = match &opts.font {
+        FontSource::System => match figure::find_system_font() {
+            Some((path, bytes)) => (Some(path), Some(bytes)),
+            None => (None, None),
+        },
+        FontSource::File(path) => match figure::load_font(path) {
+            Some(bytes) => (Some(path.clone()), Some(bytes)),
+            None => return Err(ReportError::Font { path: path.clone() }),
+        },
+        FontSource::NoText => (None, None),
+    };
+
+    let table = StudyTable::aggregate(&trials);
+    let tests = opts.stats.then(|| pairwise_tests(&trials));
+    let mut markdown = format!(
+        "# Study report\n\n{} trials from `{}`.\n\n",
+        trials.len(),
+        logs.display()
+    );
+    markdown.push_str(&render_markdown(&table));
+    if let Some(tests) = &tests {
+        markdown.push('\n');
+        markdown.push_str(&stats::render_stats_markdown(tests));
+    }
+    let figure = layout_figure(&table, opts.width, opts.height);
+    let png = render_png(&figure, font_bytes.as_deref()).map_err(|source| ReportError::Png {
+        path: out.join("switches.png"),
+        source,
+    })?;
+
+    std::fs::create_dir_all(out).map_err(|source| ReportError::Write {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let mut written = Vec::new();
+    let mut write = |name: &str, bytes: &[u8]| -> Result<(), ReportError> {
+        let path = out.join(name);
+        std::fs::write(&path, bytes).map_err(|source| ReportError::Write {
+            path: path.clone(),
+            source,
+        })?;
+        written.push(path);
+        Ok(())
+    };
+    write("report.md", markdown.as_bytes())?;
+    write("report.csv", render_csv(&table).as_bytes())?;
+    write("trials.csv", render_trials_csv(&trials).as_bytes())?;
+    write("switches.svg", render_svg(&figure).as_bytes())?;
+    write("switches.png", &png)?;
+    if let Some(tests) = &tests {
+        write("stats.csv", stats::render_stats_csv(tests).as_bytes())?;
+    }
+    Ok(ReportSummary {
+        trials: trials.len(),
+        skipped,
+        warnings,
+        written,
+        png_font,
+        table,
+        tests,
+    })
+}
