@@ -534,3 +534,110 @@ fn fixture_tests_pair_by_participant_and_correct_per_task_and_trial() {
         assert!(close(find(a, b).p_holm.unwrap(), 0.75));
     }
 }
+
+#[test]
+fn the_stats_table_is_as_reviewed() {
+    let (trials, _, _) = read_logs(&fixtures()).unwrap();
+    insta::assert_snapshot!(lams::report::stats::render_stats_markdown(&pairwise_tests(
+        &trials
+    )));
+}
+
+#[test]
+fn command_line_arguments_become_options() {
+    use clap::Parser;
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        report: lams::report::ReportArgs,
+    }
+    let cli = Cli::try_parse_from(["lams", "logs", "--stats", "--no-png-text", "--width", "640"])
+        .unwrap();
+    let opts = cli.report.options();
+    assert!(opts.stats);
+    assert_eq!((opts.width, opts.height), (640, 480));
+    assert_eq!(opts.font, FontSource::NoText);
+    assert_eq!(cli.report.out, Path::new("report"));
+    let cli = Cli::try_parse_from(["lams", "logs", "--font", "/x.ttf"]).unwrap();
+    assert_eq!(cli.report.options().font, FontSource::File("/x.ttf".into()));
+    assert!(Cli::try_parse_from(["lams", "logs", "--width", "10"]).is_err());
+    assert!(Cli::try_parse_from(["lams", "logs", "--font", "a", "--no-png-text"]).is_err());
+}
+
+mod no_panics {
+    use super::*;
+    use proptest::prelude::*;
+
+    const EVENTS: &[&str] = &[
+        "trial-start",
+        "trial-end",
+        "mode-change",
+        "manual-switches",
+        "stop",
+        "stick",
+        "task-complete",
+        "llm-request",
+        "llm-answer",
+        "log-start",
+    ];
+
+    fn value() -> impl Strategy<Value = String> {
+        prop_oneof![
+            Just("null".to_string()),
+            Just("\"manual\"".to_string()),
+            Just("\"grouped\"".to_string()),
+            Just("true".to_string()),
+            Just("-1".to_string()),
+            Just("1e400".to_string()),
+            Just("18446744073709551615".to_string()),
+            (0u64..100_000).prop_map(|v| v.to_string()),
+            (-2.0f64..2.0).prop_map(|v| v.to_string()),
+        ]
+    }
+
+    fn line() -> impl Strategy<Value = String> {
+        prop_oneof![
+            (
+                proptest::sample::select(EVENTS),
+                value(),
+                value(),
+                value(),
+                value()
+            )
+                .prop_map(|(e, at, a, b, c)| format!(
+                    "{{\"event\":\"{e}\",\"at_ms\":{at},\"initiator\":{a},\"total\":{b},\"x\":{c},\"switches\":{b},\"tokens\":{c}}}"
+                )),
+            ".{0,40}",
+        ]
+    }
+
+    proptest! {
+        #[test]
+        fn any_lines_after_a_log_start_read_without_panicking(
+            lines in proptest::collection::vec(line(), 0..30),
+            torn in any::<bool>(),
+        ) {
+            let mut text = format!("{START}\n{}", lines.join("\n"));
+            if !torn {
+                text.push('\n');
+            }
+            let (record, _) = parse_log(Path::new("p.jsonl"), &text).unwrap();
+            let table = StudyTable::aggregate(std::slice::from_ref(&record));
+            let figure = layout_figure(&table, 300, 200);
+            let _ = render_svg(&figure);
+            prop_assert!(render_png(&figure, None).is_ok());
+            let _ = pairwise_tests(&[record]);
+        }
+
+        #[test]
+        fn wilcoxon_p_is_a_probability(d in proptest::collection::vec(-5i32..5, 0..40)) {
+            let d: Vec<f64> = d.into_iter().map(f64::from).collect();
+            let w = wilcoxon(&d);
+            if let Some(p) = w.p {
+                prop_assert!((0.0..=1.0).contains(&p), "{p}");
+            }
+            let n = w.n as f64;
+            prop_assert!(w.w <= n * (n + 1.0) / 4.0);
+        }
+    }
+}
