@@ -641,3 +641,20 @@ mod no_panics {
         }
     }
 }
+
+#[test]
+fn a_trial_logged_twice_is_counted_once_with_a_warning() {
+    let logs = tempfile::tempdir().unwrap();
+    let original = fixtures().join("P01/water-pouring-lams-t1.jsonl");
+    std::fs::create_dir_all(logs.path().join("b/c")).unwrap();
+    std::fs::copy(&original, logs.path().join("a.jsonl")).unwrap();
+    std::fs::copy(&original, logs.path().join("b/c/again.jsonl")).unwrap();
+    std::fs::write(logs.path().join("b/ignored.json"), "{}").unwrap();
+    let (trials, _, _) = read_logs(&logs.path().join("a.jsonl")).unwrap();
+    assert_eq!(trials.len(), 1, "a single file is a folder of one log");
+    let (trials, skipped, warnings) = read_logs(logs.path()).unwrap();
+    assert_eq!((trials.len(), skipped), (1, 1));
+    assert!(trials[0].file.ends_with("a.jsonl"));
+    assert!(warnings[0].file.ends_with("b/c/again.jsonl"));
+    assert!(warnings[0].message.contains("a.jsonl"), "{:?}", warnings[0]);
+}

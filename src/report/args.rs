@@ -19,10 +19,10 @@ pub struct ReportArgs {
     #[arg(long)]
     pub stats: bool,
     /// Figure width in pixels.
-    #[arg(long, default_value_t = 960, value_parser = clap::value_parser!(u32).range(200..=8000))]
+    #[arg(long, default_value_t = 960, value_parser = clap::value_parser!(u32).range(200..=4000))]
     pub width: u32,
     /// Figure height in pixels.
-    #[arg(long, default_value_t = 480, value_parser = clap::value_parser!(u32).range(200..=8000))]
+    #[arg(long, default_value_t = 480, value_parser = clap::value_parser!(u32).range(200..=4000))]
     pub height: u32,
     /// TrueType/OpenType font for the PNG's text (default: a system font such as DejaVu Sans).
     #[arg(long, value_name = "TTF", conflicts_with = "no_png_text")]

@@ -108,7 +108,7 @@ pub struct Figure {
 }
 
 /// Smallest and largest figure side in pixels.
-pub const SIZE_RANGE: std::ops::RangeInclusive<u32> = 200..=8000;
+pub const SIZE_RANGE: std::ops::RangeInclusive<u32> = 200..=4000;
 
 /// A "nice" tick step (1, 2 or 5 × 10^k) for about `ticks` intervals up to `max`.
 fn tick_step(max: f64, ticks: f64) -> f64 {

@@ -87,7 +87,7 @@ pub enum ReportError {
     },
     #[error("{}: cannot use this font (not a TrueType/OpenType file?)", path.display())]
     Font { path: PathBuf },
-    #[error("figure size {width}×{height} is outside 200..=8000 pixels a side")]
+    #[error("figure size {width}×{height} is outside 200..=4000 pixels a side")]
     FigureSize { width: u32, height: u32 },
 }
 
@@ -170,8 +170,12 @@ impl fmt::Display for ReportSummary {
     }
 }
 
-/// Every `*.jsonl` file under `dir`, recursively, sorted. Unreadable sub-folders are warnings.
+/// Every `*.jsonl` file under `dir`, recursively, sorted (or `dir` itself if it is a file).
+/// Unreadable sub-folders are warnings.
 pub fn find_logs(dir: &Path) -> Result<(Vec<PathBuf>, Vec<LogWarning>), ReportError> {
+    if dir.is_file() {
+        return Ok((vec![dir.to_path_buf()], Vec::new()));
+    }
     let mut files = Vec::new();
     let mut warnings = Vec::new();
     let mut pending = vec![dir.to_path_buf()];
