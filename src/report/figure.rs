@@ -261,9 +261,11 @@ pub fn layout_figure(table: &StudyTable, width: u32, height: u32) -> Figure {
         }
         let trials = table.trials(task);
         let group_w = plot_w / trials.len().max(1) as f64;
-        let bar_w = group_w * 0.8 / methods.len().max(1) as f64;
+        // Bars no wider than 60 px, centred in their trial's group.
+        let bar_w = (group_w * 0.8 / methods.len().max(1) as f64).min(60.0);
+        let bars_w = bar_w * methods.len() as f64;
         for (gi, trial) in trials.iter().enumerate() {
-            let group_left = left + gi as f64 * group_w + group_w * 0.1;
+            let group_left = left + gi as f64 * group_w + (group_w - bars_w) / 2.0;
             for (mi, method) in methods.iter().enumerate() {
                 let Some(row) = table.row(task, method, *trial) else {
                     continue;
