@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Installs what building lams needs beyond Rust: pkg-config and libudev's headers (for gamepad
-# support through gilrs). Does nothing when they are already there.
+# support through gilrs), and a font for the text in `lams report`'s PNG figure. Does nothing
+# when they are already there.
 set -euo pipefail
-if command -v pkg-config >/dev/null 2>&1 && pkg-config --exists libudev 2>/dev/null; then
+font=/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf
+if command -v pkg-config >/dev/null 2>&1 && pkg-config --exists libudev 2>/dev/null && [ -f "$font" ]; then
   exit 0
 fi
 if ! command -v apt-get >/dev/null 2>&1; then
@@ -13,7 +15,7 @@ if ! command -v apt-get >/dev/null 2>&1; then
 fi
 sudo=""
 if [ "$(id -u)" -ne 0 ]; then sudo="sudo"; fi
-echo "Installing pkg-config and libudev-dev (needed for gamepad support)..." >&2
+echo "Installing pkg-config, libudev-dev (gamepad support) and fonts-dejavu-core (report figures)..." >&2
 export DEBIAN_FRONTEND=noninteractive
 $sudo apt-get update -qq
-$sudo apt-get install -y -qq libudev-dev pkg-config >/dev/null
+$sudo apt-get install -y -qq libudev-dev pkg-config fonts-dejavu-core >/dev/null

@@ -41,6 +41,8 @@ enum Command {
     /// Plan a study.
     #[command(subcommand)]
     Study(StudyCommand),
+    /// The study's table, figure and statistics from a folder of session logs.
+    Report(lams::report::ReportArgs),
 }
 
 #[derive(Subcommand)]
@@ -178,6 +180,11 @@ fn main() -> Result<()> {
     match cli.command {
         Some(Command::Run(a)) => run(a),
         Some(Command::Predict(a)) => predict(a),
+        Some(Command::Report(a)) => {
+            let summary = lams::report::report(&a.logs, &a.out, &a.options()).map_err(|e| eyre!(e))?;
+            print!("{summary}");
+            Ok(())
+        }
         Some(Command::Study(StudyCommand::Plan {
             participants,
             methods,
