@@ -12,6 +12,7 @@ pub mod llm;
 pub mod lockstep;
 pub mod oneshot;
 pub mod prompt;
+pub mod rules_cmd;
 pub mod runtime;
 pub mod session;
 pub mod store;

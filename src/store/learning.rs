@@ -106,15 +106,29 @@ pub fn load(path: &Path, task: &str) -> Result<Learning, LearningError> {
     }
 }
 
+/// Moves a corrupt file to `<name>.json.corrupt-<unix seconds>[-k]`, never over an earlier
+/// one. Returns where it went; if it could not be moved, the file stays where it is and the
+/// path itself is returned (the caller then must not write there: `load` reports it).
 fn keep_aside(path: &Path) -> PathBuf {
     let stamp = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
-    let kept = path.with_extension(format!("json.corrupt-{stamp}"));
-    if std::fs::rename(path, &kept).is_err() {
-        return path.to_path_buf();
+    for k in 0..1000u32 {
+        let suffix = if k == 0 {
+            format!("json.corrupt-{stamp}")
+        } else {
+            format!("json.corrupt-{stamp}-{k}")
+        };
+        let kept = path.with_extension(suffix);
+        if kept.exists() {
+            continue;
+        }
+        if std::fs::rename(path, &kept).is_ok() {
+            return kept;
+        }
+        break;
     }
-    kept
+    path.to_path_buf()
 }
 
 /// Writes `learning` atomically.
@@ -136,6 +150,11 @@ pub fn save(path: &Path, task: &str, learning: &Learning) -> Result<(), Learning
     tmp.write_all(b"\n").map_err(err)?;
     tmp.as_file().sync_all().map_err(err)?;
     tmp.persist(path).map_err(|e| err(e.error))?;
+    // The rename itself survives a power cut only once the folder is synced; best effort,
+    // since some file systems refuse to sync a directory.
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
     Ok(())
 }
 

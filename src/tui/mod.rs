@@ -3,6 +3,7 @@
 mod help;
 mod mode_map;
 mod render;
+pub mod rule_editor;
 pub mod theme;
 pub mod view;
 
