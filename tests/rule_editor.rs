@@ -10,7 +10,9 @@ use lams::core::learning::{Example, Learning};
 use lams::core::{Action, Direction};
 use lams::store::learning::{self, LearningError};
 use lams::tui::Theme;
-use lams::tui::rule_editor::{EditorOutcome, RuleEditor, is_text_free_stop};
+use lams::tui::rule_editor::{
+    AppKey, EditorOutcome, RuleEditor, app_key, editor_area, is_text_free_stop,
+};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use ratatui::layout::Rect;
@@ -99,7 +101,7 @@ fn each_editing_step() {
     insta::assert_snapshot!("2_select_second", screen(&e, W, H));
 
     // Edit in place: the cursor starts at the end; move it back over "bottle." and insert.
-    assert_eq!(e.key(press(KeyCode::Enter)), EditorOutcome::Nothing);
+    assert_eq!(e.key(ch('e')), EditorOutcome::Nothing);
     assert!(e.wants_text());
     for _ in 0.."bottle.".len() {
         e.key(press(KeyCode::Left));
@@ -181,7 +183,7 @@ fn smallest_screen_40x12() {
     let mut e = editor();
     insta::assert_snapshot!("40x12_browse", screen(&e, 40, 12));
     e.key(press(KeyCode::Down));
-    e.key(press(KeyCode::Enter));
+    e.key(ch('e'));
     e.key(press(KeyCode::Home));
     insta::assert_snapshot!("40x12_editing", screen(&e, 40, 12));
 }
@@ -191,7 +193,7 @@ fn empty_editor_says_how_rules_come() {
     let mut e = RuleEditor::new(vec![], vec![]);
     insta::assert_snapshot!("empty", screen(&e, W, H));
     // Nothing to edit, delete or reset; a message says so instead of a panic.
-    for key in [press(KeyCode::Enter), ch('d'), ch('R'), ch('u')] {
+    for key in [ch('e'), ch('d'), ch('R'), ch('u')] {
         assert_eq!(e.key(key), EditorOutcome::Nothing);
         assert!(!e.wants_text());
     }
@@ -203,13 +205,13 @@ fn empty_editor_says_how_rules_come() {
 fn cancel_keeps_the_rules_and_bad_text_is_refused() {
     let mut e = editor();
     let before = e.rules().to_vec();
-    e.key(press(KeyCode::Enter));
+    e.key(ch('e'));
     typed(&mut e, " more");
     assert_eq!(e.key(press(KeyCode::Esc)), EditorOutcome::Nothing);
     assert_eq!(e.rules(), before);
 
     // An emptied rule is not saved; the editor stays in the text.
-    e.key(press(KeyCode::Enter));
+    e.key(ch('e'));
     for _ in 0..200 {
         e.key(press(KeyCode::Backspace));
     }
@@ -246,7 +248,7 @@ fn the_emergency_stop_is_never_swallowed() {
     let mut modes: Vec<(&str, RuleEditor)> = Vec::new();
     modes.push(("browsing", editor()));
     let mut e = editor();
-    e.key(press(KeyCode::Enter));
+    e.key(ch('e'));
     modes.push(("editing", e));
     let mut e = editor();
     e.key(ch('a'));
@@ -286,11 +288,136 @@ fn the_emergency_stop_is_never_swallowed() {
     assert!(screen(&e, W, H).contains("Delete all 3 rules? y yes"));
 }
 
+/// The whole wiring as the app does it: every stop key stops the arm in every mode (Space
+/// only outside text), Ctrl-C quits, and a stray stick or D-pad key moves nothing.
+#[test]
+fn routed_like_the_app_every_stop_key_stops_and_nothing_else_moves() {
+    let ctrl = |c| KeyEvent::new(KeyCode::Char(c), KeyModifiers::CONTROL);
+    for (name, prepare) in [
+        ("browsing", vec![]),
+        ("editing", vec![ch('e')]),
+        ("adding", vec![ch('a')]),
+        ("confirming reset", vec![ch('R')]),
+        ("examples", vec![ch('x')]),
+        ("key list", vec![ch('?')]),
+    ] {
+        let route = |key: KeyEvent| {
+            let mut e = editor();
+            for k in &prepare {
+                e.key(*k);
+            }
+            let typing = e.wants_text();
+            match e.key(key) {
+                EditorOutcome::Ignored => (typing, app_key(&key)),
+                _ => (typing, None),
+            }
+        };
+        for key in [ctrl(' '), press(KeyCode::F(12))] {
+            assert_eq!(route(key).1, Some(AppKey::EStop), "{name}: {key:?}");
+        }
+        let (typing, space) = route(ch(' '));
+        let expected = if typing { None } else { Some(AppKey::EStop) };
+        assert_eq!(space, expected, "{name}: Space");
+        let expected = if typing {
+            None
+        } else {
+            Some(AppKey::ReleaseStop)
+        };
+        assert_eq!(route(press(KeyCode::Enter)).1, expected, "{name}: Enter");
+        assert_eq!(route(ctrl('c')).1, Some(AppKey::Quit), "{name}: Ctrl-C");
+        for c in ['w', 'a', 's', 'd', 'i', 'j', 'k', 'l', 'x'] {
+            assert_eq!(route(ch(c)).1, None, "{name}: {c} must not reach the stick");
+        }
+        for code in [KeyCode::Up, KeyCode::Down, KeyCode::Left, KeyCode::Right] {
+            assert_eq!(route(press(code)).1, None, "{name}: {code:?}");
+        }
+    }
+}
+
+#[test]
+fn shift_r_from_a_kitty_terminal_asks_to_reset_too() {
+    let mut e = editor();
+    e.key(KeyEvent::new(KeyCode::Char('r'), KeyModifiers::SHIFT));
+    assert!(screen(&e, W, H).contains("Delete all 3 rules?"));
+}
+
+#[test]
+fn key_list() {
+    let mut e = editor();
+    assert_eq!(e.key(ch('?')), EditorOutcome::Nothing);
+    insta::assert_snapshot!("key_list", screen(&e, 70, 18));
+    // Any key closes it and does nothing else.
+    assert_eq!(e.key(ch('d')), EditorOutcome::Nothing);
+    assert_eq!(e.rules().len(), 3);
+    assert!(!screen(&e, 70, 18).contains("Rule editor keys"));
+}
+
+/// The editor over the running app's screen, in its place: the E-STOP banner and the status
+/// line stay in view.
+#[test]
+fn over_the_app_screen_the_stop_stays_in_view() {
+    use lams::core::Mode;
+    use lams::tui::view::{LinkStatus, MotionState, View};
+    let view = View {
+        now: std::time::Duration::from_secs(42),
+        task: "Water pouring".to_owned(),
+        layout: 0,
+        trial: Some(1),
+        method: "lams".to_owned(),
+        mode: Mode([
+            Some(Action::MoveUp),
+            Some(Action::MoveDown),
+            Some(Action::YawLeft),
+            Some(Action::YawRight),
+        ]),
+        highlights: [None; 4],
+        pending: [false; 4],
+        pushed: [0.0; 4],
+        switches: 3,
+        held: Some("bottle cap".to_owned()),
+        pose: [40.0, 35.0, 20.0, 180.0, 0.0, 90.0],
+        gripper: 0.62,
+        motion: MotionState::EStop,
+        arm: "simulated Gen3".to_owned(),
+        link: LinkStatus::Connected,
+        inputs: vec!["keyboard".to_owned()],
+        rules: water_learning().rules,
+        success: false,
+        message: None,
+        help: false,
+        predictor: None,
+        faults: vec![],
+    };
+    let mut e = editor();
+    e.key(press(KeyCode::Down));
+    for (w, h) in [(80, 24), (40, 12)] {
+        let mut terminal = Terminal::new(TestBackend::new(w, h)).expect("backend");
+        terminal
+            .draw(|f| {
+                let theme = Theme::default();
+                lams::tui::render(&view, &theme, f);
+                e.render(&theme, f, editor_area(f.area()));
+            })
+            .expect("draw");
+        let buffer = terminal.backend().buffer();
+        let text: String = (0..h)
+            .map(|y| {
+                let row: String = (0..w).map(|x| buffer[(x, y)].symbol()).collect();
+                format!("{}\n", row.trim_end())
+            })
+            .collect();
+        assert!(text.contains("E-STOP"), "{text}");
+        insta::assert_snapshot!(format!("over_app_{w}x{h}"), text);
+    }
+    assert_eq!(editor_area(Rect::new(0, 0, 80, 2)), Rect::new(0, 1, 80, 0));
+    assert_eq!(editor_area(Rect::new(0, 0, 0, 0)), Rect::default());
+}
+
 #[test]
 fn a_change_from_the_rule_writer_while_open() {
     let mut e = editor();
     e.key(press(KeyCode::Down));
-    e.key(press(KeyCode::Enter));
+    e.key(ch('e'));
     typed(&mut e, " now");
     // The rule writer puts a new rule first while the experimenter types.
     let mut revised = e.rules().to_vec();
@@ -313,7 +440,7 @@ fn a_change_from_the_rule_writer_while_open() {
 fn every_size_renders_without_panic() {
     let mut modes = vec![editor(), RuleEditor::new(vec![], vec![])];
     let mut e = editor();
-    e.key(press(KeyCode::Enter));
+    e.key(ch('e'));
     modes.push(e);
     let mut e = editor();
     e.key(ch('a'));

@@ -9,8 +9,9 @@
 //! # The emergency stop is never the editor's
 //! The editor returns [`EditorOutcome::Ignored`] for every key it does not use, so the caller
 //! can handle it as it would without the editor. In particular:
-//! - Space is not an editor command outside text entry: in browsing, reset confirmation and
-//!   the examples view it is `Ignored`, and the app's Space e-stop works as always.
+//! - Space and Enter are not editor commands outside text entry: in browsing, reset
+//!   confirmation, the examples view and the key list they are `Ignored`, and the app's Space
+//!   e-stop and Enter release work as always ([`app_key`]). `e` edits the selected rule.
 //! - While a rule's text is being typed ([`RuleEditor::wants_text`]), Space types a space.
 //!   For that time the app needs an e-stop that is never text: [`is_text_free_stop`] accepts
 //!   Ctrl-Space and F12, which the editor never consumes in any mode (nor any other Ctrl, Alt
@@ -18,7 +19,7 @@
 
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use ratatui::Frame;
-use ratatui::layout::{Position, Rect};
+use ratatui::layout::{Margin, Position, Rect};
 use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Clear, Paragraph};
@@ -56,6 +57,50 @@ pub fn is_text_free_stop(key: &KeyEvent) -> bool {
     }
 }
 
+/// What the app still does with a key the editor left alone ([`EditorOutcome::Ignored`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AppKey {
+    /// Stop the arm (latched, as Space always does).
+    EStop,
+    /// Release a latched stop (Enter, as without the editor).
+    ReleaseStop,
+    /// Quit (the arm stops first).
+    Quit,
+}
+
+/// The only app keys while the editor is open: the e-stop (Space, Ctrl-Space, F12), its
+/// release (Enter) and quit (Ctrl-C), on press or repeat. Every other key the editor ignores is dropped by the app: no
+/// stick push and no D-pad from the keyboard while rules are edited (`w` or `d` typed by
+/// mistake must not move the arm); the gamepad keeps working. Call it only on `Ignored`: while
+/// a text is typed, Space reaches the editor and types a space.
+pub fn app_key(key: &KeyEvent) -> Option<AppKey> {
+    if key.kind == KeyEventKind::Release {
+        return None;
+    }
+    let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
+    match key.code {
+        _ if is_text_free_stop(key) => Some(AppKey::EStop),
+        KeyCode::Char(' ') if !key.modifiers.intersects(KeyModifiers::ALT) => Some(AppKey::EStop),
+        KeyCode::Char('c') | KeyCode::Char('C') if ctrl => Some(AppKey::Quit),
+        KeyCode::Enter if key.modifiers.is_empty() => Some(AppKey::ReleaseStop),
+        _ => None,
+    }
+}
+
+/// Where to draw the editor on a whole screen of `lams run`: all of it but the header row and
+/// the two rows at the bottom, so the E-STOP banner, the arm's status and the LLM's state stay
+/// in view while rules are edited (in both the full and the compact layout).
+pub fn editor_area(screen: Rect) -> Rect {
+    let top = 1.min(screen.height);
+    let bottom = 2.min(screen.height - top);
+    Rect::new(
+        screen.x,
+        screen.y.saturating_add(top),
+        screen.width,
+        screen.height - top - bottom,
+    )
+}
+
 /// Where the editor is.
 #[derive(Debug, Clone, PartialEq, Eq)]
 enum Mode {
@@ -87,6 +132,8 @@ pub struct RuleEditor {
     undo: Vec<Vec<String>>,
     /// One line of feedback for the last action ("Rule 2 deleted · u undoes").
     message: Option<(String, Tone)>,
+    /// The key list over the editor (`?`).
+    help: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -104,6 +151,7 @@ impl RuleEditor {
             mode: Mode::Browsing,
             undo: Vec::new(),
             message: None,
+            help: false,
         }
     }
 
@@ -152,6 +200,27 @@ impl RuleEditor {
         {
             return EditorOutcome::Ignored;
         }
+        let mut key = key;
+        // Some terminals (the kitty keyboard protocol) send Shift-r as 'r' with Shift.
+        if let KeyCode::Char(c) = key.code
+            && c.is_ascii_lowercase()
+            && key.modifiers.contains(KeyModifiers::SHIFT)
+        {
+            key.code = KeyCode::Char(c.to_ascii_uppercase());
+        }
+        if self.help {
+            // Any key closes the key list, except Space and Enter: they stay the app's e-stop
+            // and its release.
+            if matches!(key.code, KeyCode::Char(' ') | KeyCode::Enter) {
+                return EditorOutcome::Ignored;
+            }
+            self.help = false;
+            return EditorOutcome::Nothing;
+        }
+        if key.code == KeyCode::Char('?') && !self.wants_text() {
+            self.help = true;
+            return EditorOutcome::Nothing;
+        }
         match self.mode {
             Mode::Browsing => self.browse_key(key.code),
             Mode::Typing { .. } => self.typing_key(key.code),
@@ -171,7 +240,7 @@ impl RuleEditor {
             KeyCode::PageDown => self.selected = (self.selected + 5).min(n.saturating_sub(1)),
             KeyCode::Home | KeyCode::Char('g') => self.selected = 0,
             KeyCode::End | KeyCode::Char('G') => self.selected = n.saturating_sub(1),
-            KeyCode::Enter | KeyCode::Char('e') => {
+            KeyCode::Char('e') => {
                 let Some(text) = self.rules.get(self.selected).cloned() else {
                     self.problem("No rule to edit: a adds one");
                     return EditorOutcome::Nothing;
@@ -444,6 +513,9 @@ impl RuleEditor {
             );
         }
         frame.render_widget(Paragraph::new(footer_lines), footer);
+        if self.help {
+            render_help(theme, frame, inner);
+        }
     }
 
     /// The key hints of the mode, on at most `max_rows` rows of `width`; hints that do not fit
@@ -470,6 +542,7 @@ impl RuleEditor {
                 ("R", "reset all"),
                 ("x", "examples"),
                 ("Esc", "close"),
+                ("?", "keys"),
                 ("↑↓", "select"),
             ],
             Mode::Typing { .. } => &[
@@ -687,20 +760,69 @@ impl RuleEditor {
 pub fn help() -> &'static [(&'static str, &'static str)] {
     &[
         ("↑ ↓ / k j", "select a rule (PgUp PgDn, Home End)"),
-        ("Enter / e", "edit the selected rule in place"),
+        ("e", "edit the selected rule in place"),
         ("a / Insert", "add a new rule at the end"),
         ("d / Delete", "delete the selected rule"),
         ("R", "reset: delete all rules (asks y / n)"),
         ("u", "undo the last edit, add, delete or reset"),
         ("x", "show the examples the rules were written from"),
         ("Esc / q", "close the editor (in a text: cancel)"),
+        ("?", "this list (outside a text)"),
         ("typing", "← → Home End move, Backspace Delete erase"),
         ("typing", "Enter saves, Esc cancels; Space is a space"),
-        (
-            "Ctrl-Space / F12",
-            "emergency stop, also while typing (Space outside)",
-        ),
+        ("Ctrl-Space / F12", "emergency stop, even while typing"),
     ]
+}
+
+/// The key list, centred over the editor; descriptions are cut to fit.
+fn render_help(theme: &Theme, frame: &mut Frame, area: Rect) {
+    if area.width < 10 || area.height < 3 {
+        return;
+    }
+    let keys = help();
+    let key_w = keys
+        .iter()
+        .map(|(k, _)| k.chars().count())
+        .max()
+        .unwrap_or(0);
+    let want = keys
+        .iter()
+        .map(|(k, d)| key_w.max(k.chars().count()) + 2 + d.chars().count())
+        .max()
+        .unwrap_or(0)
+        + 4;
+    let width = u16::try_from(want).unwrap_or(u16::MAX).min(area.width);
+    let height = u16::try_from(keys.len() + 2)
+        .unwrap_or(u16::MAX)
+        .min(area.height);
+    let popup = Rect::new(
+        area.x + (area.width - width) / 2,
+        area.y + (area.height - height) / 2,
+        width,
+        height,
+    );
+    let room = usize::from(width.saturating_sub(4)).saturating_sub(key_w + 2);
+    let lines: Vec<Line> = keys
+        .iter()
+        .map(|(k, d)| {
+            Line::from(vec![
+                Span::styled(format!("{k:<key_w$}  "), theme.accent()),
+                Span::raw(ellipsize(d, room)),
+            ])
+        })
+        .collect();
+    let block = Block::bordered()
+        .title(Line::styled(" Rule editor keys ", theme.accent()).centered())
+        .title_bottom(Line::styled(" any key closes ", theme.muted()).centered())
+        .border_style(theme.accent())
+        .style(theme.base());
+    let inner = block.inner(popup).inner(Margin::new(1, 0));
+    // A blank column each side keeps bits of the rules below from touching the popup.
+    let margin = popup.outer(Margin::new(1, 0)).intersection(area);
+    frame.render_widget(Clear, margin);
+    frame.buffer_mut().set_style(margin, theme.base());
+    frame.render_widget(block, popup);
+    frame.render_widget(Paragraph::new(lines), inner);
 }
 
 /// Spacing tidied: a rule is one line of words.
