@@ -695,3 +695,56 @@ fn a_save_killed_at_any_moment_leaves_the_old_or_the_new_file() {
     println!("{leftovers} of {KILLS} kills interrupted a write");
     assert!(leftovers > 0, "no kill landed in the middle of a save");
 }
+
+/// Without colour the selection, the cursor and the reset question still stand out, and every
+/// theme writes the same text.
+#[test]
+fn selection_and_reset_show_in_every_theme() {
+    let mut themes: Vec<Theme> = Theme::builtin_names()
+        .iter()
+        .map(|n| Theme::load(n, None).expect("built-in"))
+        .collect();
+    themes.push(Theme::no_color());
+    let mut e = editor();
+    e.key(press(KeyCode::Down));
+    let mut confirm = editor();
+    confirm.key(ch('R'));
+    for theme in &themes {
+        let draw = |e: &RuleEditor| {
+            let mut t = Terminal::new(TestBackend::new(W, H)).expect("backend");
+            t.draw(|f| e.render(theme, f, f.area())).expect("draw");
+            t.backend().buffer().clone()
+        };
+        let b = draw(&e);
+        // Row 3 is the selected rule 2; column 6 is inside its text.
+        assert!(
+            b[(6, 3)].modifier.contains(Modifier::REVERSED),
+            "{}: selection",
+            theme.name
+        );
+        assert!(
+            !b[(6, 1)].modifier.contains(Modifier::REVERSED),
+            "{}: rule 1 is not selected",
+            theme.name
+        );
+        let b = draw(&confirm);
+        let badge = theme.error_badge();
+        let cell = &b[(3, H - 2)];
+        assert_eq!(
+            (Some(cell.fg), Some(cell.bg)),
+            (badge.fg.or(Some(cell.fg)), badge.bg.or(Some(cell.bg))),
+            "{}: the reset question is a badge",
+            theme.name
+        );
+        assert!(cell.modifier.contains(badge.add_modifier), "{}", theme.name);
+    }
+    for theme in &themes[1..] {
+        let text = |theme: &Theme| {
+            let mut t = Terminal::new(TestBackend::new(W, H)).expect("backend");
+            t.draw(|f| e.render(theme, f, f.area())).expect("draw");
+            let b = t.backend().buffer().clone();
+            b.content().iter().map(|c| c.symbol()).collect::<String>()
+        };
+        assert_eq!(text(theme), text(&themes[0]), "{}", theme.name);
+    }
+}

@@ -69,10 +69,10 @@ pub enum AppKey {
 }
 
 /// The only app keys while the editor is open: the e-stop (Space, Ctrl-Space, F12), its
-/// release (Enter) and quit (Ctrl-C), on press or repeat. Every other key the editor ignores is dropped by the app: no
-/// stick push and no D-pad from the keyboard while rules are edited (`w` or `d` typed by
-/// mistake must not move the arm); the gamepad keeps working. Call it only on `Ignored`: while
-/// a text is typed, Space reaches the editor and types a space.
+/// release (Enter) and quit (Ctrl-C), on press or repeat. Every other key the editor ignores
+/// is dropped by the app: no stick push and no D-pad from the keyboard while rules are edited
+/// (`w` or `d` typed by mistake must not move the arm); the gamepad keeps working. Call it
+/// only on `Ignored`: while a text is typed, Space and Enter reach the editor.
 pub fn app_key(key: &KeyEvent) -> Option<AppKey> {
     if key.kind == KeyEventKind::Release {
         return None;
