@@ -13,6 +13,7 @@ pub mod lockstep;
 pub mod oneshot;
 pub mod prompt;
 pub mod report;
+pub mod rules_cmd;
 pub mod runtime;
 pub mod session;
 pub mod store;
