@@ -43,6 +43,8 @@ enum Command {
     Study(StudyCommand),
     /// The study's table, figure and statistics from a folder of session logs.
     Report(lams::report::ReportArgs),
+    /// The learned rules of a participant and task, without the TUI.
+    Rules(lams::rules_cmd::RulesArgs),
 }
 
 #[derive(Subcommand)]
@@ -180,8 +182,19 @@ fn main() -> Result<()> {
     match cli.command {
         Some(Command::Run(a)) => run(a),
         Some(Command::Predict(a)) => predict(a),
+        Some(Command::Rules(mut a)) => {
+            if a.task.is_none() {
+                let (config, _) = Config::load(None)?;
+                a.task = Some(config.task);
+            }
+            let data = config::data_dir().ok_or_else(|| eyre!("no data folder (is HOME set?)"))?;
+            let mut out = std::io::stdout();
+            lams::rules_cmd::run(&a, &data, &mut out).map_err(|e| eyre!(e))?;
+            Ok(())
+        }
         Some(Command::Report(a)) => {
-            let summary = lams::report::report(&a.logs, &a.out, &a.options()).map_err(|e| eyre!(e))?;
+            let summary =
+                lams::report::report(&a.logs, &a.out, &a.options()).map_err(|e| eyre!(e))?;
             print!("{summary}");
             Ok(())
         }

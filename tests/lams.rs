@@ -476,4 +476,11 @@ async fn a_trial_is_logged_line_by_line_with_prompts_once() {
     let mut unique = hashes.clone();
     unique.dedup();
     assert_eq!(hashes.len(), unique.len());
+    // The report reads what the engine wrote.
+    let (trial, warnings) = lams::report::read_log(&path).unwrap();
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(trial.metrics.manual_switches, 1);
+    assert!(trial.metrics.ended);
+    assert!(trial.metrics.llm_calls >= 2);
+    assert!(trial.metrics.switching_ms > 0);
 }

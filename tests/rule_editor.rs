@@ -387,6 +387,8 @@ fn over_the_app_screen_the_stop_stays_in_view() {
         help: false,
         predictor: None,
         faults: vec![],
+        objects: vec![],
+        heading: [0.0, 0.0],
     };
     let mut e = editor();
     e.key(press(KeyCode::Down));

@@ -21,6 +21,7 @@ pub enum KeyCommand {
     CloseHelp,
     Quit,
     /// The experimenter's controls.
+    EditRules,
     EndTrial,
     MarkGraspOrRelease,
     ResetLayout,
@@ -30,6 +31,10 @@ pub enum KeyCommand {
 /// The key map (also shown by the help overlay).
 pub fn command_for(key: &KeyEvent) -> Option<KeyCommand> {
     use Direction::*;
+    // A stop that is never text, for when a text field has Space.
+    if crate::tui::rule_editor::is_text_free_stop(key) {
+        return Some(KeyCommand::EStop);
+    }
     if key.modifiers.contains(KeyModifiers::CONTROL) {
         return match key.code {
             KeyCode::Char('c') | KeyCode::Char('C') => Some(KeyCommand::Quit),
@@ -55,6 +60,7 @@ pub fn command_for(key: &KeyEvent) -> Option<KeyCommand> {
             '?' => KeyCommand::ToggleHelp,
             'q' => KeyCommand::Quit,
             't' => KeyCommand::EndTrial,
+            'r' => KeyCommand::EditRules,
             'g' => KeyCommand::MarkGraspOrRelease,
             '0' => KeyCommand::ResetLayout,
             'b' => KeyCommand::ToggleBlind,

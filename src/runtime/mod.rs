@@ -18,6 +18,7 @@ use crate::llm::LlmClient;
 use crate::session::switcher::MethodSetup;
 use crate::session::{Command, Event, InputSource};
 use crate::store::task::Task;
+use crate::tui::rule_editor::{self, AppKey, EditorOutcome, RuleEditor};
 use crate::tui::theme::Theme;
 use crate::tui::{self};
 use color_eyre::eyre::{Result, WrapErr};
@@ -120,6 +121,9 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
     .wrap_err("cannot start the session")?;
     let mut help = false;
     let mut blind = false;
+    // The rule editor, when open, and the rules it was last given.
+    let mut editor: Option<RuleEditor> = None;
+    let mut editor_rules: Vec<String> = Vec::new();
 
     let mut sigterm = signal(SignalKind::terminate())?;
     let mut sighup = signal(SignalKind::hangup())?;
@@ -190,13 +194,51 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
                         // The participant must not know which method runs.
                         view.method = "hidden".into();
                     }
-                    terminal.draw(|f| tui::render(&view, &opts.theme, f))?;
+                    if let Some(ed) = editor.as_mut() {
+                        // The rule writer revised the rules while the editor was open.
+                        let now_rules = app.session.stored_rules();
+                        if now_rules != editor_rules {
+                            ed.update(now_rules.clone(), app.session.examples());
+                            editor_rules = now_rules;
+                        }
+                    }
+                    terminal.draw(|f| {
+                        tui::render(&view, &opts.theme, f);
+                        if let Some(ed) = &editor {
+                            ed.render(&opts.theme, f, rule_editor::editor_area(f.area()));
+                        }
+                    })?;
                     app.dirty = false;
                     last_draw = Some(Instant::now());
                 }
             }
             ev = events.next() => match ev {
                 Some(Ok(TermEvent::Key(key))) => {
+                    if let Some(ed) = editor.as_mut() {
+                        // The editor has the keys first; what it leaves are the stops and quit.
+                        match ed.key(key) {
+                            EditorOutcome::Ignored => match rule_editor::app_key(&key) {
+                                Some(AppKey::EStop) => {
+                                    keys.release_all();
+                                    app.feed(Event::EStop);
+                                }
+                                Some(AppKey::ReleaseStop) => app.feed(Event::ReleaseStop),
+                                Some(AppKey::Quit) => app.feed(Event::Quit),
+                                None => {}
+                            },
+                            EditorOutcome::Nothing => app.dirty = true,
+                            EditorOutcome::Changed(rules) => {
+                                editor_rules = rules.clone();
+                                app.feed(Event::Experimenter(Command::SetRules(rules)));
+                                app.dirty = true;
+                            }
+                            EditorOutcome::Close => {
+                                editor = None;
+                                app.dirty = true;
+                            }
+                        }
+                        continue;
+                    }
                     let Some(command) = command_for(&key) else { continue };
                     let t = now();
                     match command {
@@ -226,6 +268,12 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
                             app.feed(Event::Experimenter(c));
                         }
                         KeyCommand::ResetLayout => app.feed(Event::Experimenter(Command::ResetLayout)),
+                        KeyCommand::EditRules => {
+                            keys.release_all();
+                            editor_rules = app.session.stored_rules();
+                            editor = Some(RuleEditor::new(editor_rules.clone(), app.session.examples()));
+                            app.dirty = true;
+                        }
                         KeyCommand::ToggleBlind => {
                             blind = !blind;
                             app.dirty = true;

@@ -341,6 +341,10 @@ impl ModeSwitcher for Lams {
         self.learning.examples.clone()
     }
 
+    fn stored_rules(&self) -> Vec<String> {
+        self.learning.rules.clone()
+    }
+
     fn take_learning(&mut self) -> Option<Learning> {
         std::mem::take(&mut self.dirty).then(|| self.learning.clone())
     }

@@ -1186,6 +1186,11 @@ impl Session {
         self.switcher.examples()
     }
 
+    /// The method's rules as stored, in their own order (for the rule editor).
+    pub fn stored_rules(&self) -> Vec<String> {
+        self.switcher.stored_rules()
+    }
+
     pub fn started(&self) -> bool {
         self.started
     }

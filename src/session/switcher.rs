@@ -157,6 +157,10 @@ pub trait ModeSwitcher: Send {
     fn examples(&self) -> Vec<Example> {
         Vec::new()
     }
+    /// The rules as stored (not in prompt order), for the rule editor.
+    fn stored_rules(&self) -> Vec<String> {
+        self.rules()
+    }
 }
 
 /// No automatic switching: a fixed start mode and the D-pad.

@@ -8,7 +8,7 @@ use ratatui::widgets::{Block, Clear, Paragraph};
 use crate::tui::theme::Theme;
 
 /// Key, full description, short description (for popups narrower than the full one).
-const KEYS: [(&str, &str, &str); 10] = [
+const KEYS: [(&str, &str, &str); 11] = [
     (
         "arrows, WASD",
         "push the stick (left/up/down/right) while held",
@@ -20,7 +20,11 @@ const KEYS: [(&str, &str, &str); 10] = [
         "cycle one direction",
     ),
     ("X", "next mode (Grouped Mapping)", "next mode (grouped)"),
-    ("Space", "emergency stop (latched)", "emergency stop"),
+    (
+        "Space, F12",
+        "emergency stop (latched; F12 and Ctrl-Space also in text)",
+        "emergency stop",
+    ),
     (
         "Enter",
         "release the stop, clear arm faults",
@@ -37,6 +41,11 @@ const KEYS: [(&str, &str, &str); 10] = [
         "t g 0 b",
         "experimenter: end trial, mark grasp, reset, blind view",
         "experimenter keys",
+    ),
+    (
+        "r",
+        "the rule editor (view, edit, prune the learned rules)",
+        "rule editor",
     ),
     (
         "Gamepad",
