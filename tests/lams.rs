@@ -476,6 +476,18 @@ async fn a_trial_is_logged_line_by_line_with_prompts_once() {
     let mut unique = hashes.clone();
     unique.dedup();
     assert_eq!(hashes.len(), unique.len());
+    // The server's reply text is kept with each answer.
+    let answer = lines
+        .iter()
+        .find(|l| l["event"] == "llm-answer" && l["kind"] == "mode")
+        .unwrap();
+    assert!(
+        answer["reply"]
+            .as_str()
+            .unwrap()
+            .contains("\"Group 1\": \"A: Move forward\""),
+        "{answer}"
+    );
     // The report reads what the engine wrote.
     let (trial, warnings) = lams::report::read_log(&path).unwrap();
     assert!(warnings.is_empty(), "{warnings:?}");

@@ -22,6 +22,9 @@ pub struct Prediction {
     pub tokens: Option<u32>,
     /// Served from the cache of identical prompts, without a call.
     pub cached: bool,
+    /// The answer's text as the server sent it (logged beside the prediction, not in it).
+    #[serde(skip)]
+    pub reply: String,
 }
 
 impl Prediction {

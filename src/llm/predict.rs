@@ -13,6 +13,7 @@ pub const RULES_MAX_TOKENS: u32 = 600;
 /// carries its error, so the session keeps that direction's mapping and says why.
 pub fn to_prediction(c: &Completion) -> Prediction {
     let mut p = Prediction {
+        reply: c.text.clone(),
         latency: c.latency,
         tokens: c.usage.as_ref().map(|u| u.total_tokens).filter(|t| *t > 0),
         ..Prediction::default()

@@ -181,6 +181,9 @@ pub enum LogRecord {
         tokens: Option<u32>,
         cached: bool,
         error: Option<String>,
+        /// The answer's text.
+        #[serde(skip_serializing_if = "Option::is_none")]
+        reply: Option<String>,
         /// For mode requests: per direction, the action probabilities (`Direction::ALL` order).
         #[serde(skip_serializing_if = "Option::is_none")]
         prediction: Option<Box<Prediction>>,
@@ -870,6 +873,7 @@ impl Session {
             tokens: result.as_ref().ok().and_then(|p| p.tokens),
             cached: result.as_ref().is_ok_and(|p| p.cached),
             error: result.as_ref().err().cloned(),
+            reply: result.as_ref().ok().map(|p| p.reply.clone()),
             prediction: result.as_ref().ok().cloned().map(Box::new),
         }));
         if !current {
@@ -938,6 +942,7 @@ impl Session {
             tokens: None,
             cached: false,
             error: result.as_ref().err().cloned(),
+            reply: result.as_ref().ok().cloned(),
             prediction: None,
         }));
         if self.pending_rules != Some(id) {
