@@ -52,23 +52,8 @@ pub enum LearningError {
 pub fn path(data_dir: &Path, participant: &str, task: &str) -> PathBuf {
     data_dir
         .join("learning")
-        .join(safe(participant))
-        .join(format!("{}.json", safe(task)))
-}
-
-/// A name safe as one path component.
-fn safe(name: &str) -> String {
-    let s: String = name
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    if s.is_empty() { "_".into() } else { s }
+        .join(super::path_component(participant))
+        .join(format!("{}.json", super::path_component(task)))
 }
 
 /// Loads the learning saved at `path`; nothing saved yet is an empty one. A file that does not

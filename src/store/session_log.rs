@@ -76,20 +76,6 @@ fn now_unix() -> u64 {
         .map_or(0, |d| d.as_secs())
 }
 
-fn safe(name: &str) -> String {
-    let s: String = name
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    if s.is_empty() { "_".into() } else { s }
-}
-
 impl SessionLog {
     /// Creates `<dir>/<participant>/<task>/<method>-trial<N>-<time>.jsonl` and writes its first
     /// line. An existing file is never written over.
@@ -102,9 +88,11 @@ impl SessionLog {
         let trial = header
             .trial
             .map_or("notrial".to_string(), |t| format!("trial{t}"));
-        let folder = dir.join(safe(&header.participant)).join(safe(&header.task));
+        let folder = dir
+            .join(super::path_component(&header.participant))
+            .join(super::path_component(&header.task));
         std::fs::create_dir_all(&folder)?;
-        let base = format!("{}-{trial}-{stamp}", safe(&header.method));
+        let base = format!("{}-{trial}-{stamp}", super::path_component(&header.method));
         let mut n = 0;
         let (file, path) = loop {
             let name = if n == 0 {

@@ -575,7 +575,7 @@ fn render_rules(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
 
 /// `text` broken at spaces into rows of at most `room` characters; a word longer than a row
 /// is split.
-fn wrap(text: &str, room: usize) -> Vec<String> {
+pub(crate) fn wrap(text: &str, room: usize) -> Vec<String> {
     let room = room.max(1);
     let mut rows = vec![];
     let mut row = String::new();
@@ -616,7 +616,7 @@ fn panel<'a>(title: &str, theme: &Theme) -> Block<'a> {
 }
 
 /// `text` cut to `room` characters, ending in "…" when cut.
-fn ellipsize(text: &str, room: usize) -> String {
+pub(crate) fn ellipsize(text: &str, room: usize) -> String {
     if text.chars().count() <= room {
         return text.to_owned();
     }

@@ -25,6 +25,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Clear, Paragraph};
 
 use crate::core::learning::Example;
+use crate::tui::render::{ellipsize, wrap};
 use crate::tui::theme::Theme;
 
 /// A rule longer than this is refused while typing: the rule writer's rules are one sentence.
@@ -635,7 +636,7 @@ impl RuleEditor {
                 }
                 rows
             }
-            None => soft_wrap(&self.rules[focus], room)
+            None => wrap(&self.rules[focus], room)
                 .into_iter()
                 .map(|s| (s, 0))
                 .collect(),
@@ -736,7 +737,7 @@ impl RuleEditor {
                 lines.push(Line::raw(""));
             }
             let head = format!("Example {}: ", k + 1);
-            for (j, part) in soft_wrap(&format!("{head}{}", example.answer()), room)
+            for (j, part) in wrap(&format!("{head}{}", example.answer()), room)
                 .into_iter()
                 .enumerate()
             {
@@ -744,7 +745,7 @@ impl RuleEditor {
                 lines.push(Line::styled(part, style));
             }
             for state_line in example.state.lines() {
-                for part in soft_wrap(state_line, room.saturating_sub(2).max(1)) {
+                for part in wrap(state_line, room.saturating_sub(2).max(1)) {
                     lines.push(Line::from(vec![Span::raw("  "), Span::raw(part)]));
                 }
             }
@@ -896,52 +897,6 @@ fn cursor_cell(text: &[char], cursor: usize, room: usize) -> (usize, usize) {
         }
     }
     (0, 0)
-}
-
-/// `text` broken at spaces into rows of at most `room` characters; a longer word is split.
-fn soft_wrap(text: &str, room: usize) -> Vec<String> {
-    let room = room.max(1);
-    let mut rows = Vec::new();
-    let mut row = String::new();
-    let mut row_len = 0;
-    for word in text.split_whitespace() {
-        let mut word: Vec<char> = word.chars().collect();
-        while word.len() > room {
-            if row_len > 0 {
-                rows.push(std::mem::take(&mut row));
-                row_len = 0;
-            }
-            rows.push(word.drain(..room).collect());
-        }
-        if word.is_empty() {
-            continue;
-        }
-        if row_len > 0 && row_len + 1 + word.len() > room {
-            rows.push(std::mem::take(&mut row));
-            row_len = 0;
-        } else if row_len > 0 {
-            row.push(' ');
-            row_len += 1;
-        }
-        row_len += word.len();
-        row.extend(word);
-    }
-    if row_len > 0 || rows.is_empty() {
-        rows.push(row);
-    }
-    rows
-}
-
-/// `text` cut to `room` characters, ending in "…" when cut.
-fn ellipsize(text: &str, room: usize) -> String {
-    if text.chars().count() <= room {
-        return text.to_owned();
-    }
-    let mut out: String = text.chars().take(room.saturating_sub(1)).collect();
-    if room > 0 {
-        out.push('…');
-    }
-    out
 }
 
 fn take_bottom(rect: &mut Rect, rows: u16) -> Rect {
