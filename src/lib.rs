@@ -11,6 +11,7 @@ pub mod core;
 pub mod llm;
 pub mod lockstep;
 pub mod oneshot;
+pub mod participant;
 pub mod prompt;
 pub mod report;
 pub mod rules_cmd;

@@ -132,6 +132,12 @@ impl Lockstep {
         self.deliver_due();
     }
 
+    /// One control period with this reading from `source` (or none): what a simulated
+    /// participant does every period.
+    pub fn step(&mut self, input: Option<(InputSource, Stick)>) {
+        self.period_step(input);
+    }
+
     /// Holds the stick until `done` says so or `max` has passed; returns whether `done` held.
     pub fn hold_until(
         &mut self,

@@ -48,6 +48,40 @@ pub struct Task {
     pub success: Vec<Condition>,
     /// The task split by hand into steps, for the heuristic baseline (may be empty).
     pub subtasks: Vec<Subtask>,
+    /// How a simulated participant does the task, step by step (may be empty).
+    pub plan: Vec<PlanStep>,
+}
+
+/// One step of a simulated participant's plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "goal", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum PlanStep {
+    /// Bring the gripper to the object's grasp pose (as the object stands when the step
+    /// starts), shifted by `offset_cm` in the base frame; `keep_orientation` keeps the
+    /// gripper's orientation instead of taking the object's.
+    Reach {
+        object: String,
+        #[serde(default)]
+        offset_cm: [f64; 3],
+        #[serde(default)]
+        keep_orientation: bool,
+    },
+    /// Move by `by_cm` (base frame) from where the step starts.
+    Move {
+        by_cm: [f64; 3],
+    },
+    /// Turn about the gripper's own axes from where the step starts, in degrees: positive
+    /// pitch is up, positive yaw left, positive roll left.
+    Turn {
+        #[serde(default)]
+        pitch_deg: f64,
+        #[serde(default)]
+        yaw_deg: f64,
+        #[serde(default)]
+        roll_deg: f64,
+    },
+    Close,
+    Open,
 }
 
 /// One step of the task for the heuristic baseline: the mode it needs and the kinematic event
@@ -298,6 +332,8 @@ struct RawTask {
     success: Spanned<Vec<Spanned<Condition>>>,
     #[serde(default)]
     subtasks: Vec<Spanned<RawSubtask>>,
+    #[serde(default)]
+    plan: Vec<Spanned<PlanStep>>,
 }
 
 /// Object names keep their places, for "not a declared object".
@@ -593,6 +629,37 @@ impl Check<'_> {
             });
         }
 
+        let mut plan = Vec::with_capacity(raw.plan.len());
+        for (index, step) in raw.plan.into_iter().enumerate() {
+            let span = step.span();
+            let step = step.into_inner();
+            if let PlanStep::Reach { object, .. } = &step
+                && declared(object).is_none()
+            {
+                return Err(self.error(
+                    span,
+                    format!("plan step {index} reaches for \"{object}\", which is not a declared object (the objects are {names})"),
+                ));
+            }
+            let numbers: Vec<f64> = match &step {
+                PlanStep::Reach { offset_cm, .. } => offset_cm.to_vec(),
+                PlanStep::Move { by_cm } => by_cm.to_vec(),
+                PlanStep::Turn {
+                    pitch_deg,
+                    yaw_deg,
+                    roll_deg,
+                } => vec![*pitch_deg, *yaw_deg, *roll_deg],
+                PlanStep::Close | PlanStep::Open => vec![],
+            };
+            if numbers.iter().any(|v| !v.is_finite()) {
+                return Err(self.error(
+                    span,
+                    format!("plan step {index}: its numbers must be finite"),
+                ));
+            }
+            plan.push(step);
+        }
+
         Ok(Task {
             name: raw.name.into_inner(),
             title: raw.title.into_inner(),
@@ -604,6 +671,7 @@ impl Check<'_> {
             grasp,
             success,
             subtasks,
+            plan,
         })
     }
 

@@ -1,0 +1,172 @@
+//! The simulated participant completes both study tasks on every layout, with Manual,
+//! Grouped Mapping and the heuristic; and with an oracle LLM that always answers the mode it
+//! needs, it needs no correction at all — so the plan and the switch counting agree.
+
+use lams::arm::sim::{SimArm, SimConfig};
+use lams::config::Config;
+use lams::core::Action;
+use lams::core::selection::Prediction;
+use lams::lockstep::{Lockstep, Responder};
+use lams::participant::{Act, Participant, ParticipantConfig};
+use lams::prompt::Prompt;
+use lams::session::switcher::{self, MethodSetup};
+use lams::session::{Event, InputSource, Session, Setup};
+use lams::store::task::Task;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// Answers every mode request with the action the participant needs, in its direction.
+struct Oracle {
+    wanted: Arc<Mutex<Option<Action>>>,
+}
+
+impl Responder for Oracle {
+    fn predict(&mut self, _prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
+        let mut p = Prediction::default();
+        if let Some(a) = *self.wanted.lock().unwrap() {
+            let d = a.direction();
+            p.distributions[d.index()] = Some(
+                d.group()
+                    .iter()
+                    .map(|g| (*g, if *g == a { 1.0 } else { 0.0 }))
+                    .collect(),
+            );
+        }
+        (Duration::from_millis(300), Ok(p))
+    }
+    fn write_rules(&mut self, _prompt: &Prompt) -> (Duration, Result<String, String>) {
+        (
+            Duration::from_millis(300),
+            Ok("1. Do as the user does.".into()),
+        )
+    }
+}
+
+/// Runs one trial; returns (success, manual switches, virtual seconds).
+fn trial(task_name: &str, layout: usize, method: &str) -> (bool, u32, f64) {
+    trial_with(task_name, layout, method, ParticipantConfig::default())
+}
+
+fn trial_with(
+    task_name: &str,
+    layout: usize,
+    method: &str,
+    cfg: ParticipantConfig,
+) -> (bool, u32, f64) {
+    let config = Config::default();
+    let task = Task::load(task_name, None).unwrap();
+    let plan = task.plan.clone();
+    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
+    let setup = MethodSetup {
+        subtasks: task.subtasks.clone(),
+        ..MethodSetup::default()
+    };
+    let session = Session::new(
+        Setup::new(task, layout, &config),
+        switcher::method(method, &setup).unwrap(),
+    )
+    .unwrap();
+    let wanted = Arc::new(Mutex::new(None));
+    let mut rig = Lockstep::new(session, Box::new(arm), config.control.rate_hz).with_responder(
+        Box::new(Oracle {
+            wanted: wanted.clone(),
+        }),
+    );
+    let mut p = Participant::new(plan, method, cfg);
+    let src = InputSource::Script;
+    // The arm reports and the participant knows what it needs first, then the trial starts
+    // (and the method is asked at once).
+    rig.step(None);
+    p.decide(rig.now(), &rig.session);
+    *wanted.lock().unwrap() = p.wanted();
+    rig.send(Event::Start);
+    let limit = Duration::from_secs(600);
+    while rig.now() < limit {
+        let act = p.decide(rig.now(), &rig.session);
+        *wanted.lock().unwrap() = p.wanted();
+        match act {
+            Act::Done => break,
+            Act::Stick(s) => rig.step(Some((src, s))),
+            Act::DPad(d) => {
+                rig.send(Event::DPad(d));
+                rig.step(Some((src, lams::core::Stick::NEUTRAL)));
+            }
+            Act::CycleGroup => {
+                rig.send(Event::CycleGroup);
+                rig.step(Some((src, lams::core::Stick::NEUTRAL)));
+            }
+        }
+    }
+    rig.hold(src, lams::core::Stick::NEUTRAL, Duration::from_millis(200));
+    (
+        rig.session.success(),
+        rig.session.switches(),
+        rig.now().as_secs_f64(),
+    )
+}
+
+#[test]
+fn the_participant_completes_both_tasks_on_every_layout_with_the_baselines() {
+    for task in ["water-pouring", "book-storage"] {
+        for layout in 0..4 {
+            for method in ["manual", "grouped", "heuristic"] {
+                let (ok, switches, secs) = trial(task, layout, method);
+                assert!(
+                    ok,
+                    "{task} layout {layout} with {method}: not done after {secs:.0} s"
+                );
+                assert!(
+                    switches > 0,
+                    "{task} {layout} {method}: a baseline needs switches"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn with_an_oracle_llm_no_correction_is_needed() {
+    for task in ["water-pouring", "book-storage"] {
+        for layout in 0..4 {
+            let (ok, switches, secs) = trial(task, layout, "lams");
+            assert!(ok, "{task} layout {layout}: not done after {secs:.0} s");
+            assert_eq!(
+                switches, 0,
+                "{task} layout {layout}: the oracle answered every need"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_same_seed_gives_the_same_trial() {
+    let noisy = |seed| ParticipantConfig {
+        noise: 0.4,
+        seed,
+        ..ParticipantConfig::default()
+    };
+    let a = trial_with("book-storage", 2, "manual", noisy(7));
+    let b = trial_with("book-storage", 2, "manual", noisy(7));
+    assert_eq!(a, b);
+    assert!(a.0, "a noisy participant still finishes");
+}
+
+#[test]
+fn a_plan_naming_an_unknown_object_is_a_clear_error() {
+    let base = std::fs::read_to_string(format!(
+        "{}/tasks/book-storage.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let text = base.replacen(
+        "goal = \"reach\"\nobject = \"book shelf\"",
+        "goal = \"reach\"\nobject = \"shelf\"",
+        1,
+    );
+    assert_ne!(text, base);
+    let e = Task::parse(&text, "b.toml").unwrap_err().to_string();
+    assert!(
+        e.starts_with("b.toml:") && e.contains("\"shelf\", which is not a declared object"),
+        "{e}"
+    );
+}
