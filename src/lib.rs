@@ -6,6 +6,7 @@
 //! `store` reads and writes files.
 
 pub mod arm;
+pub mod bench;
 pub mod config;
 pub mod core;
 pub mod llm;

@@ -45,6 +45,59 @@ enum Command {
     Report(lams::report::ReportArgs),
     /// The learned rules of a participant and task, without the TUI.
     Rules(lams::rules_cmd::RulesArgs),
+    /// A simulated study: simulated participants run the real session in virtual time.
+    Bench(BenchArgs),
+}
+
+#[derive(Args, Clone)]
+struct BenchArgs {
+    /// Tasks, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "water-pouring,book-storage"
+    )]
+    tasks: Vec<String>,
+    /// Methods, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "lams,static-llm,heuristic,grouped"
+    )]
+    methods: Vec<String>,
+    #[arg(long, default_value_t = 3)]
+    participants: usize,
+    #[arg(long, default_value_t = 3)]
+    trials: u32,
+    /// Layouts by trial, comma-separated (a different one per trial, as in the study).
+    #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
+    layouts: Vec<usize>,
+    /// Folder for the session logs, bench.json, the table and the figure.
+    #[arg(long, default_value = "bench")]
+    out: PathBuf,
+    /// Which LLM the LLM methods ask: the server (--llm-url, as for run), an instant oracle
+    /// mock that always answers the needed mode, or none.
+    #[arg(long, value_enum, default_value_t = BenchLlmKind::Server)]
+    llm: BenchLlmKind,
+    #[arg(long, value_name = "URL")]
+    llm_url: Option<String>,
+    #[arg(long)]
+    model: Option<String>,
+    /// Seed of the simulated participants' variation.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Variation of the participants' stick deflection (0 to 1).
+    #[arg(long, default_value_t = 0.2)]
+    noise: f64,
+    #[arg(long, value_name = "PATH")]
+    config: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BenchLlmKind {
+    Server,
+    Oracle,
+    None,
 }
 
 #[derive(Subcommand)]
@@ -192,6 +245,7 @@ fn main() -> Result<()> {
             lams::rules_cmd::run(&a, &data, &mut out).map_err(|e| eyre!(e))?;
             Ok(())
         }
+        Some(Command::Bench(a)) => bench(a),
         Some(Command::Report(a)) => {
             let summary =
                 lams::report::report(&a.logs, &a.out, &a.options()).map_err(|e| eyre!(e))?;
@@ -424,6 +478,119 @@ fn study_plan(
              use a multiple of {square} for full counterbalancing"
         );
     }
+    Ok(())
+}
+
+fn bench(a: BenchArgs) -> Result<()> {
+    use lams::bench::{BenchLlm, BenchOptions};
+    let (config, config_path) = Config::load(a.config.as_deref())?;
+    let config_dir = match &config_path {
+        Some(p) if a.config.is_some() => p.parent().map(Path::to_path_buf),
+        _ => config::config_dir(),
+    };
+    for m in &a.methods {
+        if !lams::session::switcher::METHODS.contains(&m.as_str()) {
+            return Err(eyre!(
+                "unknown method '{m}'; methods: {}",
+                lams::session::switcher::METHODS.join(", ")
+            ));
+        }
+    }
+    let tasks: Vec<Task> = a
+        .tasks
+        .iter()
+        .map(|t| Task::load(t, config_dir.as_deref()))
+        .collect::<Result<_, _>>()?;
+    for t in &tasks {
+        if let Some(bad) = a.layouts.iter().find(|l| **l >= t.layouts.len()) {
+            return Err(eyre!(
+                "task '{}' has {} layouts; --layouts names {bad}",
+                t.name,
+                t.layouts.len()
+            ));
+        }
+    }
+    if a.participants == 0 || a.trials == 0 || a.layouts.is_empty() || a.methods.is_empty() {
+        return Err(eyre!(
+            "a bench needs participants, trials, layouts and methods"
+        ));
+    }
+    let llm = match a.llm {
+        BenchLlmKind::Oracle => BenchLlm::Oracle,
+        BenchLlmKind::None => BenchLlm::None,
+        BenchLlmKind::Server => {
+            let uses = a
+                .methods
+                .iter()
+                .any(|m| lams::session::switcher::uses_llm(m));
+            match config
+                .llm
+                .resolve(a.llm_url.as_deref(), a.model.as_deref(), |n| {
+                    std::env::var(n).ok()
+                })
+                .and_then(|c| LlmClient::new(c).map_err(|e| e.to_string()))
+            {
+                Ok(c) => BenchLlm::Server(Box::new(c)),
+                Err(why) if uses => {
+                    return Err(eyre!(
+                        "no LLM for the LLM methods: {why} (or use --llm oracle)"
+                    ));
+                }
+                Err(_) => BenchLlm::None,
+            }
+        }
+    };
+    std::fs::create_dir_all(&a.out)?;
+    let prompts = Prompts::load(config_dir.as_deref())?;
+    let opts = BenchOptions {
+        tasks,
+        methods: a.methods,
+        participants: a.participants,
+        trials: a.trials,
+        layouts: a.layouts,
+        out: a.out.clone(),
+        participant: lams::participant::ParticipantConfig {
+            seed: a.seed,
+            noise: a.noise.clamp(0.0, 1.0),
+            deadzone: config.stick.deadzone,
+            ..Default::default()
+        },
+        llm,
+        config: config.clone(),
+        setup: MethodSetup {
+            prompts,
+            lams: config.lams,
+            ..MethodSetup::default()
+        },
+        limit: std::time::Duration::from_secs(900),
+    };
+    let summary = lams::bench::run(opts, |done, total| {
+        let width = 30;
+        let filled = done * width / total.max(1);
+        eprint!(
+            "\r[{}{}] {done}/{total} trials",
+            "#".repeat(filled),
+            " ".repeat(width - filled)
+        );
+        if done == total {
+            eprintln!();
+        }
+    })
+    .map_err(|e| eyre!(e))?;
+    print!("{}", lams::report::render_markdown(&summary.report.table));
+    let simulated: f64 = summary.outcomes.iter().map(|o| o.seconds).sum();
+    let done = summary.outcomes.iter().filter(|o| o.success).count();
+    let cpu = summary.cpu.as_secs_f64().max(1e-9);
+    println!(
+        "\n{} trials ({done} completed), {simulated:.0} s simulated in {cpu:.2} s of CPU: {:.0} trials per CPU-second, {:.0}x real time",
+        summary.outcomes.len(),
+        summary.outcomes.len() as f64 / cpu,
+        simulated / cpu
+    );
+    println!(
+        "logs, bench.json, the table and the figure are in {}",
+        a.out.display()
+    );
     Ok(())
 }
 

@@ -1,0 +1,305 @@
+//! `lams bench`: a simulated study. Simulated participants run the real session — the same
+//! methods, grounding, prompts and learning — against the simulated arm in virtual time, trial
+//! after trial, writing ordinary session logs; the study's table and figure then come from
+//! those logs exactly as `lams report` makes them.
+
+use crate::arm::sim::{SimArm, SimConfig};
+use crate::config::Config;
+use crate::core::Stick;
+use crate::core::learning::Learning;
+use crate::core::selection::Prediction;
+use crate::llm::LlmClient;
+use crate::lockstep::{Lockstep, Responder};
+use crate::participant::{Act, Participant, ParticipantConfig};
+use crate::prompt::Prompt;
+use crate::report::{ReportOptions, ReportSummary};
+use crate::session::switcher::{self, MethodSetup};
+use crate::session::{Event, InputSource, Session, Setup};
+use crate::store::session_log::{LogHeader, SessionLog};
+use crate::store::task::Task;
+use crate::study::participant_id;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Which LLM the LLM methods ask.
+pub enum BenchLlm {
+    /// A server (real numbers): each call is made and waited for; the virtual clock counts
+    /// the latency the call really took.
+    Server(Box<LlmClient>),
+    /// An instant mock that always answers the mode the participant needs (for speed and for
+    /// checking the counting).
+    Oracle,
+    /// None: LLM methods keep their mode.
+    None,
+}
+
+pub struct BenchOptions {
+    pub tasks: Vec<Task>,
+    pub methods: Vec<String>,
+    pub participants: usize,
+    pub trials: u32,
+    /// Layouts by trial (trial t uses `layouts[(t - 1) % len]`).
+    pub layouts: Vec<usize>,
+    pub out: PathBuf,
+    pub participant: ParticipantConfig,
+    pub llm: BenchLlm,
+    pub config: Config,
+    pub setup: MethodSetup,
+    /// Longest a trial may run, in virtual time.
+    pub limit: Duration,
+}
+
+/// The outcome of one simulated trial.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TrialOutcome {
+    pub participant: String,
+    pub task: String,
+    pub method: String,
+    pub trial: u32,
+    pub layout: usize,
+    pub success: bool,
+    pub switches: u32,
+    pub seconds: f64,
+}
+
+pub struct BenchSummary {
+    pub outcomes: Vec<TrialOutcome>,
+    pub report: ReportSummary,
+    /// CPU time the trials took.
+    pub cpu: Duration,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error("{0}")]
+    Method(String),
+    #[error(transparent)]
+    Task(#[from] crate::store::task::TaskError),
+    #[error("cannot write the session logs in {path}: {source}")]
+    Log {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Report(#[from] crate::report::ReportError),
+    #[error("task '{0}' has no [[plan]] for the simulated participant")]
+    NoPlan(String),
+}
+
+struct Answers {
+    llm: Option<LlmClient>,
+    oracle: bool,
+    wanted: Arc<Mutex<Option<crate::core::Action>>>,
+    rt: Option<tokio::runtime::Runtime>,
+}
+
+/// The answers, shared by every trial's lockstep.
+struct Shared(Arc<Mutex<Answers>>);
+
+impl Responder for Shared {
+    fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
+        self.0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .predict(prompt)
+    }
+    fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, String>) {
+        self.0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .write_rules(prompt)
+    }
+}
+
+impl Responder for Answers {
+    fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
+        if self.oracle {
+            let mut p = Prediction::default();
+            if let Some(a) = *self.wanted.lock().unwrap_or_else(|e| e.into_inner()) {
+                let d = a.direction();
+                p.distributions[d.index()] = Some(
+                    d.group()
+                        .iter()
+                        .map(|g| (*g, if *g == a { 1.0 } else { 0.0 }))
+                        .collect(),
+                );
+            }
+            return (Duration::ZERO, Ok(p));
+        }
+        match (self.llm.clone(), self.rt.as_ref()) {
+            (Some(c), Some(rt)) => {
+                let start = Instant::now();
+                let r = rt
+                    .block_on(crate::llm::predict::predict(&c, prompt))
+                    .map_err(|e| e.to_string());
+                (start.elapsed(), r)
+            }
+            _ => (Duration::ZERO, Err("no LLM in this bench".into())),
+        }
+    }
+
+    fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, String>) {
+        if self.oracle {
+            return (Duration::ZERO, Err("the oracle writes no rules".into()));
+        }
+        match (self.llm.clone(), self.rt.as_ref()) {
+            (Some(c), Some(rt)) => {
+                let start = Instant::now();
+                let r = rt
+                    .block_on(crate::llm::predict::write_rules(&c, prompt))
+                    .map_err(|e| e.to_string());
+                (start.elapsed(), r)
+            }
+            _ => (Duration::ZERO, Err("no LLM in this bench".into())),
+        }
+    }
+}
+
+/// Runs the study; `progress(done, total)` after each trial.
+pub fn run(
+    opts: BenchOptions,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<BenchSummary, BenchError> {
+    for t in &opts.tasks {
+        if t.plan.is_empty() {
+            return Err(BenchError::NoPlan(t.name.clone()));
+        }
+    }
+    let logs = opts.out.join("logs");
+    let total = opts.participants * opts.tasks.len() * opts.methods.len() * opts.trials as usize;
+    let (client, oracle) = match opts.llm {
+        BenchLlm::Server(c) => (Some(*c), false),
+        BenchLlm::Oracle => (None, true),
+        BenchLlm::None => (None, false),
+    };
+    let rt = client.as_ref().and_then(|_| {
+        tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .ok()
+    });
+    let wanted: Arc<Mutex<Option<crate::core::Action>>> = Arc::default();
+    let answers = Arc::new(Mutex::new(Answers {
+        llm: client,
+        oracle,
+        wanted: wanted.clone(),
+        rt,
+    }));
+    let mut outcomes = Vec::new();
+    let cpu = Instant::now();
+    for p in 0..opts.participants {
+        let pid = participant_id(p);
+        for task in &opts.tasks {
+            for method in &opts.methods {
+                // What the method learns carries over between a participant's trials of a task.
+                let mut learning = Learning::default();
+                for trial in 1..=opts.trials {
+                    let layout = opts.layouts[(trial as usize - 1) % opts.layouts.len().max(1)];
+                    let setup = MethodSetup {
+                        learning: learning.clone(),
+                        subtasks: task.subtasks.clone(),
+                        ..opts.setup.clone()
+                    };
+                    let switcher = switcher::method(method, &setup).map_err(BenchError::Method)?;
+                    let mut s = Setup::new(task.clone(), layout, &opts.config);
+                    s.trial = Some(trial);
+                    let session = Session::new(s, switcher)?;
+                    let arm = SimArm::new(
+                        SimConfig { ..opts.config.sim },
+                        task.start,
+                        task.start_gripper,
+                    );
+                    let mut rig =
+                        Lockstep::new(session, Box::new(arm), opts.config.control.rate_hz)
+                            .with_responder(Box::new(Shared(answers.clone())));
+                    let cfg = ParticipantConfig {
+                        seed: opts.participant.seed ^ (p as u64 * 7919 + trial as u64),
+                        ..opts.participant
+                    };
+                    let mut sim = Participant::new(task.plan.clone(), method, cfg);
+                    let src = InputSource::Script;
+                    rig.step(None);
+                    sim.decide(rig.now(), &rig.session);
+                    *wanted.lock().unwrap_or_else(|e| e.into_inner()) = sim.wanted();
+                    rig.send(Event::Start);
+                    while rig.now() < opts.limit {
+                        let act = sim.decide(rig.now(), &rig.session);
+                        *wanted.lock().unwrap_or_else(|e| e.into_inner()) = sim.wanted();
+                        match act {
+                            Act::Done => break,
+                            Act::Stick(st) => rig.step(Some((src, st))),
+                            Act::DPad(d) => {
+                                rig.send(Event::DPad(d));
+                                rig.step(Some((src, Stick::NEUTRAL)));
+                            }
+                            Act::CycleGroup => {
+                                rig.send(Event::CycleGroup);
+                                rig.step(Some((src, Stick::NEUTRAL)));
+                            }
+                        }
+                    }
+                    rig.hold(src, Stick::NEUTRAL, Duration::from_millis(200));
+                    rig.send(Event::Experimenter(crate::session::Command::EndTrial));
+                    if let Some(l) = rig.saved.last() {
+                        learning = l.clone();
+                    }
+                    write_log(&logs, &pid, task, method, trial, layout, &rig)?;
+                    outcomes.push(TrialOutcome {
+                        participant: pid.clone(),
+                        task: task.name.clone(),
+                        method: method.clone(),
+                        trial,
+                        layout,
+                        success: rig.session.success(),
+                        switches: rig.session.switches(),
+                        seconds: rig.now().as_secs_f64(),
+                    });
+                    progress(outcomes.len(), total);
+                }
+            }
+        }
+    }
+    let cpu = cpu.elapsed();
+    let json = serde_json::to_vec_pretty(&outcomes).unwrap_or_default();
+    std::fs::write(opts.out.join("bench.json"), json).map_err(|source| BenchError::Log {
+        path: opts.out.clone(),
+        source,
+    })?;
+    let report = crate::report::report(&logs, &opts.out, &ReportOptions::default())?;
+    Ok(BenchSummary {
+        outcomes,
+        report,
+        cpu,
+    })
+}
+
+fn write_log(
+    dir: &Path,
+    pid: &str,
+    task: &Task,
+    method: &str,
+    trial: u32,
+    layout: usize,
+    rig: &Lockstep,
+) -> Result<(), BenchError> {
+    let err = |source| BenchError::Log {
+        path: dir.to_path_buf(),
+        source,
+    };
+    let header = LogHeader {
+        participant: pid.into(),
+        task: task.name.clone(),
+        layout,
+        trial: Some(trial),
+        method: method.into(),
+    };
+    let mut log = SessionLog::create(dir, &header).map_err(err)?;
+    for (_, prompt) in &rig.prompts {
+        log.prompt(0, prompt).map_err(err)?;
+    }
+    for r in &rig.logs {
+        log.record(r).map_err(err)?;
+    }
+    Ok(())
+}
