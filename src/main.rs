@@ -582,7 +582,7 @@ fn bench(a: BenchArgs) -> Result<()> {
     let done = summary.outcomes.iter().filter(|o| o.success).count();
     let cpu = summary.cpu.as_secs_f64().max(1e-9);
     println!(
-        "\n{} trials ({done} completed), {simulated:.0} s simulated in {cpu:.2} s of CPU: {:.0} trials per CPU-second, {:.0}x real time",
+        "\n{} trials ({done} completed), {simulated:.0} s simulated in {cpu:.2} s on one core: {:.0} trials per CPU-second, {:.0}x real time",
         summary.outcomes.len(),
         summary.outcomes.len() as f64 / cpu,
         simulated / cpu
