@@ -18,6 +18,7 @@ pub mod report;
 pub mod rules_cmd;
 pub mod runtime;
 pub mod session;
+pub mod shadow;
 pub mod store;
 pub mod study;
 pub mod tui;

@@ -47,6 +47,29 @@ enum Command {
     Rules(lams::rules_cmd::RulesArgs),
     /// A simulated study: simulated participants run the real session in virtual time.
     Bench(BenchArgs),
+    /// Replay logged trials' prediction points through other methods and estimate their
+    /// manual switches on the same data.
+    Shadow(ShadowArgs),
+}
+
+#[derive(Args, Clone)]
+struct ShadowArgs {
+    /// A folder of session logs (searched recursively) or one log.
+    #[arg(value_name = "LOGS")]
+    logs: PathBuf,
+    /// The methods to replay, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "lams,static-llm,memory,manual"
+    )]
+    methods: Vec<String>,
+    #[arg(long, value_name = "URL")]
+    llm_url: Option<String>,
+    #[arg(long)]
+    model: Option<String>,
+    #[arg(long, value_name = "PATH")]
+    config: Option<PathBuf>,
 }
 
 #[derive(Args, Clone)]
@@ -246,6 +269,7 @@ fn main() -> Result<()> {
             Ok(())
         }
         Some(Command::Bench(a)) => bench(a),
+        Some(Command::Shadow(a)) => shadow(a),
         Some(Command::Report(a)) => {
             let summary =
                 lams::report::report(&a.logs, &a.out, &a.options()).map_err(|e| eyre!(e))?;
@@ -478,6 +502,89 @@ fn study_plan(
              use a multiple of {square} for full counterbalancing"
         );
     }
+    Ok(())
+}
+
+fn shadow(a: ShadowArgs) -> Result<()> {
+    let (config, config_path) = Config::load(a.config.as_deref())?;
+    let config_dir = match &config_path {
+        Some(p) if a.config.is_some() => p.parent().map(Path::to_path_buf),
+        _ => config::config_dir(),
+    };
+    for m in &a.methods {
+        if !lams::session::switcher::METHODS.contains(&m.as_str()) {
+            return Err(eyre!(
+                "unknown method '{m}'; methods: {}",
+                lams::session::switcher::METHODS.join(", ")
+            ));
+        }
+    }
+    let files = if a.logs.is_file() {
+        vec![a.logs.clone()]
+    } else {
+        let (files, warnings) = lams::report::find_logs(&a.logs).map_err(|e| eyre!(e))?;
+        for w in warnings {
+            eprintln!("lams: {w}");
+        }
+        files
+    };
+    let uses = a
+        .methods
+        .iter()
+        .any(|m| lams::session::switcher::uses_llm(m));
+    let mut oracle: Box<dyn lams::shadow::Oracle> = if uses {
+        let client = config
+            .llm
+            .resolve(a.llm_url.as_deref(), a.model.as_deref(), |n| {
+                std::env::var(n).ok()
+            })
+            .and_then(|c| LlmClient::new(c).map_err(|e| e.to_string()))
+            .map_err(|why| eyre!("no LLM for the LLM methods: {why}"))?;
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()?;
+        Box::new(lams::shadow::Server { client, rt })
+    } else {
+        Box::new(lams::shadow::NoLlm)
+    };
+    let setup = MethodSetup {
+        prompts: Prompts::load(config_dir.as_deref())?,
+        lams: config.lams,
+        ..MethodSetup::default()
+    };
+    let mut trials = Vec::new();
+    let mut carried = lams::shadow::Carried::new();
+    // A participant's trials in order, so what a method learns carries forward.
+    let mut files = files;
+    files.sort_by_key(|f| {
+        let first = std::fs::read_to_string(f)
+            .ok()
+            .and_then(|t| t.lines().next().map(str::to_string));
+        let v: serde_json::Value = first
+            .and_then(|l| serde_json::from_str(&l).ok())
+            .unwrap_or_default();
+        (
+            v["participant"].as_str().unwrap_or_default().to_string(),
+            v["task"].as_str().unwrap_or_default().to_string(),
+            v["trial"].as_u64().unwrap_or(0),
+        )
+    });
+    for f in files {
+        let text = std::fs::read_to_string(&f)?;
+        match lams::shadow::replay(
+            &f,
+            &text,
+            &a.methods,
+            &setup,
+            config_dir.as_deref(),
+            oracle.as_mut(),
+            &mut carried,
+        ) {
+            Ok(t) => trials.push(t),
+            Err(e) => eprintln!("lams: skipped {}: {e}", f.display()),
+        }
+    }
+    print!("{}", lams::shadow::render(&trials));
     Ok(())
 }
 

@@ -219,6 +219,18 @@ impl Scene {
         }
     }
 
+    /// A scene as it stood at some moment (a logged state): `layout` is where the objects
+    /// started, `now` where they are, held flags included.
+    pub fn restored(
+        layout: Vec<SceneObject>,
+        now: Vec<SceneObject>,
+        tolerance: GraspTolerance,
+    ) -> Scene {
+        let mut scene = Scene::new(layout, tolerance);
+        scene.objects = now;
+        scene
+    }
+
     /// Puts every object back where the layout placed it and forgets the gripper state.
     pub fn reset(&mut self) {
         self.objects = self.layout.clone();

@@ -203,6 +203,14 @@ pub enum LogRecord {
         state: String,
         corrections: Vec<(Direction, Action)>,
     },
+    /// The state at a prediction point, so other methods can be replayed on it (`lams
+    /// shadow`): the arm's pose (Kinova's six numbers), its gripper, and the objects.
+    State {
+        at_ms: u64,
+        pose: [f64; 6],
+        gripper: f64,
+        objects: Vec<StateObject>,
+    },
     /// The stick while moving, at most ten a second.
     Stick {
         at_ms: u64,
@@ -229,6 +237,15 @@ pub enum Command {
     MarkRelease,
     /// Put the objects back where the layout has them.
     ResetLayout,
+}
+
+/// An object as a `state` record holds it.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct StateObject {
+    pub name: String,
+    pub pose: [f64; 6],
+    pub held: bool,
+    pub dropped: bool,
 }
 
 /// Why a trial ended.
@@ -795,6 +812,26 @@ impl Session {
         fx.push(Effect::Log(LogRecord::Trigger {
             at_ms: ms(self.now),
             trigger: trigger.clone(),
+        }));
+        let pose = self.arm.as_ref().map_or(self.setup.task.start, |a| a.pose);
+        fx.push(Effect::Log(LogRecord::State {
+            at_ms: ms(self.now),
+            pose: pose.to_kinova(),
+            gripper: self
+                .arm
+                .as_ref()
+                .map_or(self.setup.task.start_gripper, |a| a.gripper),
+            objects: self
+                .scene
+                .objects()
+                .iter()
+                .map(|o| StateObject {
+                    name: o.name.clone(),
+                    pose: o.pose.to_kinova(),
+                    held: o.held,
+                    dropped: o.dropped,
+                })
+                .collect(),
         }));
         self.drop_pending_mode(fx);
         let decision = self.switcher.on_trigger(&context!(self), &trigger);
