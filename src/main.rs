@@ -301,17 +301,7 @@ struct Resolved {
 }
 
 fn resolve(args: &CommonArgs) -> Result<Resolved> {
-    let (config, config_path) = Config::load(args.config.as_deref())?;
-    let config_dir = match &config_path {
-        Some(p) if args.config.is_some() => p.parent().map(Path::to_path_buf),
-        _ => config::config_dir(),
-    };
-    tracing::info!(
-        "config: {}",
-        config_path
-            .as_deref()
-            .map_or("defaults".into(), |p| p.display().to_string())
-    );
+    let (config, config_dir) = load_config(args.config.as_deref())?;
     let task_name = args.task.clone().unwrap_or_else(|| config.task.clone());
     let task = Task::load(&task_name, config_dir.as_deref())?;
     let layout = args.layout.unwrap_or(config.layout);
@@ -375,11 +365,7 @@ fn resolve(args: &CommonArgs) -> Result<Resolved> {
 
 fn run(mut args: RunArgs) -> Result<()> {
     if args.setup {
-        let (config, config_path) = Config::load(args.common.config.as_deref())?;
-        let config_dir = match &config_path {
-            Some(p) if args.common.config.is_some() => p.parent().map(Path::to_path_buf),
-            _ => config::config_dir(),
-        };
+        let (config, config_dir) = load_config(args.common.config.as_deref())?;
         let tasks: Vec<(String, usize)> = Task::builtin_names()
             .into_iter()
             .filter_map(|n| Task::load(n, config_dir.as_deref()).ok())
@@ -476,14 +462,7 @@ fn study_plan(
     trials: u32,
     format: PlanFormat,
 ) -> Result<()> {
-    for m in methods {
-        if !lams::session::switcher::METHODS.contains(&m.as_str()) {
-            return Err(eyre!(
-                "unknown method '{m}'; methods: {}",
-                lams::session::switcher::METHODS.join(", ")
-            ));
-        }
-    }
+    check_methods(methods)?;
     if participants == 0 || methods.is_empty() || trials == 0 {
         return Err(eyre!(
             "a plan needs at least one participant, method and trial"
@@ -505,20 +484,39 @@ fn study_plan(
     Ok(())
 }
 
-fn shadow(a: ShadowArgs) -> Result<()> {
-    let (config, config_path) = Config::load(a.config.as_deref())?;
-    let config_dir = match &config_path {
-        Some(p) if a.config.is_some() => p.parent().map(Path::to_path_buf),
+/// The config (from `path`, else the XDG config dir, else the defaults) and the folder it
+/// lives in, where tasks, themes and prompts may be overridden.
+fn load_config(path: Option<&Path>) -> Result<(Config, Option<PathBuf>)> {
+    let (config, found) = Config::load(path)?;
+    let dir = match &found {
+        Some(p) if path.is_some() => p.parent().map(Path::to_path_buf),
         _ => config::config_dir(),
     };
-    for m in &a.methods {
-        if !lams::session::switcher::METHODS.contains(&m.as_str()) {
-            return Err(eyre!(
-                "unknown method '{m}'; methods: {}",
-                lams::session::switcher::METHODS.join(", ")
-            ));
-        }
+    tracing::info!(
+        "config: {}",
+        found
+            .as_deref()
+            .map_or("defaults".into(), |p| p.display().to_string())
+    );
+    Ok((config, dir))
+}
+
+fn check_methods(methods: &[String]) -> Result<()> {
+    match methods
+        .iter()
+        .find(|m| !lams::session::switcher::METHODS.contains(&m.as_str()))
+    {
+        Some(m) => Err(eyre!(
+            "unknown method '{m}'; methods: {}",
+            lams::session::switcher::METHODS.join(", ")
+        )),
+        None => Ok(()),
     }
+}
+
+fn shadow(a: ShadowArgs) -> Result<()> {
+    let (config, config_dir) = load_config(a.config.as_deref())?;
+    check_methods(&a.methods)?;
     let files = if a.logs.is_file() {
         vec![a.logs.clone()]
     } else {
@@ -590,19 +588,8 @@ fn shadow(a: ShadowArgs) -> Result<()> {
 
 fn bench(a: BenchArgs) -> Result<()> {
     use lams::bench::{BenchLlm, BenchOptions};
-    let (config, config_path) = Config::load(a.config.as_deref())?;
-    let config_dir = match &config_path {
-        Some(p) if a.config.is_some() => p.parent().map(Path::to_path_buf),
-        _ => config::config_dir(),
-    };
-    for m in &a.methods {
-        if !lams::session::switcher::METHODS.contains(&m.as_str()) {
-            return Err(eyre!(
-                "unknown method '{m}'; methods: {}",
-                lams::session::switcher::METHODS.join(", ")
-            ));
-        }
-    }
+    let (config, config_dir) = load_config(a.config.as_deref())?;
+    check_methods(&a.methods)?;
     let tasks: Vec<Task> = a
         .tasks
         .iter()
