@@ -82,9 +82,23 @@ pub(crate) fn render(theme: &Theme, frame: &mut Frame, area: Rect) {
             ])
         })
         .collect();
+    key_popup(theme, frame, area, lines, " Keys ", " ? or Esc closes ");
+}
+
+/// A bordered list of keys centred in `area`, as wide as its longest line: the help overlay
+/// and the rule editor's key list.
+pub(crate) fn key_popup(
+    theme: &Theme,
+    frame: &mut Frame,
+    area: Rect,
+    lines: Vec<Line>,
+    title: &str,
+    footer: &str,
+) {
+    // Borders and a column of padding each side.
     let width = lines
         .iter()
-        .map(|l| l.width() as u16 + frame_w as u16)
+        .map(|l| l.width() as u16 + 4)
         .max()
         .unwrap_or(0)
         .min(area.width);
@@ -96,12 +110,12 @@ pub(crate) fn render(theme: &Theme, frame: &mut Frame, area: Rect) {
         height,
     );
     let block = Block::bordered()
-        .title(Line::styled(" Keys ", theme.accent()).centered())
-        .title_bottom(Line::styled(" ? or Esc closes ", theme.muted()).centered())
+        .title(Line::styled(title.to_owned(), theme.accent()).centered())
+        .title_bottom(Line::styled(footer.to_owned(), theme.muted()).centered())
         .border_style(theme.accent())
         .style(theme.base());
     let inner = block.inner(popup).inner(Margin::new(1, 0));
-    // A blank column each side keeps bits of the panels below from touching the popup.
+    // A blank column each side keeps bits of what is below from touching the popup.
     let margin = popup.outer(Margin::new(1, 0)).intersection(area);
     frame.render_widget(Clear, margin);
     frame.buffer_mut().set_style(margin, theme.base());

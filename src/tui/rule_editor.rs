@@ -19,7 +19,7 @@
 
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use ratatui::Frame;
-use ratatui::layout::{Margin, Position, Rect};
+use ratatui::layout::{Position, Rect};
 use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Clear, Paragraph};
@@ -788,20 +788,11 @@ fn render_help(theme: &Theme, frame: &mut Frame, area: Rect) {
         .unwrap_or(0);
     let want = keys
         .iter()
-        .map(|(k, d)| key_w.max(k.chars().count()) + 2 + d.chars().count())
+        .map(|(_, d)| key_w + 2 + d.chars().count())
         .max()
         .unwrap_or(0)
         + 4;
     let width = u16::try_from(want).unwrap_or(u16::MAX).min(area.width);
-    let height = u16::try_from(keys.len() + 2)
-        .unwrap_or(u16::MAX)
-        .min(area.height);
-    let popup = Rect::new(
-        area.x + (area.width - width) / 2,
-        area.y + (area.height - height) / 2,
-        width,
-        height,
-    );
     let room = usize::from(width.saturating_sub(4)).saturating_sub(key_w + 2);
     let lines: Vec<Line> = keys
         .iter()
@@ -812,18 +803,14 @@ fn render_help(theme: &Theme, frame: &mut Frame, area: Rect) {
             ])
         })
         .collect();
-    let block = Block::bordered()
-        .title(Line::styled(" Rule editor keys ", theme.accent()).centered())
-        .title_bottom(Line::styled(" any key closes ", theme.muted()).centered())
-        .border_style(theme.accent())
-        .style(theme.base());
-    let inner = block.inner(popup).inner(Margin::new(1, 0));
-    // A blank column each side keeps bits of the rules below from touching the popup.
-    let margin = popup.outer(Margin::new(1, 0)).intersection(area);
-    frame.render_widget(Clear, margin);
-    frame.buffer_mut().set_style(margin, theme.base());
-    frame.render_widget(block, popup);
-    frame.render_widget(Paragraph::new(lines), inner);
+    crate::tui::help::key_popup(
+        theme,
+        frame,
+        area,
+        lines,
+        " Rule editor keys ",
+        " any key closes ",
+    );
 }
 
 /// Spacing tidied: a rule is one line of words.
