@@ -82,14 +82,7 @@ impl StudyTable {
     /// Groups `trials` (one record per participant, task, method and trial number; the caller
     /// removes duplicates).
     pub fn aggregate(trials: &[TrialRecord]) -> StudyTable {
-        let mut sorted: Vec<&TrialRecord> = trials.iter().collect();
-        sorted.sort_by(|a, b| {
-            a.id.task
-                .cmp(&b.id.task)
-                .then_with(|| method_order(&a.id.method, &b.id.method))
-                .then_with(|| a.id.trial.cmp(&b.id.trial))
-                .then_with(|| a.id.participant.cmp(&b.id.participant))
-        });
+        let sorted = in_table_order(trials);
         let mut rows = Vec::new();
         for group in sorted.chunk_by(|a, b| {
             a.id.task == b.id.task && a.id.method == b.id.method && a.id.trial == b.id.trial
@@ -285,8 +278,8 @@ pub fn render_csv(table: &StudyTable) -> String {
     csv
 }
 
-/// CSV of every trial (for other statistics), sorted like the table.
-pub fn render_trials_csv(trials: &[TrialRecord]) -> String {
+/// Trials by task, method (in the table's order), trial number and participant.
+fn in_table_order(trials: &[TrialRecord]) -> Vec<&TrialRecord> {
     let mut sorted: Vec<&TrialRecord> = trials.iter().collect();
     sorted.sort_by(|a, b| {
         a.id.task
@@ -295,6 +288,12 @@ pub fn render_trials_csv(trials: &[TrialRecord]) -> String {
             .then_with(|| a.id.trial.cmp(&b.id.trial))
             .then_with(|| a.id.participant.cmp(&b.id.participant))
     });
+    sorted
+}
+
+/// CSV of every trial (for other statistics), sorted like the table.
+pub fn render_trials_csv(trials: &[TrialRecord]) -> String {
+    let sorted = in_table_order(trials);
     let mut csv = String::from(
         "participant,task,layout,trial,method,manual_switches,task_time_ms,completed,ended,\
          switching_ms,llm_calls,tokens,file\n",
