@@ -5,9 +5,9 @@
 
 use crate::arm::sim::{SimArm, SimConfig};
 use crate::config::Config;
-use crate::core::Stick;
 use crate::core::learning::Learning;
 use crate::core::selection::Prediction;
+use crate::core::{Action, Stick};
 use crate::llm::LlmClient;
 use crate::lockstep::{Lockstep, Responder};
 use crate::participant::{Act, Participant, ParticipantConfig};
@@ -90,7 +90,7 @@ pub enum BenchError {
 struct Answers {
     llm: Option<LlmClient>,
     oracle: bool,
-    wanted: Arc<Mutex<Option<crate::core::Action>>>,
+    wanted: Arc<Mutex<Option<Action>>>,
     rt: Option<tokio::runtime::Runtime>,
 }
 
@@ -179,7 +179,7 @@ pub fn run(
             .build()
             .ok()
     });
-    let wanted: Arc<Mutex<Option<crate::core::Action>>> = Arc::default();
+    let wanted: Arc<Mutex<Option<Action>>> = Arc::default();
     let answers = Arc::new(Mutex::new(Answers {
         llm: client,
         oracle,
@@ -218,28 +218,7 @@ pub fn run(
                         ..opts.participant
                     };
                     let mut sim = Participant::new(task.plan.clone(), method, cfg);
-                    let src = InputSource::Script;
-                    rig.step(None);
-                    sim.decide(rig.now(), &rig.session);
-                    *wanted.lock().unwrap_or_else(|e| e.into_inner()) = sim.wanted();
-                    rig.send(Event::Start);
-                    while rig.now() < opts.limit {
-                        let act = sim.decide(rig.now(), &rig.session);
-                        *wanted.lock().unwrap_or_else(|e| e.into_inner()) = sim.wanted();
-                        match act {
-                            Act::Done => break,
-                            Act::Stick(st) => rig.step(Some((src, st))),
-                            Act::DPad(d) => {
-                                rig.send(Event::DPad(d));
-                                rig.step(Some((src, Stick::NEUTRAL)));
-                            }
-                            Act::CycleGroup => {
-                                rig.send(Event::CycleGroup);
-                                rig.step(Some((src, Stick::NEUTRAL)));
-                            }
-                        }
-                    }
-                    rig.hold(src, Stick::NEUTRAL, Duration::from_millis(200));
+                    drive(&mut rig, &mut sim, &wanted, opts.limit);
                     rig.send(Event::Experimenter(crate::session::Command::EndTrial));
                     if let Some(l) = rig.saved.last() {
                         learning = l.clone();
@@ -272,6 +251,40 @@ pub fn run(
         report,
         cpu,
     })
+}
+
+/// Runs one trial to its end: the arm reports, the participant knows its first need (for an
+/// oracle), the trial starts, and the participant acts each control period until the plan is
+/// done or `limit` of virtual time has passed; `wanted` always holds what it needs now.
+pub fn drive(
+    rig: &mut Lockstep,
+    sim: &mut Participant,
+    wanted: &Mutex<Option<Action>>,
+    limit: Duration,
+) {
+    let src = InputSource::Script;
+    let tell = |sim: &Participant| *wanted.lock().unwrap_or_else(|e| e.into_inner()) = sim.wanted();
+    rig.step(None);
+    sim.decide(rig.now(), &rig.session);
+    tell(sim);
+    rig.send(Event::Start);
+    while rig.now() < limit {
+        let act = sim.decide(rig.now(), &rig.session);
+        tell(sim);
+        match act {
+            Act::Done => break,
+            Act::Stick(st) => rig.step(Some((src, st))),
+            Act::DPad(d) => {
+                rig.send(Event::DPad(d));
+                rig.step(Some((src, Stick::NEUTRAL)));
+            }
+            Act::CycleGroup => {
+                rig.send(Event::CycleGroup);
+                rig.step(Some((src, Stick::NEUTRAL)));
+            }
+        }
+    }
+    rig.hold(src, Stick::NEUTRAL, Duration::from_millis(200));
 }
 
 fn write_log(

@@ -7,10 +7,10 @@ use lams::config::Config;
 use lams::core::Action;
 use lams::core::selection::Prediction;
 use lams::lockstep::{Lockstep, Responder};
-use lams::participant::{Act, Participant, ParticipantConfig};
+use lams::participant::{Participant, ParticipantConfig};
 use lams::prompt::Prompt;
 use lams::session::switcher::{self, MethodSetup};
-use lams::session::{Event, InputSource, Session, Setup};
+use lams::session::{Session, Setup};
 use lams::store::task::Task;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -73,31 +73,7 @@ fn trial_with(
         }),
     );
     let mut p = Participant::new(plan, method, cfg);
-    let src = InputSource::Script;
-    // The arm reports and the participant knows what it needs first, then the trial starts
-    // (and the method is asked at once).
-    rig.step(None);
-    p.decide(rig.now(), &rig.session);
-    *wanted.lock().unwrap() = p.wanted();
-    rig.send(Event::Start);
-    let limit = Duration::from_secs(600);
-    while rig.now() < limit {
-        let act = p.decide(rig.now(), &rig.session);
-        *wanted.lock().unwrap() = p.wanted();
-        match act {
-            Act::Done => break,
-            Act::Stick(s) => rig.step(Some((src, s))),
-            Act::DPad(d) => {
-                rig.send(Event::DPad(d));
-                rig.step(Some((src, lams::core::Stick::NEUTRAL)));
-            }
-            Act::CycleGroup => {
-                rig.send(Event::CycleGroup);
-                rig.step(Some((src, lams::core::Stick::NEUTRAL)));
-            }
-        }
-    }
-    rig.hold(src, lams::core::Stick::NEUTRAL, Duration::from_millis(200));
+    lams::bench::drive(&mut rig, &mut p, &wanted, Duration::from_secs(600));
     (
         rig.session.success(),
         rig.session.switches(),
