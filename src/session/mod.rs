@@ -271,7 +271,6 @@ pub enum RequestKind {
 #[derive(Debug, Clone)]
 struct PendingMode {
     id: Option<RequestId>,
-    sent_at: Time,
     /// The answer is applied no earlier than this (the pause mark, when prefetching).
     apply_at: Time,
     /// A method that answered at once (from its cache, say).
@@ -842,7 +841,6 @@ impl Session {
                 fx.push(Effect::Predict { id, prompt });
                 self.pending_mode = Some(PendingMode {
                     id: Some(id),
-                    sent_at: self.now,
                     apply_at,
                     decided: None,
                     answer: None,
@@ -853,7 +851,6 @@ impl Session {
             d @ Decision::Switch { .. } if apply_at > self.now => {
                 self.pending_mode = Some(PendingMode {
                     id: None,
-                    sent_at: self.now,
                     apply_at,
                     decided: Some(d),
                     answer: None,
@@ -961,7 +958,6 @@ impl Session {
             (None, Some(prediction)) => self.switcher.on_prediction(&context!(self), &prediction),
             (None, None) => Decision::Keep,
         };
-        let _ = p.sent_at;
         self.apply(decision, fx);
     }
 
@@ -1040,7 +1036,6 @@ impl Session {
                 fx.push(Effect::Predict { id, prompt });
                 self.pending_mode = Some(PendingMode {
                     id: Some(id),
-                    sent_at: self.now,
                     apply_at: self.now,
                     decided: None,
                     answer: None,
