@@ -117,13 +117,7 @@ impl Responder for Answers {
         if self.oracle {
             let mut p = Prediction::default();
             if let Some(a) = *self.wanted.lock().unwrap_or_else(|e| e.into_inner()) {
-                let d = a.direction();
-                p.distributions[d.index()] = Some(
-                    d.group()
-                        .iter()
-                        .map(|g| (*g, if *g == a { 1.0 } else { 0.0 }))
-                        .collect(),
-                );
+                p.set_certain(a);
             }
             return (Duration::ZERO, Ok(p));
         }

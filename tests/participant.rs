@@ -24,13 +24,7 @@ impl Responder for Oracle {
     fn predict(&mut self, _prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
         let mut p = Prediction::default();
         if let Some(a) = *self.wanted.lock().unwrap() {
-            let d = a.direction();
-            p.distributions[d.index()] = Some(
-                d.group()
-                    .iter()
-                    .map(|g| (*g, if *g == a { 1.0 } else { 0.0 }))
-                    .collect(),
-            );
+            p.set_certain(a);
         }
         (Duration::from_millis(300), Ok(p))
     }

@@ -31,17 +31,21 @@ impl Prediction {
     /// A prediction that puts all probability on one mode (the `memory` method, tests).
     pub fn certain(mode: &Mode) -> Prediction {
         let mut p = Prediction::default();
-        for d in Direction::ALL {
-            if let Some(a) = mode.get(d) {
-                p.distributions[d.index()] = Some(
-                    d.group()
-                        .iter()
-                        .map(|g| (*g, if *g == a { 1.0 } else { 0.0 }))
-                        .collect(),
-                );
-            }
+        for a in Direction::ALL.into_iter().filter_map(|d| mode.get(d)) {
+            p.set_certain(a);
         }
         p
+    }
+
+    /// Puts all of `action`'s direction's probability on `action` (mock and oracle answers).
+    pub fn set_certain(&mut self, action: Action) {
+        let d = action.direction();
+        self.distributions[d.index()] = Some(
+            d.group()
+                .iter()
+                .map(|g| (*g, if *g == action { 1.0 } else { 0.0 }))
+                .collect(),
+        );
     }
 }
 
