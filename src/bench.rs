@@ -66,8 +66,56 @@ pub struct TrialOutcome {
 pub struct BenchSummary {
     pub outcomes: Vec<TrialOutcome>,
     pub report: ReportSummary,
-    /// CPU time the trials took.
+    /// Time the trials took: CPU time, or with a server, waiting for it included.
     pub cpu: Duration,
+    /// With a server: how long each call took, by kind, in the order made.
+    pub latencies: Option<Latencies>,
+}
+
+/// The server's answer times over a bench.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Latencies {
+    pub predictions: Vec<Duration>,
+    pub rule_writes: Vec<Duration>,
+}
+
+impl Latencies {
+    /// Adds the calls a trial made (answers from lams's own cache are no calls).
+    fn add(&mut self, logs: &[crate::session::LogRecord]) {
+        use crate::session::{LogRecord, RequestKind};
+        for r in logs {
+            if let LogRecord::LlmAnswer {
+                kind,
+                latency_ms: Some(ms),
+                cached: false,
+                ..
+            } = r
+            {
+                let d = Duration::from_millis(*ms);
+                match kind {
+                    RequestKind::Mode => self.predictions.push(d),
+                    RequestKind::Rules => self.rule_writes.push(d),
+                }
+            }
+        }
+    }
+
+    /// "12 predictions: median 0.75 s, 90th percentile 1.60 s, slowest 1.86 s".
+    pub fn describe(calls: &[Duration], what: &str) -> String {
+        if calls.is_empty() {
+            return format!("no {what}");
+        }
+        let mut v = calls.to_vec();
+        v.sort_unstable();
+        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize].as_secs_f64();
+        format!(
+            "{} {what}: median {:.2} s, 90th percentile {:.2} s, slowest {:.2} s",
+            v.len(),
+            at(0.5),
+            at(0.9),
+            at(1.0)
+        )
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -162,6 +210,7 @@ pub fn run(
     }
     let logs = opts.out.join("logs");
     let total = opts.participants * opts.tasks.len() * opts.methods.len() * opts.trials as usize;
+    let mut latencies = matches!(opts.llm, BenchLlm::Server(_)).then(Latencies::default);
     let (client, oracle) = match opts.llm {
         BenchLlm::Server(c) => (Some(*c), false),
         BenchLlm::Oracle => (None, true),
@@ -218,6 +267,9 @@ pub fn run(
                         learning = l.clone();
                     }
                     write_log(&logs, &pid, task, method, trial, layout, &rig)?;
+                    if let Some(l) = latencies.as_mut() {
+                        l.add(&rig.logs);
+                    }
                     outcomes.push(TrialOutcome {
                         participant: pid.clone(),
                         task: task.name.clone(),
@@ -244,6 +296,7 @@ pub fn run(
         outcomes,
         report,
         cpu,
+        latencies,
     })
 }
 
@@ -309,4 +362,27 @@ fn write_log(
         log.record(r).map_err(err)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn latencies_are_summarised_by_their_median_90th_percentile_and_slowest() {
+        let ms = |v: &[u64]| {
+            v.iter()
+                .map(|m| Duration::from_millis(*m))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(
+            Latencies::describe(&ms(&[900, 100, 500, 300, 700]), "predictions"),
+            "5 predictions: median 0.50 s, 90th percentile 0.90 s, slowest 0.90 s"
+        );
+        assert_eq!(
+            Latencies::describe(&ms(&[1200]), "rule writes"),
+            "1 rule writes: median 1.20 s, 90th percentile 1.20 s, slowest 1.20 s"
+        );
+        assert_eq!(Latencies::describe(&[], "rule writes"), "no rule writes");
+    }
 }

@@ -182,15 +182,60 @@ impl LlmSettings {
             flag.or_else(|| env(name).filter(|v| !v.trim().is_empty()))
                 .or(from_file)
         };
-        let mut cfg = LlmConfig::from_lookup(lookup).map_err(|e| e.to_string())?;
+        let cfg = LlmConfig::from_lookup(lookup).map_err(|e| e.to_string())?;
+        Ok(self.tune(cfg))
+    }
+
+    /// The client's configuration for the local server that `scripts/local-llm.sh` runs
+    /// (`--llm local`): loopback, port `$LAMS_LOCAL_LLM_PORT` (default 8080), no API key
+    /// even when one is set for a cloud server, and the model `model_flag` or "local" (a
+    /// llama.cpp server answers with the one model it has loaded). Answers are always
+    /// constrained by the JSON schema: a small local model answers in prose without it.
+    pub fn resolve_local(
+        &self,
+        model_flag: Option<&str>,
+        env: impl Fn(&str) -> Option<String>,
+    ) -> Result<LlmConfig, String> {
+        let port = match env(ENV_LOCAL_LLM_PORT).filter(|v| !v.trim().is_empty()) {
+            None => DEFAULT_LOCAL_LLM_PORT,
+            Some(v) => v
+                .trim()
+                .parse::<u16>()
+                .ok()
+                .filter(|p| *p > 0)
+                .ok_or_else(|| format!("{ENV_LOCAL_LLM_PORT}={v:?} is not a port number"))?,
+        };
+        let cfg = LlmConfig {
+            base_url: format!("http://127.0.0.1:{port}/v1"),
+            model: model_flag
+                .filter(|m| !m.trim().is_empty())
+                .unwrap_or(LOCAL_MODEL)
+                .to_string(),
+            api_key: None,
+            ..Default::default()
+        };
+        let mut cfg = self.tune(cfg);
+        cfg.json_schema = true;
+        Ok(cfg)
+    }
+
+    /// This file's tuning on top of where the server is.
+    fn tune(&self, mut cfg: LlmConfig) -> LlmConfig {
         cfg.json_schema = self.json_schema;
         cfg.top_logprobs = self.top_logprobs.min(crate::llm::config::MAX_TOP_LOGPROBS);
         cfg.connect_timeout = Duration::from_millis(self.connect_timeout_ms);
         cfg.request_timeout = Duration::from_millis(self.request_timeout_ms);
         cfg.max_retries = self.max_retries;
-        Ok(cfg)
+        cfg
     }
 }
+
+/// The variable naming the local server's port, read by lams and `scripts/local-llm.sh`.
+pub const ENV_LOCAL_LLM_PORT: &str = "LAMS_LOCAL_LLM_PORT";
+/// The local server's port when `$LAMS_LOCAL_LLM_PORT` is not set.
+pub const DEFAULT_LOCAL_LLM_PORT: u16 = 8080;
+/// The model name sent to the local server.
+pub const LOCAL_MODEL: &str = "local";
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -413,6 +458,41 @@ mod tests {
                 block.contains(section),
                 "README config block lacks {section}"
             );
+        }
+    }
+
+    #[test]
+    fn the_local_server_is_on_loopback_with_no_key_whatever_the_environment() {
+        let settings = LlmSettings {
+            request_timeout_ms: 7_000,
+            ..LlmSettings::default()
+        };
+        let env = |n: &str| match n {
+            "OPENAI_API_KEY" => Some("sk-cloud".to_string()),
+            "OPENAI_BASE_URL" => Some("https://example.invalid/v1".to_string()),
+            _ => None,
+        };
+        let cfg = settings.resolve_local(None, env).unwrap();
+        assert_eq!(cfg.base_url, "http://127.0.0.1:8080/v1");
+        assert_eq!(cfg.model, LOCAL_MODEL);
+        assert!(cfg.api_key.is_none());
+        assert!(cfg.json_schema, "a small local model needs the grammar");
+        assert_eq!(
+            cfg.request_timeout,
+            Duration::from_secs(7),
+            "the file's tuning applies"
+        );
+
+        let port =
+            |v: &'static str| move |n: &str| (n == ENV_LOCAL_LLM_PORT).then(|| v.to_string());
+        let cfg = settings
+            .resolve_local(Some("smollm2"), port("8091"))
+            .unwrap();
+        assert_eq!(cfg.base_url, "http://127.0.0.1:8091/v1");
+        assert_eq!(cfg.model, "smollm2");
+        for bad in ["0", "http", "70000"] {
+            let err = settings.resolve_local(None, port(bad)).unwrap_err();
+            assert!(err.contains(ENV_LOCAL_LLM_PORT), "{err}");
         }
     }
 }

@@ -64,6 +64,9 @@ struct ShadowArgs {
         default_value = "lams,static-llm,memory,manual"
     )]
     methods: Vec<String>,
+    /// `local`: the llama.cpp server of `scripts/local-llm.sh` (as for run).
+    #[arg(long, value_enum, conflicts_with = "llm_url")]
+    llm: Option<LlmPreset>,
     #[arg(long, value_name = "URL")]
     llm_url: Option<String>,
     #[arg(long)]
@@ -98,8 +101,9 @@ struct BenchArgs {
     /// Folder for the session logs, bench.json, the table and the figure.
     #[arg(long, default_value = "bench")]
     out: PathBuf,
-    /// Which LLM the LLM methods ask: the server (--llm-url, as for run), an instant oracle
-    /// mock that always answers the needed mode, or none.
+    /// Which LLM the LLM methods ask: the server (--llm-url, as for run), the local llama.cpp
+    /// server of `scripts/local-llm.sh`, an instant oracle mock that always answers the needed
+    /// mode, or none.
     #[arg(long, value_enum, default_value_t = BenchLlmKind::Server)]
     llm: BenchLlmKind,
     #[arg(long, value_name = "URL")]
@@ -119,6 +123,7 @@ struct BenchArgs {
 #[derive(Clone, Copy, ValueEnum)]
 enum BenchLlmKind {
     Server,
+    Local,
     Oracle,
     None,
 }
@@ -172,6 +177,10 @@ struct CommonArgs {
     /// Participant id: learned rules are kept per participant and task.
     #[arg(long, default_value = "default")]
     participant: String,
+    /// `local`: the llama.cpp server that `scripts/local-llm.sh start` runs on loopback
+    /// (port $LAMS_LOCAL_LLM_PORT, default 8080), with no API key.
+    #[arg(long, value_enum, conflicts_with = "llm_url")]
+    llm: Option<LlmPreset>,
     /// OpenAI-compatible server, e.g. http://127.0.0.1:8080/v1 (default: $OPENAI_BASE_URL,
     /// else the config file, else OpenAI's). The key comes from $OPENAI_API_KEY or
     /// $LAMS_API_KEY_FILE; a server on loopback needs none.
@@ -241,6 +250,49 @@ fn parse_pose(s: &str) -> Result<[f64; 6], String> {
         return Err("a pose's numbers must be finite".into());
     }
     Ok(arr)
+}
+
+/// A named LLM server.
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum LlmPreset {
+    /// The llama.cpp server of `scripts/local-llm.sh`, on loopback.
+    Local,
+}
+
+/// The LLM client for `--llm`, `--llm-url` and `--model` over the environment over the config;
+/// an error says why there is none (with `--llm local`, also that nothing listens there).
+fn llm_client(
+    config: &Config,
+    preset: Option<LlmPreset>,
+    url: Option<&str>,
+    model: Option<&str>,
+) -> std::result::Result<LlmClient, String> {
+    let env = |n: &str| std::env::var(n).ok();
+    let client = match preset {
+        Some(LlmPreset::Local) => config.llm.resolve_local(model, env),
+        None => config.llm.resolve(url, model, env),
+    }
+    .and_then(|c| LlmClient::new(c).map_err(|e| e.to_string()))?;
+    if preset == Some(LlmPreset::Local) {
+        check_local_llm(&client)?;
+    }
+    Ok(client)
+}
+
+/// With `--llm local`: whether the local server listens, and if not, how to start it.
+fn check_local_llm(client: &LlmClient) -> std::result::Result<(), String> {
+    let url = &client.config().base_url;
+    let addr = url
+        .trim_start_matches("http://")
+        .split('/')
+        .next()
+        .and_then(|a| a.parse::<std::net::SocketAddr>().ok())
+        .ok_or_else(|| format!("{url} is not a loopback address"))?;
+    std::net::TcpStream::connect_timeout(&addr, std::time::Duration::from_millis(500))
+        .map(drop)
+        .map_err(|e| {
+            format!("no local LLM answers at {url} ({e}); start it with `bash scripts/local-llm.sh start`")
+        })
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -332,12 +384,12 @@ fn resolve(args: &CommonArgs) -> Result<Resolved> {
         }),
         None => Default::default(),
     };
-    let llm = config
-        .llm
-        .resolve(args.llm_url.as_deref(), args.model.as_deref(), |n| {
-            std::env::var(n).ok()
-        })
-        .and_then(|c| LlmClient::new(c).map_err(|e| e.to_string()));
+    let llm = llm_client(
+        &config,
+        args.llm,
+        args.llm_url.as_deref(),
+        args.model.as_deref(),
+    );
     if let Err(why) = &llm
         && lams::session::switcher::uses_llm(&method)
     {
@@ -531,12 +583,7 @@ fn shadow(a: ShadowArgs) -> Result<()> {
         .iter()
         .any(|m| lams::session::switcher::uses_llm(m));
     let mut oracle: Box<dyn lams::shadow::Oracle> = if uses {
-        let client = config
-            .llm
-            .resolve(a.llm_url.as_deref(), a.model.as_deref(), |n| {
-                std::env::var(n).ok()
-            })
-            .and_then(|c| LlmClient::new(c).map_err(|e| e.to_string()))
+        let client = llm_client(&config, a.llm, a.llm_url.as_deref(), a.model.as_deref())
             .map_err(|why| eyre!("no LLM for the LLM methods: {why}"))?;
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
@@ -612,18 +659,19 @@ fn bench(a: BenchArgs) -> Result<()> {
     let llm = match a.llm {
         BenchLlmKind::Oracle => BenchLlm::Oracle,
         BenchLlmKind::None => BenchLlm::None,
-        BenchLlmKind::Server => {
+        BenchLlmKind::Server | BenchLlmKind::Local => {
             let uses = a
                 .methods
                 .iter()
                 .any(|m| lams::session::switcher::uses_llm(m));
-            match config
-                .llm
-                .resolve(a.llm_url.as_deref(), a.model.as_deref(), |n| {
-                    std::env::var(n).ok()
-                })
-                .and_then(|c| LlmClient::new(c).map_err(|e| e.to_string()))
-            {
+            let local = matches!(a.llm, BenchLlmKind::Local);
+            if local && a.llm_url.is_some() {
+                return Err(eyre!(
+                    "--llm local and --llm-url name two servers; give one"
+                ));
+            }
+            let preset = local.then_some(LlmPreset::Local);
+            match llm_client(&config, preset, a.llm_url.as_deref(), a.model.as_deref()) {
                 Ok(c) => BenchLlm::Server(Box::new(c)),
                 Err(why) if uses => {
                     return Err(eyre!(
@@ -675,12 +723,26 @@ fn bench(a: BenchArgs) -> Result<()> {
     let simulated: f64 = summary.outcomes.iter().map(|o| o.seconds).sum();
     let done = summary.outcomes.iter().filter(|o| o.success).count();
     let cpu = summary.cpu.as_secs_f64().max(1e-9);
-    println!(
-        "\n{} trials ({done} completed), {simulated:.0} s simulated in {cpu:.2} s on one core: {:.0} trials per CPU-second, {:.0}x real time",
-        summary.outcomes.len(),
-        summary.outcomes.len() as f64 / cpu,
-        simulated / cpu
-    );
+    match &summary.latencies {
+        None => println!(
+            "\n{} trials ({done} completed), {simulated:.0} s simulated in {cpu:.2} s on one core: {:.0} trials per CPU-second, {:.0}x real time",
+            summary.outcomes.len(),
+            summary.outcomes.len() as f64 / cpu,
+            simulated / cpu
+        ),
+        Some(l) => {
+            println!(
+                "\n{} trials ({done} completed), {simulated:.0} s simulated in {cpu:.0} s, waiting for the server included",
+                summary.outcomes.len(),
+            );
+            use lams::bench::Latencies;
+            println!(
+                "server: {}; {}",
+                Latencies::describe(&l.predictions, "predictions"),
+                Latencies::describe(&l.rule_writes, "rule writes")
+            );
+        }
+    }
     println!(
         "logs, bench.json, the table and the figure are in {}",
         a.out.display()

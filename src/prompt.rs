@@ -212,7 +212,8 @@ impl Prompts {
         )?;
         let mut user = String::from("Current rules:\n");
         if rules.is_empty() {
-            user.push_str("(none yet)\n");
+            user.push_str(crate::core::learning::NO_RULES_YET);
+            user.push('\n');
         }
         for (i, r) in rules.iter().enumerate() {
             user.push_str(&format!("{}. {}\n", i + 1, r.trim()));

@@ -5,20 +5,8 @@ mod support;
 
 use serde_json::Value;
 use std::process::Command;
+use support::lams;
 use support::mock_llm::{MockServer, fixture, mode_answer, ok};
-
-/// `lams` with a private home, so no user config, rules or logs are read or written, and no
-/// key or server from the environment.
-fn lams(home: &std::path::Path) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_lams"));
-    c.env_clear()
-        .env("PATH", std::env::var_os("PATH").unwrap_or_default())
-        .env("HOME", home)
-        .env("XDG_CONFIG_HOME", home.join("config"))
-        .env("XDG_DATA_HOME", home.join("data"))
-        .env("XDG_STATE_HOME", home.join("state"));
-    c
-}
 
 async fn output(mut c: Command) -> (i32, Value, String) {
     let out = tokio::task::spawn_blocking(move || c.output().unwrap())

@@ -44,50 +44,66 @@ pub struct Learning {
     pub rules: Vec<String>,
 }
 
+/// What the rule-writing prompt says in place of a rule list when there are no rules yet.
+pub const NO_RULES_YET: &str = "(none yet)";
+
 /// Reads the rule writer's answer: one rule per line, numbered ("1. ", "2) ") or bulleted
 /// ("- ", "* "); other lines that look like prose are taken as rules too, headings and empty
-/// lines are skipped. Duplicates (ignoring case, spacing and a final full stop) are dropped and
-/// at most `max` rules are kept.
-pub fn parse_rules(text: &str, max: usize) -> Vec<String> {
+/// lines are skipped. A line copied from `given` — the examples the writer was shown, which a
+/// small model tends to echo — is not a rule, nor is [`NO_RULES_YET`]. Duplicates (ignoring
+/// case, spacing and a final full stop) are dropped and at most `max` rules are kept.
+pub fn parse_rules(text: &str, max: usize, given: &str) -> Vec<String> {
+    let copied: Vec<String> = given
+        .lines()
+        .chain([NO_RULES_YET])
+        .filter_map(rule_line)
+        .map(|l| rule_key(&l))
+        .collect();
     let mut rules: Vec<String> = Vec::new();
     let mut seen: Vec<String> = Vec::new();
-    for line in text.lines() {
-        let mut l = line.trim();
-        // Fences, headings, JSON and the like are not rules.
-        if l.is_empty()
-            || l.starts_with("```")
-            || l.ends_with(':')
-            || l.starts_with(['#', '{', '[', '}', ']'])
-        {
-            continue;
-        }
-        // Strip "12. ", "12) ", "- ", "* ", "• ".
-        let digits = l.chars().take_while(|c| c.is_ascii_digit()).count();
-        if digits > 0 && l[digits..].starts_with(['.', ')']) {
-            l = l[digits + 1..].trim_start();
-        } else if let Some(rest) = l.strip_prefix(['-', '*', '•']) {
-            l = rest.trim_start();
-        }
-        let l = l.trim().trim_matches('*').trim();
-        if l.len() < 3 {
-            continue;
-        }
-        let key: String = l
-            .trim_end_matches('.')
-            .split_whitespace()
-            .collect::<Vec<_>>()
-            .join(" ")
-            .to_lowercase();
-        if seen.contains(&key) {
+    for l in text.lines().filter_map(rule_line) {
+        let key = rule_key(&l);
+        if seen.contains(&key) || copied.contains(&key) {
             continue;
         }
         seen.push(key);
-        rules.push(l.to_string());
+        rules.push(l);
         if rules.len() >= max {
             break;
         }
     }
     rules
+}
+
+/// A line of the rule writer's answer as a rule, without its number or bullet; `None` for
+/// lines that are no rule (empty, fences, headings, JSON).
+fn rule_line(line: &str) -> Option<String> {
+    let mut l = line.trim();
+    if l.is_empty()
+        || l.starts_with("```")
+        || l.ends_with(':')
+        || l.starts_with(['#', '{', '[', '}', ']'])
+    {
+        return None;
+    }
+    // Strip "12. ", "12) ", "- ", "* ", "• ".
+    let digits = l.chars().take_while(|c| c.is_ascii_digit()).count();
+    if digits > 0 && l[digits..].starts_with(['.', ')']) {
+        l = l[digits + 1..].trim_start();
+    } else if let Some(rest) = l.strip_prefix(['-', '*', '•']) {
+        l = rest.trim_start();
+    }
+    let l = l.trim().trim_matches('*').trim();
+    (l.len() >= 3).then(|| l.to_string())
+}
+
+/// What makes two rules the same: case, spacing and a final full stop aside.
+fn rule_key(rule: &str) -> String {
+    rule.trim_end_matches('.')
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ")
+        .to_lowercase()
 }
 
 #[cfg(test)]
@@ -97,7 +113,7 @@ mod tests {
     #[test]
     fn numbered_and_bulleted_rules_are_read_and_bounded() {
         let text = "Here are the rules:\n\n1. Pitch up before grasping the bottle.\n2) Use Move down near the cap.\n- Roll right to align with the book.\n* **Yaw left** when the shelf is to the left\n3. pitch up before grasping  the bottle\n";
-        let r = parse_rules(text, 10);
+        let r = parse_rules(text, 10, "");
         assert_eq!(
             r,
             vec![
@@ -107,10 +123,27 @@ mod tests {
                 "Yaw left** when the shelf is to the left",
             ]
         );
-        assert_eq!(parse_rules(text, 2).len(), 2);
-        assert!(parse_rules("", 10).is_empty());
-        assert!(parse_rules("```\n```", 10).is_empty());
-        assert!(parse_rules("{\"Group 1\": \"A: Move forward\"}", 10).is_empty());
+        assert_eq!(parse_rules(text, 2, "").len(), 2);
+        assert!(parse_rules("", 10, "").is_empty());
+        assert!(parse_rules("```\n```", 10, "").is_empty());
+        assert!(parse_rules("{\"Group 1\": \"A: Move forward\"}", 10, "").is_empty());
+    }
+
+    #[test]
+    fn lines_copied_from_the_examples_are_not_rules() {
+        // The shape of a real answer from a 135M-parameter model: the examples echoed, a
+        // placeholder, one sentence of its own.
+        let given = "Example 1:\nTask: Open the cap of a bottle.\nObjects, relative to the gripper:\n\
+                     - bottle: x forward, y left, z below.\nCorrected: {\"Group 1\": \"C: Pitch up\"}\n";
+        let answer = "The corrected rules are:\n(none yet)\n\nExample 2:\nTask: Open the cap of a bottle.\n\
+                      - bottle: x forward, y left, z below\nCorrected: {\"Group 1\": \"C: Pitch up\"}\n\
+                      1. Pitch up when the bottle is below.\n";
+        assert_eq!(
+            parse_rules(answer, 12, given),
+            vec!["Pitch up when the bottle is below."]
+        );
+        // Without the examples, the echo would have been taken for rules.
+        assert_eq!(parse_rules(answer, 12, "").len(), 4);
     }
 
     #[test]

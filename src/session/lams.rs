@@ -292,7 +292,14 @@ impl ModeSwitcher for Lams {
     }
 
     fn on_rules_written(&mut self, _cx: &Context, text: &str) -> Result<(), String> {
-        let rules = parse_rules(text, self.cfg.max_rules);
+        // What the writer was shown of the examples is never a rule, however it is echoed.
+        let given: String = self
+            .learning
+            .examples
+            .iter()
+            .map(|e| format!("{}\nCorrected: {}\n", e.state, e.answer()))
+            .collect();
+        let rules = parse_rules(text, self.cfg.max_rules, &given);
         if rules.is_empty() {
             return Err("the rule writer's answer held no rules".into());
         }

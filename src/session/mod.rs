@@ -177,6 +177,8 @@ pub enum LogRecord {
         at_ms: u64,
         id: RequestId,
         kind: RequestKind,
+        /// A prediction: the call's own measured time. Rule writing: from asking to the
+        /// answer, on the session's clock (to a control period).
         latency_ms: Option<u64>,
         tokens: Option<u32>,
         cached: bool,
@@ -345,7 +347,8 @@ pub struct Session {
     message: Option<String>,
     next_request: RequestId,
     pending_mode: Option<PendingMode>,
-    pending_rules: Option<RequestId>,
+    /// The rule-writing request in flight, and when it was asked.
+    pending_rules: Option<(RequestId, Time)>,
     predictor: PredictorView,
     /// The last refusal told, so a refusal repeated every tick is told once.
     last_refusal: Option<String>,
@@ -967,18 +970,19 @@ impl Session {
         result: Result<String, String>,
         fx: &mut Vec<Effect>,
     ) {
+        let asked = self.pending_rules.filter(|(p, _)| *p == id).map(|(_, t)| t);
         fx.push(Effect::Log(LogRecord::LlmAnswer {
             at_ms: ms(self.now),
             id,
             kind: RequestKind::Rules,
-            latency_ms: None,
+            latency_ms: asked.map(|t| ms(self.now.saturating_sub(t))),
             tokens: None,
             cached: false,
             error: result.as_ref().err().cloned(),
             reply: result.as_ref().ok().cloned(),
             prediction: None,
         }));
-        if self.pending_rules != Some(id) {
+        if asked.is_none() {
             return;
         }
         self.pending_rules = None;
@@ -1043,13 +1047,13 @@ impl Session {
                 self.predictor.querying_since = Some(self.now);
             }
             Decision::WriteRules(prompt) => {
-                if let Some(old) = self.pending_rules.take() {
+                if let Some((old, _)) = self.pending_rules.take() {
                     // The new prompt holds every example, the old one's among them.
                     fx.push(Effect::Cancel(old));
                 }
                 let id = self.request(RequestKind::Rules, &prompt, fx);
                 fx.push(Effect::WriteRules { id, prompt });
-                self.pending_rules = Some(id);
+                self.pending_rules = Some((id, self.now));
             }
         }
     }

@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# The tests, as CI runs them: what the build needs (scripts/deps.sh), a local llama.cpp server
+# with a small model on loopback (scripts/local-llm.sh: built once into a cache outside the
+# repository, about 5 minutes the first time), then `cargo test` with that server required,
+# so the real-server tests run rather than skip. A server this script started is stopped at
+# the end. Arguments go to `cargo test`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/deps.sh
+started=no
+if ! bash scripts/local-llm.sh status >/dev/null 2>&1; then
+  started=yes
+fi
+url="$(bash scripts/local-llm.sh start)"
+if [ "$started" = yes ]; then
+  trap 'bash scripts/local-llm.sh stop' EXIT
+fi
+LAMS_TEST_LLM_URL="$url" LAMS_REQUIRE_LLM=1 cargo test "$@"
