@@ -68,7 +68,8 @@ pub struct BenchSummary {
     pub report: ReportSummary,
     /// Time the trials took: CPU time, or with a server, waiting for it included.
     pub cpu: Duration,
-    /// With a server: how long each call took, by kind, in the order made.
+    /// With a server: how long each call took, by kind, in the order made (a rule-writing
+    /// call superseded by a newer correction included: it took its time all the same).
     pub latencies: Option<Latencies>,
 }
 
@@ -80,26 +81,6 @@ pub struct Latencies {
 }
 
 impl Latencies {
-    /// Adds the calls a trial made (answers from lams's own cache are no calls).
-    fn add(&mut self, logs: &[crate::session::LogRecord]) {
-        use crate::session::{LogRecord, RequestKind};
-        for r in logs {
-            if let LogRecord::LlmAnswer {
-                kind,
-                latency_ms: Some(ms),
-                cached: false,
-                ..
-            } = r
-            {
-                let d = Duration::from_millis(*ms);
-                match kind {
-                    RequestKind::Mode => self.predictions.push(d),
-                    RequestKind::Rules => self.rule_writes.push(d),
-                }
-            }
-        }
-    }
-
     /// "12 predictions: median 0.75 s, 90th percentile 1.60 s, slowest 1.86 s".
     pub fn describe(calls: &[Duration], what: &str) -> String {
         if calls.is_empty() {
@@ -140,6 +121,8 @@ struct Answers {
     oracle: bool,
     wanted: Arc<Mutex<Option<Action>>>,
     rt: Option<tokio::runtime::Runtime>,
+    /// Every call made to the server, answered or not, used or superseded.
+    latencies: Latencies,
 }
 
 /// The answers, shared by every trial's lockstep.
@@ -175,6 +158,7 @@ impl Responder for Answers {
                 let r = rt
                     .block_on(crate::llm::predict::predict(&c, prompt))
                     .map_err(|e| e.to_string());
+                self.latencies.predictions.push(start.elapsed());
                 (start.elapsed(), r)
             }
             _ => (Duration::ZERO, Err("no LLM in this bench".into())),
@@ -191,6 +175,7 @@ impl Responder for Answers {
                 let r = rt
                     .block_on(crate::llm::predict::write_rules(&c, prompt))
                     .map_err(|e| e.to_string());
+                self.latencies.rule_writes.push(start.elapsed());
                 (start.elapsed(), r)
             }
             _ => (Duration::ZERO, Err("no LLM in this bench".into())),
@@ -210,7 +195,6 @@ pub fn run(
     }
     let logs = opts.out.join("logs");
     let total = opts.participants * opts.tasks.len() * opts.methods.len() * opts.trials as usize;
-    let mut latencies = matches!(opts.llm, BenchLlm::Server(_)).then(Latencies::default);
     let (client, oracle) = match opts.llm {
         BenchLlm::Server(c) => (Some(*c), false),
         BenchLlm::Oracle => (None, true),
@@ -228,6 +212,7 @@ pub fn run(
         oracle,
         wanted: wanted.clone(),
         rt,
+        latencies: Latencies::default(),
     }));
     let mut outcomes = Vec::new();
     let cpu = Instant::now();
@@ -267,9 +252,6 @@ pub fn run(
                         learning = l.clone();
                     }
                     write_log(&logs, &pid, task, method, trial, layout, &rig)?;
-                    if let Some(l) = latencies.as_mut() {
-                        l.add(&rig.logs);
-                    }
                     outcomes.push(TrialOutcome {
                         participant: pid.clone(),
                         task: task.name.clone(),
@@ -292,6 +274,8 @@ pub fn run(
         source,
     })?;
     let report = crate::report::report(&logs, &opts.out, &ReportOptions::default())?;
+    let answers = answers.lock().unwrap_or_else(|e| e.into_inner());
+    let latencies = answers.llm.is_some().then(|| answers.latencies.clone());
     Ok(BenchSummary {
         outcomes,
         report,
