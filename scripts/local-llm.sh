@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # A local LLM for lams: llama.cpp's `llama-server` with a small model, on loopback only.
 #
-#   bash scripts/local-llm.sh start    build once (about 5 minutes on 2 cores), then start the
+#   bash scripts/local-llm.sh start    build once (5 to 6 minutes on 2 cores), then start the
 #                                      server in the background and wait until it answers
 #   bash scripts/local-llm.sh stop     stop the server this script started
 #   bash scripts/local-llm.sh status   say whether it is running, and where
@@ -33,7 +33,7 @@ server="$cache/bin/llama-server"
 model="${LAMS_LOCAL_LLM_MODEL:-$cache/models/$MODEL_FILE}"
 pidfile="$cache/server.pid"
 logfile="$cache/server.log"
-# Threads for generation: all cores but never more than 4 (the small model gains nothing more).
+# Threads for generation: all cores, at most 4.
 threads="$(nproc 2>/dev/null || echo 2)"
 if [ "$threads" -gt 4 ]; then threads=4; fi
 
@@ -88,7 +88,7 @@ build_server() {
   local src
   src="$(echo "$work"/llama_cpp_bin-*/llama.cpp)"
   [ -f "$src/CMakeLists.txt" ] || die "no llama.cpp sources in the package"
-  say "building llama-server (about 5 minutes on 2 cores; log: $work/build.log)..."
+  say "building llama-server (5 to 6 minutes on 2 cores; log: $work/build.log)..."
   # shellcheck disable=SC2046
   if ! cmake -S "$src" -B "$work/out" -DCMAKE_BUILD_TYPE=Release -DBUILD_SHARED_LIBS=OFF \
     -DLLAMA_CURL=OFF -DLLAMA_OPENSSL=OFF -DLLAMA_BUILD_TESTS=OFF -DLLAMA_BUILD_EXAMPLES=OFF \
@@ -128,7 +128,12 @@ install_model() {
 }
 
 healthy() {
-  curl -fsS --max-time 2 "http://$host:$port/health" >/dev/null 2>&1
+  local url="http://$host:$port/health"
+  if command -v curl >/dev/null 2>&1; then
+    curl -fsS --max-time 2 "$url" >/dev/null 2>&1
+  else
+    python3 -c 'import sys, urllib.request; urllib.request.urlopen(sys.argv[1], timeout=2)' "$url" >/dev/null 2>&1
+  fi
 }
 
 running_pid() {

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The tests, as CI runs them: what the build needs (scripts/deps.sh), a local llama.cpp server
 # with a small model on loopback (scripts/local-llm.sh: built once into a cache outside the
-# repository, about 5 minutes the first time), then `cargo test` with that server required,
+# repository, 5 to 6 minutes the first time), then `cargo test` with that server required,
 # so the real-server tests run rather than skip. A server this script started is stopped at
 # the end. Arguments go to `cargo test`.
 set -euo pipefail
