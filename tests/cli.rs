@@ -139,3 +139,50 @@ async fn predict_without_a_server_says_why_and_keeps_the_start_mode() {
     assert_ne!(code, 0);
     assert!(stderr.contains("no object 'teapot'"), "{stderr}");
 }
+
+#[tokio::test]
+async fn predict_with_llm_local_names_the_local_server_and_how_to_start_it() {
+    let home = tempfile::tempdir().unwrap();
+    // A port nothing listens on.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut c = lams(home.path());
+    c.env("LAMS_LOCAL_LLM_PORT", port.to_string())
+        .env("OPENAI_API_KEY", "sk-not-for-a-local-server")
+        .args(["predict", "--method", "lams", "--llm", "local"]);
+    let (code, json, stderr) = output(c).await;
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(json["mode"]["up"], "move forward", "the start mode is kept");
+    let e = json["errors"][0].as_str().unwrap();
+    assert!(
+        e.contains(&format!("http://127.0.0.1:{port}/v1"))
+            && e.contains("bash scripts/local-llm.sh start"),
+        "{e}"
+    );
+    assert!(!stderr.contains("sk-not") && !e.contains("sk-not"));
+    // One server at a time.
+    let mut c = lams(home.path());
+    c.args([
+        "predict",
+        "--llm",
+        "local",
+        "--llm-url",
+        "http://127.0.0.1:1/v1",
+    ]);
+    let (code, _, stderr) = output(c).await;
+    assert_eq!(code, 2);
+    assert!(stderr.contains("cannot be used with"), "{stderr}");
+    let mut c = lams(home.path());
+    c.env("LAMS_LOCAL_LLM_PORT", "eighty")
+        .args(["predict", "--method", "lams", "--llm", "local"]);
+    let (_, json, _) = output(c).await;
+    assert!(
+        json["errors"][0]
+            .as_str()
+            .is_some_and(|e| e.contains("LAMS_LOCAL_LLM_PORT=\"eighty\" is not a port number")),
+        "{json}"
+    );
+}

@@ -480,6 +480,49 @@ fn a_short_simulated_trial_runs_through_lams_bench_on_the_real_server() {
     );
 }
 
+#[test]
+fn lams_predict_with_llm_local_reads_every_group_from_the_real_server() {
+    let Some(local) = local("lams_predict_with_llm_local_reads_every_group_from_the_real_server")
+    else {
+        return;
+    };
+    let Some(port) = local
+        .base_url
+        .strip_prefix("http://127.0.0.1:")
+        .and_then(|rest| rest.strip_suffix("/v1"))
+    else {
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED --llm local: {} is not the local script's address",
+            local.base_url
+        );
+        return;
+    };
+    let home = tempfile::tempdir().unwrap();
+    let run = lams(home.path())
+        .env(ENV_LOCAL_LLM_PORT, port)
+        .args(["predict", "--method", "lams", "--llm", "local"])
+        .args(["--pose", "35,20,25,180,0,90"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    eprintln!("{json}");
+    assert_eq!(json["errors"], serde_json::json!([]), "the grammar is on");
+    assert!(json["latency_ms"].as_u64().is_some_and(|ms| ms > 0));
+    for d in ["up", "down", "left", "right"] {
+        let probs = json["probabilities"][d].as_object().unwrap();
+        let sum: f64 = probs.values().map(|p| p.as_f64().unwrap()).sum();
+        assert!((sum - 1.0).abs() < 1e-6, "{d}: {probs:?}");
+        assert!(json["mode"][d].is_string());
+    }
+}
+
 fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
     let mut found = Vec::new();
     for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
