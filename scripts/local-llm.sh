@@ -127,6 +127,22 @@ install_model() {
   say "installed $model"
 }
 
+# One build or start at a time in the cache: a second `start` waits for the first one, then
+# finds its server. The server itself never holds the lock (its descriptor is closed for it).
+lock() {
+  mkdir -p "$cache"
+  if command -v flock >/dev/null 2>&1; then
+    exec 9>"$cache/.lock"
+    flock 9
+  fi
+}
+unlock() { exec 9>&-; }
+
+prepare() {
+  build_server
+  install_model
+}
+
 healthy() {
   local url="http://$host:$port/health"
   if command -v curl >/dev/null 2>&1; then
@@ -149,8 +165,8 @@ server_args=(--model "$model" --alias "$MODEL_ALIAS" --host "$host" --port "$por
   --ctx-size 8192 --parallel 1 --threads "$threads" --no-webui)
 
 start() {
-  build_server
-  install_model
+  lock
+  prepare
   if healthy; then
     say "a server already answers on http://$host:$port"
     echo "http://$host:$port/v1"
@@ -158,7 +174,7 @@ start() {
   fi
   mkdir -p "$cache"
   say "starting llama-server on http://$host:$port (log: $logfile)..."
-  nohup "$server" "${server_args[@]}" >"$logfile" 2>&1 </dev/null &
+  nohup "$server" "${server_args[@]}" >"$logfile" 2>&1 </dev/null 9>&- &
   echo $! >"$pidfile"
   local i
   for i in $(seq 1 240); do
@@ -195,14 +211,15 @@ stop() {
 
 case "${1:-start}" in
   build)
-    build_server
-    install_model
+    lock
+    prepare
     ;;
   start) start ;;
   stop) stop ;;
   serve)
-    build_server
-    install_model
+    lock
+    prepare
+    unlock
     exec "$server" "${server_args[@]}"
     ;;
   status)
