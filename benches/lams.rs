@@ -24,7 +24,7 @@ use lams::prompt::{Prompt, Prompts};
 use lams::runtime::engine::{Engine, EngineOptions};
 use lams::runtime::headless;
 use lams::session::switcher::{self, MethodSetup};
-use lams::session::{Event, InputSource, Session, Setup};
+use lams::session::{Event, InputSource, Setup};
 use lams::store::task::Task;
 use std::hint::black_box;
 use std::sync::{Arc, Mutex};
@@ -93,14 +93,13 @@ impl Responder for Growing {
 fn prompt_after(n: usize) -> Prompt {
     let config = Config::default();
     let task = Task::load("water-pouring", None).unwrap();
-    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
     let setup = Setup {
         trial: Some(1),
         ..Setup::new(task, 0, &config)
     };
     let method = switcher::method("lams", &MethodSetup::default()).unwrap();
-    let session = Session::new(setup, method).unwrap();
-    let mut rig = Lockstep::new(session, Box::new(arm), 50.0)
+    let mut rig = Lockstep::simulated(setup, method, &config)
+        .unwrap()
         .with_responder(Box::new(Growing { rules_written: 0 }));
     rig.send(Event::Start);
     let pad = InputSource::Gamepad;

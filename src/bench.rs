@@ -3,7 +3,6 @@
 //! after trial, writing ordinary session logs; the study's table and figure then come from
 //! those logs exactly as `lams report` makes them.
 
-use crate::arm::sim::{SimArm, SimConfig};
 use crate::config::Config;
 use crate::core::learning::Learning;
 use crate::core::selection::Prediction;
@@ -14,7 +13,7 @@ use crate::participant::{Act, Participant, ParticipantConfig};
 use crate::prompt::Prompt;
 use crate::report::{ReportOptions, ReportSummary};
 use crate::session::switcher::{self, MethodSetup};
-use crate::session::{Event, InputSource, Session, Setup};
+use crate::session::{Event, InputSource, Setup};
 use crate::store::session_log::{LogHeader, SessionLog};
 use crate::store::task::Task;
 use crate::study::participant_id;
@@ -232,15 +231,8 @@ pub fn run(
                     let switcher = switcher::method(method, &setup).map_err(BenchError::Method)?;
                     let mut s = Setup::new(task.clone(), layout, &opts.config);
                     s.trial = Some(trial);
-                    let session = Session::new(s, switcher)?;
-                    let arm = SimArm::new(
-                        SimConfig { ..opts.config.sim },
-                        task.start,
-                        task.start_gripper,
-                    );
-                    let mut rig =
-                        Lockstep::new(session, Box::new(arm), opts.config.control.rate_hz)
-                            .with_responder(Box::new(Shared(answers.clone())));
+                    let mut rig = Lockstep::simulated(s, switcher, &opts.config)?
+                        .with_responder(Box::new(Shared(answers.clone())));
                     let cfg = ParticipantConfig {
                         seed: opts.participant.seed ^ (p as u64 * 7919 + trial as u64),
                         ..opts.participant

@@ -2,12 +2,16 @@
 //! handling without tokio or a terminal. Tests drive whole trials with it, far faster than
 //! real time.
 
+use crate::arm::sim::SimArm;
 use crate::arm::{ArmBackend, ArmCommand, ArmError};
+use crate::config::Config;
 use crate::core::learning::Learning;
 use crate::core::selection::Prediction;
 use crate::core::{Stick, Time};
 use crate::prompt::Prompt;
-use crate::session::{Effect, Event, InputSource, LogRecord, RequestId, Session};
+use crate::session::switcher::ModeSwitcher;
+use crate::session::{Effect, Event, InputSource, LogRecord, RequestId, Session, Setup};
+use crate::store::task::TaskError;
 use std::time::Duration;
 
 /// Answers a session's LLM requests in virtual time: a scripted or simulated LLM.
@@ -57,6 +61,22 @@ impl Lockstep {
             prompts: Vec::new(),
             saved: Vec::new(),
         }
+    }
+
+    /// The session of `setup` and `switcher` on the simulated arm, which stands at the task's
+    /// start: `config`'s simulation and control rate. How the bench and most tests run a trial.
+    pub fn simulated(
+        setup: Setup,
+        switcher: Box<dyn ModeSwitcher>,
+        config: &Config,
+    ) -> Result<Lockstep, TaskError> {
+        let arm = SimArm::new(config.sim, setup.task.start, setup.task.start_gripper);
+        let session = Session::new(setup, switcher)?;
+        Ok(Lockstep::new(
+            session,
+            Box::new(arm),
+            config.control.rate_hz,
+        ))
     }
 
     /// Answers LLM requests with `responder`; without one they fail at once.

@@ -1,7 +1,6 @@
 //! The heuristic baseline: the subtasks declared in the task files switch the mode at their
 //! kinematic events, in both study tasks, and bad subtask declarations are clear errors.
 
-use lams::arm::sim::{SimArm, SimConfig};
 use lams::config::Config;
 use lams::core::scene::Scene;
 use lams::core::{Action, Direction, Initiator, Mode, Stick};
@@ -121,10 +120,8 @@ fn book_storage_switches_at_each_declared_event() {
 fn grasping_the_cap_on_the_simulated_arm_switches_to_the_lifting_mode() {
     let config = Config::default();
     let task = Task::load("water-pouring", None).unwrap();
-    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
     let h = heuristic(&task);
-    let session = Session::new(Setup::new(task, 0, &config), h).unwrap();
-    let mut rig = Lockstep::new(session, Box::new(arm), config.control.rate_hz);
+    let mut rig = Lockstep::simulated(Setup::new(task, 0, &config), h, &config).unwrap();
     rig.send(Event::Start);
     let s = InputSource::Script;
     let ms = Duration::from_millis;

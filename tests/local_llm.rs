@@ -10,7 +10,6 @@
 
 mod support;
 
-use lams::arm::sim::{SimArm, SimConfig};
 use lams::config::{Config, ENV_LOCAL_LLM_PORT, LlmSettings};
 use lams::core::selection::Prediction;
 use lams::core::{Direction, Stick};
@@ -20,7 +19,7 @@ use lams::lockstep::{Lockstep, Responder};
 use lams::oneshot::Situation;
 use lams::prompt::Prompt;
 use lams::session::switcher::{self, MethodSetup};
-use lams::session::{Event, InputSource, LogRecord, RequestKind, Session, Setup};
+use lams::session::{Event, InputSource, LogRecord, RequestKind, Setup};
 use lams::store::task::Task;
 use std::io::Write;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -308,16 +307,11 @@ fn a_correction_goes_through_the_real_rule_writer_into_the_next_prompt() {
     };
     let config = Config::default();
     let task = Task::load("water-pouring", None).unwrap();
-    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
     let setup = Setup {
         trial: Some(1),
         ..Setup::new(task, 0, &config)
     };
-    let session = Session::new(
-        setup,
-        switcher::method("lams", &MethodSetup::default()).unwrap(),
-    )
-    .unwrap();
+    let method = switcher::method("lams", &MethodSetup::default()).unwrap();
     let replies = Arc::new(Mutex::new(Vec::new()));
     let real = Real {
         client: local.client(true),
@@ -327,7 +321,8 @@ fn a_correction_goes_through_the_real_rule_writer_into_the_next_prompt() {
             .unwrap(),
         rules_replies: replies.clone(),
     };
-    let mut rig = Lockstep::new(session, Box::new(arm), config.control.rate_hz)
+    let mut rig = Lockstep::simulated(setup, method, &config)
+        .unwrap()
         .with_responder(Box::new(real));
     rig.send(Event::Start);
     rig.advance(ms(5000));

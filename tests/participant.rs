@@ -2,15 +2,14 @@
 //! Grouped Mapping and the heuristic; and with an oracle LLM that always answers the mode it
 //! needs, it needs no correction at all — so the plan and the switch counting agree.
 
-use lams::arm::sim::{SimArm, SimConfig};
 use lams::config::Config;
 use lams::core::Action;
 use lams::core::selection::Prediction;
 use lams::lockstep::{Lockstep, Responder};
 use lams::participant::{Participant, ParticipantConfig};
 use lams::prompt::Prompt;
+use lams::session::Setup;
 use lams::session::switcher::{self, MethodSetup};
-use lams::session::{Session, Setup};
 use lams::store::task::Task;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -50,22 +49,20 @@ fn trial_with(
     let config = Config::default();
     let task = Task::load(task_name, None).unwrap();
     let plan = task.plan.clone();
-    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
     let setup = MethodSetup {
         subtasks: task.subtasks.clone(),
         ..MethodSetup::default()
     };
-    let session = Session::new(
+    let wanted = Arc::new(Mutex::new(None));
+    let mut rig = Lockstep::simulated(
         Setup::new(task, layout, &config),
         switcher::method(method, &setup).unwrap(),
+        &config,
     )
-    .unwrap();
-    let wanted = Arc::new(Mutex::new(None));
-    let mut rig = Lockstep::new(session, Box::new(arm), config.control.rate_hz).with_responder(
-        Box::new(Oracle {
-            wanted: wanted.clone(),
-        }),
-    );
+    .unwrap()
+    .with_responder(Box::new(Oracle {
+        wanted: wanted.clone(),
+    }));
     let mut p = Participant::new(plan, method, cfg);
     lams::bench::drive(&mut rig, &mut p, &wanted, Duration::from_secs(600));
     (

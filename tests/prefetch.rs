@@ -2,14 +2,13 @@
 //! costs nothing visible at the pause mark; without it the user waits for the call; answers
 //! for a state the user has left are dropped; identical prompts are not asked twice.
 
-use lams::arm::sim::{SimArm, SimConfig};
 use lams::config::Config;
 use lams::core::selection::Prediction;
 use lams::core::{Action, Direction, Initiator, Mode, Stick};
 use lams::lockstep::{Lockstep, Responder};
 use lams::prompt::Prompt;
 use lams::session::switcher::{self, MethodSetup};
-use lams::session::{Event, InputSource, LogRecord, Session, Setup, StopReason};
+use lams::session::{Event, InputSource, LogRecord, Setup, StopReason};
 use lams::store::task::Task;
 use std::time::Duration;
 
@@ -44,19 +43,17 @@ fn rig(prefetch: bool, latency: u64) -> Lockstep {
     let mut config = Config::default();
     config.control.prefetch = prefetch;
     let task = Task::load("water-pouring", None).unwrap();
-    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
     let setup = Setup {
         trial: Some(1),
         ..Setup::new(task, 0, &config)
     };
     let method = switcher::method("lams", &MethodSetup::default()).unwrap();
-    let session = Session::new(setup, method).unwrap();
-    let mut rig = Lockstep::new(session, Box::new(arm), config.control.rate_hz).with_responder(
-        Box::new(Slow {
+    let mut rig = Lockstep::simulated(setup, method, &config)
+        .unwrap()
+        .with_responder(Box::new(Slow {
             latency: ms(latency),
             calls: 0,
-        }),
-    );
+        }));
     rig.send(Event::Start);
     // Let the task-start answer come and go.
     rig.advance(ms(latency + 100));

@@ -2,7 +2,6 @@
 //! pause trigger, and a whole scripted grasp on the simulated arm. No terminal, no network.
 
 use lams::arm::ArmCommand;
-use lams::arm::sim::{SimArm, SimConfig};
 use lams::config::Config;
 use lams::core::{Action, Direction, Initiator, Mode, Stick, Time};
 use lams::lockstep::Lockstep;
@@ -34,14 +33,8 @@ fn setup(task: &str, layout: usize) -> Setup {
 }
 
 fn rig(method: Box<dyn ModeSwitcher>) -> Lockstep {
-    let setup = setup("water-pouring", 0);
-    let arm = SimArm::new(
-        SimConfig::default(),
-        setup.task.start,
-        setup.task.start_gripper,
-    );
-    let session = Session::new(setup, method).unwrap();
-    let mut rig = Lockstep::new(session, Box::new(arm), Config::default().control.rate_hz);
+    let mut rig =
+        Lockstep::simulated(setup("water-pouring", 0), method, &Config::default()).unwrap();
     rig.send(Event::Start);
     // One control period, so the arm has reported its state.
     rig.advance(ms(20));
