@@ -115,13 +115,56 @@ pub enum BenchError {
     NoPlan(String),
 }
 
+/// Answers with a real server: each call is made and waited for, and the virtual clock counts
+/// the time it really took.
+pub struct Server {
+    client: LlmClient,
+    rt: tokio::runtime::Runtime,
+    /// Every call made, answered or not, used or superseded.
+    pub latencies: Latencies,
+}
+
+impl Server {
+    pub fn new(client: LlmClient) -> std::io::Result<Server> {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()?;
+        Ok(Server {
+            client,
+            rt,
+            latencies: Latencies::default(),
+        })
+    }
+}
+
+impl Responder for Server {
+    fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
+        let start = Instant::now();
+        let r = self
+            .rt
+            .block_on(crate::llm::predict::predict(&self.client, prompt))
+            .map_err(|e| e.to_string());
+        let took = start.elapsed();
+        self.latencies.predictions.push(took);
+        (took, r)
+    }
+
+    fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, String>) {
+        let start = Instant::now();
+        let r = self
+            .rt
+            .block_on(crate::llm::predict::write_rules(&self.client, prompt))
+            .map_err(|e| e.to_string());
+        let took = start.elapsed();
+        self.latencies.rule_writes.push(took);
+        (took, r)
+    }
+}
+
 struct Answers {
-    llm: Option<LlmClient>,
+    server: Option<Server>,
     oracle: bool,
     wanted: Arc<Mutex<Option<Action>>>,
-    rt: Option<tokio::runtime::Runtime>,
-    /// Every call made to the server, answered or not, used or superseded.
-    latencies: Latencies,
 }
 
 /// The answers, shared by every trial's lockstep.
@@ -151,16 +194,9 @@ impl Responder for Answers {
             }
             return (Duration::ZERO, Ok(p));
         }
-        match (self.llm.clone(), self.rt.as_ref()) {
-            (Some(c), Some(rt)) => {
-                let start = Instant::now();
-                let r = rt
-                    .block_on(crate::llm::predict::predict(&c, prompt))
-                    .map_err(|e| e.to_string());
-                self.latencies.predictions.push(start.elapsed());
-                (start.elapsed(), r)
-            }
-            _ => (Duration::ZERO, Err("no LLM in this bench".into())),
+        match self.server.as_mut() {
+            Some(s) => s.predict(prompt),
+            None => (Duration::ZERO, Err("no LLM in this bench".into())),
         }
     }
 
@@ -168,16 +204,9 @@ impl Responder for Answers {
         if self.oracle {
             return (Duration::ZERO, Err("the oracle writes no rules".into()));
         }
-        match (self.llm.clone(), self.rt.as_ref()) {
-            (Some(c), Some(rt)) => {
-                let start = Instant::now();
-                let r = rt
-                    .block_on(crate::llm::predict::write_rules(&c, prompt))
-                    .map_err(|e| e.to_string());
-                self.latencies.rule_writes.push(start.elapsed());
-                (start.elapsed(), r)
-            }
-            _ => (Duration::ZERO, Err("no LLM in this bench".into())),
+        match self.server.as_mut() {
+            Some(s) => s.write_rules(prompt),
+            None => (Duration::ZERO, Err("no LLM in this bench".into())),
         }
     }
 }
@@ -199,19 +228,11 @@ pub fn run(
         BenchLlm::Oracle => (None, true),
         BenchLlm::None => (None, false),
     };
-    let rt = client.as_ref().and_then(|_| {
-        tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-            .ok()
-    });
     let wanted: Arc<Mutex<Option<Action>>> = Arc::default();
     let answers = Arc::new(Mutex::new(Answers {
-        llm: client,
+        server: client.and_then(|c| Server::new(c).ok()),
         oracle,
         wanted: wanted.clone(),
-        rt,
-        latencies: Latencies::default(),
     }));
     let mut outcomes = Vec::new();
     let cpu = Instant::now();
@@ -267,7 +288,7 @@ pub fn run(
     })?;
     let report = crate::report::report(&logs, &opts.out, &ReportOptions::default())?;
     let answers = answers.lock().unwrap_or_else(|e| e.into_inner());
-    let latencies = answers.llm.is_some().then(|| answers.latencies.clone());
+    let latencies = answers.server.as_ref().map(|s| s.latencies.clone());
     Ok(BenchSummary {
         outcomes,
         report,

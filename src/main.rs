@@ -282,11 +282,10 @@ fn llm_client(
 /// With `--llm local`: whether the local server listens, and if not, how to start it.
 fn check_local_llm(client: &LlmClient) -> std::result::Result<(), String> {
     let url = &client.config().base_url;
-    let addr = url
-        .trim_start_matches("http://")
-        .split('/')
-        .next()
-        .and_then(|a| a.parse::<std::net::SocketAddr>().ok())
+    let addr = reqwest::Url::parse(url)
+        .ok()
+        .and_then(|u| u.socket_addrs(|| None).ok())
+        .and_then(|a| a.into_iter().next())
         .ok_or_else(|| format!("{url} is not a loopback address"))?;
     std::net::TcpStream::connect_timeout(&addr, std::time::Duration::from_millis(500))
         .map(drop)

@@ -275,7 +275,8 @@ pub fn answer_example() -> String {
     format!("{{{}}}", parts.join(", "))
 }
 
-fn examples_text(examples: &[Example]) -> String {
+/// The examples as the rule writer and Direct-Examples are shown them.
+pub fn examples_text(examples: &[Example]) -> String {
     examples
         .iter()
         .enumerate()

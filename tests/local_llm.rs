@@ -13,16 +13,16 @@ mod support;
 use lams::config::{Config, ENV_LOCAL_LLM_PORT, LlmSettings};
 use lams::core::selection::Prediction;
 use lams::core::{Direction, Stick};
-use lams::llm::predict::to_prediction;
-use lams::llm::{Completion, LlmClient, LlmConfig, Message, read_letters};
-use lams::lockstep::{Lockstep, Responder};
+use lams::llm::predict::{messages, to_prediction};
+use lams::llm::{Completion, LlmClient, LlmConfig, read_letters};
+use lams::lockstep::Lockstep;
 use lams::oneshot::Situation;
 use lams::prompt::Prompt;
 use lams::session::switcher::{self, MethodSetup};
 use lams::session::{Event, InputSource, LogRecord, RequestKind, Setup};
 use lams::store::task::Task;
 use std::io::Write;
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 use support::lams;
 
@@ -110,13 +110,6 @@ fn local(test: &str) -> Option<Local> {
         rt,
         _turn: turn,
     })
-}
-
-fn messages(prompt: &Prompt) -> [Message; 2] {
-    [
-        Message::system(prompt.system.clone()),
-        Message::user(prompt.user.clone()),
-    ]
 }
 
 /// The prompt LAMS sends at the start of a water-pouring trial, with the arm at `pose`.
@@ -262,37 +255,6 @@ fn the_prompt_prefix_stays_the_same_so_the_servers_prompt_cache_hits() {
     );
 }
 
-/// Answers with the real server, as the bench does: each call is made and waited for, and
-/// the virtual clock counts the latency it really took. Keeps the rule writer's replies.
-struct Real {
-    client: LlmClient,
-    rt: tokio::runtime::Runtime,
-    rules_replies: Arc<Mutex<Vec<String>>>,
-}
-
-impl Responder for Real {
-    fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
-        match self
-            .rt
-            .block_on(lams::llm::predict::predict(&self.client, prompt))
-        {
-            Ok(p) => (p.latency, Ok(p)),
-            Err(e) => (Duration::ZERO, Err(e.to_string())),
-        }
-    }
-    fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, String>) {
-        let started = std::time::Instant::now();
-        let r = self
-            .rt
-            .block_on(lams::llm::predict::write_rules(&self.client, prompt))
-            .map_err(|e| e.to_string());
-        if let Ok(text) = &r {
-            self.rules_replies.lock().unwrap().push(text.clone());
-        }
-        (started.elapsed(), r)
-    }
-}
-
 const PAD: InputSource = InputSource::Gamepad;
 
 fn ms(v: u64) -> Duration {
@@ -312,18 +274,11 @@ fn a_correction_goes_through_the_real_rule_writer_into_the_next_prompt() {
         ..Setup::new(task, 0, &config)
     };
     let method = switcher::method("lams", &MethodSetup::default()).unwrap();
-    let replies = Arc::new(Mutex::new(Vec::new()));
-    let real = Real {
-        client: local.client(true),
-        rt: tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-            .unwrap(),
-        rules_replies: replies.clone(),
-    };
+    // The real server, answering as in the bench.
+    let server = lams::bench::Server::new(local.client(true)).unwrap();
     let mut rig = Lockstep::simulated(setup, method, &config)
         .unwrap()
-        .with_responder(Box::new(real));
+        .with_responder(Box::new(server));
     rig.send(Event::Start);
     rig.advance(ms(5000));
     // The user corrects Up with the D-pad and moves: a manual switch, so an example, so a call
@@ -332,7 +287,18 @@ fn a_correction_goes_through_the_real_rule_writer_into_the_next_prompt() {
     rig.hold(PAD, Stick::new(0.0, 1.0), ms(400));
     rig.hold(PAD, Stick::NEUTRAL, ms(60_000));
     assert_eq!(rig.session.switches(), 1);
-    let replies = replies.lock().unwrap().clone();
+    let replies: Vec<&String> = rig
+        .logs
+        .iter()
+        .filter_map(|r| match r {
+            LogRecord::LlmAnswer {
+                kind: RequestKind::Rules,
+                reply: Some(text),
+                ..
+            } => Some(text),
+            _ => None,
+        })
+        .collect();
     assert_eq!(replies.len(), 1, "one call to the rule writer");
     let rules = rig.session.view().rules.clone();
     eprintln!("the rule writer said {:?}; rules: {rules:?}", replies[0]);

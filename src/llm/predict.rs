@@ -34,7 +34,8 @@ pub fn to_prediction(c: &Completion) -> Prediction {
     p
 }
 
-fn messages(prompt: &Prompt) -> [Message; 2] {
+/// A prompt as the two messages of a chat request.
+pub fn messages(prompt: &Prompt) -> [Message; 2] {
     [
         Message::system(prompt.system.clone()),
         Message::user(prompt.user.clone()),

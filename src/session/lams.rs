@@ -293,12 +293,7 @@ impl ModeSwitcher for Lams {
 
     fn on_rules_written(&mut self, _cx: &Context, text: &str) -> Result<(), String> {
         // What the writer was shown of the examples is never a rule, however it is echoed.
-        let given: String = self
-            .learning
-            .examples
-            .iter()
-            .map(|e| format!("{}\nCorrected: {}\n", e.state, e.answer()))
-            .collect();
+        let given = crate::prompt::examples_text(&self.learning.examples);
         let rules = parse_rules(text, self.cfg.max_rules, &given);
         if rules.is_empty() {
             return Err("the rule writer's answer held no rules".into());
