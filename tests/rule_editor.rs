@@ -3,6 +3,8 @@
 //! without a panic, edits that survive a restart, a save killed with SIGKILL at random moments
 //! that never leaves a broken file, and a corrupt rule file that is reported and kept aside.
 
+mod support;
+
 use std::path::{Path, PathBuf};
 
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
@@ -356,39 +358,13 @@ fn key_list() {
 /// line stay in view.
 #[test]
 fn over_the_app_screen_the_stop_stays_in_view() {
-    use lams::core::Mode;
-    use lams::tui::view::{LinkStatus, MotionState, View};
+    use lams::tui::view::{MotionState, View};
     let view = View {
-        now: std::time::Duration::from_secs(42),
-        task: "Water pouring".to_owned(),
-        layout: 0,
-        trial: Some(1),
         method: "lams".to_owned(),
-        mode: Mode([
-            Some(Action::MoveUp),
-            Some(Action::MoveDown),
-            Some(Action::YawLeft),
-            Some(Action::YawRight),
-        ]),
-        highlights: [None; 4],
-        pending: [false; 4],
-        pushed: [0.0; 4],
-        switches: 3,
-        held: Some("bottle cap".to_owned()),
-        pose: [40.0, 35.0, 20.0, 180.0, 0.0, 90.0],
-        gripper: 0.62,
         motion: MotionState::EStop,
-        arm: "simulated Gen3".to_owned(),
-        link: LinkStatus::Connected,
-        inputs: vec!["keyboard".to_owned()],
         rules: water_learning().rules,
-        success: false,
         message: None,
-        help: false,
-        predictor: None,
-        faults: vec![],
-        objects: vec![],
-        heading: [0.0, 0.0],
+        ..support::water_view()
     };
     let mut e = editor();
     e.key(press(KeyCode::Down));

@@ -2,53 +2,20 @@
 //! text (what is written) and as style listings (how it is coloured), themes loaded from the
 //! shipped files and from broken fixtures, and a sweep of terminal sizes that must not panic.
 
+mod support;
+
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use lams::core::{Action, Direction, GROUPED_MODES, Initiator, Mode};
+use lams::core::{Direction, GROUPED_MODES, Initiator};
 use lams::tui::view::{Highlight, LinkStatus, MotionState, View};
 use lams::tui::{Theme, ThemeError, render};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use ratatui::buffer::Buffer;
 use ratatui::style::{Color, Modifier, Style};
-
-/// The water-pouring task mid-trial: the cap is in the gripper after three switches.
-fn water_view() -> View {
-    View {
-        now: Duration::from_secs(42),
-        task: "Water pouring".to_owned(),
-        layout: 0,
-        trial: Some(1),
-        method: "manual".to_owned(),
-        mode: Mode([
-            Some(Action::MoveUp),
-            Some(Action::MoveDown),
-            Some(Action::YawLeft),
-            Some(Action::YawRight),
-        ]),
-        highlights: [None; 4],
-        pending: [false; 4],
-        pushed: [0.0; 4],
-        switches: 3,
-        held: Some("bottle cap".to_owned()),
-        pose: [40.0, 35.0, 20.0, 180.0, 0.0, 90.0],
-        gripper: 0.62,
-        motion: MotionState::Idle,
-        arm: "simulated Gen3".to_owned(),
-        link: LinkStatus::Connected,
-        inputs: vec!["keyboard".to_owned()],
-        rules: vec![],
-        success: false,
-        message: Some("Grasped the bottle cap".to_owned()),
-        help: false,
-        predictor: None,
-        faults: vec![],
-        objects: vec![],
-        heading: [0.0, 0.0],
-    }
-}
+use support::water_view;
 
 fn with_rules(mut view: View) -> View {
     view.rules = vec![

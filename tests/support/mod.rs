@@ -15,3 +15,42 @@ pub fn lams(home: &std::path::Path) -> std::process::Command {
         .env("XDG_STATE_HOME", home.join("state"));
     c
 }
+
+/// The water-pouring task mid-trial: the cap is in the gripper after three switches.
+#[allow(dead_code)]
+pub fn water_view() -> lams::tui::view::View {
+    use lams::core::{Action, Mode};
+    use lams::tui::view::{LinkStatus, MotionState, View};
+    View {
+        now: std::time::Duration::from_secs(42),
+        task: "Water pouring".to_owned(),
+        layout: 0,
+        trial: Some(1),
+        method: "manual".to_owned(),
+        mode: Mode([
+            Some(Action::MoveUp),
+            Some(Action::MoveDown),
+            Some(Action::YawLeft),
+            Some(Action::YawRight),
+        ]),
+        highlights: [None; 4],
+        pending: [false; 4],
+        pushed: [0.0; 4],
+        switches: 3,
+        held: Some("bottle cap".to_owned()),
+        pose: [40.0, 35.0, 20.0, 180.0, 0.0, 90.0],
+        gripper: 0.62,
+        motion: MotionState::Idle,
+        arm: "simulated Gen3".to_owned(),
+        link: LinkStatus::Connected,
+        inputs: vec!["keyboard".to_owned()],
+        rules: vec![],
+        success: false,
+        message: Some("Grasped the bottle cap".to_owned()),
+        help: false,
+        predictor: None,
+        faults: vec![],
+        objects: vec![],
+        heading: [0.0, 0.0],
+    }
+}
