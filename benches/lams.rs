@@ -13,19 +13,19 @@ mod mock_llm;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use lams::arm::sim::{SimArm, SimConfig};
-use lams::config::Config;
 use lams::core::grounding::{GroundedState, GroundingConfig, Style};
+use lams::core::prompt::{Prompt, Prompts};
 use lams::core::selection::Prediction;
 use lams::core::{Action, Direction, Mode, Pose, Stick};
 use lams::llm::predict::to_prediction;
 use lams::llm::{Completion, LlmClient, LlmConfig};
-use lams::lockstep::{Lockstep, Responder};
-use lams::prompt::{Prompt, Prompts};
 use lams::runtime::engine::{Engine, EngineOptions};
 use lams::runtime::headless;
-use lams::session::switcher::{self, MethodSetup};
+use lams::session::methods::{self, MethodSetup};
 use lams::session::{Event, InputSource, Setup};
+use lams::store::config::Config;
 use lams::store::task::Task;
+use lams::study::lockstep::{Lockstep, Responder};
 use std::hint::black_box;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -97,7 +97,7 @@ fn prompt_after(n: usize) -> Prompt {
         trial: Some(1),
         ..Setup::new(task, 0, &config)
     };
-    let method = switcher::method("lams", &MethodSetup::default()).unwrap();
+    let method = methods::method("lams", &MethodSetup::default()).unwrap();
     let mut rig = Lockstep::simulated(setup, method, &config)
         .unwrap()
         .with_responder(Box::new(Growing { rules_written: 0 }));

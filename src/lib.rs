@@ -6,19 +6,12 @@
 //! `store` reads and writes files.
 
 pub mod arm;
-pub mod bench;
-pub mod config;
+pub mod cli;
 pub mod core;
 pub mod llm;
-pub mod lockstep;
-pub mod oneshot;
-pub mod participant;
-pub mod prompt;
 pub mod report;
-pub mod rules_cmd;
 pub mod runtime;
 pub mod session;
-pub mod shadow;
 pub mod store;
 pub mod study;
 pub mod tui;

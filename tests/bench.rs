@@ -1,11 +1,11 @@
 //! `lams bench`: simulated studies in virtual time are repeatable, write logs the report
 //! reads, and show learning where the method learns.
 
-use lams::bench::{BenchLlm, BenchOptions, TrialOutcome, run};
-use lams::config::Config;
-use lams::participant::ParticipantConfig;
-use lams::session::switcher::MethodSetup;
+use lams::session::methods::MethodSetup;
+use lams::store::config::Config;
 use lams::store::task::Task;
+use lams::study::bench::{BenchLlm, BenchOptions, TrialOutcome, run};
+use lams::study::participant::ParticipantConfig;
 use std::time::Duration;
 
 fn bench(methods: &[&str], llm: BenchLlm, out: &std::path::Path, seed: u64) -> Vec<TrialOutcome> {

@@ -1,13 +1,13 @@
 //! The heuristic baseline: the subtasks declared in the task files switch the mode at their
 //! kinematic events, in both study tasks, and bad subtask declarations are clear errors.
 
-use lams::config::Config;
 use lams::core::scene::Scene;
 use lams::core::{Action, Direction, Initiator, Mode, Stick};
-use lams::lockstep::Lockstep;
-use lams::session::switcher::{self, Context, Decision, MethodSetup, ModeSwitcher, Trigger};
+use lams::session::methods::{self, Context, Decision, MethodSetup, ModeSwitcher, Trigger};
 use lams::session::{Event, InputSource, LogRecord, Session, Setup};
+use lams::store::config::Config;
 use lams::store::task::Task;
+use lams::study::lockstep::Lockstep;
 use std::time::Duration;
 
 fn heuristic(task: &Task) -> Box<dyn ModeSwitcher> {
@@ -15,7 +15,7 @@ fn heuristic(task: &Task) -> Box<dyn ModeSwitcher> {
         subtasks: task.subtasks.clone(),
         ..MethodSetup::default()
     };
-    switcher::method("heuristic", &setup).unwrap()
+    methods::method("heuristic", &setup).unwrap()
 }
 
 fn mode(up: Action, down: Action, left: Action, right: Action) -> Mode {
@@ -218,7 +218,7 @@ fn bad_subtasks_are_clear_errors() {
     }
     // Without subtasks the heuristic says why it cannot run.
     let task = Task::load("water-pouring", None).unwrap();
-    let e = switcher::method("heuristic", &MethodSetup::default())
+    let e = methods::method("heuristic", &MethodSetup::default())
         .err()
         .unwrap();
     assert!(e.contains("needs subtasks"), "{e}");

@@ -15,11 +15,11 @@ use lams::arm::kortex::messages::{CartesianReferenceFrame, GripperMode, Servoing
 use lams::arm::kortex::{KortexArm, KortexConfig, LinkState, Password};
 use lams::arm::safety::{Safe, SafetyConfig};
 use lams::arm::{ArmBackend, ArmCommand, ArmError};
-use lams::config::Config;
 use lams::core::{Direction, Stick, Twist};
-use lams::lockstep::Lockstep;
-use lams::session::{Event as SessionEvent, InputSource, LogRecord, Session, Setup, switcher};
+use lams::session::{Event as SessionEvent, InputSource, LogRecord, Session, Setup, methods};
+use lams::store::config::Config;
 use lams::store::task::Task;
+use lams::study::lockstep::Lockstep;
 use nalgebra::Vector3;
 use std::io::{BufRead, Read, Write};
 use std::time::{Duration, Instant};
@@ -153,7 +153,7 @@ fn trial(fake: &FakeKortex) -> Lockstep {
     };
     let session = Session::new(
         setup,
-        switcher::method("manual", &Default::default()).unwrap(),
+        methods::method("manual", &Default::default()).unwrap(),
     )
     .unwrap();
     let arm = Safe::new(connected(fake), SafetyConfig::default()).unwrap();

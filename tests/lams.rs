@@ -6,13 +6,13 @@
 mod support;
 
 use lams::arm::sim::{SimArm, SimConfig};
-use lams::config::Config;
 use lams::core::{Action, Direction, Initiator, Mode, Stick};
 use lams::llm::{LlmClient, LlmConfig};
 use lams::runtime::engine::{Engine, EngineOptions};
 use lams::runtime::headless;
-use lams::session::switcher::MethodSetup;
+use lams::session::methods::MethodSetup;
 use lams::session::{Event, InputSource};
+use lams::store::config::Config;
 use lams::store::learning;
 use lams::store::task::Task;
 use std::path::PathBuf;

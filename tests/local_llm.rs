@@ -10,17 +10,17 @@
 
 mod support;
 
-use lams::config::{Config, ENV_LOCAL_LLM_PORT, LlmSettings};
+use lams::cli::predict::Situation;
+use lams::core::prompt::Prompt;
 use lams::core::selection::Prediction;
 use lams::core::{Direction, Stick};
 use lams::llm::predict::{messages, to_prediction};
 use lams::llm::{Completion, LlmClient, LlmConfig, read_letters};
-use lams::lockstep::Lockstep;
-use lams::oneshot::Situation;
-use lams::prompt::Prompt;
-use lams::session::switcher::{self, MethodSetup};
+use lams::session::methods::{self, MethodSetup};
 use lams::session::{Event, InputSource, LogRecord, RequestKind, Setup};
+use lams::store::config::{Config, ENV_LOCAL_LLM_PORT, LlmSettings};
 use lams::store::task::Task;
+use lams::study::lockstep::Lockstep;
 use std::io::Write;
 use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
@@ -125,7 +125,7 @@ fn prompt_at(pose: Option<[f64; 6]>) -> Prompt {
     let rt = tokio::runtime::Builder::new_current_thread()
         .build()
         .unwrap();
-    rt.block_on(lams::oneshot::predict(
+    rt.block_on(lams::cli::predict::predict(
         &situation,
         "lams",
         &MethodSetup::default(),
@@ -273,9 +273,9 @@ fn a_correction_goes_through_the_real_rule_writer_into_the_next_prompt() {
         trial: Some(1),
         ..Setup::new(task, 0, &config)
     };
-    let method = switcher::method("lams", &MethodSetup::default()).unwrap();
+    let method = methods::method("lams", &MethodSetup::default()).unwrap();
     // The real server, answering as in the bench.
-    let server = lams::bench::Server::new(local.client(true)).unwrap();
+    let server = lams::study::bench::Server::new(local.client(true)).unwrap();
     let mut rig = Lockstep::simulated(setup, method, &config)
         .unwrap()
         .with_responder(Box::new(server));

@@ -2,15 +2,15 @@
 //! Grouped Mapping and the heuristic; and with an oracle LLM that always answers the mode it
 //! needs, it needs no correction at all — so the plan and the switch counting agree.
 
-use lams::config::Config;
 use lams::core::Action;
+use lams::core::prompt::Prompt;
 use lams::core::selection::Prediction;
-use lams::lockstep::{Lockstep, Responder};
-use lams::participant::{Participant, ParticipantConfig};
-use lams::prompt::Prompt;
 use lams::session::Setup;
-use lams::session::switcher::{self, MethodSetup};
+use lams::session::methods::{self, MethodSetup};
+use lams::store::config::Config;
 use lams::store::task::Task;
+use lams::study::lockstep::{Lockstep, Responder};
+use lams::study::participant::{Participant, ParticipantConfig};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -56,7 +56,7 @@ fn trial_with(
     let wanted = Arc::new(Mutex::new(None));
     let mut rig = Lockstep::simulated(
         Setup::new(task, layout, &config),
-        switcher::method(method, &setup).unwrap(),
+        methods::method(method, &setup).unwrap(),
         &config,
     )
     .unwrap()
@@ -64,7 +64,7 @@ fn trial_with(
         wanted: wanted.clone(),
     }));
     let mut p = Participant::new(plan, method, cfg);
-    lams::bench::drive(&mut rig, &mut p, &wanted, Duration::from_secs(600));
+    lams::study::bench::drive(&mut rig, &mut p, &wanted, Duration::from_secs(600));
     (
         rig.session.success(),
         rig.session.switches(),

@@ -2,14 +2,14 @@
 //! costs nothing visible at the pause mark; without it the user waits for the call; answers
 //! for a state the user has left are dropped; identical prompts are not asked twice.
 
-use lams::config::Config;
+use lams::core::prompt::Prompt;
 use lams::core::selection::Prediction;
 use lams::core::{Action, Direction, Initiator, Mode, Stick};
-use lams::lockstep::{Lockstep, Responder};
-use lams::prompt::Prompt;
-use lams::session::switcher::{self, MethodSetup};
+use lams::session::methods::{self, MethodSetup};
 use lams::session::{Event, InputSource, LogRecord, Setup, StopReason};
+use lams::store::config::Config;
 use lams::store::task::Task;
+use lams::study::lockstep::{Lockstep, Responder};
 use std::time::Duration;
 
 fn ms(v: u64) -> Duration {
@@ -47,7 +47,7 @@ fn rig(prefetch: bool, latency: u64) -> Lockstep {
         trial: Some(1),
         ..Setup::new(task, 0, &config)
     };
-    let method = switcher::method("lams", &MethodSetup::default()).unwrap();
+    let method = methods::method("lams", &MethodSetup::default()).unwrap();
     let mut rig = Lockstep::simulated(setup, method, &config)
         .unwrap()
         .with_responder(Box::new(Slow {

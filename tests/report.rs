@@ -549,7 +549,7 @@ fn command_line_arguments_become_options() {
     #[derive(Parser)]
     struct Cli {
         #[command(flatten)]
-        report: lams::report::ReportArgs,
+        report: lams::cli::report::ReportArgs,
     }
     let cli = Cli::try_parse_from(["lams", "logs", "--stats", "--no-png-text", "--width", "640"])
         .unwrap();

@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use clap::Parser;
+use lams::cli::rules::{ExportFormat, RulesArgs, RulesCommand, RulesError, run};
 use lams::core::learning::Learning;
-use lams::rules_cmd::{ExportFormat, RulesArgs, RulesCommand, RulesError, run};
 use lams::store::learning;
 
 const TASK: &str = "water-pouring";

@@ -334,10 +334,10 @@ fn no_motion_before_the_arm_has_reported_its_pose() {
 
 #[test]
 fn a_whole_session_runs_through_the_layer() {
-    use lams::config::Config;
-    use lams::lockstep::Lockstep;
-    use lams::session::{Event, InputSource, Session, Setup, switcher};
+    use lams::session::{Event, InputSource, Session, Setup, methods};
+    use lams::store::config::Config;
     use lams::store::task::Task;
+    use lams::study::lockstep::Lockstep;
 
     let config = Config::default();
     let task = Task::load("water-pouring", None).unwrap();
@@ -348,7 +348,7 @@ fn a_whole_session_runs_through_the_layer() {
     };
     let session = Session::new(
         setup,
-        switcher::method("manual", &Default::default()).unwrap(),
+        methods::method("manual", &Default::default()).unwrap(),
     )
     .unwrap();
     let safe: Box<dyn ArmBackend> = Box::new(Safe::new(arm, SafetyConfig::default()).unwrap());

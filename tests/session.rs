@@ -2,12 +2,12 @@
 //! pause trigger, and a whole scripted grasp on the simulated arm. No terminal, no network.
 
 use lams::arm::ArmCommand;
-use lams::config::Config;
 use lams::core::{Action, Direction, Initiator, Mode, Stick, Time};
-use lams::lockstep::Lockstep;
-use lams::session::switcher::{self, Context, Decision, ModeSwitcher, Trigger};
+use lams::session::methods::{self, Context, Decision, ModeSwitcher, Trigger};
 use lams::session::{Effect, Event, InputSource, LogRecord, Session, Setup};
+use lams::store::config::Config;
 use lams::store::task::Task;
+use lams::study::lockstep::Lockstep;
 use lams::tui::view::MotionState;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -42,7 +42,7 @@ fn rig(method: Box<dyn ModeSwitcher>) -> Lockstep {
 }
 
 fn manual() -> Lockstep {
-    rig(switcher::method("manual", &Default::default()).unwrap())
+    rig(methods::method("manual", &Default::default()).unwrap())
 }
 
 /// A short push and release: the "next joystick movement" that commits corrections.
@@ -104,7 +104,7 @@ fn dpad_presses_within_the_debounce_are_ignored() {
 
 #[test]
 fn grouped_counts_one_per_x_press_and_ignores_the_dpad() {
-    let mut rig = rig(switcher::method("grouped", &Default::default()).unwrap());
+    let mut rig = rig(methods::method("grouped", &Default::default()).unwrap());
     rig.send(Event::DPad(Direction::Up));
     assert_eq!(rig.session.mode(), Mode::TRANSLATE);
     for n in 1..=5 {

@@ -1,11 +1,11 @@
 //! `lams shadow`: a logged trial replayed through other methods gives the counts worked out by
 //! hand, and each method learns from the corrections it would have needed.
 
+use lams::core::prompt::Prompt;
 use lams::core::selection::Prediction;
 use lams::core::{Action, Direction, Mode};
-use lams::prompt::Prompt;
-use lams::session::switcher::MethodSetup;
-use lams::shadow::{Oracle, replay};
+use lams::session::methods::MethodSetup;
+use lams::study::shadow::{Oracle, replay};
 
 /// Always predicts "Up: Pitch up" and counts rule-writer calls.
 struct PitchUp {
@@ -52,7 +52,7 @@ fn a_logged_trial_replays_to_the_counts_worked_out_by_hand() {
         "lams".to_string(),
         "static-llm".to_string(),
     ];
-    let mut carried = lams::shadow::Carried::new();
+    let mut carried = lams::study::shadow::Carried::new();
     let t = replay(
         std::path::Path::new("t.jsonl"),
         LOG,
@@ -95,7 +95,7 @@ fn a_logged_trial_replays_to_the_counts_worked_out_by_hand() {
 #[test]
 fn a_file_that_is_not_a_log_is_refused() {
     let mut oracle = PitchUp { rules: 0 };
-    let mut carried = lams::shadow::Carried::new();
+    let mut carried = lams::study::shadow::Carried::new();
     let e = replay(
         std::path::Path::new("x.jsonl"),
         "{\"event\":\"notice\"}\n",

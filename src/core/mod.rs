@@ -5,6 +5,7 @@ pub mod action;
 pub mod grounding;
 pub mod learning;
 pub mod pose;
+pub mod prompt;
 pub mod scene;
 pub mod selection;
 pub mod twist;

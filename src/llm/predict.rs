@@ -3,8 +3,8 @@
 
 use super::{Completion, LlmClient, LlmError, Message, read_letters};
 use crate::core::Direction;
+use crate::core::prompt::Prompt;
 use crate::core::selection::Prediction;
-use crate::prompt::Prompt;
 
 /// Longest answer the rule writer may give, in tokens.
 pub const RULES_MAX_TOKENS: u32 = 600;

@@ -21,13 +21,11 @@
 //! Table cells are mean ± sample sd (n − 1) over the participants of a task × method × trial;
 //! the sd of a single trial is left out. Logs are read tolerantly: see [`log`].
 
-pub mod args;
 pub mod figure;
 pub mod log;
 pub mod stats;
 pub mod table;
 
-pub use args::ReportArgs;
 pub use figure::{Figure, layout_figure, render_png, render_svg};
 pub use log::{TrialId, TrialMetrics, TrialRecord, parse_log, read_log};
 pub use stats::{PairTest, Wilcoxon, erfc, holm, pairwise_tests, wilcoxon};

@@ -3,15 +3,15 @@
 //! it headless with real time and a real (mock) LLM server.
 
 use crate::arm::{ArmBackend, StopOnDrop};
-use crate::config::Control;
 use crate::core::learning::Learning;
+use crate::core::prompt::Prompt;
 use crate::core::{Speeds, StickResponse};
 use crate::llm::LlmClient;
 use crate::llm::predict::{predict, write_rules};
-use crate::prompt::Prompt;
 use crate::session::LogRecord;
-use crate::session::switcher::MethodSetup;
+use crate::session::methods::MethodSetup;
 use crate::session::{Effect, Event, RequestId, Session, Setup};
+use crate::store::config::Control;
 use crate::store::learning;
 use crate::store::session_log::SessionLog;
 use crate::store::task::{Task, TaskError};
@@ -164,7 +164,7 @@ impl Engine {
                 Err(why) => format!("offline: {why}"),
             },
         };
-        let switcher = crate::session::switcher::method(&o.method, &o.method_setup)
+        let switcher = crate::session::methods::method(&o.method, &o.method_setup)
             .map_err(EngineError::Method)?;
         let task_name = setup.task.name.clone();
         let session = Session::new(setup, switcher)?;
@@ -208,7 +208,7 @@ impl Engine {
     pub fn poll_arm(&mut self, now: crate::core::Time) {
         match self.arm.poll(now) {
             Ok(state) => self.feed(Event::Arm(state)),
-            Err(e) => self.feed(crate::lockstep::arm_error_event(e)),
+            Err(e) => self.feed(crate::study::lockstep::arm_error_event(e)),
         }
     }
 
@@ -224,7 +224,9 @@ impl Engine {
                     if let Err(e) = self.arm.send(&command) {
                         tracing::warn!("arm command {command:?} failed: {e}");
                         if report_failures {
-                            let follow = self.session.handle(crate::lockstep::arm_error_event(e));
+                            let follow = self
+                                .session
+                                .handle(crate::study::lockstep::arm_error_event(e));
                             self.perform(follow, false);
                         }
                     }

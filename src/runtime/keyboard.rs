@@ -4,8 +4,8 @@
 //! held from a press until the repeat that should follow it fails to arrive. Terminals with
 //! the kitty keyboard protocol also report releases, which end the hold at once.
 
-use crate::config::Keyboard;
 use crate::core::{Direction, Stick, Time};
+use crate::store::config::Keyboard;
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use std::time::Duration;
 

@@ -2,24 +2,21 @@
 //! no I/O, no async, time only from the events. The runtime, `bench` and the tests all drive
 //! it the same way.
 
-pub mod heuristic;
-pub mod lams;
-pub mod memory;
-pub mod switcher;
+pub mod methods;
 
 use crate::arm::{ArmCommand, ArmState};
-use crate::config::Control;
 use crate::core::learning::Learning;
+use crate::core::prompt::Prompt;
 use crate::core::scene::{Scene, SceneEvent};
 use crate::core::selection::Prediction;
 use crate::core::twist::twist_for;
 use crate::core::{Action, Direction, Initiator, Mode, Speeds, Stick, StickResponse, Time, Twist};
-use crate::prompt::Prompt;
+use crate::store::config::Control;
 use crate::store::task::{Task, TaskError};
 use crate::tui::view::{Highlight, LinkStatus, MotionState, ObjectView, PredictorView, View};
+pub use methods::{Context, Correction, Decision, ModeSwitcher, Trigger};
 use serde::Serialize;
 use std::time::Duration;
-pub use switcher::{Context, Correction, Decision, ModeSwitcher, Trigger};
 
 /// Identifies an LLM request, so its answer finds its question (and a late one is dropped).
 pub type RequestId = u64;
@@ -298,7 +295,7 @@ pub struct Setup {
 impl Setup {
     /// A setup for `task` and `layout` with `config`'s control, stick and speeds, no trial
     /// number, and the simulated arm's name.
-    pub fn new(task: Task, layout: usize, config: &crate::config::Config) -> Setup {
+    pub fn new(task: Task, layout: usize, config: &crate::store::config::Config) -> Setup {
         Setup {
             task,
             layout,

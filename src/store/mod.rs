@@ -1,6 +1,7 @@
 //! The files lams reads and writes: task definitions so far; rule and example files, session
 //! logs and config belong here too.
 
+pub mod config;
 pub mod learning;
 pub mod session_log;
 pub mod task;

@@ -2,7 +2,7 @@
 //! is written, so a crash loses at most the event being written. The first line says what the
 //! trial was; prompts are stored once, by hash.
 
-use crate::prompt::Prompt;
+use crate::core::prompt::Prompt;
 use crate::session::LogRecord;
 use serde::Serialize;
 use std::collections::HashSet;

@@ -2,7 +2,7 @@
 //! grounded state is nearest the current one and applies its actions; with nothing near, the
 //! mapping stays as it is.
 
-use super::switcher::{Context, Correction, Decision, ModeSwitcher, Trigger, ground};
+use super::{Context, Correction, Decision, ModeSwitcher, Trigger, ground};
 use crate::core::grounding::{GroundedState, GroundingConfig, Style};
 use crate::core::learning::Learning;
 use crate::core::{Initiator, Mode};

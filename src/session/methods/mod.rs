@@ -3,13 +3,17 @@
 //! the trait and the baselines without a predictor: Manual (D-pad only) and Grouped Mapping
 //! (X cycles four fixed modes).
 
+pub mod heuristic;
+pub mod lams;
+pub mod memory;
+
 use crate::arm::ArmState;
 use crate::core::grounding::{GroundedState, GroundingConfig, Style};
 use crate::core::learning::{Example, Learning};
+use crate::core::prompt::Prompt;
 use crate::core::scene::Scene;
 use crate::core::selection::Prediction;
 use crate::core::{Action, Direction, GROUPED_MODES, Initiator, Mode, Time};
-use crate::prompt::Prompt;
 use crate::store::task::Task;
 use serde::Serialize;
 
@@ -220,14 +224,14 @@ pub const METHODS: &[&str] = &[
 
 /// Whether a method asks an LLM.
 pub fn uses_llm(name: &str) -> bool {
-    super::lams::Variant::from_name(name).is_some()
+    lams::Variant::from_name(name).is_some()
 }
 
 /// What the methods that learn or ask need besides their name.
 #[derive(Clone)]
 pub struct MethodSetup {
-    pub prompts: crate::prompt::Prompts,
-    pub lams: super::lams::LamsConfig,
+    pub prompts: crate::core::prompt::Prompts,
+    pub lams: lams::LamsConfig,
     /// What was learned before, for this participant and task.
     pub learning: Learning,
     /// The task's subtasks, for the heuristic baseline.
@@ -237,8 +241,8 @@ pub struct MethodSetup {
 impl Default for MethodSetup {
     fn default() -> Self {
         MethodSetup {
-            prompts: crate::prompt::Prompts::builtin(),
-            lams: super::lams::LamsConfig::default(),
+            prompts: crate::core::prompt::Prompts::builtin(),
+            lams: lams::LamsConfig::default(),
             learning: Learning::default(),
             subtasks: Vec::new(),
         }
@@ -246,8 +250,8 @@ impl Default for MethodSetup {
 }
 
 pub fn method(name: &str, setup: &MethodSetup) -> Result<Box<dyn ModeSwitcher>, String> {
-    if let Some(variant) = super::lams::Variant::from_name(name) {
-        return Ok(Box::new(super::lams::Lams::new(
+    if let Some(variant) = lams::Variant::from_name(name) {
+        return Ok(Box::new(lams::Lams::new(
             variant,
             setup.prompts.clone(),
             setup.lams,
@@ -262,10 +266,8 @@ pub fn method(name: &str, setup: &MethodSetup) -> Result<Box<dyn ModeSwitcher>, 
         "heuristic" if setup.subtasks.is_empty() => {
             Err("the heuristic method needs subtasks: this task file declares none".into())
         }
-        "heuristic" => Ok(Box::new(super::heuristic::Heuristic::new(
-            setup.subtasks.clone(),
-        ))),
-        "memory" => Ok(Box::new(super::memory::Memory::new(
+        "heuristic" => Ok(Box::new(heuristic::Heuristic::new(setup.subtasks.clone()))),
+        "memory" => Ok(Box::new(memory::Memory::new(
             setup.lams.grounding,
             setup.learning.clone(),
         ))),

@@ -3,20 +3,20 @@
 //! after trial, writing ordinary session logs; the study's table and figure then come from
 //! those logs exactly as `lams report` makes them.
 
-use crate::config::Config;
 use crate::core::learning::Learning;
+use crate::core::prompt::Prompt;
 use crate::core::selection::Prediction;
 use crate::core::{Action, Stick};
 use crate::llm::LlmClient;
-use crate::lockstep::{Lockstep, Responder};
-use crate::participant::{Act, Participant, ParticipantConfig};
-use crate::prompt::Prompt;
 use crate::report::{ReportOptions, ReportSummary};
-use crate::session::switcher::{self, MethodSetup};
+use crate::session::methods::{self, MethodSetup};
 use crate::session::{Event, InputSource, Setup};
+use crate::store::config::Config;
 use crate::store::session_log::{LogHeader, SessionLog};
 use crate::store::task::Task;
-use crate::study::participant_id;
+use crate::study::lockstep::{Lockstep, Responder};
+use crate::study::participant::{Act, Participant, ParticipantConfig};
+use crate::study::plan::participant_id;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -249,7 +249,7 @@ pub fn run(
                         subtasks: task.subtasks.clone(),
                         ..opts.setup.clone()
                     };
-                    let switcher = switcher::method(method, &setup).map_err(BenchError::Method)?;
+                    let switcher = methods::method(method, &setup).map_err(BenchError::Method)?;
                     let mut s = Setup::new(task.clone(), layout, &opts.config);
                     s.trial = Some(trial);
                     let mut rig = Lockstep::simulated(s, switcher, &opts.config)?

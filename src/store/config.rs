@@ -6,7 +6,7 @@ use crate::arm::safety::SafetyConfig;
 use crate::arm::sim::SimConfig;
 use crate::core::{Speeds, StickResponse};
 use crate::llm::LlmConfig;
-use crate::session::lams::LamsConfig;
+use crate::session::methods::lams::LamsConfig;
 use crate::store::LineCol;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -428,7 +428,7 @@ mod tests {
 
     #[test]
     fn the_readme_shows_the_defaults() {
-        let readme = include_str!("../README.md");
+        let readme = include_str!("../../README.md");
         let start = readme
             .find("```toml\n# config.toml")
             .expect("README has the config block");

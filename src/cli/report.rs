@@ -1,7 +1,7 @@
 //! The command-line arguments of `lams report`, ready to be flattened into the binary's
 //! sub-command enum, and their translation into [`ReportOptions`].
 
-use super::{FontSource, ReportOptions};
+use crate::report::{FontSource, ReportOptions};
 use std::path::PathBuf;
 
 /// `lams report LOGS [--out DIR] [--stats] [--width W] [--height H] [--font TTF | --no-png-text]`
@@ -45,4 +45,12 @@ impl ReportArgs {
             },
         }
     }
+}
+
+/// `lams report`: writes the table, figure and statistics and prints what it wrote.
+pub fn run(a: ReportArgs) -> color_eyre::eyre::Result<()> {
+    let summary = crate::report::report(&a.logs, &a.out, &a.options())
+        .map_err(|e| color_eyre::eyre::eyre!(e))?;
+    print!("{summary}");
+    Ok(())
 }

@@ -4,13 +4,13 @@
 
 use crate::arm::sim::SimArm;
 use crate::arm::{ArmBackend, ArmCommand, ArmError};
-use crate::config::Config;
 use crate::core::learning::Learning;
+use crate::core::prompt::Prompt;
 use crate::core::selection::Prediction;
 use crate::core::{Stick, Time};
-use crate::prompt::Prompt;
-use crate::session::switcher::ModeSwitcher;
+use crate::session::methods::ModeSwitcher;
 use crate::session::{Effect, Event, InputSource, LogRecord, RequestId, Session, Setup};
+use crate::store::config::Config;
 use crate::store::task::TaskError;
 use std::time::Duration;
 

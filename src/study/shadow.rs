@@ -10,7 +10,7 @@ use crate::core::selection::Prediction;
 use crate::core::{Action, Direction, Mode, Pose, Twist};
 use crate::llm::LlmClient;
 use crate::session::StateObject;
-use crate::session::switcher::{
+use crate::session::methods::{
     Context, Correction, Decision, MethodSetup, ModeSwitcher, Trigger, method,
 };
 use crate::store::task::Task;
@@ -29,8 +29,8 @@ pub struct ShadowTrial {
 
 /// Where a shadow method's LLM requests go.
 pub trait Oracle {
-    fn predict(&mut self, prompt: &crate::prompt::Prompt) -> Result<Prediction, String>;
-    fn write_rules(&mut self, prompt: &crate::prompt::Prompt) -> Result<String, String>;
+    fn predict(&mut self, prompt: &crate::core::prompt::Prompt) -> Result<Prediction, String>;
+    fn write_rules(&mut self, prompt: &crate::core::prompt::Prompt) -> Result<String, String>;
 }
 
 /// A real server, called synchronously.
@@ -40,12 +40,12 @@ pub struct Server {
 }
 
 impl Oracle for Server {
-    fn predict(&mut self, prompt: &crate::prompt::Prompt) -> Result<Prediction, String> {
+    fn predict(&mut self, prompt: &crate::core::prompt::Prompt) -> Result<Prediction, String> {
         self.rt
             .block_on(crate::llm::predict::predict(&self.client, prompt))
             .map_err(|e| e.to_string())
     }
-    fn write_rules(&mut self, prompt: &crate::prompt::Prompt) -> Result<String, String> {
+    fn write_rules(&mut self, prompt: &crate::core::prompt::Prompt) -> Result<String, String> {
         self.rt
             .block_on(crate::llm::predict::write_rules(&self.client, prompt))
             .map_err(|e| e.to_string())
@@ -273,10 +273,10 @@ pub fn replay(
 pub struct NoLlm;
 
 impl Oracle for NoLlm {
-    fn predict(&mut self, _prompt: &crate::prompt::Prompt) -> Result<Prediction, String> {
+    fn predict(&mut self, _prompt: &crate::core::prompt::Prompt) -> Result<Prediction, String> {
         Err("no LLM".into())
     }
-    fn write_rules(&mut self, _prompt: &crate::prompt::Prompt) -> Result<String, String> {
+    fn write_rules(&mut self, _prompt: &crate::core::prompt::Prompt) -> Result<String, String> {
         Err("no LLM".into())
     }
 }

@@ -310,3 +310,18 @@ fn saved_tasks(data_dir: &Path, participant: &str, task: &str) -> Vec<String> {
     names.sort();
     names
 }
+
+/// `lams rules` from the command line: the task defaults to the config's, the rule files are in
+/// the data folder.
+pub fn command(mut a: RulesArgs) -> color_eyre::eyre::Result<()> {
+    use color_eyre::eyre::eyre;
+    if a.task.is_none() {
+        let (config, _) = crate::store::config::Config::load(None)?;
+        a.task = Some(config.task);
+    }
+    let data =
+        crate::store::config::data_dir().ok_or_else(|| eyre!("no data folder (is HOME set?)"))?;
+    let mut out = std::io::stdout();
+    run(&a, &data, &mut out).map_err(|e| eyre!(e))?;
+    Ok(())
+}

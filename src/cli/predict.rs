@@ -2,15 +2,19 @@
 //! for scripting. It runs the method exactly as a session would at the task-start trigger.
 
 use crate::arm::ArmState;
+use crate::core::prompt::Prompt;
 use crate::core::scene::Scene;
 use crate::core::selection::{Distribution, Prediction};
 use crate::core::{Action, Direction, Mode, Pose, Twist};
 use crate::llm::LlmClient;
-use crate::prompt::Prompt;
-use crate::session::switcher::{Context, Decision, MethodSetup, Trigger, method};
+use crate::session::methods::{Context, Decision, MethodSetup, Trigger, method};
 use crate::store::task::Task;
 use serde_json::{Map, Value, json};
 use std::time::Duration;
+
+use super::{CommonArgs, resolve};
+use clap::Args;
+use color_eyre::eyre::eyre;
 
 /// The situation to predict for.
 pub struct Situation {
@@ -160,4 +164,70 @@ fn probabilities_json(dists: &[Option<Distribution>; 4]) -> Value {
         m.insert(d.name().into(), v);
     }
     Value::Object(m)
+}
+
+#[derive(Args, Clone)]
+pub struct PredictArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// End-effector pose "x,y,z,theta_x,theta_y,theta_z" in cm and degrees (default: the
+    /// task's start).
+    #[arg(long, value_name = "X,Y,Z,TX,TY,TZ", value_parser = parse_pose, allow_hyphen_values = true)]
+    pub pose: Option<[f64; 6]>,
+    /// Gripper position, 0 = open to 1 = closed.
+    #[arg(long)]
+    pub gripper: Option<f64>,
+    /// The object in the gripper.
+    #[arg(long, value_name = "OBJECT")]
+    pub held: Option<String>,
+    /// Print the exact prompt on stderr.
+    #[arg(long)]
+    pub show_prompt: bool,
+}
+
+pub fn parse_pose(s: &str) -> Result<[f64; 6], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>().map_err(|e| format!("'{p}': {e}")))
+        .collect::<Result<_, _>>()?;
+    let arr: [f64; 6] = v
+        .try_into()
+        .map_err(|v: Vec<f64>| format!("a pose has 6 numbers, not {}", v.len()))?;
+    if arr.iter().any(|x| !x.is_finite()) {
+        return Err("a pose's numbers must be finite".into());
+    }
+    Ok(arr)
+}
+
+pub fn run(args: PredictArgs) -> color_eyre::eyre::Result<()> {
+    let r = resolve(&args.common)?;
+    for n in &r.notices {
+        eprintln!("lams: {n}");
+    }
+    let situation = Situation {
+        task: r.task,
+        layout: r.layout,
+        pose: args.pose,
+        gripper: args.gripper,
+        held: args.held,
+    };
+    let show = args.show_prompt;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let answer = rt
+        .block_on(predict(
+            &situation,
+            &r.method,
+            &r.method_setup,
+            &r.llm,
+            |p| {
+                if show {
+                    eprintln!("--- system ---\n{}\n--- user ---\n{}", p.system, p.user);
+                }
+            },
+        ))
+        .map_err(|e| eyre!(e))?;
+    println!("{}", serde_json::to_string_pretty(&answer)?);
+    Ok(())
 }

@@ -11,24 +11,27 @@ use std::path::Path;
 
 /// The templates, by file name.
 const BUILTIN: [(&str, &str); 6] = [
-    ("predict.md", include_str!("../prompts/predict.md")),
+    ("predict.md", include_str!("../../prompts/predict.md")),
     (
         "legend-phrases.md",
-        include_str!("../prompts/legend-phrases.md"),
+        include_str!("../../prompts/legend-phrases.md"),
     ),
     (
         "legend-numbers.md",
-        include_str!("../prompts/legend-numbers.md"),
+        include_str!("../../prompts/legend-numbers.md"),
     ),
     (
         "rules-header.md",
-        include_str!("../prompts/rules-header.md"),
+        include_str!("../../prompts/rules-header.md"),
     ),
     (
         "examples-header.md",
-        include_str!("../prompts/examples-header.md"),
+        include_str!("../../prompts/examples-header.md"),
     ),
-    ("rule-writer.md", include_str!("../prompts/rule-writer.md")),
+    (
+        "rule-writer.md",
+        include_str!("../../prompts/rule-writer.md"),
+    ),
 ];
 
 /// A chat prompt: the system part is the stable prefix (instructions, then rules), the user

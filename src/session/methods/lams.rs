@@ -2,12 +2,12 @@
 //! Num-State, Direct-Examples) and the Static LLM baseline, all one `ModeSwitcher` that differs
 //! only in what it puts in the prompt, how it selects, and what it learns.
 
-use super::switcher::{Context, Correction, Decision, ModeSwitcher, Trigger, ground};
+use super::{Context, Correction, Decision, ModeSwitcher, Trigger, ground};
 use crate::core::grounding::{GroundedState, GroundingConfig, Style};
 use crate::core::learning::{Example, Learning, parse_rules};
+use crate::core::prompt::Prompts;
 use crate::core::selection::{Prediction, SelectionConfig, select};
 use crate::core::{Initiator, Mode};
-use crate::prompt::Prompts;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
@@ -293,7 +293,7 @@ impl ModeSwitcher for Lams {
 
     fn on_rules_written(&mut self, _cx: &Context, text: &str) -> Result<(), String> {
         // What the writer was shown of the examples is never a rule, however it is echoed.
-        let given = crate::prompt::examples_text(&self.learning.examples);
+        let given = crate::core::prompt::examples_text(&self.learning.examples);
         let rules = parse_rules(text, self.cfg.max_rules, &given);
         if rules.is_empty() {
             return Err("the rule writer's answer held no rules".into());

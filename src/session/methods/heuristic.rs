@@ -2,7 +2,7 @@
 //! task file), each with a fixed best mode; the mode switches when the kinematic event that
 //! ends a subtask happens (the gripper closing on an object, or letting it go).
 
-use super::switcher::{Context, Decision, ModeSwitcher, Trigger};
+use super::{Context, Decision, ModeSwitcher, Trigger};
 use crate::core::{Initiator, Mode};
 use crate::store::task::{Subtask, SubtaskEnd};
 

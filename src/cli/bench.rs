@@ -1,0 +1,180 @@
+//! `lams bench`: a simulated study, simulated participants running the real session in
+//! virtual time.
+
+use super::{LlmPreset, check_methods, llm_client, load_config};
+use crate::core::prompt::Prompts;
+use crate::session::methods::MethodSetup;
+use crate::store::task::Task;
+use clap::{Args, ValueEnum};
+use color_eyre::eyre::{Result, eyre};
+use std::path::PathBuf;
+
+#[derive(Args, Clone)]
+pub struct BenchArgs {
+    /// Tasks, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "water-pouring,book-storage"
+    )]
+    pub tasks: Vec<String>,
+    /// Methods, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "lams,static-llm,heuristic,grouped"
+    )]
+    pub methods: Vec<String>,
+    #[arg(long, default_value_t = 3)]
+    pub participants: usize,
+    #[arg(long, default_value_t = 3)]
+    pub trials: u32,
+    /// Layouts by trial, comma-separated (a different one per trial, as in the study).
+    #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
+    pub layouts: Vec<usize>,
+    /// Folder for the session logs, bench.json, the table and the figure.
+    #[arg(long, default_value = "bench")]
+    pub out: PathBuf,
+    /// Which LLM the LLM methods ask: the server (--llm-url, as for run), the local llama.cpp
+    /// server of `scripts/local-llm.sh`, an instant oracle mock that always answers the needed
+    /// mode, or none.
+    #[arg(long, value_enum, default_value_t = BenchLlmKind::Server)]
+    pub llm: BenchLlmKind,
+    #[arg(long, value_name = "URL")]
+    pub llm_url: Option<String>,
+    #[arg(long)]
+    pub model: Option<String>,
+    /// Seed of the simulated participants' variation.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Variation of the participants' stick deflection (0 to 1).
+    #[arg(long, default_value_t = 0.2)]
+    pub noise: f64,
+    #[arg(long, value_name = "PATH")]
+    pub config: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum BenchLlmKind {
+    Server,
+    Local,
+    Oracle,
+    None,
+}
+
+pub fn run(a: BenchArgs) -> Result<()> {
+    use crate::study::bench::{BenchLlm, BenchOptions};
+    let (config, config_dir) = load_config(a.config.as_deref())?;
+    check_methods(&a.methods)?;
+    let tasks: Vec<Task> = a
+        .tasks
+        .iter()
+        .map(|t| Task::load(t, config_dir.as_deref()))
+        .collect::<Result<_, _>>()?;
+    for t in &tasks {
+        if let Some(bad) = a.layouts.iter().find(|l| **l >= t.layouts.len()) {
+            return Err(eyre!(
+                "task '{}' has {} layouts; --layouts names {bad}",
+                t.name,
+                t.layouts.len()
+            ));
+        }
+    }
+    if a.participants == 0 || a.trials == 0 || a.layouts.is_empty() || a.methods.is_empty() {
+        return Err(eyre!(
+            "a bench needs participants, trials, layouts and methods"
+        ));
+    }
+    let llm = match a.llm {
+        BenchLlmKind::Oracle => BenchLlm::Oracle,
+        BenchLlmKind::None => BenchLlm::None,
+        BenchLlmKind::Server | BenchLlmKind::Local => {
+            let uses = a
+                .methods
+                .iter()
+                .any(|m| crate::session::methods::uses_llm(m));
+            let local = matches!(a.llm, BenchLlmKind::Local);
+            if local && a.llm_url.is_some() {
+                return Err(eyre!(
+                    "--llm local and --llm-url name two servers; give one"
+                ));
+            }
+            let preset = local.then_some(LlmPreset::Local);
+            match llm_client(&config, preset, a.llm_url.as_deref(), a.model.as_deref()) {
+                Ok(c) => BenchLlm::Server(Box::new(c)),
+                Err(why) if uses => {
+                    return Err(eyre!(
+                        "no LLM for the LLM methods: {why} (or use --llm oracle)"
+                    ));
+                }
+                Err(_) => BenchLlm::None,
+            }
+        }
+    };
+    std::fs::create_dir_all(&a.out)?;
+    let prompts = Prompts::load(config_dir.as_deref())?;
+    let opts = BenchOptions {
+        tasks,
+        methods: a.methods,
+        participants: a.participants,
+        trials: a.trials,
+        layouts: a.layouts,
+        out: a.out.clone(),
+        participant: crate::study::participant::ParticipantConfig {
+            seed: a.seed,
+            noise: a.noise.clamp(0.0, 1.0),
+            deadzone: config.stick.deadzone,
+            ..Default::default()
+        },
+        llm,
+        config: config.clone(),
+        setup: MethodSetup {
+            prompts,
+            lams: config.lams,
+            ..MethodSetup::default()
+        },
+        limit: std::time::Duration::from_secs(900),
+    };
+    let summary = crate::study::bench::run(opts, |done, total| {
+        let width = 30;
+        let filled = done * width / total.max(1);
+        eprint!(
+            "\r[{}{}] {done}/{total} trials",
+            "#".repeat(filled),
+            " ".repeat(width - filled)
+        );
+        if done == total {
+            eprintln!();
+        }
+    })
+    .map_err(|e| eyre!(e))?;
+    print!("{}", crate::report::render_markdown(&summary.report.table));
+    let simulated: f64 = summary.outcomes.iter().map(|o| o.seconds).sum();
+    let done = summary.outcomes.iter().filter(|o| o.success).count();
+    let cpu = summary.cpu.as_secs_f64().max(1e-9);
+    match &summary.latencies {
+        None => println!(
+            "\n{} trials ({done} completed), {simulated:.0} s simulated in {cpu:.2} s on one core: {:.0} trials per CPU-second, {:.0}x real time",
+            summary.outcomes.len(),
+            summary.outcomes.len() as f64 / cpu,
+            simulated / cpu
+        ),
+        Some(l) => {
+            println!(
+                "\n{} trials ({done} completed), {simulated:.0} s simulated in {cpu:.0} s, waiting for the server included",
+                summary.outcomes.len(),
+            );
+            use crate::study::bench::Latencies;
+            println!(
+                "server: {}; {}",
+                Latencies::describe(&l.predictions, "predictions"),
+                Latencies::describe(&l.rule_writes, "rule writes")
+            );
+        }
+    }
+    println!(
+        "logs, bench.json, the table and the figure are in {}",
+        a.out.display()
+    );
+    Ok(())
+}

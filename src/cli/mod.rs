@@ -1,0 +1,291 @@
+//! The command line: one module per sub-command with its clap arguments, and what the
+//! sub-commands share (settings, the task, the method, the LLM client).
+
+pub mod bench;
+pub mod predict;
+pub mod report;
+pub mod rules;
+pub mod run;
+pub mod shadow;
+pub mod study;
+
+use crate::core::prompt::Prompts;
+use crate::llm::LlmClient;
+use crate::session::methods::MethodSetup;
+use crate::store::config::{self, Config};
+use crate::store::learning;
+use crate::store::task::Task;
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use color_eyre::eyre::{Result, eyre};
+use std::path::{Path, PathBuf};
+
+#[derive(Parser)]
+#[command(
+    name = "lams",
+    version,
+    about = "Assistive robot teleoperation with LLM-driven automatic mode switching",
+    long_about = "Drive a robot arm with a 2-axis joystick or the keyboard, switching modes with the \
+                  D-pad or X. Runs on the simulated Kinova Gen3 by default.\n\n\
+                  Logs go to $XDG_STATE_HOME/lams/lams.log (~/.local/state/lams/lams.log).",
+    args_conflicts_with_subcommands = true
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    #[command(flatten)]
+    pub run: run::RunArgs,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Drive the arm in the terminal UI (the default).
+    Run(run::RunArgs),
+    /// One mode prediction for a stated situation, printed as JSON on stdout.
+    Predict(predict::PredictArgs),
+    /// Plan a study.
+    #[command(subcommand)]
+    Study(study::StudyCommand),
+    /// The study's table, figure and statistics from a folder of session logs.
+    Report(report::ReportArgs),
+    /// The learned rules of a participant and task, without the TUI.
+    Rules(rules::RulesArgs),
+    /// A simulated study: simulated participants run the real session in virtual time.
+    Bench(bench::BenchArgs),
+    /// Replay logged trials' prediction points through other methods and estimate their
+    /// manual switches on the same data.
+    Shadow(shadow::ShadowArgs),
+}
+
+/// Parses the command line, sets up logging and runs the sub-command.
+pub fn main() -> Result<()> {
+    color_eyre::install()?;
+    let cli = Cli::parse();
+    let _log = init_logging();
+    match cli.command {
+        Some(Command::Run(a)) => run::run(a),
+        Some(Command::Predict(a)) => predict::run(a),
+        Some(Command::Rules(a)) => rules::command(a),
+        Some(Command::Bench(a)) => bench::run(a),
+        Some(Command::Shadow(a)) => shadow::run(a),
+        Some(Command::Report(a)) => report::run(a),
+        Some(Command::Study(c)) => study::run(c),
+        None => run::run(cli.run),
+    }
+}
+
+/// What `run` and `predict` share: where settings, tasks and the LLM come from.
+#[derive(Args, Clone)]
+pub struct CommonArgs {
+    /// Config file (default: $XDG_CONFIG_HOME/lams/config.toml if it exists).
+    #[arg(long, value_name = "PATH")]
+    pub config: Option<PathBuf>,
+    /// Task: a built-in name (water-pouring, book-storage), a name in <config dir>/tasks/, or a
+    /// path to a task file.
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Study layout of the task (0-based).
+    #[arg(long)]
+    pub layout: Option<usize>,
+    /// Switching method.
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(crate::session::methods::METHODS))]
+    pub method: Option<String>,
+    /// Participant id: learned rules are kept per participant and task.
+    #[arg(long, default_value = "default")]
+    pub participant: String,
+    /// `local`: the llama.cpp server that `scripts/local-llm.sh start` runs on loopback
+    /// (port $LAMS_LOCAL_LLM_PORT, default 8080), with no API key.
+    #[arg(long, value_enum, conflicts_with = "llm_url")]
+    pub llm: Option<LlmPreset>,
+    /// OpenAI-compatible server, e.g. http://127.0.0.1:8080/v1 (default: $OPENAI_BASE_URL,
+    /// else the config file, else OpenAI's). The key comes from $OPENAI_API_KEY or
+    /// $LAMS_API_KEY_FILE; a server on loopback needs none.
+    #[arg(long, value_name = "URL")]
+    pub llm_url: Option<String>,
+    /// Model name (default: $LAMS_MODEL, else the config file, else gpt-4o).
+    #[arg(long)]
+    pub model: Option<String>,
+}
+
+/// A named LLM server.
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+pub enum LlmPreset {
+    /// The llama.cpp server of `scripts/local-llm.sh`, on loopback.
+    Local,
+}
+
+/// The LLM client for `--llm`, `--llm-url` and `--model` over the environment over the config;
+/// an error says why there is none (with `--llm local`, also that nothing listens there).
+pub fn llm_client(
+    config: &Config,
+    preset: Option<LlmPreset>,
+    url: Option<&str>,
+    model: Option<&str>,
+) -> std::result::Result<LlmClient, String> {
+    let env = |n: &str| std::env::var(n).ok();
+    let client = match preset {
+        Some(LlmPreset::Local) => config.llm.resolve_local(model, env),
+        None => config.llm.resolve(url, model, env),
+    }
+    .and_then(|c| LlmClient::new(c).map_err(|e| e.to_string()))?;
+    if preset == Some(LlmPreset::Local) {
+        check_local_llm(&client)?;
+    }
+    Ok(client)
+}
+
+/// With `--llm local`: whether the local server listens, and if not, how to start it.
+pub fn check_local_llm(client: &LlmClient) -> std::result::Result<(), String> {
+    let url = &client.config().base_url;
+    let addr = reqwest::Url::parse(url)
+        .ok()
+        .and_then(|u| u.socket_addrs(|| None).ok())
+        .and_then(|a| a.into_iter().next())
+        .ok_or_else(|| format!("{url} is not a loopback address"))?;
+    std::net::TcpStream::connect_timeout(&addr, std::time::Duration::from_millis(500))
+        .map(drop)
+        .map_err(|e| {
+            format!("no local LLM answers at {url} ({e}); start it with `bash scripts/local-llm.sh start`")
+        })
+}
+
+/// Settings, task and method resolved from the command line and the config.
+pub struct Resolved {
+    pub config: Config,
+    pub config_dir: Option<PathBuf>,
+    pub task: Task,
+    pub layout: usize,
+    pub method: String,
+    pub method_setup: MethodSetup,
+    pub llm: std::result::Result<LlmClient, String>,
+    pub learning_path: Option<PathBuf>,
+    /// Things to tell the user once the screen is up.
+    pub notices: Vec<String>,
+}
+
+pub fn resolve(args: &CommonArgs) -> Result<Resolved> {
+    let (config, config_dir) = load_config(args.config.as_deref())?;
+    let task_name = args.task.clone().unwrap_or_else(|| config.task.clone());
+    let task = Task::load(&task_name, config_dir.as_deref())?;
+    let layout = args.layout.unwrap_or(config.layout);
+    if layout >= task.layouts.len() {
+        return Err(eyre!(
+            "task '{}' has {} layouts (0 to {}); --layout {layout} is out of range",
+            task.name,
+            task.layouts.len(),
+            task.layouts.len().saturating_sub(1)
+        ));
+    }
+    let method = args.method.clone().unwrap_or_else(|| config.method.clone());
+    if !crate::session::methods::METHODS.contains(&method.as_str()) {
+        return Err(eyre!(
+            "unknown method '{method}' in the config; methods: {}",
+            crate::session::methods::METHODS.join(", ")
+        ));
+    }
+    let prompts = Prompts::load(config_dir.as_deref())?;
+    let mut notices = Vec::new();
+    let learning_path =
+        config::data_dir().map(|d| learning::path(&d, &args.participant, &task.name));
+    let learning = match &learning_path {
+        Some(p) => learning::load(p, &task.name).unwrap_or_else(|e| {
+            tracing::error!("{e}");
+            notices.push(e.to_string());
+            Default::default()
+        }),
+        None => Default::default(),
+    };
+    let llm = llm_client(
+        &config,
+        args.llm,
+        args.llm_url.as_deref(),
+        args.model.as_deref(),
+    );
+    if let Err(why) = &llm
+        && crate::session::methods::uses_llm(&method)
+    {
+        tracing::warn!("no LLM: {why}");
+        notices.push(format!("No LLM, the mode stays as you set it: {why}"));
+    }
+    let method_setup = MethodSetup {
+        prompts,
+        lams: config.lams,
+        learning,
+        subtasks: task.subtasks.clone(),
+    };
+    Ok(Resolved {
+        config,
+        config_dir,
+        task,
+        layout,
+        method,
+        method_setup,
+        llm,
+        learning_path,
+        notices,
+    })
+}
+
+/// The config (from `path`, else the XDG config dir, else the defaults) and the folder it
+/// lives in, where tasks, themes and prompts may be overridden.
+pub fn load_config(path: Option<&Path>) -> Result<(Config, Option<PathBuf>)> {
+    let (config, found) = Config::load(path)?;
+    let dir = match &found {
+        Some(p) if path.is_some() => p.parent().map(Path::to_path_buf),
+        _ => config::config_dir(),
+    };
+    tracing::info!(
+        "config: {}",
+        found
+            .as_deref()
+            .map_or("defaults".into(), |p| p.display().to_string())
+    );
+    Ok((config, dir))
+}
+
+pub fn check_methods(methods: &[String]) -> Result<()> {
+    match methods
+        .iter()
+        .find(|m| !crate::session::methods::METHODS.contains(&m.as_str()))
+    {
+        Some(m) => Err(eyre!(
+            "unknown method '{m}'; methods: {}",
+            crate::session::methods::METHODS.join(", ")
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Logs go to a file, never to the screen (the screen is the TUI).
+pub fn init_logging() -> Option<()> {
+    use tracing_subscriber::EnvFilter;
+    let dir = config::state_dir()?;
+    if let Err(e) = std::fs::create_dir_all(&dir) {
+        eprintln!(
+            "lams: cannot create the log folder {}: {e}; logging is off",
+            dir.display()
+        );
+        return None;
+    }
+    let path = dir.join("lams.log");
+    let file = match std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+    {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!(
+                "lams: cannot open the log file {}: {e}; logging is off",
+                path.display()
+            );
+            return None;
+        }
+    };
+    let filter = EnvFilter::try_from_env("LAMS_LOG").unwrap_or_else(|_| EnvFilter::new("info"));
+    tracing_subscriber::fmt()
+        .with_writer(std::sync::Mutex::new(file))
+        .with_ansi(false)
+        .with_env_filter(filter)
+        .init();
+    Some(())
+}

@@ -1,0 +1,141 @@
+//! `lams run` (the default): the terminal UI on the simulated or a real arm.
+
+use super::{CommonArgs, load_config, resolve};
+use crate::runtime::{self, RunOptions};
+use crate::store::config;
+use crate::store::session_log::{LogHeader, SessionLog};
+use crate::store::task::Task;
+use crate::tui::setup_form::SetupForm;
+use crate::tui::theme::Theme;
+use clap::{Args, ValueEnum};
+use color_eyre::eyre::{Result, WrapErr};
+use std::path::PathBuf;
+
+#[derive(Args, Clone)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Trial number, shown on screen and written to the logs.
+    #[arg(long)]
+    pub trial: Option<u32>,
+    /// Theme: default-dark, light, high-contrast, or a file name in <config dir>/themes/.
+    #[arg(long)]
+    pub theme: Option<String>,
+    /// Arm backend (default: the config's `arm`, else the simulated Gen3).
+    #[arg(long, value_enum)]
+    pub arm: Option<ArmKind>,
+    /// The Kinova arm's address (with --arm kortex); the login comes from LAMS_ARM_USER and
+    /// LAMS_ARM_PASSWORD or the config's [kortex] section.
+    #[arg(long, value_name = "IP")]
+    pub arm_ip: Option<String>,
+    /// Where session logs go (default: $XDG_DATA_HOME/lams/sessions); one JSONL file per trial.
+    #[arg(long, value_name = "DIR")]
+    pub log_dir: Option<PathBuf>,
+    /// Do not start the trial until the experimenter presses t (t again ends it).
+    #[arg(long)]
+    pub wait: bool,
+    /// Choose participant, task, layout, trial and method on screen first.
+    #[arg(long)]
+    pub setup: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum ArmKind {
+    /// The simulated Gen3.
+    Sim,
+    /// A real Kinova Gen3 over the Kortex protocol.
+    Kortex,
+}
+
+pub fn run(mut args: RunArgs) -> Result<()> {
+    if args.setup {
+        let (config, config_dir) = load_config(args.common.config.as_deref())?;
+        let tasks: Vec<(String, usize)> = Task::builtin_names()
+            .into_iter()
+            .filter_map(|n| Task::load(n, config_dir.as_deref()).ok())
+            .map(|t| (t.name.clone(), t.layouts.len()))
+            .collect();
+        let methods = crate::session::methods::METHODS
+            .iter()
+            .map(|m| m.to_string())
+            .collect();
+        let form = SetupForm::new(
+            tasks,
+            methods,
+            // The default id is for runs outside a study: ask for a real one.
+            if args.common.participant == "default" {
+                ""
+            } else {
+                &args.common.participant
+            },
+            args.common.task.as_deref().unwrap_or(&config.task),
+            args.common.layout.unwrap_or(config.layout),
+            args.trial.unwrap_or(1),
+            args.common.method.as_deref().unwrap_or(&config.method),
+        );
+        let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
+        let theme_name = args.theme.clone().unwrap_or_else(|| config.theme.clone());
+        let theme = Theme::resolve(&theme_name, config_dir.as_deref(), no_color)?;
+        let Some(chosen) = runtime::choose(form, &theme)? else {
+            return Ok(());
+        };
+        args.common.participant = chosen.participant.clone();
+        args.common.task = Some(chosen.task().to_string());
+        args.common.layout = Some(chosen.layout);
+        args.common.method = Some(chosen.method().to_string());
+        args.trial = Some(chosen.trial);
+    }
+    let r = resolve(&args.common)?;
+    let theme_name = args.theme.unwrap_or_else(|| r.config.theme.clone());
+    let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
+    let theme = Theme::resolve(&theme_name, r.config_dir.as_deref(), no_color)?;
+    let mut config = r.config;
+    match args.arm {
+        Some(ArmKind::Sim) => config.arm = "sim".into(),
+        Some(ArmKind::Kortex) => config.arm = "kortex".into(),
+        None => {}
+    }
+    if let Some(ip) = args.arm_ip {
+        config.kortex.ip = ip;
+    }
+    let log_dir = args
+        .log_dir
+        .or_else(|| config::data_dir().map(|d| d.join("sessions")));
+    let header = LogHeader {
+        participant: args.common.participant.clone(),
+        task: r.task.name.clone(),
+        layout: r.layout,
+        trial: args.trial,
+        method: r.method.clone(),
+    };
+    let mut notices = r.notices;
+    let session_log = log_dir.and_then(|dir| match SessionLog::create(&dir, &header) {
+        Ok(log) => {
+            tracing::info!("session log: {}", log.path().display());
+            Some(log)
+        }
+        Err(e) => {
+            notices.push(format!(
+                "No session log: cannot write in {}: {e}",
+                dir.display()
+            ));
+            None
+        }
+    });
+    runtime::run(RunOptions {
+        config,
+        config_dir: r.config_dir,
+        task: r.task,
+        layout: r.layout,
+        trial: args.trial,
+        method: r.method,
+        theme,
+        method_setup: r.method_setup,
+        llm: r.llm,
+        learning_path: r.learning_path,
+        notices,
+        session_log,
+        wait_start: args.wait,
+    })
+    .wrap_err("lams stopped with an error (the arm was stopped)")
+}
