@@ -1,5 +1,5 @@
-//! The paper's figure: mean manual switches per trial, one bar per method, error bars of one sd,
-//! one panel per task. One layout of plain shapes is drawn both as SVG and as PNG, so the two
+//! The report's figures as grouped bar charts: the paper's (mean manual switches per trial, one
+//! bar per method, error bars of one sd, one panel per task) and the preferences. One layout of plain shapes is drawn both as SVG and as PNG, so the two
 //! files show the same picture; the PNG needs a TrueType font for its text.
 
 use super::table::StudyTable;
@@ -140,8 +140,98 @@ fn number_label(v: f64) -> String {
     }
 }
 
+/// One bar of a [`BarChart`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bar {
+    /// Index into [`BarChart::series`]: the bar's colour and legend entry.
+    pub series: usize,
+    pub value: f64,
+    /// Half the error bar's length (one sd, say), if any.
+    pub error: Option<f64>,
+    /// Tooltip in the SVG.
+    pub title: String,
+}
+
+/// Bars side by side under one label (a trial, a question).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BarGroup {
+    pub label: String,
+    /// At most one bar per series; a series without a bar leaves its slot empty.
+    pub bars: Vec<Bar>,
+}
+
+/// One panel (a task) of a [`BarChart`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Panel {
+    pub title: String,
+    pub groups: Vec<BarGroup>,
+}
+
+/// A grouped bar chart: the layout of every figure the report draws.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BarChart {
+    /// The legend, in colour order.
+    pub series: Vec<String>,
+    pub panels: Vec<Panel>,
+    /// Written above each panel's y axis.
+    pub y_label: String,
+    /// The top of the y scale; `None` fits the tallest bar and its error bar.
+    pub y_max: Option<f64>,
+    /// Shown instead of the panels when there are none.
+    pub empty: String,
+}
+
 /// Lays out the figure for `table` at `width` × `height` pixels (clamped to [`SIZE_RANGE`]).
 pub fn layout_figure(table: &StudyTable, width: u32, height: u32) -> Figure {
+    let methods = table.methods();
+    let panels = table
+        .tasks()
+        .iter()
+        .map(|task| Panel {
+            title: task.to_string(),
+            groups: table
+                .trials(task)
+                .iter()
+                .map(|trial| BarGroup {
+                    label: format!("trial {trial}"),
+                    bars: methods
+                        .iter()
+                        .enumerate()
+                        .filter_map(|(series, method)| {
+                            let s = &table.row(task, method, *trial)?.manual_switches;
+                            Some(Bar {
+                                series,
+                                value: s.mean,
+                                error: s.sd,
+                                title: format!(
+                                    "{task} · {method} · trial {trial}: {:.2}{} (n {})",
+                                    s.mean,
+                                    s.sd.map(|sd| format!(" ± {sd:.2}")).unwrap_or_default(),
+                                    s.n
+                                ),
+                            })
+                        })
+                        .collect(),
+                })
+                .collect(),
+        })
+        .collect();
+    layout_bars(
+        &BarChart {
+            series: methods.iter().map(|m| m.to_string()).collect(),
+            panels,
+            y_label: "manual switches".into(),
+            y_max: None,
+            empty: "no trials".into(),
+        },
+        width,
+        height,
+    )
+}
+
+/// Lays out `chart` at `width` × `height` pixels (clamped to [`SIZE_RANGE`]): the legend across
+/// the top, one panel per task side by side with one y scale, bars no wider than 60 px.
+pub fn layout_bars(chart: &BarChart, width: u32, height: u32) -> Figure {
     let width = width.clamp(*SIZE_RANGE.start(), *SIZE_RANGE.end());
     let height = height.clamp(*SIZE_RANGE.start(), *SIZE_RANGE.end());
     let (w, h) = (width as f64, height as f64);
@@ -154,23 +244,19 @@ pub fn layout_figure(table: &StudyTable, width: u32, height: u32) -> Figure {
         role: Role::Background,
         title: None,
     }];
-    let methods = table.methods();
-    let tasks = table.tasks();
-    let colour = |m: &str| {
-        let i = methods.iter().position(|k| *k == m).unwrap_or(0);
-        PALETTE[i % PALETTE.len()]
-    };
+    let series = &chart.series;
+    let colour = |i: usize| PALETTE[i % PALETTE.len()];
 
     // Legend across the top.
     let font = 13.0;
     let mut lx = 16.0;
-    for m in &methods {
+    for (i, m) in series.iter().enumerate() {
         shapes.push(Shape::Rect {
             x: lx,
             y: 12.0,
             w: 14.0,
             h: 14.0,
-            fill: colour(m),
+            fill: colour(i),
             role: Role::LegendSwatch,
             title: None,
         });
@@ -185,14 +271,14 @@ pub fn layout_figure(table: &StudyTable, width: u32, height: u32) -> Figure {
         lx += 20.0 + estimate_width(m, font) + 24.0;
     }
 
-    if tasks.is_empty() {
+    if chart.panels.is_empty() {
         shapes.push(Shape::Text {
             x: w / 2.0,
             y: h / 2.0,
             size: font,
             anchor: Anchor::Middle,
             color: INK,
-            text: "no trials".into(),
+            text: chart.empty.clone(),
         });
         return Figure {
             width,
@@ -202,21 +288,25 @@ pub fn layout_figure(table: &StudyTable, width: u32, height: u32) -> Figure {
     }
 
     // One y scale for all panels, so tasks compare by eye.
-    let top = table
-        .rows
-        .iter()
-        .map(|r| r.manual_switches.mean + r.manual_switches.sd.unwrap_or(0.0))
-        .filter(|v| v.is_finite())
-        .fold(1.0f64, f64::max);
+    let top = chart.y_max.unwrap_or_else(|| {
+        chart
+            .panels
+            .iter()
+            .flat_map(|p| &p.groups)
+            .flat_map(|g| &g.bars)
+            .map(|b| b.value + b.error.unwrap_or(0.0))
+            .filter(|v| v.is_finite())
+            .fold(1.0f64, f64::max)
+    });
     let step = tick_step(top, 5.0);
     let y_max = (top / step).ceil() * step;
 
-    let panel_w = w / tasks.len() as f64;
+    let panel_w = w / chart.panels.len() as f64;
     let (plot_top, plot_bottom) = (70.0, h - 46.0);
     let plot_h = (plot_bottom - plot_top).max(1.0);
     let to_y = |v: f64| plot_bottom - (v / y_max).clamp(0.0, 1.0) * plot_h;
 
-    for (ti, task) in tasks.iter().enumerate() {
+    for (ti, panel) in chart.panels.iter().enumerate() {
         let left = ti as f64 * panel_w + 52.0;
         let right = (ti + 1) as f64 * panel_w - 14.0;
         let plot_w = (right - left).max(1.0);
@@ -226,7 +316,7 @@ pub fn layout_figure(table: &StudyTable, width: u32, height: u32) -> Figure {
             size: 15.0,
             anchor: Anchor::Middle,
             color: INK,
-            text: task.to_string(),
+            text: panel.title.clone(),
         });
         shapes.push(Shape::Text {
             x: left - 40.0,
@@ -234,7 +324,7 @@ pub fn layout_figure(table: &StudyTable, width: u32, height: u32) -> Figure {
             size: 11.0,
             anchor: Anchor::Start,
             color: INK,
-            text: "manual switches".into(),
+            text: chart.y_label.clone(),
         });
         // Grid and y ticks.
         let mut v = 0.0;
@@ -259,37 +349,27 @@ pub fn layout_figure(table: &StudyTable, width: u32, height: u32) -> Figure {
             });
             v += step;
         }
-        let trials = table.trials(task);
-        let group_w = plot_w / trials.len().max(1) as f64;
-        // Bars no wider than 60 px, centred in their trial's group.
-        let bar_w = (group_w * 0.8 / methods.len().max(1) as f64).min(60.0);
-        let bars_w = bar_w * methods.len() as f64;
-        for (gi, trial) in trials.iter().enumerate() {
+        let group_w = plot_w / panel.groups.len().max(1) as f64;
+        // Bars no wider than 60 px, centred in their group.
+        let bar_w = (group_w * 0.8 / series.len().max(1) as f64).min(60.0);
+        let bars_w = bar_w * series.len() as f64;
+        for (gi, group) in panel.groups.iter().enumerate() {
             let group_left = left + gi as f64 * group_w + (group_w - bars_w) / 2.0;
-            for (mi, method) in methods.iter().enumerate() {
-                let Some(row) = table.row(task, method, *trial) else {
-                    continue;
-                };
-                let s = &row.manual_switches;
-                let x = group_left + mi as f64 * bar_w;
-                let y = to_y(s.mean);
+            for bar in &group.bars {
+                let x = group_left + bar.series as f64 * bar_w;
+                let y = to_y(bar.value);
                 shapes.push(Shape::Rect {
                     x: x + 1.0,
                     y,
                     w: (bar_w - 2.0).max(1.0),
                     h: plot_bottom - y,
-                    fill: colour(method),
+                    fill: colour(bar.series),
                     role: Role::Bar,
-                    title: Some(format!(
-                        "{task} · {method} · trial {trial}: {:.2}{} (n {})",
-                        s.mean,
-                        s.sd.map(|sd| format!(" ± {sd:.2}")).unwrap_or_default(),
-                        s.n
-                    )),
+                    title: Some(bar.title.clone()),
                 });
-                if let Some(sd) = s.sd.filter(|sd| *sd > 0.0) {
+                if let Some(sd) = bar.error.filter(|sd| *sd > 0.0) {
                     let cx = x + bar_w / 2.0;
-                    let (lo, hi) = (to_y(s.mean - sd), to_y(s.mean + sd));
+                    let (lo, hi) = (to_y(bar.value - sd), to_y(bar.value + sd));
                     let cap = (bar_w * 0.2).max(2.0);
                     for (x1, y1, x2, y2) in [
                         (cx, hi, cx, lo),
@@ -314,7 +394,7 @@ pub fn layout_figure(table: &StudyTable, width: u32, height: u32) -> Figure {
                 size: 12.0,
                 anchor: Anchor::Middle,
                 color: INK,
-                text: format!("trial {trial}"),
+                text: group.label.clone(),
             });
         }
         for (x1, y1, x2, y2) in [

@@ -22,7 +22,10 @@
 //! the sd of a single trial is left out. Logs are read tolerantly: see [`log`].
 
 pub mod figure;
+pub mod glmm;
 pub mod log;
+pub mod multinomial;
+pub mod preferences;
 pub mod stats;
 pub mod table;
 
@@ -31,7 +34,9 @@ pub use log::{TrialId, TrialMetrics, TrialRecord, parse_log, read_log};
 pub use stats::{PairTest, Wilcoxon, erfc, holm, pairwise_tests, wilcoxon};
 pub use table::{StudyTable, Summary, render_csv, render_markdown, render_trials_csv};
 
+use crate::study::questionnaire::Questionnaire;
 use std::fmt;
+use std::io::Read as _;
 use std::path::{Path, PathBuf};
 
 /// Something in a log that the report worked around.
@@ -137,6 +142,8 @@ pub struct ReportSummary {
     pub png_font: Option<PathBuf>,
     pub table: StudyTable,
     pub tests: Option<Vec<PairTest>>,
+    /// Per task and question, from the questionnaires found beside the logs.
+    pub preferences: Vec<preferences::PreferenceRow>,
 }
 
 impl fmt::Display for ReportSummary {
@@ -221,6 +228,9 @@ pub fn read_logs(dir: &Path) -> Result<(Vec<TrialRecord>, usize, Vec<LogWarning>
     let mut trials: Vec<TrialRecord> = Vec::new();
     let mut skipped = 0;
     for file in files {
+        if is_questionnaire(&file) {
+            continue;
+        }
         match read_log(&file) {
             Ok((record, mut w)) => {
                 warnings.append(&mut w);
@@ -273,6 +283,54 @@ pub fn read_logs(dir: &Path) -> Result<(Vec<TrialRecord>, usize, Vec<LogWarning>
     Ok((trials, skipped, warnings))
 }
 
+/// Whether `file` starts like a questionnaire file (they sit beside the session logs).
+fn is_questionnaire(file: &Path) -> bool {
+    use std::io::BufRead;
+    let Ok(f) = std::fs::File::open(file) else {
+        return false;
+    };
+    let mut first = String::new();
+    let _ = std::io::BufReader::new(f)
+        .take(64 * 1024)
+        .read_line(&mut first);
+    serde_json::from_str::<serde_json::Value>(&first)
+        .is_ok_and(|v| v["event"] == "questionnaire-start")
+}
+
+/// Every questionnaire under `dir` (each participant's latest per task counts); unreadable
+/// or malformed ones are warnings.
+pub fn read_questionnaires(
+    dir: &Path,
+) -> Result<(Vec<Questionnaire>, Vec<LogWarning>), ReportError> {
+    let (files, _) = find_logs(dir)?;
+    let mut found = Vec::new();
+    let mut warnings = Vec::new();
+    for file in files.into_iter().filter(|f| is_questionnaire(f)) {
+        let text = match std::fs::read_to_string(&file) {
+            Ok(t) => t,
+            Err(e) => {
+                warnings.push(LogWarning {
+                    file,
+                    line: None,
+                    message: format!("cannot read: {e}; skipped"),
+                });
+                continue;
+            }
+        };
+        match Questionnaire::parse(&file, &text) {
+            Ok(q) => found.push(q),
+            Err(e) => warnings.push(LogWarning {
+                file,
+                line: None,
+                message: format!("{e}; skipped"),
+            }),
+        }
+    }
+    let (kept, mut older) = preferences::latest(found);
+    warnings.append(&mut older);
+    Ok((kept, warnings))
+}
+
 /// File names the report writes into its output folder.
 pub const OUTPUTS: &[&str] = &[
     "report.md",
@@ -281,6 +339,11 @@ pub const OUTPUTS: &[&str] = &[
     "switches.svg",
     "switches.png",
     "stats.csv",
+    "glmm.csv",
+    "glmm.R",
+    "preferences.csv",
+    "preferences.svg",
+    "preferences.png",
 ];
 
 /// Reads the logs under `logs`, writes the report into the folder `out` (created if needed):
@@ -293,7 +356,9 @@ pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSum
             height: opts.height,
         });
     }
-    let (trials, skipped, warnings) = read_logs(logs)?;
+    let (trials, skipped, mut warnings) = read_logs(logs)?;
+    let (questionnaires, mut q_warnings) = read_questionnaires(logs)?;
+    warnings.append(&mut q_warnings);
     if trials.is_empty() {
         return Err(ReportError::NoTrials {
             dir: logs.to_path_buf(),
@@ -325,6 +390,17 @@ pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSum
         markdown.push('\n');
         markdown.push_str(&stats::render_stats_markdown(tests));
     }
+    let preferences = preferences::aggregate(&questionnaires);
+    if !preferences.is_empty() {
+        markdown.push('\n');
+        markdown.push_str(&preferences::render_markdown(&preferences));
+    }
+    markdown.push_str(
+        "\n## GLMM\n\n`glmm.csv` has one row per trial (participant, task, method, trial, switches); \
+         `Rscript glmm.R` in this folder fits the paper's `glmer(switches ~ method * trial + task + \
+         (1 | participant), family = poisson)` for LAMS against Static LLM (`Rscript glmm.R A B` \
+         for two other methods; needs R's lme4).\n",
+    );
     let figure = layout_figure(&table, opts.width, opts.height);
     let png = render_png(&figure, font_bytes.as_deref()).map_err(|source| ReportError::Png {
         path: out.join("switches.png"),
@@ -353,6 +429,21 @@ pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSum
     if let Some(tests) = &tests {
         write("stats.csv", stats::render_stats_csv(tests).as_bytes())?;
     }
+    write("glmm.csv", glmm::render_csv(&trials).as_bytes())?;
+    write("glmm.R", glmm::SCRIPT.as_bytes())?;
+    if !preferences.is_empty() {
+        let chart = figure::layout_bars(&preferences::chart(&preferences), opts.width, opts.height);
+        let png = render_png(&chart, font_bytes.as_deref()).map_err(|source| ReportError::Png {
+            path: out.join("preferences.png"),
+            source,
+        })?;
+        write(
+            "preferences.csv",
+            preferences::render_csv(&preferences).as_bytes(),
+        )?;
+        write("preferences.svg", render_svg(&chart).as_bytes())?;
+        write("preferences.png", &png)?;
+    }
     Ok(ReportSummary {
         trials: trials.len(),
         skipped,
@@ -361,5 +452,6 @@ pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSum
         png_font,
         table,
         tests,
+        preferences,
     })
 }

@@ -1,0 +1,438 @@
+//! The study's preference questionnaire, asked after a task's last trial: its five questions,
+//! the neutral labels the participant knew the methods by, and the answer file — one JSON line
+//! per event, appended and flushed as each answer is given, so a crash loses at most the answer
+//! being written.
+//!
+//! A questionnaire file (`questionnaire-<task>-<stamp>.jsonl` beside the participant's session
+//! logs) starts with a `questionnaire-start` line holding the label-to-method key; each
+//! `answer` line names a question, the label chosen and the method behind it; a `comment`
+//! line holds the participant's free text; `questionnaire-end` closes it. A later answer to
+//! the same question replaces an earlier one (the participant changed their mind).
+
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The questionnaire files' schema version.
+pub const SCHEMA: u32 = 1;
+
+/// One of the paper's five questions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Question {
+    /// 1 to 5, as the paper numbers them.
+    pub number: u8,
+    /// As the participant reads it.
+    pub text: &'static str,
+    /// For tables and figures.
+    pub short: &'static str,
+    /// Whether Grouped Mapping is among the choices (not for "when and why the mode switched":
+    /// Grouped Mapping switches only when the user presses X).
+    pub offers_grouped: bool,
+}
+
+/// The questions, in the order they are asked.
+pub const QUESTIONS: [Question; 5] = [
+    Question {
+        number: 1,
+        text: "Which method needed the least mental effort?",
+        short: "least effort",
+        offers_grouped: true,
+    },
+    Question {
+        number: 2,
+        text: "With which method was it easiest to complete the task?",
+        short: "easiest to complete",
+        offers_grouped: true,
+    },
+    Question {
+        number: 3,
+        text: "Which method needed the fewest corrections?",
+        short: "fewest corrections",
+        offers_grouped: true,
+    },
+    Question {
+        number: 4,
+        text: "With which method was it easiest to understand when and why the mode switched?",
+        short: "easiest to understand",
+        offers_grouped: false,
+    },
+    Question {
+        number: 5,
+        text: "Which method was the most satisfying?",
+        short: "most satisfying",
+        offers_grouped: true,
+    },
+];
+
+/// The question numbered `number`.
+pub fn question(number: u8) -> Option<&'static Question> {
+    QUESTIONS.iter().find(|q| q.number == number)
+}
+
+/// The method Grouped Mapping is known by in logs; the participant sees it by name.
+pub const GROUPED: &str = "grouped";
+
+/// A method as the participant knew it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Label {
+    /// "A", "B", … in the order the participant first used them, or "Grouped Mapping".
+    pub label: String,
+    pub method: String,
+}
+
+/// Neutral labels for `methods` in the order the participant first met them: A, B, C, … for
+/// the blind methods, Grouped Mapping by its name (it has its own button, so it was never
+/// hidden).
+pub fn labels(methods_in_order: &[String]) -> Vec<Label> {
+    let mut out: Vec<Label> = Vec::new();
+    let mut next = b'A';
+    for m in methods_in_order {
+        if out.iter().any(|l| &l.method == m) {
+            continue;
+        }
+        let label = if m == GROUPED {
+            "Grouped Mapping".to_string()
+        } else {
+            let l = (next as char).to_string();
+            next = next.saturating_add(1);
+            l
+        };
+        out.push(Label {
+            label,
+            method: m.clone(),
+        });
+    }
+    out
+}
+
+/// The choices for `question`: every label, less Grouped Mapping where it is not offered.
+pub fn choices<'a>(labels: &'a [Label], question: &Question) -> Vec<&'a Label> {
+    labels
+        .iter()
+        .filter(|l| question.offers_grouped || l.method != GROUPED)
+        .collect()
+}
+
+/// One line of a questionnaire file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "kebab-case")]
+pub enum QuestionnaireRecord {
+    QuestionnaireStart {
+        schema: u32,
+        participant: String,
+        task: String,
+        /// When it was asked (RFC 3339, UTC).
+        started: String,
+        labels: Vec<Label>,
+    },
+    Answer {
+        question: u8,
+        label: String,
+        method: String,
+    },
+    Comment {
+        text: String,
+    },
+    QuestionnaireEnd,
+}
+
+/// A questionnaire as read back: the last answer per question counts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Questionnaire {
+    pub file: PathBuf,
+    pub participant: String,
+    pub task: String,
+    /// When it was asked, as its start line says (RFC 3339, UTC).
+    pub started: String,
+    pub labels: Vec<Label>,
+    /// (question number, method) in question order, one per answered question.
+    pub answers: Vec<(u8, String)>,
+    pub comment: Option<String>,
+    /// It has its `questionnaire-end` line.
+    pub complete: bool,
+}
+
+/// Why a file is not a usable questionnaire.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum QuestionnaireError {
+    #[error("the first line is not a questionnaire-start record")]
+    NotAQuestionnaire,
+    #[error("schema {found} is newer than this lams reads ({SCHEMA})")]
+    Schema { found: u32 },
+    #[error("line {line}: {message}")]
+    Line { line: usize, message: String },
+}
+
+impl Questionnaire {
+    /// Reads a questionnaire file's text. A last line torn by a crash is left out; any other
+    /// line that does not parse, or an answer to no question or naming a method the key lacks,
+    /// is an error.
+    pub fn parse(file: &Path, text: &str) -> Result<Questionnaire, QuestionnaireError> {
+        let lines: Vec<&str> = text.lines().collect();
+        let mut records = Vec::new();
+        for (i, line) in lines.iter().enumerate() {
+            if line.trim().is_empty() {
+                continue;
+            }
+            match serde_json::from_str::<QuestionnaireRecord>(line) {
+                Ok(r) => records.push((i + 1, r)),
+                Err(_) if i + 1 == lines.len() && i > 0 => {} // torn last line
+                Err(e) if i == 0 => {
+                    let _ = e;
+                    return Err(QuestionnaireError::NotAQuestionnaire);
+                }
+                Err(e) => {
+                    return Err(QuestionnaireError::Line {
+                        line: i + 1,
+                        message: e.to_string(),
+                    });
+                }
+            }
+        }
+        let mut it = records.into_iter();
+        let Some((
+            _,
+            QuestionnaireRecord::QuestionnaireStart {
+                schema,
+                participant,
+                task,
+                started,
+                labels,
+            },
+        )) = it.next()
+        else {
+            return Err(QuestionnaireError::NotAQuestionnaire);
+        };
+        if schema > SCHEMA {
+            return Err(QuestionnaireError::Schema { found: schema });
+        }
+        let mut q = Questionnaire {
+            file: file.to_path_buf(),
+            participant,
+            task,
+            started,
+            labels,
+            answers: Vec::new(),
+            comment: None,
+            complete: false,
+        };
+        for (line, record) in it {
+            match record {
+                QuestionnaireRecord::Answer {
+                    question: n,
+                    method,
+                    ..
+                } => {
+                    if question(n).is_none() {
+                        return Err(QuestionnaireError::Line {
+                            line,
+                            message: format!("there is no question {n} (1 to 5)"),
+                        });
+                    }
+                    if !q.labels.iter().any(|l| l.method == method) {
+                        return Err(QuestionnaireError::Line {
+                            line,
+                            message: format!("\"{method}\" is not among the labelled methods"),
+                        });
+                    }
+                    q.answers.retain(|(k, _)| *k != n);
+                    q.answers.push((n, method));
+                }
+                QuestionnaireRecord::Comment { text } => q.comment = Some(text),
+                QuestionnaireRecord::QuestionnaireEnd => q.complete = true,
+                QuestionnaireRecord::QuestionnaireStart { .. } => {
+                    return Err(QuestionnaireError::Line {
+                        line,
+                        message: "a second questionnaire-start".into(),
+                    });
+                }
+            }
+        }
+        q.answers.sort_by_key(|(n, _)| *n);
+        Ok(q)
+    }
+}
+
+/// An open questionnaire file: each record is one whole line, flushed and synced at once.
+pub struct QuestionnaireLog {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl QuestionnaireLog {
+    /// Creates `questionnaire-<task>-<stamp>.jsonl` in `dir` (never replacing a file) and writes
+    /// its start line.
+    pub fn create(
+        dir: &Path,
+        participant: &str,
+        task: &str,
+        started: &str,
+        labels: &[Label],
+    ) -> std::io::Result<QuestionnaireLog> {
+        std::fs::create_dir_all(dir)?;
+        let stamp: String = started
+            .chars()
+            .filter(|c| c.is_ascii_alphanumeric())
+            .collect();
+        let mut n = 0;
+        let (file, path) = loop {
+            let name = if n == 0 {
+                format!("questionnaire-{task}-{stamp}.jsonl")
+            } else {
+                format!("questionnaire-{task}-{stamp}-{n}.jsonl")
+            };
+            let path = dir.join(name);
+            match std::fs::OpenOptions::new()
+                .append(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(f) => break (f, path),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && n < 1000 => n += 1,
+                Err(e) => return Err(e),
+            }
+        };
+        let mut log = QuestionnaireLog { file, path };
+        log.write(&QuestionnaireRecord::QuestionnaireStart {
+            schema: SCHEMA,
+            participant: participant.to_string(),
+            task: task.to_string(),
+            started: started.to_string(),
+            labels: labels.to_vec(),
+        })?;
+        Ok(log)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn write(&mut self, record: &QuestionnaireRecord) -> std::io::Result<()> {
+        let mut line = serde_json::to_string(record).map_err(std::io::Error::other)?;
+        line.push('\n');
+        self.file.write_all(line.as_bytes())?;
+        self.file.sync_data()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn methods(names: &[&str]) -> Vec<String> {
+        names.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn labels_follow_first_use_and_name_grouped_mapping() {
+        let l = labels(&methods(&[
+            "heuristic",
+            "grouped",
+            "lams",
+            "heuristic",
+            "static-llm",
+        ]));
+        let pairs: Vec<(&str, &str)> = l
+            .iter()
+            .map(|l| (l.label.as_str(), l.method.as_str()))
+            .collect();
+        assert_eq!(
+            pairs,
+            [
+                ("A", "heuristic"),
+                ("Grouped Mapping", "grouped"),
+                ("B", "lams"),
+                ("C", "static-llm")
+            ]
+        );
+        let q4 = question(4).unwrap();
+        assert_eq!(
+            choices(&l, q4).len(),
+            3,
+            "Grouped Mapping is not offered in question 4"
+        );
+        assert_eq!(choices(&l, question(1).unwrap()).len(), 4);
+    }
+
+    #[test]
+    fn a_written_questionnaire_reads_back_with_the_last_answer_per_question() {
+        let dir = tempfile::tempdir().unwrap();
+        let l = labels(&methods(&["lams", "grouped"]));
+        let mut log = QuestionnaireLog::create(
+            dir.path(),
+            "P01",
+            "water-pouring",
+            "2026-12-16T07:00:00Z",
+            &l,
+        )
+        .unwrap();
+        for (question, method) in [(1, "lams"), (2, "grouped"), (1, "grouped")] {
+            log.write(&QuestionnaireRecord::Answer {
+                question,
+                label: "x".into(),
+                method: method.into(),
+            })
+            .unwrap();
+        }
+        log.write(&QuestionnaireRecord::Comment {
+            text: "the first felt faster".into(),
+        })
+        .unwrap();
+        let path = log.path().to_path_buf();
+        drop(log);
+        let text = std::fs::read_to_string(&path).unwrap();
+        // A crash in the middle of the next line.
+        let torn = format!("{text}{{\"event\":\"ans");
+        let q = Questionnaire::parse(&path, &torn).unwrap();
+        assert_eq!(q.participant, "P01");
+        assert_eq!(
+            q.answers,
+            [(1, "grouped".to_string()), (2, "grouped".to_string())]
+        );
+        assert_eq!(q.comment.as_deref(), Some("the first felt faster"));
+        assert!(!q.complete);
+        // A second file for the same moment never replaces the first.
+        let again = QuestionnaireLog::create(
+            dir.path(),
+            "P01",
+            "water-pouring",
+            "2026-12-16T07:00:00Z",
+            &l,
+        )
+        .unwrap();
+        assert_ne!(again.path(), path);
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), text);
+    }
+
+    #[test]
+    fn bad_lines_are_errors_with_their_line() {
+        let start = r#"{"event":"questionnaire-start","schema":1,"participant":"P1","task":"t","started":"x","labels":[{"label":"A","method":"lams"}]}"#;
+        let p = Path::new("q.jsonl");
+        let e = Questionnaire::parse(
+            p,
+            &format!("{start}\n{{\"event\":\"answer\",\"question\":9,\"label\":\"A\",\"method\":\"lams\"}}\n"),
+        )
+        .unwrap_err();
+        assert_eq!(
+            e,
+            QuestionnaireError::Line {
+                line: 2,
+                message: "there is no question 9 (1 to 5)".into()
+            }
+        );
+        let e = Questionnaire::parse(
+            p,
+            &format!("{start}\n{{\"event\":\"answer\",\"question\":1,\"label\":\"B\",\"method\":\"memory\"}}\n{{\"event\":\"questionnaire-end\"}}\n"),
+        )
+        .unwrap_err();
+        assert!(matches!(e, QuestionnaireError::Line { line: 2, .. }), "{e}");
+        assert_eq!(
+            Questionnaire::parse(p, "{\"event\":\"log-start\"}\n").unwrap_err(),
+            QuestionnaireError::NotAQuestionnaire
+        );
+        assert_eq!(
+            Questionnaire::parse(p, "").unwrap_err(),
+            QuestionnaireError::NotAQuestionnaire
+        );
+    }
+}
