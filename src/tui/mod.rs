@@ -2,6 +2,7 @@
 
 mod help;
 mod mode_map;
+pub mod questionnaire;
 mod render;
 pub mod rule_editor;
 pub mod setup_form;
