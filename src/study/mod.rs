@@ -6,4 +6,5 @@ pub mod lockstep;
 pub mod participant;
 pub mod plan;
 pub mod questionnaire;
+pub mod schedule;
 pub mod shadow;
