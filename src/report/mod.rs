@@ -26,6 +26,7 @@ pub mod glmm;
 pub mod log;
 pub mod multinomial;
 pub mod preferences;
+pub mod rotation;
 pub mod stats;
 pub mod table;
 
@@ -339,6 +340,7 @@ pub const OUTPUTS: &[&str] = &[
     "switches.svg",
     "switches.png",
     "stats.csv",
+    "rotation.csv",
     "glmm.csv",
     "glmm.R",
     "preferences.csv",
@@ -390,6 +392,13 @@ pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSum
         markdown.push('\n');
         markdown.push_str(&stats::render_stats_markdown(tests));
     }
+    let rotations = rotation::aggregate(&trials, |t| {
+        std::fs::read(&t.file)
+            .ok()
+            .map(|b| rotation::count_log(&String::from_utf8_lossy(&b)))
+    });
+    markdown.push('\n');
+    markdown.push_str(&rotation::render_markdown(&rotations));
     let preferences = preferences::aggregate(&questionnaires);
     if !preferences.is_empty() {
         markdown.push('\n');
@@ -429,6 +438,7 @@ pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSum
     if let Some(tests) = &tests {
         write("stats.csv", stats::render_stats_csv(tests).as_bytes())?;
     }
+    write("rotation.csv", rotation::render_csv(&rotations).as_bytes())?;
     write("glmm.csv", glmm::render_csv(&trials).as_bytes())?;
     write("glmm.R", glmm::SCRIPT.as_bytes())?;
     if !preferences.is_empty() {
