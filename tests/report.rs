@@ -24,7 +24,7 @@ fn fixtures() -> PathBuf {
 }
 
 fn table() -> StudyTable {
-    let (trials, _, _) = read_logs(&fixtures()).unwrap();
+    let trials = read_logs(&fixtures()).unwrap().trials;
     StudyTable::aggregate(&trials)
 }
 
@@ -34,7 +34,8 @@ fn close(a: f64, b: f64) -> bool {
 
 #[test]
 fn the_fixture_folder_gives_the_known_table() {
-    let (trials, skipped, warnings) = read_logs(&fixtures()).unwrap();
+    let read = read_logs(&fixtures()).unwrap();
+    let (trials, skipped, warnings) = (read.trials, read.skipped, read.warnings);
     assert_eq!(trials.len(), 45);
     assert_eq!(skipped, 1, "{warnings:?}");
     let table = StudyTable::aggregate(&trials);
@@ -507,7 +508,7 @@ fn holm_on_known_p_values() {
 
 #[test]
 fn fixture_tests_pair_by_participant_and_correct_per_task_and_trial() {
-    let (trials, _, _) = read_logs(&fixtures()).unwrap();
+    let trials = read_logs(&fixtures()).unwrap().trials;
     let tests = pairwise_tests(&trials);
     // book: 1 pair × 3 trials; water: 3 pairs × 3 trials.
     assert_eq!(tests.len(), 12);
@@ -537,7 +538,7 @@ fn fixture_tests_pair_by_participant_and_correct_per_task_and_trial() {
 
 #[test]
 fn the_stats_table_is_as_reviewed() {
-    let (trials, _, _) = read_logs(&fixtures()).unwrap();
+    let trials = read_logs(&fixtures()).unwrap().trials;
     insta::assert_snapshot!(lams::report::stats::render_stats_markdown(&pairwise_tests(
         &trials
     )));
@@ -650,9 +651,10 @@ fn a_trial_logged_twice_is_counted_once_with_a_warning() {
     std::fs::copy(&original, logs.path().join("a.jsonl")).unwrap();
     std::fs::copy(&original, logs.path().join("b/c/again.jsonl")).unwrap();
     std::fs::write(logs.path().join("b/ignored.json"), "{}").unwrap();
-    let (trials, _, _) = read_logs(&logs.path().join("a.jsonl")).unwrap();
+    let trials = read_logs(&logs.path().join("a.jsonl")).unwrap().trials;
     assert_eq!(trials.len(), 1, "a single file is a folder of one log");
-    let (trials, skipped, warnings) = read_logs(logs.path()).unwrap();
+    let read = read_logs(logs.path()).unwrap();
+    let (trials, skipped, warnings) = (read.trials, read.skipped, read.warnings);
     assert_eq!((trials.len(), skipped), (1, 1));
     assert!(trials[0].file.ends_with("a.jsonl"));
     assert!(warnings[0].file.ends_with("b/c/again.jsonl"));

@@ -37,7 +37,6 @@ pub use table::{StudyTable, Summary, render_csv, render_markdown, render_trials_
 
 use crate::study::questionnaire::Questionnaire;
 use std::fmt;
-use std::io::Read as _;
 use std::path::{Path, PathBuf};
 
 /// Something in a log that the report worked around.
@@ -136,6 +135,8 @@ pub struct ReportSummary {
     pub trials: usize,
     /// Files skipped whole (not a log, unreadable, duplicate trial).
     pub skipped: usize,
+    /// Logs of trials that were run again (their repeats count instead).
+    pub repeated: usize,
     pub warnings: Vec<LogWarning>,
     /// Files written, in order.
     pub written: Vec<PathBuf>,
@@ -162,6 +163,13 @@ impl fmt::Display for ReportSummary {
                 n => format!(", {n} files skipped"),
             }
         )?;
+        if self.repeated > 0 {
+            writeln!(
+                f,
+                "{} repeated trial log(s) not counted: their repeats are",
+                self.repeated
+            )?;
+        }
         if self.png_font.is_none() {
             writeln!(
                 f,
@@ -222,18 +230,88 @@ pub fn find_logs(dir: &Path) -> Result<(Vec<PathBuf>, Vec<LogWarning>), ReportEr
     Ok((files, warnings))
 }
 
+/// What a `.jsonl` file under the logs folder is.
+enum LogKind {
+    /// A trial's session log, to count.
+    Trial,
+    /// A session log whose trial was run again (`trial-repeated`): the repeat counts.
+    Repeated,
+    /// A study's record of a skipped trial (`trial-skipped`): no trial in it.
+    Skipped,
+    /// A preference questionnaire.
+    Questionnaire,
+}
+
+/// Classifies a file by its first line and its study marks.
+fn log_kind(text: &str) -> LogKind {
+    let event = |line: &str| {
+        serde_json::from_str::<serde_json::Value>(line)
+            .ok()
+            .and_then(|v| v["event"].as_str().map(str::to_string))
+    };
+    if text
+        .lines()
+        .next()
+        .and_then(event)
+        .is_some_and(|e| e == "questionnaire-start")
+    {
+        return LogKind::Questionnaire;
+    }
+    // The marks are whole lines the study runner appends; a cheap test first.
+    let marked = |mark: &str| {
+        text.contains(mark)
+            && text
+                .lines()
+                .filter(|l| l.contains(mark))
+                .any(|l| event(l).is_some_and(|e| mark.contains(e.as_str())))
+    };
+    if marked("\"trial-skipped\"") {
+        LogKind::Skipped
+    } else if marked("\"trial-repeated\"") {
+        LogKind::Repeated
+    } else {
+        LogKind::Trial
+    }
+}
+
+/// Every trial log under `dir`: what `read_logs` found.
+pub struct LogsRead {
+    pub trials: Vec<TrialRecord>,
+    /// Files skipped whole (not a log, unreadable, duplicate trial).
+    pub skipped: usize,
+    /// Logs of trials that were run again, not counted.
+    pub repeated: usize,
+    pub warnings: Vec<LogWarning>,
+}
+
 /// Reads every log under `dir`. Unusable files and duplicate trials (same participant, task,
-/// trial and method: the first file in path order is kept) become warnings.
-pub fn read_logs(dir: &Path) -> Result<(Vec<TrialRecord>, usize, Vec<LogWarning>), ReportError> {
+/// trial and method: the first file in path order is kept) become warnings. Logs marked
+/// repeated, skip records and questionnaires are not trials.
+pub fn read_logs(dir: &Path) -> Result<LogsRead, ReportError> {
     let (files, mut warnings) = find_logs(dir)?;
     let mut trials: Vec<TrialRecord> = Vec::new();
     let mut skipped = 0;
+    let mut repeated = 0;
     for file in files {
-        if is_questionnaire(&file) {
-            continue;
-        }
-        match read_log(&file) {
-            Ok((record, mut w)) => {
+        let parsed = std::fs::read(&file)
+            .map_err(|source| ReportError::Read {
+                path: file.clone(),
+                source,
+            })
+            .and_then(|bytes| {
+                let text = String::from_utf8_lossy(&bytes);
+                match log_kind(&text) {
+                    LogKind::Trial => parse_log(&file, &text).map(Some),
+                    LogKind::Repeated => {
+                        repeated += 1;
+                        Ok(None)
+                    }
+                    LogKind::Skipped | LogKind::Questionnaire => Ok(None),
+                }
+            });
+        match parsed {
+            Ok(None) => {}
+            Ok(Some((record, mut w))) => {
                 warnings.append(&mut w);
                 let same = |t: &&TrialRecord| {
                     t.id.participant == record.id.participant
@@ -281,21 +359,12 @@ pub fn read_logs(dir: &Path) -> Result<(Vec<TrialRecord>, usize, Vec<LogWarning>
             }
         }
     }
-    Ok((trials, skipped, warnings))
-}
-
-/// Whether `file` starts like a questionnaire file (they sit beside the session logs).
-fn is_questionnaire(file: &Path) -> bool {
-    use std::io::BufRead;
-    let Ok(f) = std::fs::File::open(file) else {
-        return false;
-    };
-    let mut first = String::new();
-    let _ = std::io::BufReader::new(f)
-        .take(64 * 1024)
-        .read_line(&mut first);
-    serde_json::from_str::<serde_json::Value>(&first)
-        .is_ok_and(|v| v["event"] == "questionnaire-start")
+    Ok(LogsRead {
+        trials,
+        skipped,
+        repeated,
+        warnings,
+    })
 }
 
 /// Every questionnaire under `dir` (each participant's latest per task counts); unreadable
@@ -306,18 +375,15 @@ pub fn read_questionnaires(
     let (files, _) = find_logs(dir)?;
     let mut found = Vec::new();
     let mut warnings = Vec::new();
-    for file in files.into_iter().filter(|f| is_questionnaire(f)) {
-        let text = match std::fs::read_to_string(&file) {
-            Ok(t) => t,
-            Err(e) => {
-                warnings.push(LogWarning {
-                    file,
-                    line: None,
-                    message: format!("cannot read: {e}; skipped"),
-                });
-                continue;
-            }
+    for file in files {
+        // Unreadable files are warned about by `read_logs`.
+        let Ok(bytes) = std::fs::read(&file) else {
+            continue;
         };
+        let text = String::from_utf8_lossy(&bytes);
+        if !matches!(log_kind(&text), LogKind::Questionnaire) {
+            continue;
+        }
         match Questionnaire::parse(&file, &text) {
             Ok(q) => found.push(q),
             Err(e) => warnings.push(LogWarning {
@@ -358,7 +424,12 @@ pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSum
             height: opts.height,
         });
     }
-    let (trials, skipped, mut warnings) = read_logs(logs)?;
+    let LogsRead {
+        trials,
+        skipped,
+        repeated,
+        mut warnings,
+    } = read_logs(logs)?;
     let (questionnaires, mut q_warnings) = read_questionnaires(logs)?;
     warnings.append(&mut q_warnings);
     if trials.is_empty() {
@@ -457,6 +528,7 @@ pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSum
     Ok(ReportSummary {
         trials: trials.len(),
         skipped,
+        repeated,
         warnings,
         written,
         png_font,
