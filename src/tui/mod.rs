@@ -6,6 +6,7 @@ pub mod questionnaire;
 mod render;
 pub mod rule_editor;
 pub mod setup_form;
+pub mod study_screen;
 pub mod theme;
 pub mod view;
 

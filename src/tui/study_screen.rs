@@ -1,0 +1,318 @@
+//! The experimenter's screen between the trials of a study: who and what comes next, how far
+//! the participant is, what happened to the trials before, and the keys to start the next
+//! trial, repeat the last one, skip the next one with a reason, bring the arm back to the start
+//! pose, or pause the study. The method is shown only when the screen is not blind.
+
+use crate::study::schedule::{ScheduledTrial, TrialStatus};
+use crate::tui::theme::Theme;
+use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+use ratatui::Frame;
+use ratatui::layout::Rect;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{Block, BorderType, Clear, Paragraph};
+
+/// What the experimenter chose.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum StudyChoice {
+    Nothing,
+    /// Run the next trial.
+    Start,
+    /// Run the last settled trial again (its log is kept and marked repeated).
+    RepeatLast,
+    /// Skip the next trial, for this reason.
+    Skip(String),
+    /// The hold-to-run key for bringing the arm to the start pose: held (true) or let go.
+    Home(bool),
+    /// Stop here; the same command resumes.
+    Pause,
+}
+
+/// Longest skip reason kept.
+const MAX_REASON: usize = 200;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct StudyScreen {
+    schedule: Vec<ScheduledTrial>,
+    status: Vec<TrialStatus>,
+    /// Whether the method names are hidden (the participant can see this screen).
+    pub blind: bool,
+    /// Typing a skip reason.
+    reason: Option<String>,
+    /// A line about the arm (e.g. "at the start pose", "2.4 cm from the start").
+    pub arm: String,
+}
+
+impl StudyScreen {
+    pub fn new(schedule: Vec<ScheduledTrial>, status: Vec<TrialStatus>, blind: bool) -> Self {
+        StudyScreen {
+            schedule,
+            status,
+            blind,
+            reason: None,
+            arm: String::new(),
+        }
+    }
+
+    /// The trial that runs on Start.
+    pub fn next(&self) -> Option<&ScheduledTrial> {
+        crate::study::schedule::next(&self.status).and_then(|i| self.schedule.get(i))
+    }
+
+    /// The last settled trial before the next one (what Repeat runs again).
+    pub fn last_settled(&self) -> Option<&ScheduledTrial> {
+        let end = crate::study::schedule::next(&self.status).unwrap_or(self.status.len());
+        (0..end)
+            .rev()
+            .find(|i| self.status[*i].is_settled())
+            .map(|i| &self.schedule[i])
+    }
+
+    pub fn settled(&self) -> usize {
+        self.status.iter().filter(|s| s.is_settled()).count()
+    }
+
+    pub fn key(&mut self, key: KeyEvent) -> StudyChoice {
+        if let Some(reason) = self.reason.as_mut() {
+            match key.code {
+                KeyCode::Enter if !reason.trim().is_empty() => {
+                    let r = reason.trim().to_string();
+                    self.reason = None;
+                    return StudyChoice::Skip(r);
+                }
+                KeyCode::Esc => self.reason = None,
+                KeyCode::Backspace => {
+                    reason.pop();
+                }
+                KeyCode::Char(c)
+                    if !key.modifiers.contains(KeyModifiers::CONTROL)
+                        && !c.is_control()
+                        && reason.chars().count() < MAX_REASON =>
+                {
+                    reason.push(c)
+                }
+                _ => {}
+            }
+            return StudyChoice::Nothing;
+        }
+        let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
+        match key.code {
+            KeyCode::Char('c') if ctrl => StudyChoice::Pause,
+            KeyCode::Enter if self.next().is_some() => StudyChoice::Start,
+            KeyCode::Char('r') if self.last_settled().is_some() => StudyChoice::RepeatLast,
+            KeyCode::Char('s') if self.next().is_some() => {
+                self.reason = Some(String::new());
+                StudyChoice::Nothing
+            }
+            KeyCode::Char('h') => StudyChoice::Home(true),
+            KeyCode::Char('b') => {
+                self.blind = !self.blind;
+                StudyChoice::Nothing
+            }
+            KeyCode::Char('q') | KeyCode::Esc => StudyChoice::Pause,
+            _ => StudyChoice::Nothing,
+        }
+    }
+
+    fn method<'a>(&self, t: &'a ScheduledTrial) -> &'a str {
+        if self.blind && t.method != crate::study::questionnaire::GROUPED {
+            "(hidden)"
+        } else {
+            &t.method
+        }
+    }
+
+    pub fn render(&self, theme: &Theme, frame: &mut Frame) {
+        let area = frame.area();
+        frame.render_widget(Block::new().style(theme.base()), area);
+        if area.width < 4 || area.height < 3 {
+            return;
+        }
+        let w = area.width.min(76);
+        let h = area.height.min(20);
+        let rect = Rect::new(
+            area.x + (area.width - w) / 2,
+            area.y + (area.height - h) / 2,
+            w,
+            h,
+        );
+        let total = self.schedule.len();
+        let mut lines = vec![Line::raw("")];
+        match self.next() {
+            Some(t) => {
+                let per_trial = self
+                    .schedule
+                    .iter()
+                    .filter(|o| o.task == t.task && o.trial == t.trial)
+                    .count();
+                lines.push(Line::from(vec![
+                    Span::styled("  next  ", theme.muted()),
+                    Span::styled(
+                        format!(
+                            "{} · {} · layout {} · trial {} · method {} ({} of {per_trial})",
+                            t.participant,
+                            t.task,
+                            t.layout,
+                            t.trial,
+                            self.method(t),
+                            t.position
+                        ),
+                        theme.accent(),
+                    ),
+                ]));
+                lines.push(Line::from(vec![
+                    Span::styled("  trial ", theme.muted()),
+                    Span::raw(format!("{} of {total}", t.number)),
+                ]));
+            }
+            None => lines.push(Line::styled(
+                format!("  The study is complete: {total} of {total} trials."),
+                theme.ok(),
+            )),
+        }
+        lines.push(Line::from(vec![
+            Span::styled("  done  ", theme.muted()),
+            Span::raw(format!("{} of {total}", self.settled())),
+        ]));
+        if !self.arm.is_empty() {
+            lines.push(Line::from(vec![
+                Span::styled("  arm   ", theme.muted()),
+                Span::raw(self.arm.clone()),
+            ]));
+        }
+        lines.push(Line::raw(""));
+        // The trials just before the next one, and what became of them.
+        let end = crate::study::schedule::next(&self.status).unwrap_or(self.status.len());
+        for i in end.saturating_sub(3)..end {
+            let t = &self.schedule[i];
+            let what = match &self.status[i] {
+                TrialStatus::Done { .. } => "done".to_string(),
+                TrialStatus::Skipped { reason, .. } => format!("skipped: {reason}"),
+                TrialStatus::Interrupted { .. } => "interrupted".into(),
+                TrialStatus::Pending => "pending".into(),
+            };
+            lines.push(Line::styled(
+                format!(
+                    "  {:>3}. {} trial {} {:<16} {what}",
+                    t.number,
+                    t.task,
+                    t.trial,
+                    self.method(t)
+                ),
+                theme.muted(),
+            ));
+        }
+        if let Some(TrialStatus::Interrupted { .. }) = self.status.get(end) {
+            lines.push(Line::styled(
+                "  The next trial was interrupted: it runs again, its old log is kept.",
+                theme.warning(),
+            ));
+        }
+        lines.push(Line::raw(""));
+        match &self.reason {
+            Some(r) => {
+                lines.push(Line::styled("  Why skip it?", theme.accent()));
+                lines.push(Line::raw(format!("  {r}▏")));
+                lines.push(Line::styled("  Enter skip  Esc back", theme.muted()));
+            }
+            None => lines.push(Line::styled(
+                "  Enter start  r repeat last  s skip  h (hold) arm to start  b blind  q pause",
+                theme.muted(),
+            )),
+        }
+        let block = Block::bordered()
+            .border_type(BorderType::Rounded)
+            .border_style(theme.border())
+            .title(Line::styled(" Study ", theme.accent()));
+        frame.render_widget(Clear, rect);
+        frame.render_widget(Paragraph::new(lines).block(block), rect);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::study::plan::plan;
+    use crate::study::schedule::{StudyTask, schedule};
+
+    fn screen(status_of: impl Fn(usize) -> TrialStatus) -> StudyScreen {
+        let methods: Vec<String> = ["lams", "static-llm", "heuristic", "grouped"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let rows = plan(&methods, 4, 3);
+        let tasks = [StudyTask {
+            name: "water-pouring".into(),
+            layouts: vec![0, 1, 2],
+        }];
+        let s = schedule(&rows, "P02", &tasks).unwrap();
+        let status = (0..s.len()).map(status_of).collect();
+        StudyScreen::new(s, status, true)
+    }
+
+    fn key(code: KeyCode) -> KeyEvent {
+        KeyEvent::new(code, KeyModifiers::NONE)
+    }
+
+    fn text(s: &StudyScreen, w: u16, h: u16) -> String {
+        let mut t = ratatui::Terminal::new(ratatui::backend::TestBackend::new(w, h)).unwrap();
+        t.draw(|f| s.render(&Theme::default(), f)).unwrap();
+        let buf = t.backend().buffer().clone();
+        buf.content().iter().map(|c| c.symbol()).collect()
+    }
+
+    #[test]
+    fn keys_start_repeat_skip_and_pause() {
+        let mut s = screen(|i| {
+            if i < 2 {
+                TrialStatus::Done { file: "x".into() }
+            } else {
+                TrialStatus::Pending
+            }
+        });
+        assert_eq!(s.next().unwrap().number, 3);
+        assert_eq!(s.last_settled().unwrap().number, 2);
+        assert_eq!(s.key(key(KeyCode::Enter)), StudyChoice::Start);
+        assert_eq!(s.key(key(KeyCode::Char('r'))), StudyChoice::RepeatLast);
+        assert_eq!(s.key(key(KeyCode::Char('s'))), StudyChoice::Nothing);
+        assert_eq!(
+            s.key(key(KeyCode::Enter)),
+            StudyChoice::Nothing,
+            "a reason is needed"
+        );
+        for c in "arm fault".chars() {
+            s.key(key(KeyCode::Char(c)));
+        }
+        assert_eq!(
+            s.key(key(KeyCode::Enter)),
+            StudyChoice::Skip("arm fault".into())
+        );
+        assert_eq!(s.key(key(KeyCode::Char('q'))), StudyChoice::Pause);
+        assert_eq!(s.key(key(KeyCode::Char('h'))), StudyChoice::Home(true));
+    }
+
+    #[test]
+    fn the_blind_screen_hides_the_method_but_grouped_mapping() {
+        let mut s = screen(|_| TrialStatus::Pending);
+        let next_method = s.next().unwrap().method.clone();
+        let blind = text(&s, 80, 24);
+        assert!(blind.contains("trial 1 of 12"), "{blind}");
+        if next_method != "grouped" {
+            assert!(!blind.contains(&next_method), "{blind}");
+            assert!(blind.contains("(hidden)"));
+        }
+        s.key(key(KeyCode::Char('b')));
+        assert!(text(&s, 80, 24).contains(&next_method));
+        // Any size draws.
+        for (w, h) in [(0, 0), (3, 2), (10, 5), (200, 60)] {
+            text(&s, w, h);
+        }
+    }
+
+    #[test]
+    fn a_finished_study_offers_no_start() {
+        let mut s = screen(|_| TrialStatus::Done { file: "x".into() });
+        assert!(s.next().is_none());
+        assert_eq!(s.key(key(KeyCode::Enter)), StudyChoice::Nothing);
+        assert!(text(&s, 80, 24).contains("The study is complete"));
+    }
+}
