@@ -3,6 +3,7 @@
 
 pub mod action;
 pub mod grounding;
+pub mod homing;
 pub mod learning;
 pub mod pose;
 pub mod prompt;
