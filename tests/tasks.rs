@@ -5,7 +5,7 @@ use lams::core::Action;
 use lams::core::action::Motion;
 use lams::core::pose::Pose;
 use lams::core::scene::{Condition, GraspTolerance, Scene, SceneEvent};
-use lams::store::{Task, TaskError};
+use lams::core::task::{Task, TaskError};
 use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
 

@@ -1,5 +1,5 @@
-//! Plain types and pure functions of teleoperation: actions, modes, velocities, poses and the
-//! scene. No I/O and no async here; most unit tests live in this module.
+//! Plain types and pure functions of teleoperation: actions, modes, velocities, poses, the
+//! scene and the task model. No I/O and no async here; most unit tests live in this module.
 
 pub mod action;
 pub mod grounding;
@@ -8,6 +8,7 @@ pub mod pose;
 pub mod prompt;
 pub mod scene;
 pub mod selection;
+pub mod task;
 pub mod twist;
 
 pub use action::{Action, Direction, GROUPED_MODES, Mode};
@@ -42,5 +43,47 @@ impl Initiator {
     /// Whether the user made this change (it counts as a manual switch).
     pub fn is_user(self) -> bool {
         matches!(self, Initiator::Manual | Initiator::Grouped)
+    }
+}
+
+/// A place in a text file (a task, theme or config file), both counted from 1, columns in
+/// characters: what an error message shows after the file name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LineCol {
+    pub line: usize,
+    pub column: usize,
+}
+
+impl LineCol {
+    /// The line and column of a byte offset into `text` (a TOML error's span start). An offset
+    /// inside a character or past the end still gives a place, so a bad span cannot panic.
+    pub fn of(text: &str, offset: usize) -> LineCol {
+        let mut offset = offset.min(text.len());
+        while !text.is_char_boundary(offset) {
+            offset -= 1;
+        }
+        let before = &text[..offset];
+        let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+        LineCol {
+            line: before.matches('\n').count() + 1,
+            column: before[line_start..].chars().count() + 1,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_col_counts_lines_and_characters() {
+        let text = "a = 1\nbé = 2\n";
+        assert_eq!(LineCol::of(text, 0), LineCol { line: 1, column: 1 });
+        assert_eq!(LineCol::of(text, 6), LineCol { line: 2, column: 1 });
+        // 'é' is two bytes but one column.
+        assert_eq!(LineCol::of(text, 9), LineCol { line: 2, column: 3 });
+        // Inside a character or past the end still gives a place.
+        assert_eq!(LineCol::of(text, 8), LineCol { line: 2, column: 2 });
+        assert_eq!(LineCol::of(text, 999), LineCol { line: 3, column: 1 });
     }
 }

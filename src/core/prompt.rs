@@ -1,37 +1,37 @@
 //! The prompt templates (`prompts/*.md`) and how they are filled: the mode-prediction prompt
-//! `[l_pre, l_rule, l_pose]` and the rule-writing prompt. Templates are embedded and can be
-//! overridden by files of the same name in `<config dir>/prompts/`.
+//! `[l_pre, l_rule, l_pose]` and the rule-writing prompt. The templates are embedded; the
+//! user's replacements in `<config dir>/prompts/` are read by `store` (`Prompts::load`, in
+//! `store::assets`) and handed in as text.
 
 use crate::core::action::{Action, Direction};
 use crate::core::grounding::{GroundingConfig, Style};
 pub use crate::core::learning::Example;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::Path;
 
-/// The templates, by file name.
-const BUILTIN: [(&str, &str); 6] = [
-    ("predict.md", include_str!("../../prompts/predict.md")),
+/// The extension of a template's file: `prompts/<name>.md`.
+pub const TEMPLATE_EXT: &str = "md";
+
+/// The templates, by name (the file name without `.md`).
+pub const TEMPLATES: [(&str, &str); 6] = [
+    ("predict", include_str!("../../prompts/predict.md")),
     (
-        "legend-phrases.md",
+        "legend-phrases",
         include_str!("../../prompts/legend-phrases.md"),
     ),
     (
-        "legend-numbers.md",
+        "legend-numbers",
         include_str!("../../prompts/legend-numbers.md"),
     ),
     (
-        "rules-header.md",
+        "rules-header",
         include_str!("../../prompts/rules-header.md"),
     ),
     (
-        "examples-header.md",
+        "examples-header",
         include_str!("../../prompts/examples-header.md"),
     ),
-    (
-        "rule-writer.md",
-        include_str!("../../prompts/rule-writer.md"),
-    ),
+    ("rule-writer", include_str!("../../prompts/rule-writer.md")),
 ];
 
 /// A chat prompt: the system part is the stable prefix (instructions, then rules), the user
@@ -89,33 +89,24 @@ pub struct Prompts {
 impl Prompts {
     pub fn builtin() -> Prompts {
         Prompts {
-            templates: BUILTIN.iter().map(|(n, t)| (*n, t.to_string())).collect(),
+            templates: TEMPLATES.iter().map(|(n, t)| (*n, t.to_string())).collect(),
         }
     }
 
-    /// The built-ins, each replaced by `<config_dir>/prompts/<name>` where that file exists.
-    pub fn load(config_dir: Option<&Path>) -> Result<Prompts, PromptError> {
+    /// The built-ins with some replaced by name (the user's files, which `store` reads), then
+    /// checked: a broken template fails at start-up, not at the first prediction. A name that
+    /// is not a template's is ignored.
+    pub fn with_overrides(
+        overrides: impl IntoIterator<Item = (&'static str, String)>,
+    ) -> Result<Prompts, PromptError> {
         let mut p = Prompts::builtin();
-        if let Some(dir) = config_dir {
-            for (name, _) in BUILTIN {
-                let path = dir.join("prompts").join(name);
-                if path.exists() {
-                    let text =
-                        std::fs::read_to_string(&path).map_err(|source| PromptError::Read {
-                            path: path.display().to_string(),
-                            source,
-                        })?;
-                    p.templates.insert(name, text);
-                }
+        for (name, text) in overrides {
+            if let Some(template) = p.templates.get_mut(name) {
+                *template = text;
             }
         }
-        // Fail at start-up, not at the first prediction.
         p.check()?;
         Ok(p)
-    }
-
-    pub fn names() -> impl Iterator<Item = &'static str> {
-        BUILTIN.iter().map(|(n, _)| *n)
     }
 
     /// Renders every template with sample values, so a broken override is found early.
@@ -152,8 +143,8 @@ impl Prompts {
         state: &str,
     ) -> Result<Prompt, PromptError> {
         let legend_name = match style {
-            Style::Phrases => "legend-phrases.md",
-            Style::Numbers => "legend-numbers.md",
+            Style::Phrases => "legend-phrases",
+            Style::Numbers => "legend-numbers",
         };
         let close_cm = fmt_num(grounding.close_cm);
         let close_deg = fmt_num(grounding.close_deg);
@@ -169,7 +160,7 @@ impl Prompts {
             ],
         )?;
         let mut system = self.fill(
-            "predict.md",
+            "predict",
             &[
                 ("state_legend", legend.trim_end()),
                 ("groups", &groups_text()),
@@ -183,14 +174,13 @@ impl Prompts {
                 .map(|(i, r)| format!("{}. {}", i + 1, r.trim()))
                 .collect();
             system.push('\n');
-            system.push_str(&self.fill("rules-header.md", &[("rules", &list.join("\n"))])?);
+            system.push_str(&self.fill("rules-header", &[("rules", &list.join("\n"))])?);
         }
         if !examples.is_empty() {
             system.push('\n');
-            system.push_str(&self.fill(
-                "examples-header.md",
-                &[("examples", &examples_text(examples))],
-            )?);
+            system.push_str(
+                &self.fill("examples-header", &[("examples", &examples_text(examples))])?,
+            );
         }
         Ok(Prompt {
             system: system.trim_end().to_string() + "\n",
@@ -207,7 +197,7 @@ impl Prompts {
         max_rules: usize,
     ) -> Result<Prompt, PromptError> {
         let system = self.fill(
-            "rule-writer.md",
+            "rule-writer",
             &[
                 ("groups", &groups_text()),
                 ("max_rules", &max_rules.to_string()),
@@ -295,8 +285,10 @@ pub fn examples_text(examples: &[Example]) -> String {
         .join("\n")
 }
 
-/// Replaces each `{{name}}` with its value; any other placeholder is an error.
+/// Replaces each `{{name}}` with its value; any other placeholder is an error, which names the
+/// template by its file (`rules-header.md`), as the user knows it.
 fn fill(name: &str, template: &str, vars: &[(&str, &str)]) -> Result<String, PromptError> {
+    let file = || format!("{name}.{TEMPLATE_EXT}");
     let mut out = String::with_capacity(template.len() + 256);
     let mut rest = template;
     while let Some(start) = rest.find("{{") {
@@ -304,13 +296,13 @@ fn fill(name: &str, template: &str, vars: &[(&str, &str)]) -> Result<String, Pro
         let after = &rest[start + 2..];
         let end = after
             .find("}}")
-            .ok_or_else(|| PromptError::Unclosed { name: name.into() })?;
+            .ok_or_else(|| PromptError::Unclosed { name: file() })?;
         let key = after[..end].trim();
         match vars.iter().find(|(k, _)| *k == key) {
             Some((_, v)) => out.push_str(v),
             None => {
                 return Err(PromptError::UnknownPlaceholder {
-                    name: name.into(),
+                    name: file(),
                     placeholder: key.into(),
                     known: vars.iter().map(|(k, _)| *k).collect::<Vec<_>>().join(", "),
                 });
@@ -423,7 +415,7 @@ mod tests {
         let v: serde_json::Value = serde_json::from_str(&ex.answer()).unwrap();
         assert_eq!(v["Group 3"], "C: Yaw left");
         // No template uses another name for an action ("Rotate up" and the like).
-        for (name, text) in BUILTIN {
+        for (name, text) in TEMPLATES {
             for wrong in ["Rotate", "rotate up", "Turn left", "Increase"] {
                 assert!(!text.contains(wrong), "{name} says {wrong}");
             }
@@ -431,15 +423,9 @@ mod tests {
     }
 
     #[test]
-    fn overrides_replace_templates_by_name_and_bad_ones_are_refused() {
-        let dir = tempfile::tempdir().unwrap();
-        std::fs::create_dir_all(dir.path().join("prompts")).unwrap();
-        std::fs::write(
-            dir.path().join("prompts/rules-header.md"),
-            "House rules:\n{{rules}}\n",
-        )
-        .unwrap();
-        let p = Prompts::load(Some(dir.path())).unwrap();
+    fn an_override_replaces_its_template_and_a_broken_one_is_named_by_its_file() {
+        let p = Prompts::with_overrides([("rules-header", "House rules:\n{{rules}}\n".into())])
+            .unwrap();
         let pred = p
             .prediction(
                 Style::Phrases,
@@ -449,24 +435,21 @@ mod tests {
                 "S",
             )
             .unwrap();
-        assert!(pred.system.contains("House rules:\n1. R"));
-        std::fs::write(
-            dir.path().join("prompts/rules-header.md"),
-            "Rules: {{rulez}}",
-        )
-        .unwrap();
-        let e = Prompts::load(Some(dir.path())).unwrap_err().to_string();
         assert!(
-            e.contains("rules-header.md") && e.contains("rulez") && e.contains("known here: rules"),
-            "{e}"
+            pred.system.contains("House rules:\n1. R"),
+            "{}",
+            pred.system
         );
-        std::fs::write(dir.path().join("prompts/rules-header.md"), "Rules: {{rules").unwrap();
-        assert!(
-            Prompts::load(Some(dir.path()))
-                .unwrap_err()
-                .to_string()
-                .contains("not closed")
+        let e = Prompts::with_overrides([("rules-header", "Rules: {{rulez}}".into())])
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "prompt template rules-header.md: unknown placeholder {{rulez}}; known here: rules"
         );
+        // Only templates are replaced.
+        let p = Prompts::with_overrides([("nonsense", "{{x}}".into())]).unwrap();
+        assert_eq!(p.templates.len(), TEMPLATES.len());
     }
 
     #[test]

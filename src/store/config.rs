@@ -4,10 +4,10 @@
 use crate::arm::kortex::KortexConfig;
 use crate::arm::safety::SafetyConfig;
 use crate::arm::sim::SimConfig;
+use crate::core::LineCol;
 use crate::core::{Speeds, StickResponse};
 use crate::llm::LlmConfig;
 use crate::session::methods::lams::LamsConfig;
-use crate::store::LineCol;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Duration;

@@ -1,12 +1,11 @@
-//! The files lams reads and writes: task definitions so far; rule and example files, session
-//! logs and config belong here too.
+//! The files lams reads and writes: task files, themes and prompt templates (built in, or
+//! the user's in the config dir), rule and example files, session logs and the config.
 
+pub mod assets;
 pub mod config;
 pub mod learning;
 pub mod session_log;
 pub mod task;
-
-pub use task::{Layout, LineCol, ObjectSpec, Task, TaskError};
 
 /// A name (participant, task, method) made safe as one path component: anything but ASCII
 /// letters, digits, `-` and `_` becomes `_`, so a name can never leave its folder.

@@ -4,14 +4,14 @@
 //! Rendering asks the theme for a `Style` per role, so the monochrome theme can stand in for
 //! colour with bold, reversed and underlined text and every highlight stays visible.
 
-use std::fmt::Write as _;
 use std::io;
 use std::path::{Path, PathBuf};
 
 use ratatui::style::{Color, Modifier, Style};
 use serde::Deserialize;
 
-use crate::core::Initiator;
+use crate::core::{Initiator, LineCol};
+use crate::store::assets::{self, Assets, Origin, ReadError};
 
 /// Built-in themes, name and TOML text; the first is the default.
 const BUILTIN: [(&str, &str); 3] = [
@@ -27,6 +27,13 @@ const BUILTIN: [(&str, &str); 3] = [
 ];
 
 const BUILTIN_NAMES: [&str; 3] = [BUILTIN[0].0, BUILTIN[1].0, BUILTIN[2].0];
+
+/// The themes: built in, and `<config dir>/themes/<name>.toml`.
+const THEMES: Assets = Assets {
+    kind: "themes",
+    ext: "toml",
+    builtin: &BUILTIN,
+};
 
 /// The colour of each role on screen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -127,16 +134,13 @@ impl Theme {
 
     /// The TOML text of a built-in theme: a starting point for a user's own.
     pub fn builtin_text(name: &str) -> Option<&'static str> {
-        BUILTIN
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|(_, text)| *text)
+        THEMES.builtin(name)
     }
 
     /// Parses a theme file; `origin` names it in errors (a path, or "built-in light").
     pub fn parse(text: &str, origin: &str) -> Result<Theme, ThemeError> {
         let file: ThemeFile = toml::from_str(text).map_err(|e| {
-            let (line, column) = line_column(text, e.span().map_or(0, |s| s.start));
+            let LineCol { line, column } = LineCol::of(text, e.span().map_or(0, |s| s.start));
             ThemeError::Syntax {
                 origin: origin.to_owned(),
                 line,
@@ -146,7 +150,7 @@ impl Theme {
         })?;
         let colour = |key: &'static str, value: &toml::Spanned<String>| {
             value.get_ref().parse::<Color>().map_err(|_| {
-                let (line, column) = line_column(text, value.span().start);
+                let LineCol { line, column } = LineCol::of(text, value.span().start);
                 ThemeError::Colour {
                     origin: origin.to_owned(),
                     line,
@@ -184,35 +188,26 @@ impl Theme {
     /// Loads a theme by name: `<config_dir>/themes/<name>.toml` if it exists, else the
     /// built-in of that name.
     pub fn load(name: &str, config_dir: Option<&Path>) -> Result<Theme, ThemeError> {
-        let valid = !name.is_empty()
-            && name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-        if !valid {
+        if !assets::is_plain_name(name) {
             return Err(ThemeError::InvalidName(name.to_owned()));
         }
-        if let Some(dir) = config_dir {
-            let path = dir.join("themes").join(format!("{name}.toml"));
-            match std::fs::read_to_string(&path) {
-                Ok(text) => {
-                    let mut theme = Theme::parse(&text, &path.display().to_string())?;
-                    theme.name = name.to_owned();
-                    return Ok(theme);
-                }
-                Err(e) if e.kind() == io::ErrorKind::NotFound => {}
-                Err(source) => return Err(ThemeError::Read { path, source }),
-            }
-        }
-        if let Some(text) = Theme::builtin_text(name) {
-            let mut theme = Theme::parse(text, &format!("themes/{name}.toml (built-in)"))?;
-            theme.name = name.to_owned();
-            return Ok(theme);
-        }
-        Err(ThemeError::Unknown {
-            name: name.to_owned(),
-            builtin: BUILTIN_NAMES.join(", "),
-            user: config_dir.map(user_themes).unwrap_or_default(),
-        })
+        let found = THEMES
+            .find(name, config_dir)
+            .map_err(|ReadError { path, source }| ThemeError::Read { path, source })?;
+        let Some(asset) = found else {
+            return Err(ThemeError::Unknown {
+                name: name.to_owned(),
+                builtin: BUILTIN_NAMES.join(", "),
+                user: config_dir.map(user_themes).unwrap_or_default(),
+            });
+        };
+        let origin = match &asset.origin {
+            Origin::File(path) => path.display().to_string(),
+            Origin::Builtin => format!("themes/{name}.toml (built-in)"),
+        };
+        let mut theme = Theme::parse(&asset.text, &origin)?;
+        theme.name = name.to_owned();
+        Ok(theme)
     }
 
     /// The theme to use: monochrome when `no_color` (the caller reads `NO_COLOR`), else
@@ -361,57 +356,22 @@ fn mono(initiator: Initiator) -> Modifier {
     }
 }
 
-/// 1-based line and column (in characters) of a byte offset.
-fn line_column(text: &str, offset: usize) -> (usize, usize) {
-    let mut offset = offset.min(text.len());
-    while !text.is_char_boundary(offset) {
-        offset -= 1;
-    }
-    let before = &text[..offset];
-    let line = before.matches('\n').count() + 1;
-    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
-    let column = before[line_start..].chars().count() + 1;
-    (line, column)
-}
-
 /// "; in <dir>/themes: a, b" for the user's theme files, or "" when there are none.
 fn user_themes(config_dir: &Path) -> String {
-    let dir = config_dir.join("themes");
-    let Ok(entries) = std::fs::read_dir(&dir) else {
-        return String::new();
-    };
-    let mut names: Vec<String> = entries
-        .filter_map(|e| e.ok())
-        .filter_map(|e| {
-            let path = e.path();
-            let is_toml = path.extension().is_some_and(|x| x == "toml");
-            let stem = path.file_stem()?.to_str()?.to_owned();
-            is_toml.then_some(stem)
-        })
-        .collect();
+    let names = THEMES.user_names(config_dir);
     if names.is_empty() {
         return String::new();
     }
-    names.sort();
-    let mut out = String::new();
-    let _ = write!(out, "; in {}: {}", dir.display(), names.join(", "));
-    out
+    format!(
+        "; in {}: {}",
+        THEMES.dir(config_dir).display(),
+        names.join(", ")
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn line_column_counts_from_one_and_survives_odd_offsets() {
-        let text = "a = 1\nbé = 2\n";
-        assert_eq!(line_column(text, 0), (1, 1));
-        assert_eq!(line_column(text, 6), (2, 1));
-        assert_eq!(line_column(text, 9), (2, 3));
-        // Inside the 'é' and past the end: clamped, no panic.
-        assert_eq!(line_column(text, 8), (2, 2));
-        assert_eq!(line_column(text, 999), (3, 1));
-    }
 
     #[test]
     fn every_builtin_parses() {

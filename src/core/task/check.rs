@@ -1,0 +1,421 @@
+//! Checking a parsed task file: every name refers to a declared object, every number is in
+//! range, every layout places every object; each problem is reported at its line and column.
+
+use super::{Layout, ObjectSpec, PlanStep, Subtask, SubtaskEnd, Task, TaskError, is_task_name};
+use crate::core::LineCol;
+use crate::core::pose::Pose;
+use crate::core::scene::{Condition, GraspTolerance};
+use crate::core::{Action, Direction, Mode};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::ops::Range;
+use toml::Spanned;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSubtask {
+    name: String,
+    /// up, down, left, right: action names as in `Action`'s kebab-case (move-up, pitch-down,
+    /// …); a direction left out does nothing.
+    mode: BTreeMap<String, String>,
+    #[serde(default)]
+    until: Option<SubtaskEnd>,
+}
+
+/// The file as written, with the places of its parts for validation errors.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawTask {
+    name: Spanned<String>,
+    title: Spanned<String>,
+    description: Spanned<String>,
+    start: RawStart,
+    grasp: Option<Spanned<GraspTolerance>>,
+    objects: Spanned<Vec<Spanned<ObjectSpec>>>,
+    layouts: Spanned<Vec<Spanned<RawLayout>>>,
+    success: Spanned<Vec<Spanned<Condition>>>,
+    #[serde(default)]
+    subtasks: Vec<Spanned<RawSubtask>>,
+    #[serde(default)]
+    plan: Vec<Spanned<PlanStep>>,
+}
+
+/// Object names keep their places, for "not a declared object".
+type RawLayout = BTreeMap<Spanned<String>, Pose>;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawStart {
+    pose: Pose,
+    gripper: Option<Spanned<f64>>,
+}
+
+/// Validation of a parsed file against `text`, for line numbers.
+pub(super) struct Check<'a> {
+    pub(super) origin: &'a str,
+    pub(super) text: &'a str,
+}
+
+impl Check<'_> {
+    fn error(&self, span: Range<usize>, problem: String) -> TaskError {
+        TaskError::Invalid {
+            origin: self.origin.to_string(),
+            at: Some(LineCol::of(self.text, span.start)),
+            problem,
+        }
+    }
+
+    pub(super) fn task(&self, raw: RawTask) -> Result<Task, TaskError> {
+        if !is_task_name(raw.name.get_ref()) {
+            return Err(self.error(
+                raw.name.span(),
+                format!(
+                    "name \"{}\" must be lower-case letters, digits and '-' (it names the \
+                     task's rule files), e.g. name = \"water-pouring\"",
+                    raw.name.get_ref()
+                ),
+            ));
+        }
+        for (field, value, what) in [
+            (
+                "title",
+                &raw.title,
+                "the title to show, e.g. \"Water pouring\"",
+            ),
+            (
+                "description",
+                &raw.description,
+                "the task's text as the LLM should read it",
+            ),
+        ] {
+            if value.get_ref().trim().is_empty() {
+                return Err(self.error(value.span(), format!("{field} is empty: give {what}")));
+            }
+        }
+
+        let start_gripper = match raw.start.gripper {
+            Some(g) if !(0.0..=1.0).contains(g.get_ref()) => {
+                return Err(self.error(
+                    g.span(),
+                    format!(
+                        "start.gripper is {}: it must be from 0 (open) to 1 (closed)",
+                        g.get_ref()
+                    ),
+                ));
+            }
+            Some(g) => g.into_inner(),
+            None => 0.0,
+        };
+
+        let grasp = match raw.grasp {
+            Some(g) => {
+                let tolerance = *g.get_ref();
+                self.positive(&g.span(), "grasp.position_cm", tolerance.position_cm, "cm")?;
+                self.angle(&g.span(), "grasp.angle_deg", tolerance.angle_deg)?;
+                tolerance
+            }
+            None => GraspTolerance::default(),
+        };
+
+        let objects_span = raw.objects.span();
+        let objects: Vec<Spanned<ObjectSpec>> = raw.objects.into_inner();
+        if objects.is_empty() {
+            return Err(self.error(
+                objects_span,
+                "there are no objects: declare each object on the table in an [[objects]] \
+                 table with a name and graspable = true or false"
+                    .into(),
+            ));
+        }
+        for (i, o) in objects.iter().enumerate() {
+            let name = &o.get_ref().name;
+            if name.trim().is_empty() {
+                return Err(self.error(o.span(), "an object has an empty name: name it".into()));
+            }
+            if objects[..i].iter().any(|p| &p.get_ref().name == name) {
+                return Err(self.error(
+                    o.span(),
+                    format!("object \"{name}\" is declared twice: declare each object once"),
+                ));
+            }
+        }
+        let objects: Vec<ObjectSpec> = objects.into_iter().map(Spanned::into_inner).collect();
+        let names = objects
+            .iter()
+            .map(|o| format!("\"{}\"", o.name))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let declared = |name: &str| objects.iter().find(|o| o.name == name);
+
+        let layouts_span = raw.layouts.span();
+        let raw_layouts = raw.layouts.into_inner();
+        if raw_layouts.is_empty() {
+            return Err(self.error(
+                layouts_span,
+                "there are no layouts: add a [[layouts]] table giving each object's pose".into(),
+            ));
+        }
+        let mut layouts = Vec::with_capacity(raw_layouts.len());
+        for (index, layout) in raw_layouts.into_iter().enumerate() {
+            let span = layout.span();
+            let poses = layout.into_inner();
+            for key in poses.keys() {
+                if declared(key.get_ref()).is_none() {
+                    return Err(self.error(
+                        key.span(),
+                        format!(
+                            "layout {index} gives a pose for \"{}\", which is not a declared \
+                             object (the objects are {names}): fix the name or declare it in \
+                             [[objects]]",
+                            key.get_ref()
+                        ),
+                    ));
+                }
+            }
+            for o in &objects {
+                if !poses.keys().any(|k| k.get_ref() == &o.name) {
+                    return Err(self.error(
+                        span,
+                        format!(
+                            "layout {index} gives no pose for \"{}\": add {} = [x_cm, y_cm, \
+                             z_cm, theta_x, theta_y, theta_z] to it",
+                            o.name,
+                            toml_key(&o.name)
+                        ),
+                    ));
+                }
+            }
+            layouts.push(Layout {
+                poses: poses
+                    .into_iter()
+                    .map(|(k, v)| (k.into_inner(), v))
+                    .collect(),
+            });
+        }
+
+        let success_span = raw.success.span();
+        let raw_success = raw.success.into_inner();
+        if raw_success.is_empty() {
+            return Err(self.error(
+                success_span,
+                "there are no success conditions: add [[success]] tables (kinds: held, \
+                 released, detached, over, tilted, at), or the task would count as done at once"
+                    .into(),
+            ));
+        }
+        let mut success = Vec::with_capacity(raw_success.len());
+        for (index, condition) in raw_success.into_iter().enumerate() {
+            let span = condition.span();
+            let c = condition.into_inner();
+            let which = format!("success condition {index} ({})", c.kind());
+            let named = c.objects();
+            for name in &named {
+                if declared(name).is_none() {
+                    return Err(self.error(
+                        span.clone(),
+                        format!(
+                            "{which} names \"{name}\", which is not a declared object (the \
+                             objects are {names}): fix the name"
+                        ),
+                    ));
+                }
+            }
+            if named.len() == 2 && named[0] == named[1] {
+                return Err(self.error(
+                    span,
+                    format!(
+                        "{which} relates \"{}\" to itself: name two different objects",
+                        named[0]
+                    ),
+                ));
+            }
+            match &c {
+                Condition::Held { object } | Condition::Released { object }
+                    if declared(object).is_some_and(|o| !o.graspable) =>
+                {
+                    return Err(self.error(
+                        span,
+                        format!(
+                            "{which} is about \"{object}\", which is not graspable, so it is \
+                             never held: name a graspable object or make it graspable"
+                        ),
+                    ));
+                }
+                Condition::Detached { min_cm, .. } => {
+                    self.positive(&span, &format!("{which}: min_cm"), *min_cm, "cm")?
+                }
+                Condition::Over {
+                    radius_cm,
+                    min_height_cm,
+                    ..
+                } => {
+                    self.positive(&span, &format!("{which}: radius_cm"), *radius_cm, "cm")?;
+                    if !min_height_cm.is_finite() {
+                        return Err(self.error(
+                            span,
+                            format!("{which}: min_height_cm must be a number of cm"),
+                        ));
+                    }
+                }
+                Condition::Tilted { min_deg, .. } => {
+                    self.angle(&span, &format!("{which}: min_deg"), *min_deg)?
+                }
+                Condition::At {
+                    position_cm,
+                    angle_deg,
+                    ..
+                } => {
+                    self.positive(&span, &format!("{which}: position_cm"), *position_cm, "cm")?;
+                    self.angle(&span, &format!("{which}: angle_deg"), *angle_deg)?;
+                }
+                _ => {}
+            }
+            success.push(c);
+        }
+
+        let mut subtasks = Vec::with_capacity(raw.subtasks.len());
+        let count = raw.subtasks.len();
+        for (index, st) in raw.subtasks.into_iter().enumerate() {
+            let span = st.span();
+            let st = st.into_inner();
+            let which = format!("subtask {index} (\"{}\")", st.name);
+            let mut mode = Mode([None; 4]);
+            for (key, action) in &st.mode {
+                let Some(d) = Direction::ALL.into_iter().find(|d| d.name() == key) else {
+                    return Err(self.error(
+                        span,
+                        format!(
+                            "{which}: mode has \"{key}\"; the directions are up, down, left, right"
+                        ),
+                    ));
+                };
+                let a = Action::from_label(action).filter(|a| a.direction() == d);
+                let Some(a) = a else {
+                    let options: Vec<String> = d
+                        .group()
+                        .iter()
+                        .map(|a| a.label().to_lowercase().replace(' ', "-"))
+                        .collect();
+                    return Err(self.error(
+                        span,
+                        format!(
+                            "{which}: \"{action}\" is not an action of the {key} direction; \
+                             its actions are {}",
+                            options.join(", ")
+                        ),
+                    ));
+                };
+                mode.set(d, Some(a));
+            }
+            match &st.until {
+                Some(
+                    SubtaskEnd::Grasp { object: Some(o) } | SubtaskEnd::Release { object: Some(o) },
+                ) if declared(o).is_none() => {
+                    return Err(self.error(
+                        span,
+                        format!("{which} ends on \"{o}\", which is not a declared object (the objects are {names})"),
+                    ));
+                }
+                None if index + 1 < count => {
+                    return Err(self.error(
+                        span,
+                        format!(
+                            "{which} has no `until`: only the last subtask may last to the end"
+                        ),
+                    ));
+                }
+                _ => {}
+            }
+            subtasks.push(Subtask {
+                name: st.name,
+                mode,
+                until: st.until,
+            });
+        }
+
+        let mut plan = Vec::with_capacity(raw.plan.len());
+        for (index, step) in raw.plan.into_iter().enumerate() {
+            let span = step.span();
+            let step = step.into_inner();
+            if let PlanStep::Reach { object, .. } = &step
+                && declared(object).is_none()
+            {
+                return Err(self.error(
+                    span,
+                    format!("plan step {index} reaches for \"{object}\", which is not a declared object (the objects are {names})"),
+                ));
+            }
+            let numbers: Vec<f64> = match &step {
+                PlanStep::Reach { offset_cm, .. } => offset_cm.to_vec(),
+                PlanStep::Move { by_cm } => by_cm.to_vec(),
+                PlanStep::Turn {
+                    pitch_deg,
+                    yaw_deg,
+                    roll_deg,
+                } => vec![*pitch_deg, *yaw_deg, *roll_deg],
+                PlanStep::Close | PlanStep::Open => vec![],
+            };
+            if numbers.iter().any(|v| !v.is_finite()) {
+                return Err(self.error(
+                    span,
+                    format!("plan step {index}: its numbers must be finite"),
+                ));
+            }
+            plan.push(step);
+        }
+
+        Ok(Task {
+            name: raw.name.into_inner(),
+            title: raw.title.into_inner(),
+            description: raw.description.into_inner(),
+            objects,
+            layouts,
+            start: raw.start.pose,
+            start_gripper,
+            grasp,
+            success,
+            subtasks,
+            plan,
+        })
+    }
+
+    fn positive(
+        &self,
+        span: &Range<usize>,
+        what: &str,
+        v: f64,
+        unit: &str,
+    ) -> Result<(), TaskError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.error(
+                span.clone(),
+                format!("{what} is {v}: it must be a positive number of {unit}"),
+            ))
+        }
+    }
+
+    fn angle(&self, span: &Range<usize>, what: &str, v: f64) -> Result<(), TaskError> {
+        if v > 0.0 && v <= 180.0 {
+            Ok(())
+        } else {
+            Err(self.error(
+                span.clone(),
+                format!("{what} is {v}: it must be an angle above 0 and at most 180 degrees"),
+            ))
+        }
+    }
+}
+
+/// An object name as a TOML key: bare if it can be, quoted otherwise ("bottle cap").
+fn toml_key(name: &str) -> String {
+    if name
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    {
+        name.to_string()
+    } else {
+        format!("{name:?}")
+    }
+}
