@@ -1,21 +1,20 @@
-//! The client task: one connection at a time to the arm, with login, single-level servoing,
-//! pipelined RPCs, pose and gripper polling, the caller-silence backstop, and reconnects with
-//! backoff. It runs on the `KortexArm`'s own thread and talks to it through `Shared` and a
-//! command channel.
+//! The client task: one connection at a time to the arm, with login (`login`), single-level
+//! servoing, pipelined RPCs, pose and gripper polling, the caller-silence backstop, and
+//! reconnects with backoff. It runs on the `KortexArm`'s own thread and talks to it through
+//! `Shared` and a command channel.
 
-use super::frame::{self, Frame, FrameError, FrameType, FunctionUid, Header, MAX_FRAME_LEN};
-use super::messages::{
-    self, CartesianReferenceFrame, CreateSessionInfo, Finger, Gripper, GripperCommand, GripperMode,
-    GripperRequest, ServoingMode, ServoingModeInformation, TwistCommand,
-};
+mod login;
+mod payload;
+
+use super::frame::{Frame, FrameError, FrameType, FunctionUid, Header};
 use super::{KortexConfig, LinkState, SharedRef, ToClient, lock};
 use crate::arm::ArmCommand;
-use crate::core::{Pose, Twist};
-use prost::Message;
+use crate::core::Twist;
+use login::refusal;
+use payload::{decode_gripper, decode_pose, gripper_request, twist_command, zero_twist};
 use std::collections::HashMap;
 use std::time::Duration;
 use tokio::io::AsyncWriteExt;
-use tokio::net::TcpStream;
 use tokio::net::tcp::OwnedWriteHalf;
 use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior, interval, timeout};
@@ -32,7 +31,56 @@ const ROBOT_NOT_MOVING: u32 = 19;
 /// Why a connection ended.
 enum End {
     Shutdown,
-    Lost(String),
+    Lost(LinkError),
+}
+
+/// Why the link to the arm went down; shown to the user as the link's state.
+#[derive(Debug, thiserror::Error)]
+enum LinkError {
+    #[error("no answer from {address} within {ms} ms")]
+    ConnectTimeout { address: String, ms: u64 },
+    #[error("cannot connect to {address}: {source}")]
+    Connect {
+        address: String,
+        source: std::io::Error,
+    },
+    /// `user` is sanitized: it is shown as the arm's own text would be.
+    #[error("login refused for user '{user}': wrong user name or password")]
+    LoginRefused { user: String },
+    /// The arm refused a request the connection cannot do without; its own description.
+    #[error("{0}")]
+    Refused(String),
+    #[error("cannot encode {function}: {error}")]
+    Encode {
+        function: FunctionUid,
+        error: FrameError,
+    },
+    #[error("the arm stopped reading (write timed out)")]
+    WriteTimeout,
+    #[error("cannot send to the arm: {0}")]
+    Send(std::io::Error),
+    /// A request during login went unanswered.
+    #[error("no answer to {function} within {ms} ms")]
+    NoAnswer { function: FunctionUid, ms: u128 },
+    /// A pipelined request has been waiting longer than the RPC timeout.
+    #[error("no answer to {function} for {ms} ms")]
+    Overdue { function: FunctionUid, ms: u128 },
+    #[error("the arm closed the connection")]
+    Closed,
+    #[error("bad frame from the arm: {0}")]
+    BadFrame(FrameError),
+    #[error("the arm answered a request lams did not send (message id {0})")]
+    Unrequested(u16),
+    #[error("unexpected {0:?} frame from the arm")]
+    UnexpectedFrame(FrameType),
+    #[error("the arm's pose does not decode: {0}")]
+    PoseDecode(prost::DecodeError),
+    #[error("the arm reported a pose with a non-finite number")]
+    PoseNotFinite,
+    #[error("the arm's gripper reading does not decode: {0}")]
+    GripperDecode(prost::DecodeError),
+    #[error("the arm reported a non-finite gripper position")]
+    GripperNotFinite,
 }
 
 /// What the client carries from one connection to the next.
@@ -65,7 +113,7 @@ pub(super) async fn run(
             End::Lost(reason) => {
                 tracing::warn!("arm link down: {reason}");
                 let mut s = lock(&shared);
-                s.link = LinkState::Down(reason);
+                s.link = LinkState::Down(reason.to_string());
                 s.twist = Twist::ZERO;
             }
         }
@@ -93,12 +141,6 @@ fn note_while_down(command: ArmCommand, carry: &mut Carry) {
     }
 }
 
-/// An RPC failure during login, with its sub-error code.
-struct Refusal {
-    sub: u32,
-    text: String,
-}
-
 /// One live connection.
 struct Conn {
     writer: OwnedWriteHalf,
@@ -123,196 +165,24 @@ impl Drop for Conn {
 }
 
 impl Conn {
-    /// Connects, logs in, sets single-level servoing, stops the arm, applies a pending e-stop,
-    /// and measures a first pose; then marks the link up.
-    async fn open(
-        config: &KortexConfig,
-        shared: &SharedRef,
-        carry: &mut Carry,
-    ) -> Result<Conn, String> {
-        let address = config.address();
-        let connect = timeout(
-            Duration::from_millis(config.connect_timeout_ms),
-            TcpStream::connect((config.ip.as_str(), config.port)),
-        )
-        .await;
-        let stream = match connect {
-            Err(_) => {
-                return Err(format!(
-                    "no answer from {address} within {} ms",
-                    config.connect_timeout_ms
-                ));
-            }
-            Ok(Err(e)) => return Err(format!("cannot connect to {address}: {e}")),
-            Ok(Ok(s)) => s,
-        };
-        // Twists are tiny and time-critical: no Nagle delay.
-        let _ = stream.set_nodelay(true);
-        let (mut read_half, writer) = stream.into_split();
-        let (ftx, frames) = mpsc::channel(64);
-        let reader = tokio::spawn(async move {
-            loop {
-                let result = frame::read_frame(&mut read_half, MAX_FRAME_LEN).await;
-                let last = !matches!(result, Ok(Some(_)));
-                let item = match result {
-                    Ok(Some(f)) => Ok(f),
-                    Ok(None) => Err(FrameError::Io("the arm closed the connection".into())),
-                    Err(e) => Err(e),
-                };
-                if ftx.send(item).await.is_err() || last {
-                    break;
-                }
-            }
-        });
-        let now = Instant::now();
-        let mut conn = Conn {
-            writer,
-            frames,
-            reader,
-            session_id: 0,
-            next_id: 0,
-            pending: HashMap::new(),
-            last_sent: now,
-            epoch: 0,
-            twist: Twist::ZERO,
-            gripper_sent: 0.0,
-            last_motion_command: now,
-        };
-        let rpc = Duration::from_millis(config.rpc_timeout_ms);
-        let ms = config.inactivity_timeout_ms as u32;
-        let login = CreateSessionInfo {
-            username: config.username.clone(),
-            session_inactivity_timeout: ms,
-            password: config.password.expose().to_string(),
-            connection_inactivity_timeout: ms,
-        };
-        let reply = conn
-            .call(FunctionUid::CREATE_SESSION, login.encode_to_vec(), rpc)
-            .await?;
-        let reply = reply.map_err(|r| match r.sub {
-            15 | 16 => format!(
-                "login refused for user '{}': wrong user name or password",
-                messages::sanitize(&config.username, 40)
-            ),
-            _ => r.text,
-        })?;
-        // The arm assigns the session id in its response; every later request carries it.
-        conn.session_id = reply.header.session_id;
-
-        let servo = ServoingModeInformation {
-            servoing_mode: ServoingMode::SingleLevel as i32,
-        };
-        if let Err(r) = conn
-            .call(FunctionUid::SET_SERVOING_MODE, servo.encode_to_vec(), rpc)
-            .await?
-        {
-            // Twists are ignored outside single-level servoing: the user must see why.
-            lock(shared).fault(r.text);
-        }
-        // Whatever the arm was doing before this connection, it stops now.
-        if let Err(r) = conn.call(FunctionUid::STOP, Vec::new(), rpc).await?
-            && r.sub != ROBOT_NOT_MOVING
-        {
-            lock(shared).fault(r.text);
-        }
-        if carry.estop_pending {
-            match conn
-                .call(FunctionUid::APPLY_EMERGENCY_STOP, Vec::new(), rpc)
-                .await?
-            {
-                Ok(_) => {
-                    carry.estop_pending = false;
-                    lock(shared).fault("emergency stop".into());
-                }
-                Err(r) => lock(shared).fault(r.text),
-            }
-        }
-        let pose_frame = conn
-            .call(FunctionUid::GET_MEASURED_CARTESIAN_POSE, Vec::new(), rpc)
-            .await?
-            .map_err(|r| r.text)?;
-        let pose = decode_pose(&pose_frame.payload)?;
-        let gripper = conn
-            .call(
-                FunctionUid::GET_MEASURED_GRIPPER_MOVEMENT,
-                gripper_request(),
-                rpc,
-            )
-            .await?;
-        let mut s = lock(shared);
-        match gripper {
-            Ok(f) => s.gripper = decode_gripper(&f.payload)?,
-            Err(r) => s.fault(r.text),
-        }
-        s.pose = Some(pose);
-        s.measured_at = Some(std::time::Instant::now());
-        s.twist = Twist::ZERO;
-        s.epoch += 1;
-        s.link = LinkState::Up;
-        conn.epoch = s.epoch;
-        tracing::info!("arm link up: {address}, session {}", conn.session_id);
-        Ok(conn)
-    }
-
     /// Sends a request; returns its message id.
-    async fn send(&mut self, function: FunctionUid, payload: Vec<u8>) -> Result<u16, String> {
+    async fn send(&mut self, function: FunctionUid, payload: Vec<u8>) -> Result<u16, LinkError> {
         // Message ids wrap within their 16 bits; 0 is skipped so that it never names a request.
         self.next_id = self.next_id.wrapping_add(1).max(1);
         let id = self.next_id;
         let f = Frame::new(Header::request(function, self.session_id, id), payload);
         let bytes = f
             .encode()
-            .map_err(|e| format!("cannot encode {function}: {e}"))?;
+            .map_err(|error| LinkError::Encode { function, error })?;
         match timeout(WRITE_TIMEOUT, self.writer.write_all(&bytes)).await {
-            Err(_) => return Err("the arm stopped reading (write timed out)".into()),
-            Ok(Err(e)) => return Err(format!("cannot send to the arm: {e}")),
+            Err(_) => return Err(LinkError::WriteTimeout),
+            Ok(Err(e)) => return Err(LinkError::Send(e)),
             Ok(Ok(())) => {}
         }
         let now = Instant::now();
         self.pending.insert(id, (function, now));
         self.last_sent = now;
         Ok(id)
-    }
-
-    /// One request and its response, during login. The outer error ends the connection; the
-    /// inner is the arm's refusal.
-    async fn call(
-        &mut self,
-        function: FunctionUid,
-        payload: Vec<u8>,
-        within: Duration,
-    ) -> Result<Result<Frame, Refusal>, String> {
-        let id = self.send(function, payload).await?;
-        let deadline = Instant::now() + within;
-        loop {
-            let next = tokio::time::timeout_at(deadline, self.frames.recv()).await;
-            let frame = match next {
-                Err(_) => {
-                    return Err(format!(
-                        "no answer to {function} within {} ms",
-                        within.as_millis()
-                    ));
-                }
-                Ok(None) => return Err("the arm closed the connection".into()),
-                Ok(Some(Err(e))) => return Err(format!("bad frame from the arm: {e}")),
-                Ok(Some(Ok(f))) => f,
-            };
-            match frame.header.frame_type {
-                FrameType::Response if frame.header.message_id == id => {
-                    self.pending.remove(&id);
-                    return Ok(refusal(function, &frame).map_or(Ok(frame), Err));
-                }
-                FrameType::Response => {
-                    return Err(format!(
-                        "the arm answered a request lams did not send (message id {})",
-                        frame.header.message_id
-                    ));
-                }
-                // Notifications are not subscribed to; anything else is not for a client.
-                FrameType::Notification => {}
-                other => return Err(format!("unexpected {other:?} frame from the arm")),
-            }
-        }
     }
 
     async fn serve(
@@ -344,8 +214,8 @@ impl Conn {
                     }
                 },
                 frame = self.frames.recv() => match frame {
-                    None => Err("the arm closed the connection".into()),
-                    Some(Err(e)) => Err(format!("bad frame from the arm: {e}")),
+                    None => Err(LinkError::Closed),
+                    Some(Err(e)) => Err(LinkError::BadFrame(e)),
                     Some(Ok(f)) => self.received(f, shared),
                 },
                 _ = tick.tick() => self.on_tick(rpc_timeout, command_timeout, shared).await,
@@ -368,7 +238,7 @@ impl Conn {
         config: &KortexConfig,
         shared: &SharedRef,
         carry: &mut Carry,
-    ) -> Result<bool, String> {
+    ) -> Result<bool, LinkError> {
         let mut commands = Vec::with_capacity(batch.len());
         let mut shutdown = false;
         for msg in batch {
@@ -427,25 +297,13 @@ impl Conn {
         t: Twist,
         config: &KortexConfig,
         shared: &SharedRef,
-    ) -> Result<(), String> {
+    ) -> Result<(), LinkError> {
         let finite = t.is_finite();
         if !finite {
             // The safety layer refuses these already; here they can only mean "stop".
             return self.stop(config, shared).await;
         }
-        let cmd = TwistCommand {
-            reference_frame: CartesianReferenceFrame::Mixed as i32,
-            twist: Some(messages::Twist {
-                linear_x: t.linear.x as f32,
-                linear_y: t.linear.y as f32,
-                linear_z: t.linear.z as f32,
-                angular_x: t.angular.x as f32,
-                angular_y: t.angular.y as f32,
-                angular_z: t.angular.z as f32,
-            }),
-            duration: 0,
-        };
-        self.send(FunctionUid::SEND_TWIST_COMMAND, cmd.encode_to_vec())
+        self.send(FunctionUid::SEND_TWIST_COMMAND, twist_command(&t))
             .await?;
         // The gripper keeps its speed until told otherwise, so it is sent only on change.
         let g = t.gripper.clamp(-1.0, 1.0);
@@ -457,24 +315,14 @@ impl Conn {
         Ok(())
     }
 
-    async fn gripper_speed(&mut self, g: f64, config: &KortexConfig) -> Result<(), String> {
-        let cmd = GripperCommand {
-            mode: GripperMode::Speed as i32,
-            gripper: Some(Gripper {
-                finger: vec![Finger {
-                    finger_identifier: config.gripper_finger,
-                    value: g as f32,
-                }],
-            }),
-            duration: 0,
-        };
-        self.send(FunctionUid::SEND_GRIPPER_COMMAND, cmd.encode_to_vec())
-            .await?;
+    async fn gripper_speed(&mut self, g: f64, config: &KortexConfig) -> Result<(), LinkError> {
+        let speed = payload::gripper_speed(g, config.gripper_finger);
+        self.send(FunctionUid::SEND_GRIPPER_COMMAND, speed).await?;
         self.gripper_sent = g;
         Ok(())
     }
 
-    async fn stop(&mut self, config: &KortexConfig, shared: &SharedRef) -> Result<(), String> {
+    async fn stop(&mut self, config: &KortexConfig, shared: &SharedRef) -> Result<(), LinkError> {
         self.send(FunctionUid::STOP, Vec::new()).await?;
         if self.gripper_sent != 0.0 {
             self.gripper_speed(0.0, config).await?;
@@ -484,17 +332,14 @@ impl Conn {
     }
 
     /// Handles one frame from the arm.
-    fn received(&mut self, f: Frame, shared: &SharedRef) -> Result<bool, String> {
+    fn received(&mut self, f: Frame, shared: &SharedRef) -> Result<bool, LinkError> {
         match f.header.frame_type {
             FrameType::Response => {}
             FrameType::Notification => return Ok(false),
-            other => return Err(format!("unexpected {other:?} frame from the arm")),
+            other => return Err(LinkError::UnexpectedFrame(other)),
         }
         let Some((function, _)) = self.pending.remove(&f.header.message_id) else {
-            return Err(format!(
-                "the arm answered a request lams did not send (message id {})",
-                f.header.message_id
-            ));
+            return Err(LinkError::Unrequested(f.header.message_id));
         };
         if let Some(r) = refusal(function, &f) {
             if !(function == FunctionUid::STOP && r.sub == ROBOT_NOT_MOVING) {
@@ -527,17 +372,17 @@ impl Conn {
         rpc_timeout: Duration,
         command_timeout: Duration,
         shared: &SharedRef,
-    ) -> Result<bool, String> {
+    ) -> Result<bool, LinkError> {
         let now = Instant::now();
         if let Some((function, at)) = self
             .pending
             .values()
             .find(|(_, at)| now.duration_since(*at) > rpc_timeout)
         {
-            return Err(format!(
-                "no answer to {function} for {} ms",
-                now.duration_since(*at).as_millis()
-            ));
+            return Err(LinkError::Overdue {
+                function: *function,
+                ms: now.duration_since(*at).as_millis(),
+            });
         }
         // The caller's control loop went quiet while the arm moves: stop it here.
         if !self.twist.is_zero() && now.duration_since(self.last_motion_command) > command_timeout {
@@ -585,72 +430,5 @@ impl Conn {
             }
         }
         let _ = self.writer.shutdown().await;
-    }
-}
-
-fn zero_twist() -> Vec<u8> {
-    TwistCommand {
-        reference_frame: CartesianReferenceFrame::Mixed as i32,
-        twist: Some(messages::Twist::default()),
-        duration: 0,
-    }
-    .encode_to_vec()
-}
-
-fn gripper_request() -> Vec<u8> {
-    GripperRequest {
-        mode: GripperMode::Position as i32,
-    }
-    .encode_to_vec()
-}
-
-/// The arm's refusal in a response, if its header carries an error code.
-fn refusal(function: FunctionUid, f: &Frame) -> Option<Refusal> {
-    let code = u32::from(f.header.error_code);
-    if code == 0 {
-        return None;
-    }
-    let mut sub = u32::from(f.header.error_sub_code);
-    if let Ok(e) = messages::Error::decode(f.payload.as_slice())
-        && e.error_code != 0
-    {
-        sub = e.error_sub_code;
-    }
-    Some(Refusal {
-        sub,
-        text: messages::describe_error(
-            &function.to_string(),
-            code,
-            u32::from(f.header.error_sub_code),
-            &f.payload,
-        ),
-    })
-}
-
-fn decode_pose(payload: &[u8]) -> Result<Pose, String> {
-    let p = messages::Pose::decode(payload)
-        .map_err(|e| format!("the arm's pose does not decode: {e}"))?;
-    let k = [
-        f64::from(p.x) * 100.0,
-        f64::from(p.y) * 100.0,
-        f64::from(p.z) * 100.0,
-        f64::from(p.theta_x),
-        f64::from(p.theta_y),
-        f64::from(p.theta_z),
-    ];
-    if k.iter().any(|v| !v.is_finite()) {
-        return Err("the arm reported a pose with a non-finite number".into());
-    }
-    Ok(Pose::from_kinova(k))
-}
-
-fn decode_gripper(payload: &[u8]) -> Result<f64, String> {
-    let g = Gripper::decode(payload)
-        .map_err(|e| format!("the arm's gripper reading does not decode: {e}"))?;
-    match g.finger.first() {
-        Some(f) if f.value.is_finite() => Ok(f64::from(f.value).clamp(0.0, 1.0)),
-        Some(_) => Err("the arm reported a non-finite gripper position".into()),
-        // An arm without a gripper: report it fully open.
-        None => Ok(0.0),
     }
 }

@@ -1,0 +1,223 @@
+//! Opening a connection: connect, log in, set single-level servoing, stop the arm, apply an
+//! e-stop asked for while the link was down, and take a first measurement. Each request
+//! waits for its answer here; once the link is up, requests are pipelined (`Conn::serve`).
+
+use super::payload::{decode_gripper, decode_pose, gripper_request};
+use super::{Carry, Conn, LinkError, ROBOT_NOT_MOVING};
+use crate::arm::kortex::frame::{self, Frame, FrameError, FrameType, FunctionUid, MAX_FRAME_LEN};
+use crate::arm::kortex::messages::{
+    self, CreateSessionInfo, ServoingMode, ServoingModeInformation,
+};
+use crate::arm::kortex::{KortexConfig, LinkState, SharedRef, lock};
+use crate::core::Twist;
+use prost::Message;
+use std::collections::HashMap;
+use std::time::Duration;
+use tokio::net::TcpStream;
+use tokio::sync::mpsc;
+use tokio::time::{Instant, timeout};
+
+/// The arm's refusal of one request, with its sub-error code.
+pub(super) struct Refusal {
+    pub(super) sub: u32,
+    pub(super) text: String,
+}
+
+/// Sub-errors of CreateSession that mean a wrong user name or password.
+const BAD_CREDENTIALS: [u32; 2] = [15, 16];
+
+impl Conn {
+    /// Connects, logs in, sets single-level servoing, stops the arm, applies a pending e-stop,
+    /// and measures a first pose; then marks the link up.
+    pub(super) async fn open(
+        config: &KortexConfig,
+        shared: &SharedRef,
+        carry: &mut Carry,
+    ) -> Result<Conn, LinkError> {
+        let address = config.address();
+        let connect = timeout(
+            Duration::from_millis(config.connect_timeout_ms),
+            TcpStream::connect((config.ip.as_str(), config.port)),
+        )
+        .await;
+        let stream = match connect {
+            Err(_) => {
+                return Err(LinkError::ConnectTimeout {
+                    address,
+                    ms: config.connect_timeout_ms,
+                });
+            }
+            Ok(Err(source)) => return Err(LinkError::Connect { address, source }),
+            Ok(Ok(s)) => s,
+        };
+        // Twists are tiny and time-critical: no Nagle delay.
+        let _ = stream.set_nodelay(true);
+        let (mut read_half, writer) = stream.into_split();
+        let (ftx, frames) = mpsc::channel(64);
+        let reader = tokio::spawn(async move {
+            loop {
+                let result = frame::read_frame(&mut read_half, MAX_FRAME_LEN).await;
+                let last = !matches!(result, Ok(Some(_)));
+                let item = match result {
+                    Ok(Some(f)) => Ok(f),
+                    Ok(None) => Err(FrameError::Io("the arm closed the connection".into())),
+                    Err(e) => Err(e),
+                };
+                if ftx.send(item).await.is_err() || last {
+                    break;
+                }
+            }
+        });
+        let now = Instant::now();
+        let mut conn = Conn {
+            writer,
+            frames,
+            reader,
+            session_id: 0,
+            next_id: 0,
+            pending: HashMap::new(),
+            last_sent: now,
+            epoch: 0,
+            twist: Twist::ZERO,
+            gripper_sent: 0.0,
+            last_motion_command: now,
+        };
+        let rpc = Duration::from_millis(config.rpc_timeout_ms);
+        let ms = config.inactivity_timeout_ms as u32;
+        let login = CreateSessionInfo {
+            username: config.username.clone(),
+            session_inactivity_timeout: ms,
+            password: config.password.expose().to_string(),
+            connection_inactivity_timeout: ms,
+        };
+        let reply = conn
+            .call(FunctionUid::CREATE_SESSION, login.encode_to_vec(), rpc)
+            .await?;
+        let reply = reply.map_err(|r| {
+            if BAD_CREDENTIALS.contains(&r.sub) {
+                LinkError::LoginRefused {
+                    user: messages::sanitize(&config.username, 40),
+                }
+            } else {
+                LinkError::Refused(r.text)
+            }
+        })?;
+        // The arm assigns the session id in its response; every later request carries it.
+        conn.session_id = reply.header.session_id;
+
+        let servo = ServoingModeInformation {
+            servoing_mode: ServoingMode::SingleLevel as i32,
+        };
+        if let Err(r) = conn
+            .call(FunctionUid::SET_SERVOING_MODE, servo.encode_to_vec(), rpc)
+            .await?
+        {
+            // Twists are ignored outside single-level servoing: the user must see why.
+            lock(shared).fault(r.text);
+        }
+        // Whatever the arm was doing before this connection, it stops now.
+        if let Err(r) = conn.call(FunctionUid::STOP, Vec::new(), rpc).await?
+            && r.sub != ROBOT_NOT_MOVING
+        {
+            lock(shared).fault(r.text);
+        }
+        if carry.estop_pending {
+            match conn
+                .call(FunctionUid::APPLY_EMERGENCY_STOP, Vec::new(), rpc)
+                .await?
+            {
+                Ok(_) => {
+                    carry.estop_pending = false;
+                    lock(shared).fault("emergency stop".into());
+                }
+                Err(r) => lock(shared).fault(r.text),
+            }
+        }
+        let pose_frame = conn
+            .call(FunctionUid::GET_MEASURED_CARTESIAN_POSE, Vec::new(), rpc)
+            .await?
+            .map_err(|r| LinkError::Refused(r.text))?;
+        let pose = decode_pose(&pose_frame.payload)?;
+        let gripper = conn
+            .call(
+                FunctionUid::GET_MEASURED_GRIPPER_MOVEMENT,
+                gripper_request(),
+                rpc,
+            )
+            .await?;
+        let mut s = lock(shared);
+        match gripper {
+            Ok(f) => s.gripper = decode_gripper(&f.payload)?,
+            Err(r) => s.fault(r.text),
+        }
+        s.pose = Some(pose);
+        s.measured_at = Some(std::time::Instant::now());
+        s.twist = Twist::ZERO;
+        s.epoch += 1;
+        s.link = LinkState::Up;
+        conn.epoch = s.epoch;
+        tracing::info!("arm link up: {address}, session {}", conn.session_id);
+        Ok(conn)
+    }
+
+    /// One request and its response, during login. The outer error ends the connection; the
+    /// inner is the arm's refusal.
+    async fn call(
+        &mut self,
+        function: FunctionUid,
+        payload: Vec<u8>,
+        within: Duration,
+    ) -> Result<Result<Frame, Refusal>, LinkError> {
+        let id = self.send(function, payload).await?;
+        let deadline = Instant::now() + within;
+        loop {
+            let next = tokio::time::timeout_at(deadline, self.frames.recv()).await;
+            let frame = match next {
+                Err(_) => {
+                    return Err(LinkError::NoAnswer {
+                        function,
+                        ms: within.as_millis(),
+                    });
+                }
+                Ok(None) => return Err(LinkError::Closed),
+                Ok(Some(Err(e))) => return Err(LinkError::BadFrame(e)),
+                Ok(Some(Ok(f))) => f,
+            };
+            match frame.header.frame_type {
+                FrameType::Response if frame.header.message_id == id => {
+                    self.pending.remove(&id);
+                    return Ok(refusal(function, &frame).map_or(Ok(frame), Err));
+                }
+                FrameType::Response => {
+                    return Err(LinkError::Unrequested(frame.header.message_id));
+                }
+                // Notifications are not subscribed to; anything else is not for a client.
+                FrameType::Notification => {}
+                other => return Err(LinkError::UnexpectedFrame(other)),
+            }
+        }
+    }
+}
+
+/// The arm's refusal in a response, if its header carries an error code.
+pub(super) fn refusal(function: FunctionUid, f: &Frame) -> Option<Refusal> {
+    let code = u32::from(f.header.error_code);
+    if code == 0 {
+        return None;
+    }
+    let mut sub = u32::from(f.header.error_sub_code);
+    if let Ok(e) = messages::Error::decode(f.payload.as_slice())
+        && e.error_code != 0
+    {
+        sub = e.error_sub_code;
+    }
+    Some(Refusal {
+        sub,
+        text: messages::describe_error(
+            &function.to_string(),
+            code,
+            u32::from(f.header.error_sub_code),
+            &f.payload,
+        ),
+    })
+}
