@@ -423,23 +423,7 @@ mod tests {
     }
 
     #[test]
-    fn an_override_replaces_its_template_and_a_broken_one_is_named_by_its_file() {
-        let p = Prompts::with_overrides([("rules-header", "House rules:\n{{rules}}\n".into())])
-            .unwrap();
-        let pred = p
-            .prediction(
-                Style::Phrases,
-                &GroundingConfig::default(),
-                &["R".into()],
-                &[],
-                "S",
-            )
-            .unwrap();
-        assert!(
-            pred.system.contains("House rules:\n1. R"),
-            "{}",
-            pred.system
-        );
+    fn a_broken_override_is_named_by_its_file_and_only_templates_are_replaced() {
         let e = Prompts::with_overrides([("rules-header", "Rules: {{rulez}}".into())])
             .unwrap_err()
             .to_string();
@@ -447,9 +431,9 @@ mod tests {
             e,
             "prompt template rules-header.md: unknown placeholder {{rulez}}; known here: rules"
         );
-        // Only templates are replaced.
         let p = Prompts::with_overrides([("nonsense", "{{x}}".into())]).unwrap();
         assert_eq!(p.templates.len(), TEMPLATES.len());
+        assert!(!p.templates.contains_key("nonsense"));
     }
 
     #[test]

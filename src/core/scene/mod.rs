@@ -176,16 +176,7 @@ impl Scene {
         match (self.closed, closed) {
             (Some(false), true) => {
                 if let Some(index) = self.nearest_graspable(ee) {
-                    let object = &mut self.objects[index];
-                    object.held = true;
-                    object.dropped = false;
-                    self.grip = Some(Grip {
-                        index,
-                        offset: ee.0.inverse() * object.pose.0,
-                    });
-                    events.push(SceneEvent::Grasped {
-                        object: object.name.clone(),
-                    });
+                    events.push(self.grasp(index, ee));
                 }
             }
             (Some(true), false) => {
@@ -223,6 +214,11 @@ impl Scene {
             .filter(|(_, o)| o.graspable)
             .min_by(|(_, a), (_, b)| ee.distance_cm(&a.pose).total_cmp(&ee.distance_cm(&b.pose)))
             .map(|(i, _)| i)?;
+        Some(self.grasp(index, ee))
+    }
+
+    /// The gripper at `ee` takes object `index`, which keeps its pose relative to the gripper.
+    fn grasp(&mut self, index: usize, ee: &Pose) -> SceneEvent {
         let object = &mut self.objects[index];
         object.held = true;
         object.dropped = false;
@@ -230,9 +226,9 @@ impl Scene {
             index,
             offset: ee.0.inverse() * object.pose.0,
         });
-        Some(SceneEvent::Grasped {
+        SceneEvent::Grasped {
             object: object.name.clone(),
-        })
+        }
     }
 
     /// The experimenter's mark when the detection missed a release: the held object is let go
