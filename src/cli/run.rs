@@ -124,7 +124,6 @@ pub fn run(mut args: RunArgs) -> Result<()> {
     });
     runtime::run(RunOptions {
         config,
-        config_dir: r.config_dir,
         task: r.task,
         layout: r.layout,
         trial: args.trial,

@@ -1,5 +1,7 @@
-//! The only place with tokio tasks and devices: turns key presses, gamepad input, arm state,
-//! signals and the clock into session events, performs the session's effects, and draws.
+//! The only place with tokio tasks and devices: owns the terminal, the input streams, the
+//! signals and the engine; passes key presses to the app (`tui::app`) and gamepad input, arm
+//! state, signals and the clock to the session as events; draws the app when the screen
+//! changed.
 //! Every way out — quit, Ctrl-C, SIGTERM, SIGHUP, an error, a panic — stops the arm first and
 //! restores the terminal.
 
@@ -7,7 +9,6 @@ pub mod engine;
 #[cfg(feature = "gamepad")]
 pub mod gamepad;
 pub mod headless;
-pub mod keyboard;
 
 use crate::arm::ArmBackend;
 use crate::arm::kortex::KortexArm;
@@ -15,17 +16,15 @@ use crate::arm::safety::Safe;
 use crate::arm::sim::SimArm;
 use crate::llm::LlmClient;
 use crate::session::methods::MethodSetup;
-use crate::session::{Command, Event, InputSource};
+use crate::session::{Event, InputSource};
 use crate::store::config::Config;
 use crate::store::task::Task;
-use crate::tui::rule_editor::{self, AppKey, EditorOutcome, RuleEditor};
+use crate::tui::app::App;
 use crate::tui::theme::Theme;
-use crate::tui::{self};
 use color_eyre::eyre::{Result, WrapErr};
 use crossterm::event::{Event as TermEvent, EventStream, KeyEventKind, KeyboardEnhancementFlags};
 use engine::{Engine, EngineOptions};
 use futures_util::StreamExt;
-use keyboard::{KeyCommand, KeyStick, command_for};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tokio::signal::unix::{SignalKind, signal};
@@ -36,7 +35,6 @@ const FRAME: Duration = Duration::from_millis(33);
 /// What `lams run` was asked to do.
 pub struct RunOptions {
     pub config: Config,
-    pub config_dir: Option<PathBuf>,
     pub task: Task,
     pub layout: usize,
     pub trial: Option<u32>,
@@ -104,7 +102,7 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
     let t0 = Instant::now();
     let now = move || t0.elapsed();
     let config = opts.config;
-    let (mut app, mut answers_rx) = Engine::new(EngineOptions {
+    let (mut engine, mut answers_rx) = Engine::new(EngineOptions {
         task: opts.task,
         layout: opts.layout,
         trial: opts.trial,
@@ -119,11 +117,7 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
         session_log: opts.session_log,
     })
     .wrap_err("cannot start the session")?;
-    let mut help = false;
-    let mut blind = false;
-    // The rule editor, when open, and the rules it was last given.
-    let mut editor: Option<RuleEditor> = None;
-    let mut editor_rules: Vec<String> = Vec::new();
+    let mut app = App::new(&config.keyboard);
 
     let mut sigterm = signal(SignalKind::terminate())?;
     let mut sighup = signal(SignalKind::hangup())?;
@@ -148,7 +142,6 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
     }));
     tracing::info!("terminal ready; key release events: {enhanced}");
 
-    let mut keys = KeyStick::new(&config.keyboard);
     let mut events = EventStream::new();
     #[cfg_attr(not(feature = "gamepad"), allow(unused_mut))]
     let (pad_tx, mut pad_rx) = tokio::sync::mpsc::unbounded_channel();
@@ -160,18 +153,18 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
     drop(pad_tx);
     let mut pad_open = cfg!(feature = "gamepad");
 
-    app.feed(Event::Tick(now()));
-    app.feed(Event::InputConnected(
+    engine.feed(Event::Tick(now()));
+    engine.feed(Event::InputConnected(
         InputSource::Keyboard,
         "keyboard".into(),
     ));
     if opts.wait_start {
-        app.feed(Event::Notice("Waiting: press t to start the trial".into()));
+        engine.feed(Event::Notice("Waiting: press t to start the trial".into()));
     } else {
-        app.feed(Event::Start);
+        engine.feed(Event::Start);
     }
     for n in opts.notices {
-        app.feed(Event::Notice(n));
+        engine.feed(Event::Notice(n));
     }
 
     let period = Duration::from_secs_f64(1.0 / config.control.rate_hz);
@@ -179,136 +172,44 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut last_draw: Option<Instant> = None;
 
-    while !app.quit {
+    while !engine.quit {
         tokio::select! {
             _ = tick.tick() => {
                 let t = now();
-                app.poll_arm(t);
-                let stick = keys.stick(t);
-                app.feed(Event::Stick(InputSource::Keyboard, stick));
-                app.feed(Event::Tick(t));
-                if app.dirty && last_draw.is_none_or(|d| d.elapsed() >= FRAME) {
-                    let mut view = app.session.view();
-                    view.help = help;
-                    if blind {
-                        // The participant must not know which method runs.
-                        view.method = "hidden".into();
-                    }
-                    if let Some(ed) = editor.as_mut() {
-                        // The rule writer revised the rules while the editor was open.
-                        let now_rules = app.session.stored_rules();
-                        if now_rules != editor_rules {
-                            ed.update(now_rules.clone(), app.session.examples());
-                            editor_rules = now_rules;
-                        }
-                    }
-                    terminal.draw(|f| {
-                        tui::render(&view, &opts.theme, f);
-                        if let Some(ed) = &editor {
-                            ed.render(&opts.theme, f, rule_editor::editor_area(f.area()));
-                        }
-                    })?;
-                    app.dirty = false;
+                engine.poll_arm(t);
+                engine.feed(Event::Stick(InputSource::Keyboard, app.stick(t)));
+                engine.feed(Event::Tick(t));
+                if engine.dirty && last_draw.is_none_or(|d| d.elapsed() >= FRAME) {
+                    terminal.draw(|f| app.draw(&engine.session, &opts.theme, f))?;
+                    engine.dirty = false;
                     last_draw = Some(Instant::now());
                 }
             }
             ev = events.next() => match ev {
                 Some(Ok(TermEvent::Key(key))) => {
-                    if let Some(ed) = editor.as_mut() {
-                        // The editor has the keys first; what it leaves are the stops and quit.
-                        match ed.key(key) {
-                            EditorOutcome::Ignored => match rule_editor::app_key(&key) {
-                                Some(AppKey::EStop) => {
-                                    keys.release_all();
-                                    app.feed(Event::EStop);
-                                }
-                                Some(AppKey::ReleaseStop) => app.feed(Event::ReleaseStop),
-                                Some(AppKey::Quit) => app.feed(Event::Quit),
-                                None => {}
-                            },
-                            EditorOutcome::Nothing => app.dirty = true,
-                            EditorOutcome::Changed(rules) => {
-                                editor_rules = rules.clone();
-                                app.feed(Event::Experimenter(Command::SetRules(rules)));
-                                app.dirty = true;
-                            }
-                            EditorOutcome::Close => {
-                                editor = None;
-                                app.dirty = true;
-                            }
-                        }
-                        continue;
+                    let reaction = app.key(key, now(), &engine.session);
+                    for event in reaction.events {
+                        engine.feed(event);
                     }
-                    let Some(command) = command_for(&key) else { continue };
-                    let t = now();
-                    match command {
-                        KeyCommand::Push(d) => {
-                            if !help {
-                                keys.key(d, key.kind, t);
-                            }
-                        }
-                        _ if key.kind != KeyEventKind::Press => {}
-                        KeyCommand::DPad(d) => app.feed(Event::DPad(d)),
-                        KeyCommand::CycleGroup => app.feed(Event::CycleGroup),
-                        KeyCommand::EStop => {
-                            keys.release_all();
-                            app.feed(Event::EStop);
-                        }
-                        KeyCommand::ReleaseStop => app.feed(Event::ReleaseStop),
-                        KeyCommand::ToggleHelp => {
-                            help = !help;
-                            keys.release_all();
-                            app.dirty = true;
-                        }
-                        KeyCommand::EndTrial if !app.session.started() => app.feed(Event::Start),
-                        KeyCommand::EndTrial => app.feed(Event::Experimenter(Command::EndTrial)),
-                        KeyCommand::MarkGraspOrRelease => {
-                            let held = app.session.scene().held().is_some();
-                            let c = if held { Command::MarkRelease } else { Command::MarkGrasp };
-                            app.feed(Event::Experimenter(c));
-                        }
-                        KeyCommand::ResetLayout => app.feed(Event::Experimenter(Command::ResetLayout)),
-                        KeyCommand::EditRules => {
-                            keys.release_all();
-                            editor_rules = app.session.stored_rules();
-                            editor = Some(RuleEditor::new(editor_rules.clone(), app.session.examples()));
-                            app.dirty = true;
-                        }
-                        KeyCommand::ToggleBlind => {
-                            blind = !blind;
-                            app.dirty = true;
-                        }
-                        KeyCommand::CloseHelp => {
-                            help = false;
-                            app.dirty = true;
-                        }
-                        KeyCommand::Quit => {
-                            if help && key.code != crossterm::event::KeyCode::Char('c') {
-                                help = false;
-                                app.dirty = true;
-                            } else {
-                                app.feed(Event::Quit);
-                            }
-                        }
-                    }
+                    engine.dirty |= reaction.redraw;
                 }
-                Some(Ok(TermEvent::Resize(..))) => app.dirty = true,
-                Some(Ok(TermEvent::FocusLost)) => keys.release_all(),
+                Some(Ok(TermEvent::Resize(..))) => engine.dirty = true,
+                Some(Ok(TermEvent::FocusLost)) => app.focus_lost(),
                 Some(Ok(_)) => {}
                 Some(Err(e)) => {
                     tracing::error!("terminal input failed: {e}");
-                    app.feed(Event::Quit);
+                    engine.feed(Event::Quit);
                 }
-                None => app.feed(Event::Quit),
+                None => engine.feed(Event::Quit),
             },
-            Some(answer) = answers_rx.recv() => app.feed(answer),
+            Some(answer) = answers_rx.recv() => engine.feed(answer),
             pad = pad_rx.recv(), if pad_open => match pad {
-                Some(ev) => feed_pad(&mut app, ev),
+                Some(ev) => feed_pad(&mut engine, ev),
                 None => pad_open = false,
             },
-            _ = sigterm.recv() => { tracing::info!("SIGTERM"); app.feed(Event::Quit) }
-            _ = sighup.recv() => { tracing::info!("SIGHUP: the terminal went away"); app.feed(Event::Quit) }
-            _ = sigint.recv() => { tracing::info!("SIGINT"); app.feed(Event::Quit) }
+            _ = sigterm.recv() => { tracing::info!("SIGTERM"); engine.feed(Event::Quit) }
+            _ = sighup.recv() => { tracing::info!("SIGHUP: the terminal went away"); engine.feed(Event::Quit) }
+            _ = sigint.recv() => { tracing::info!("SIGINT"); engine.feed(Event::Quit) }
         }
     }
     tracing::info!("quit");
@@ -316,26 +217,26 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
 }
 
 #[cfg(feature = "gamepad")]
-fn feed_pad(app: &mut Engine, ev: gamepad::PadEvent) {
+fn feed_pad(engine: &mut Engine, ev: gamepad::PadEvent) {
     use gamepad::PadEvent;
     match ev {
-        PadEvent::Connected(name) => app.feed(Event::InputConnected(InputSource::Gamepad, name)),
+        PadEvent::Connected(name) => engine.feed(Event::InputConnected(InputSource::Gamepad, name)),
         PadEvent::Disconnected(name) => {
-            app.arm.set_deadman(false);
-            app.feed(Event::InputLost(InputSource::Gamepad, name))
+            engine.arm.set_deadman(false);
+            engine.feed(Event::InputLost(InputSource::Gamepad, name))
         }
-        PadEvent::Stick(s) => app.feed(Event::Stick(InputSource::Gamepad, s)),
-        PadEvent::DPad(d) => app.feed(Event::DPad(d)),
-        PadEvent::CycleGroup => app.feed(Event::CycleGroup),
-        PadEvent::EStop => app.feed(Event::EStop),
-        PadEvent::ReleaseStop => app.feed(Event::ReleaseStop),
-        PadEvent::Deadman(held) => app.arm.set_deadman(held),
+        PadEvent::Stick(s) => engine.feed(Event::Stick(InputSource::Gamepad, s)),
+        PadEvent::DPad(d) => engine.feed(Event::DPad(d)),
+        PadEvent::CycleGroup => engine.feed(Event::CycleGroup),
+        PadEvent::EStop => engine.feed(Event::EStop),
+        PadEvent::ReleaseStop => engine.feed(Event::ReleaseStop),
+        PadEvent::Deadman(held) => engine.arm.set_deadman(held),
         PadEvent::Unavailable(why) => tracing::warn!("no gamepad support: {why}"),
     }
 }
 
 #[cfg(not(feature = "gamepad"))]
-fn feed_pad(_app: &mut Engine, ev: std::convert::Infallible) {
+fn feed_pad(_engine: &mut Engine, ev: std::convert::Infallible) {
     match ev {}
 }
 

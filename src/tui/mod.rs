@@ -1,6 +1,8 @@
-//! The terminal UI: view state, pure rendering, themes.
+//! The terminal UI: the app's state and keys, pure rendering of the session's view, themes.
 
+pub mod app;
 mod help;
+pub mod keyboard;
 mod mode_map;
 mod render;
 pub mod rule_editor;

@@ -22,7 +22,8 @@ pub enum KeyCommand {
     Quit,
     /// The experimenter's controls.
     EditRules,
-    EndTrial,
+    /// Starts the trial when it has not started (`lams run --wait`), else ends it.
+    StartOrEndTrial,
     MarkGraspOrRelease,
     ResetLayout,
     ToggleBlind,
@@ -59,7 +60,7 @@ pub fn command_for(key: &KeyEvent) -> Option<KeyCommand> {
             ' ' => KeyCommand::EStop,
             '?' => KeyCommand::ToggleHelp,
             'q' => KeyCommand::Quit,
-            't' => KeyCommand::EndTrial,
+            't' => KeyCommand::StartOrEndTrial,
             'r' => KeyCommand::EditRules,
             'g' => KeyCommand::MarkGraspOrRelease,
             '0' => KeyCommand::ResetLayout,

@@ -1,0 +1,251 @@
+//! The terminal app's own state, pure: the help overlay, the blind view, the rule editor and
+//! the stick held by keys. A key becomes session events ([`App::key`]); a frame is the
+//! session's view with the app's overlays ([`App::draw`]). The runtime owns the terminal, the
+//! streams, the signals and the engine, and only passes keys in and events on; tests drive the
+//! app on a `TestBackend` with no terminal at all.
+
+use crossterm::event::{KeyCode, KeyEvent, KeyEventKind};
+use ratatui::Frame;
+
+use crate::core::learning::Example;
+use crate::core::{Stick, Time};
+use crate::session::{Command, Event, Session};
+use crate::store::config::Keyboard;
+use crate::tui::keyboard::{KeyCommand, KeyStick, command_for};
+use crate::tui::rule_editor::{self, AppKey, EditorOutcome, RuleEditor};
+use crate::tui::theme::Theme;
+use crate::tui::view::View;
+
+/// What the app reads of the session: for the keys that depend on it and for the frame.
+pub trait SessionFacts {
+    /// What the screen shows.
+    fn view(&self) -> View;
+    /// The trial has started (`t` then ends it).
+    fn started(&self) -> bool;
+    /// An object is in the gripper (`g` then marks a release, else a grasp).
+    fn holding(&self) -> bool;
+    /// The rules the rule editor may edit, in their stored order; `None` when the method has
+    /// no rules to edit (`r` then says so instead of opening the editor).
+    fn editable_rules(&self) -> Option<Vec<String>>;
+    /// The examples the rules were written from.
+    fn examples(&self) -> Vec<Example>;
+}
+
+impl SessionFacts for Session {
+    fn view(&self) -> View {
+        Session::view(self)
+    }
+    fn started(&self) -> bool {
+        Session::started(self)
+    }
+    fn holding(&self) -> bool {
+        self.scene().held().is_some()
+    }
+    fn editable_rules(&self) -> Option<Vec<String>> {
+        Some(self.stored_rules())
+    }
+    fn examples(&self) -> Vec<Example> {
+        Session::examples(self)
+    }
+}
+
+/// What a key did.
+#[derive(Debug, Default, PartialEq)]
+pub struct Reaction {
+    /// For the session, in order.
+    pub events: Vec<Event>,
+    /// The app's own state changed (an overlay opened or closed, the editor moved): draw again.
+    pub redraw: bool,
+}
+
+impl Reaction {
+    fn event(event: Event) -> Reaction {
+        Reaction {
+            events: vec![event],
+            redraw: false,
+        }
+    }
+
+    fn redraw() -> Reaction {
+        Reaction {
+            events: Vec::new(),
+            redraw: true,
+        }
+    }
+}
+
+/// Said on the status line when `r` is pressed under a method without rules. It names no
+/// method, so the blind view stays blind.
+pub const NO_RULES_TO_EDIT: &str = "This method has no rules to edit";
+
+/// The app's state between keys.
+#[derive(Debug, Clone)]
+pub struct App {
+    help: bool,
+    blind: bool,
+    /// The rule editor, when open.
+    editor: Option<RuleEditor>,
+    /// The rules the editor was last given, to see when the rule writer revised them.
+    editor_rules: Vec<String>,
+    keys: KeyStick,
+}
+
+impl App {
+    pub fn new(keyboard: &Keyboard) -> App {
+        App {
+            help: false,
+            blind: false,
+            editor: None,
+            editor_rules: Vec::new(),
+            keys: KeyStick::new(keyboard),
+        }
+    }
+
+    /// The key-help overlay is open.
+    pub fn help(&self) -> bool {
+        self.help
+    }
+
+    /// The method's name is hidden from the participant.
+    pub fn blind(&self) -> bool {
+        self.blind
+    }
+
+    /// The rule editor, when open.
+    pub fn editor(&self) -> Option<&RuleEditor> {
+        self.editor.as_ref()
+    }
+
+    /// The stick the held keys make at `now`.
+    pub fn stick(&mut self, now: Time) -> Stick {
+        self.keys.stick(now)
+    }
+
+    /// The terminal lost focus: no key is held any more (its release will not arrive).
+    pub fn focus_lost(&mut self) {
+        self.keys.release_all();
+    }
+
+    /// One key event at `now`.
+    pub fn key(&mut self, key: KeyEvent, now: Time, session: &impl SessionFacts) -> Reaction {
+        if self.editor.is_some() {
+            return self.editor_key(key);
+        }
+        let Some(command) = command_for(&key) else {
+            return Reaction::default();
+        };
+        match command {
+            // Presses, repeats and releases all count for the stick; nothing moves under the
+            // help.
+            KeyCommand::Push(d) => {
+                if !self.help {
+                    self.keys.key(d, key.kind, now);
+                }
+                Reaction::default()
+            }
+            // Every other command acts on the press alone, not on its repeats.
+            _ if key.kind != KeyEventKind::Press => Reaction::default(),
+            KeyCommand::DPad(d) => Reaction::event(Event::DPad(d)),
+            KeyCommand::CycleGroup => Reaction::event(Event::CycleGroup),
+            KeyCommand::EStop => {
+                self.keys.release_all();
+                Reaction::event(Event::EStop)
+            }
+            KeyCommand::ReleaseStop => Reaction::event(Event::ReleaseStop),
+            KeyCommand::ToggleHelp => {
+                self.help = !self.help;
+                self.keys.release_all();
+                Reaction::redraw()
+            }
+            KeyCommand::CloseHelp => {
+                self.help = false;
+                Reaction::redraw()
+            }
+            KeyCommand::Quit => {
+                // q closes the help first; Ctrl-C always quits.
+                if self.help && key.code != KeyCode::Char('c') {
+                    self.help = false;
+                    Reaction::redraw()
+                } else {
+                    Reaction::event(Event::Quit)
+                }
+            }
+            KeyCommand::StartOrEndTrial if !session.started() => Reaction::event(Event::Start),
+            KeyCommand::StartOrEndTrial => Reaction::event(Event::Experimenter(Command::EndTrial)),
+            KeyCommand::MarkGraspOrRelease => {
+                Reaction::event(Event::Experimenter(if session.holding() {
+                    Command::MarkRelease
+                } else {
+                    Command::MarkGrasp
+                }))
+            }
+            KeyCommand::ResetLayout => Reaction::event(Event::Experimenter(Command::ResetLayout)),
+            KeyCommand::EditRules => match session.editable_rules() {
+                Some(rules) => {
+                    self.keys.release_all();
+                    self.editor = Some(RuleEditor::new(rules.clone(), session.examples()));
+                    self.editor_rules = rules;
+                    Reaction::redraw()
+                }
+                None => Reaction::event(Event::Notice(NO_RULES_TO_EDIT.to_owned())),
+            },
+            KeyCommand::ToggleBlind => {
+                self.blind = !self.blind;
+                Reaction::redraw()
+            }
+        }
+    }
+
+    /// A key while the rule editor is open: the editor has it first; what it leaves are the
+    /// stops and quit. No stick push and no D-pad from the keyboard while rules are edited.
+    fn editor_key(&mut self, key: KeyEvent) -> Reaction {
+        let Some(editor) = self.editor.as_mut() else {
+            return Reaction::default();
+        };
+        match editor.key(key) {
+            EditorOutcome::Ignored => match rule_editor::app_key(&key) {
+                Some(AppKey::EStop) => {
+                    self.keys.release_all();
+                    Reaction::event(Event::EStop)
+                }
+                Some(AppKey::ReleaseStop) => Reaction::event(Event::ReleaseStop),
+                Some(AppKey::Quit) => Reaction::event(Event::Quit),
+                None => Reaction::default(),
+            },
+            EditorOutcome::Nothing => Reaction::redraw(),
+            EditorOutcome::Changed(rules) => {
+                self.editor_rules = rules.clone();
+                Reaction {
+                    events: vec![Event::Experimenter(Command::SetRules(rules))],
+                    redraw: true,
+                }
+            }
+            EditorOutcome::Close => {
+                self.editor = None;
+                Reaction::redraw()
+            }
+        }
+    }
+
+    /// Draws the session's view with the app's overlays on the whole frame. An open editor
+    /// first takes in rules the rule writer revised since the last frame.
+    pub fn draw(&mut self, session: &impl SessionFacts, theme: &Theme, frame: &mut Frame) {
+        if let Some(editor) = self.editor.as_mut() {
+            let rules = session.editable_rules().unwrap_or_default();
+            if rules != self.editor_rules {
+                editor.update(rules.clone(), session.examples());
+                self.editor_rules = rules;
+            }
+        }
+        let mut view = session.view();
+        view.help = self.help;
+        if self.blind {
+            // The participant must not know which method runs.
+            view.method = "hidden".into();
+        }
+        crate::tui::render(&view, theme, frame);
+        if let Some(editor) = &self.editor {
+            editor.render(theme, frame, rule_editor::editor_area(frame.area()));
+        }
+    }
+}
