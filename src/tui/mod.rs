@@ -3,7 +3,9 @@
 pub mod app;
 mod help;
 pub mod keyboard;
+mod layout;
 mod mode_map;
+mod panels;
 mod render;
 pub mod rule_editor;
 pub mod setup_form;
