@@ -9,7 +9,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::core::learning::Learning;
+use crate::core::learning::{Learning, same_rule, tidy_rule};
 use crate::store::learning::{self, LearningError};
 
 /// `lams rules [--participant P] --task T <command>`.
@@ -258,22 +258,15 @@ fn index(learning: &Learning, number: usize) -> Result<usize, RulesError> {
 
 /// The rule text tidied to one line, refused when empty or a repeat of another rule.
 fn checked(learning: &Learning, text: &str, except: Option<usize>) -> Result<String, RulesError> {
-    let text = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    let text = tidy_rule(text);
     if text.is_empty() {
         return Err(RulesError::EmptyRule);
     }
-    let key = |s: &str| {
-        s.trim_end_matches('.')
-            .split_whitespace()
-            .collect::<Vec<_>>()
-            .join(" ")
-            .to_lowercase()
-    };
     if let Some(i) = learning
         .rules
         .iter()
         .enumerate()
-        .position(|(i, r)| Some(i) != except && key(r) == key(&text))
+        .position(|(i, r)| Some(i) != except && same_rule(r, &text))
     {
         return Err(RulesError::Duplicate(i + 1));
     }

@@ -57,12 +57,12 @@ pub fn parse_rules(text: &str, max: usize, given: &str) -> Vec<String> {
         .lines()
         .chain([NO_RULES_YET])
         .filter_map(rule_line)
-        .map(|l| rule_key(&l))
+        .map(|l| rule_identity(&l))
         .collect();
     let mut rules: Vec<String> = Vec::new();
     let mut seen: Vec<String> = Vec::new();
     for l in text.lines().filter_map(rule_line) {
-        let key = rule_key(&l);
+        let key = rule_identity(&l);
         if seen.contains(&key) || copied.contains(&key) {
             continue;
         }
@@ -97,13 +97,20 @@ fn rule_line(line: &str) -> Option<String> {
     (l.len() >= 3).then(|| l.to_string())
 }
 
-/// What makes two rules the same: case, spacing and a final full stop aside.
-fn rule_key(rule: &str) -> String {
-    rule.trim_end_matches('.')
-        .split_whitespace()
-        .collect::<Vec<_>>()
-        .join(" ")
-        .to_lowercase()
+/// A rule's text as it is kept: one line of words, spacing tidied.
+pub fn tidy_rule(text: &str) -> String {
+    text.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// What makes two rules the same: case, spacing and final full stops aside. The rule parser
+/// drops a repeat by it, and `lams rules` and the rule editor refuse one.
+pub fn rule_identity(rule: &str) -> String {
+    tidy_rule(rule.trim().trim_end_matches('.')).to_lowercase()
+}
+
+/// The two rules say the same ([`rule_identity`]).
+pub fn same_rule(a: &str, b: &str) -> bool {
+    rule_identity(a) == rule_identity(b)
 }
 
 #[cfg(test)]
@@ -144,6 +151,21 @@ mod tests {
         );
         // Without the examples, the echo would have been taken for rules.
         assert_eq!(parse_rules(answer, 12, "").len(), 4);
+    }
+
+    #[test]
+    fn rules_are_the_same_whatever_their_case_spacing_and_final_stop() {
+        assert!(same_rule(
+            "Pitch up near the bottle.",
+            "pitch up  near the Bottle"
+        ));
+        assert!(same_rule("  Move up..  ", "move up"));
+        // A stop before trailing spaces (a hand-edited rule file) is still a final stop.
+        assert!(same_rule("Move up. ", "Move up"));
+        assert!(!same_rule("Pitch up", "Pitch down"));
+        assert!(!same_rule("Move up.", "Move up. now"));
+        assert_eq!(rule_identity("  Pitch\tup   near.. "), "pitch up near");
+        assert_eq!(tidy_rule("  Pitch\tup\n near. "), "Pitch up near.");
     }
 
     #[test]

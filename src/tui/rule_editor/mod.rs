@@ -22,7 +22,7 @@ mod text;
 
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
-use crate::core::learning::Example;
+use crate::core::learning::{Example, same_rule, tidy_rule};
 use text::Draft;
 
 pub use render::{editor_area, help};
@@ -301,7 +301,7 @@ impl RuleEditor {
                 self.say(&format!("{what} cancelled"));
             }
             KeyCode::Enter => {
-                let text = normalise(&draft.text());
+                let text = tidy_rule(&draft.text());
                 let target = target.clone();
                 return self.commit_text(target, text);
             }
@@ -417,30 +417,5 @@ impl RuleEditor {
 
     fn problem(&mut self, text: &str) {
         self.message = Some((text.to_owned(), Tone::Problem));
-    }
-}
-
-/// Spacing tidied: a rule is one line of words.
-fn normalise(text: &str) -> String {
-    text.split_whitespace().collect::<Vec<_>>().join(" ")
-}
-
-/// The same rule, ignoring case, spacing and a final full stop (as the rule parser does).
-fn same_rule(a: &str, b: &str) -> bool {
-    let key = |s: &str| normalise(s.trim().trim_end_matches('.')).to_lowercase();
-    key(a) == key(b)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn rules_compare_like_the_rule_parser() {
-        assert!(same_rule(
-            "Pitch up near the bottle.",
-            "pitch up  near the Bottle"
-        ));
-        assert!(!same_rule("Pitch up", "Pitch down"));
     }
 }
