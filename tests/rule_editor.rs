@@ -12,9 +12,8 @@ use lams::core::learning::{Example, Learning};
 use lams::core::{Action, Direction};
 use lams::store::learning::{self, LearningError};
 use lams::tui::Theme;
-use lams::tui::rule_editor::{
-    AppKey, EditorOutcome, RuleEditor, app_key, editor_area, is_text_free_stop,
-};
+use lams::tui::keymap::is_text_free_stop;
+use lams::tui::rule_editor::{AppKey, EditorOutcome, RuleEditor, app_key, editor_area};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use ratatui::layout::Rect;

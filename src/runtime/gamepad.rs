@@ -1,8 +1,9 @@
 //! The gamepad thread: one std thread owns gilrs (it is `Send`, not `Sync`), maps an Xbox-layout
-//! controller to lams' inputs, and forwards them over a channel. Hot-plugging comes from
-//! gilrs' connect and disconnect events.
+//! controller to lams' inputs (what each button does is the keymap's), and forwards them over
+//! a channel. Hot-plugging comes from gilrs' connect and disconnect events.
 
 use crate::core::{Direction, Stick};
+use crate::tui::keymap::{self, KeyCommand, PadButton};
 use gilrs::{Axis, Button, EventType, GamepadId, Gilrs};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc::UnboundedSender;
@@ -25,18 +26,42 @@ pub enum PadEvent {
     Unavailable(String),
 }
 
-/// The Xbox layout: D-pad, X (gilrs' West) cycles modes, B (East) stops, Start releases.
-pub fn map_button(button: Button) -> Option<PadEvent> {
+/// The Xbox layout's buttons by gilrs' names: X is its West, B its East, LB its LeftTrigger.
+fn pad_button(button: Button) -> Option<PadButton> {
     Some(match button {
-        Button::DPadUp => PadEvent::DPad(Direction::Up),
-        Button::DPadDown => PadEvent::DPad(Direction::Down),
-        Button::DPadLeft => PadEvent::DPad(Direction::Left),
-        Button::DPadRight => PadEvent::DPad(Direction::Right),
-        Button::West => PadEvent::CycleGroup,
-        Button::East => PadEvent::EStop,
-        Button::Start => PadEvent::ReleaseStop,
+        Button::DPadUp => PadButton::DPad(Direction::Up),
+        Button::DPadDown => PadButton::DPad(Direction::Down),
+        Button::DPadLeft => PadButton::DPad(Direction::Left),
+        Button::DPadRight => PadButton::DPad(Direction::Right),
+        Button::West => PadButton::X,
+        Button::East => PadButton::B,
+        Button::Start => PadButton::Start,
+        Button::LeftTrigger => PadButton::LB,
         _ => return None,
     })
+}
+
+/// What a press of `button` does, from the keymap (the dead-man button is pressed and let go:
+/// see [`pad_event`]).
+pub fn map_button(button: Button) -> Option<PadEvent> {
+    Some(match keymap::pad_command(pad_button(button)?)? {
+        KeyCommand::DPad(d) => PadEvent::DPad(d),
+        KeyCommand::CycleGroup => PadEvent::CycleGroup,
+        KeyCommand::EStop => PadEvent::EStop,
+        KeyCommand::ReleaseStop => PadEvent::ReleaseStop,
+        _ => return None,
+    })
+}
+
+/// A button pressed (`true`) or let go: the dead-man's state both ways, other buttons on the
+/// press.
+fn pad_event(button: Button, pressed: bool) -> Option<PadEvent> {
+    let deadman = pad_button(button).and_then(keymap::pad_command) == Some(KeyCommand::Deadman);
+    match (deadman, pressed) {
+        (true, held) => Some(PadEvent::Deadman(held)),
+        (false, true) => map_button(button),
+        (false, false) => None,
+    }
 }
 
 /// Starts the thread. It ends when the receiver is dropped.
@@ -81,12 +106,16 @@ fn run(tx: UnboundedSender<PadEvent>) {
                     }
                     Some(PadEvent::Disconnected(name))
                 }
-                EventType::ButtonPressed(Button::LeftTrigger, _) => Some(PadEvent::Deadman(true)),
-                EventType::ButtonReleased(Button::LeftTrigger, _) => Some(PadEvent::Deadman(false)),
                 EventType::ButtonPressed(button, _) => {
-                    active = Some(ev.id);
-                    map_button(button)
+                    let event = pad_event(button, true);
+                    // Touching a button makes the pad the one that drives; the dead-man alone
+                    // does not.
+                    if !matches!(event, Some(PadEvent::Deadman(_))) {
+                        active = Some(ev.id);
+                    }
+                    event
                 }
+                EventType::ButtonReleased(button, _) => pad_event(button, false),
                 _ => None,
             };
             if let Some(out) = out
@@ -131,5 +160,20 @@ mod tests {
         assert_eq!(map_button(Button::East), Some(PadEvent::EStop));
         assert_eq!(map_button(Button::Start), Some(PadEvent::ReleaseStop));
         assert_eq!(map_button(Button::South), None);
+    }
+
+    #[test]
+    fn lb_is_the_dead_man_both_ways() {
+        assert_eq!(
+            pad_event(Button::LeftTrigger, true),
+            Some(PadEvent::Deadman(true))
+        );
+        assert_eq!(
+            pad_event(Button::LeftTrigger, false),
+            Some(PadEvent::Deadman(false))
+        );
+        assert_eq!(pad_event(Button::East, true), Some(PadEvent::EStop));
+        assert_eq!(pad_event(Button::East, false), None);
+        assert_eq!(map_button(Button::LeftTrigger), None);
     }
 }

@@ -4,14 +4,15 @@
 //! streams, the signals and the engine, and only passes keys in and events on; tests drive the
 //! app on a `TestBackend` with no terminal at all.
 
-use crossterm::event::{KeyCode, KeyEvent, KeyEventKind};
+use crossterm::event::{KeyEvent, KeyEventKind};
 use ratatui::Frame;
 
 use crate::core::learning::Example;
 use crate::core::{Stick, Time};
 use crate::session::{Command, Event, Session};
 use crate::store::config::Keyboard;
-use crate::tui::keyboard::{KeyCommand, KeyStick, command_for};
+use crate::tui::keyboard::KeyStick;
+use crate::tui::keymap::{self, Context, KeyCommand};
 use crate::tui::rule_editor::{self, AppKey, EditorOutcome, RuleEditor};
 use crate::tui::theme::Theme;
 use crate::tui::view::View;
@@ -131,16 +132,18 @@ impl App {
         if self.editor.is_some() {
             return self.editor_key(key);
         }
-        let Some(command) = command_for(&key) else {
+        let context = if self.help {
+            Context::Help
+        } else {
+            Context::Main
+        };
+        let Some(command) = keymap::command(context, &key) else {
             return Reaction::default();
         };
         match command {
-            // Presses, repeats and releases all count for the stick; nothing moves under the
-            // help.
+            // Presses, repeats and releases all count for the stick (the help binds none).
             KeyCommand::Push(d) => {
-                if !self.help {
-                    self.keys.key(d, key.kind, now);
-                }
+                self.keys.key(d, key.kind, now);
                 Reaction::default()
             }
             // Every other command acts on the press alone, not on its repeats.
@@ -161,15 +164,7 @@ impl App {
                 self.help = false;
                 Reaction::redraw()
             }
-            KeyCommand::Quit => {
-                // q closes the help first; Ctrl-C always quits.
-                if self.help && key.code != KeyCode::Char('c') {
-                    self.help = false;
-                    Reaction::redraw()
-                } else {
-                    Reaction::event(Event::Quit)
-                }
-            }
+            KeyCommand::Quit => Reaction::event(Event::Quit),
             KeyCommand::StartOrEndTrial if !session.started() => Reaction::event(Event::Start),
             KeyCommand::StartOrEndTrial => Reaction::event(Event::Experimenter(Command::EndTrial)),
             KeyCommand::MarkGraspOrRelease => {
@@ -193,6 +188,8 @@ impl App {
                 self.blind = !self.blind;
                 Reaction::redraw()
             }
+            // The gamepad's, and the rule editor's (read in its own contexts).
+            KeyCommand::Deadman | KeyCommand::Editor(_) => Reaction::default(),
         }
     }
 

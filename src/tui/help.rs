@@ -1,89 +1,59 @@
-//! The key-help overlay: a centred popup listing the keyboard and gamepad controls.
+//! The key-help overlay: a centred popup listing the keyboard and gamepad controls, from the
+//! keymap.
 
 use ratatui::Frame;
 use ratatui::layout::{Margin, Rect};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Clear, Paragraph};
 
+use crate::tui::keymap;
 use crate::tui::theme::Theme;
 
-/// Key, full description, short description (for popups narrower than the full one).
-const KEYS: [(&str, &str, &str); 11] = [
-    (
-        "arrows, WASD",
-        "push the stick (left/up/down/right) while held",
-        "push the stick",
-    ),
-    (
-        "I J K L",
-        "D-pad up/left/down/right: cycle that direction's action",
-        "cycle one direction",
-    ),
-    ("X", "next mode (Grouped Mapping)", "next mode (grouped)"),
-    (
-        "Space, F12",
-        "emergency stop (latched; F12 and Ctrl-Space also in text)",
-        "emergency stop",
-    ),
-    (
-        "Enter",
-        "release the stop, clear arm faults",
-        "release the stop",
-    ),
-    ("?", "this help", "this help"),
-    ("Esc", "close it", "close it"),
-    (
-        "q / Ctrl-C",
-        "quit (the arm stops first)",
-        "quit (arm stops)",
-    ),
-    (
-        "t g 0 b",
-        "experimenter: end trial, mark grasp, reset, blind view",
-        "experimenter keys",
-    ),
-    (
-        "r",
-        "the rule editor (view, edit, prune the learned rules)",
-        "rule editor",
-    ),
-    (
-        "Gamepad",
-        "left stick, D-pad, X as above; B stop; Start release",
-        "B stop, Start release",
-    ),
-];
-
+/// The help over the whole screen: the keymap's rows for the teleoperation screen, with the
+/// gamepad's buttons in a column of their own and the long descriptions when they fit, else
+/// the short ones (and, narrower still, no gamepad column).
 pub(crate) fn render(theme: &Theme, frame: &mut Frame, area: Rect) {
     let area = area.intersection(frame.area());
     if area.width < 3 || area.height < 3 {
         return;
     }
-    let key_w = KEYS
-        .iter()
-        .map(|(k, _, _)| k.chars().count())
-        .max()
-        .unwrap_or(0);
-    let full_w = KEYS
-        .iter()
-        .map(|(_, d, _)| d.chars().count())
-        .max()
-        .unwrap_or(0);
-    // Borders and a column of padding each side.
-    let frame_w = 4;
-    let want_full = (key_w + 2 + full_w + frame_w) as u16;
-    let use_full = area.width >= want_full;
-    let lines: Vec<Line> = KEYS
-        .iter()
-        .map(|(key, full, short)| {
-            Line::from(vec![
-                Span::styled(format!("{key:<key_w$}  "), theme.accent()),
-                Span::raw(if use_full { *full } else { *short }),
-            ])
-        })
+    let rows: Vec<(String, &str, &str, &str)> = keymap::help_rows()
+        .map(|b| (b.label(), b.pad, b.long, b.short))
         .collect();
+    let width = |f: fn(&(String, &str, &str, &str)) -> usize| rows.iter().map(f).max().unwrap_or(0);
+    let key_w = width(|r| r.0.chars().count()).max(KEY_HEAD.len());
+    let pad_w = width(|r| r.1.chars().count()).max(PAD_HEAD.len());
+    let long_w = width(|r| r.2.chars().count());
+    let short_w = width(|r| r.3.chars().count());
+    // Borders and a column of padding each side.
+    let fits = |w: usize| w + 4 <= usize::from(area.width);
+    let (long, pad) = if fits(key_w + 2 + pad_w + 2 + long_w) {
+        (true, true)
+    } else if fits(key_w + 2 + pad_w + 2 + short_w) {
+        (false, true)
+    } else {
+        (false, false)
+    };
+    let mut lines: Vec<Line> = Vec::with_capacity(rows.len() + 1);
+    if pad {
+        lines.push(Line::styled(
+            format!("{KEY_HEAD:<key_w$}  {PAD_HEAD:<pad_w$}"),
+            theme.muted(),
+        ));
+    }
+    for (keys, buttons, full, short) in &rows {
+        let mut spans = vec![Span::styled(format!("{keys:<key_w$}  "), theme.accent())];
+        if pad {
+            spans.push(Span::styled(format!("{buttons:<pad_w$}  "), theme.accent()));
+        }
+        spans.push(Span::raw(if long { *full } else { *short }));
+        lines.push(Line::from(spans));
+    }
     key_popup(theme, frame, area, lines, " Keys ", " ? or Esc closes ");
 }
+
+const KEY_HEAD: &str = "key";
+const PAD_HEAD: &str = "gamepad";
 
 /// A bordered list of keys centred in `area`, as wide as its longest line: the help overlay
 /// and the rule editor's key list.

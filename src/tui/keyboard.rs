@@ -1,4 +1,5 @@
-//! The keyboard controller for SSH use: which key does what, and a stick held by keys.
+//! The keyboard as a stick for SSH use: the direction keys held (which key is which comes from
+//! the keymap).
 //!
 //! Most terminals report presses and auto-repeats but no releases, so a direction counts as
 //! held from a press until the repeat that should follow it fails to arrive. Terminals with
@@ -6,72 +7,8 @@
 
 use crate::core::{Direction, Stick, Time};
 use crate::store::config::Keyboard;
-use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+use crossterm::event::KeyEventKind;
 use std::time::Duration;
-
-/// What a key asks for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum KeyCommand {
-    Push(Direction),
-    DPad(Direction),
-    CycleGroup,
-    EStop,
-    ReleaseStop,
-    ToggleHelp,
-    CloseHelp,
-    Quit,
-    /// The experimenter's controls.
-    EditRules,
-    /// Starts the trial when it has not started (`lams run --wait`), else ends it.
-    StartOrEndTrial,
-    MarkGraspOrRelease,
-    ResetLayout,
-    ToggleBlind,
-}
-
-/// The key map (also shown by the help overlay).
-pub fn command_for(key: &KeyEvent) -> Option<KeyCommand> {
-    use Direction::*;
-    // A stop that is never text, for when a text field has Space.
-    if crate::tui::rule_editor::is_text_free_stop(key) {
-        return Some(KeyCommand::EStop);
-    }
-    if key.modifiers.contains(KeyModifiers::CONTROL) {
-        return match key.code {
-            KeyCode::Char('c') | KeyCode::Char('C') => Some(KeyCommand::Quit),
-            _ => None,
-        };
-    }
-    Some(match key.code {
-        KeyCode::Up => KeyCommand::Push(Up),
-        KeyCode::Down => KeyCommand::Push(Down),
-        KeyCode::Left => KeyCommand::Push(Left),
-        KeyCode::Right => KeyCommand::Push(Right),
-        KeyCode::Char(c) => match c.to_ascii_lowercase() {
-            'w' => KeyCommand::Push(Up),
-            's' => KeyCommand::Push(Down),
-            'a' => KeyCommand::Push(Left),
-            'd' => KeyCommand::Push(Right),
-            'i' => KeyCommand::DPad(Up),
-            'k' => KeyCommand::DPad(Down),
-            'j' => KeyCommand::DPad(Left),
-            'l' => KeyCommand::DPad(Right),
-            'x' => KeyCommand::CycleGroup,
-            ' ' => KeyCommand::EStop,
-            '?' => KeyCommand::ToggleHelp,
-            'q' => KeyCommand::Quit,
-            't' => KeyCommand::StartOrEndTrial,
-            'r' => KeyCommand::EditRules,
-            'g' => KeyCommand::MarkGraspOrRelease,
-            '0' => KeyCommand::ResetLayout,
-            'b' => KeyCommand::ToggleBlind,
-            _ => return None,
-        },
-        KeyCode::Enter => KeyCommand::ReleaseStop,
-        KeyCode::Esc => KeyCommand::CloseHelp,
-        _ => return None,
-    })
-}
 
 /// A stick made of held keys.
 #[derive(Debug, Clone)]
@@ -139,39 +76,6 @@ mod tests {
 
     fn ms(v: u64) -> Time {
         Duration::from_millis(v)
-    }
-
-    fn key(code: KeyCode) -> KeyEvent {
-        KeyEvent::new(code, KeyModifiers::NONE)
-    }
-
-    #[test]
-    fn keys_map_to_commands() {
-        assert_eq!(
-            command_for(&key(KeyCode::Up)),
-            Some(KeyCommand::Push(Direction::Up))
-        );
-        assert_eq!(
-            command_for(&key(KeyCode::Char('A'))),
-            Some(KeyCommand::Push(Direction::Left))
-        );
-        assert_eq!(
-            command_for(&key(KeyCode::Char('l'))),
-            Some(KeyCommand::DPad(Direction::Right))
-        );
-        assert_eq!(
-            command_for(&key(KeyCode::Char(' '))),
-            Some(KeyCommand::EStop)
-        );
-        assert_eq!(
-            command_for(&KeyEvent::new(KeyCode::Char('c'), KeyModifiers::CONTROL)),
-            Some(KeyCommand::Quit)
-        );
-        assert_eq!(
-            command_for(&KeyEvent::new(KeyCode::Char('x'), KeyModifiers::CONTROL)),
-            None
-        );
-        assert_eq!(command_for(&key(KeyCode::Char('z'))), None);
     }
 
     #[test]

@@ -3,6 +3,7 @@
 pub mod app;
 mod help;
 pub mod keyboard;
+pub mod keymap;
 mod layout;
 mod mode_map;
 mod panels;

@@ -11,6 +11,7 @@ use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, BorderType, Paragraph, Wrap};
 
+use crate::tui::keymap::{self, Context, KeyCommand};
 use crate::tui::layout::{share, take_bottom, take_right, take_top};
 use crate::tui::panels::{
     held_spans, render_arm, render_counter, render_held, render_legend, render_rules, render_sketch,
@@ -136,7 +137,7 @@ fn compact(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
                 frame,
                 header_row,
                 left,
-                Line::styled("? help", theme.muted()),
+                Line::styled(format!("{} help", help_key()), theme.muted()),
             );
         }
     }
@@ -217,8 +218,20 @@ fn render_header(view: &View, theme: &Theme, frame: &mut Frame, row: Rect) {
             Style::new().add_modifier(Modifier::BOLD),
         ),
     ]);
-    let hint = Line::styled("? help  q quit ", theme.muted());
+    let hint = Line::styled(
+        format!("{} help  {} quit ", help_key(), quit_key()),
+        theme.muted(),
+    );
     render_with_hint(frame, row, left, hint);
+}
+
+/// The keys the header names, from the keymap.
+fn help_key() -> String {
+    keymap::key_name(Context::Main, KeyCommand::ToggleHelp)
+}
+
+fn quit_key() -> String {
+    keymap::key_name(Context::Main, KeyCommand::Quit)
 }
 
 /// `left` on the row, and `hint` right-aligned only if both fit with a space between.

@@ -13,9 +13,13 @@
 //!   confirmation, the examples view and the key list they are `Ignored`, and the app's Space
 //!   e-stop and Enter release work as always ([`app_key`]). `e` edits the selected rule.
 //! - While a rule's text is being typed ([`RuleEditor::wants_text`]), Space types a space.
-//!   For that time the app needs an e-stop that is never text: [`is_text_free_stop`] accepts
-//!   Ctrl-Space and F12, which the editor never consumes in any mode (nor any other Ctrl, Alt
-//!   or function key, so Ctrl-C still quits). The gamepad's B stops in every mode.
+//!   For that time the app needs an e-stop that is never text: the keymap's
+//!   [`is_text_free_stop`] (Ctrl-Space and F12), which the editor never consumes in any mode
+//!   (nor any other Ctrl, Alt or function key, so Ctrl-C still quits). The gamepad's B stops
+//!   in every mode.
+//!
+//! Which key is which command comes from the keymap (`tui::keymap`), in the editor's
+//! contexts: browsing and the examples, the reset question, typing.
 
 mod render;
 mod text;
@@ -23,9 +27,10 @@ mod text;
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
 use crate::core::learning::{Example, same_rule, tidy_rule};
+use crate::tui::keymap::{self, Context, EditorCommand, KeyCommand, is_text_free_stop};
 use text::Draft;
 
-pub use render::{editor_area, help};
+pub use render::editor_area;
 pub use text::MAX_RULE_CHARS;
 
 /// How many committed changes undo can take back.
@@ -43,16 +48,6 @@ pub enum EditorOutcome {
     Changed(Vec<String>),
     /// The experimenter closed the editor.
     Close,
-}
-
-/// Keys that stop the arm in every editor mode, text entry included: Ctrl-Space (a NUL byte,
-/// which crossterm reads as Ctrl + ' ') and F12. The editor never consumes them.
-pub fn is_text_free_stop(key: &KeyEvent) -> bool {
-    match key.code {
-        KeyCode::F(12) => true,
-        KeyCode::Char(' ') | KeyCode::Char('@') => key.modifiers.contains(KeyModifiers::CONTROL),
-        _ => false,
-    }
 }
 
 /// What the app still does with a key the editor left alone ([`EditorOutcome::Ignored`]).
@@ -75,12 +70,10 @@ pub fn app_key(key: &KeyEvent) -> Option<AppKey> {
     if key.kind == KeyEventKind::Release {
         return None;
     }
-    let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
-    match key.code {
-        _ if is_text_free_stop(key) => Some(AppKey::EStop),
-        KeyCode::Char(' ') if !key.modifiers.intersects(KeyModifiers::ALT) => Some(AppKey::EStop),
-        KeyCode::Char('c') | KeyCode::Char('C') if ctrl => Some(AppKey::Quit),
-        KeyCode::Enter if key.modifiers.is_empty() => Some(AppKey::ReleaseStop),
+    match keymap::command(Context::Editor, key)? {
+        KeyCommand::EStop => Some(AppKey::EStop),
+        KeyCommand::ReleaseStop => Some(AppKey::ReleaseStop),
+        KeyCommand::Quit => Some(AppKey::Quit),
         _ => None,
     }
 }
@@ -190,39 +183,67 @@ impl RuleEditor {
         {
             key.code = KeyCode::Char(c.to_ascii_uppercase());
         }
+        let command = keymap::command(self.context(), &key);
         if self.help {
-            // Any key closes the key list, except Space and Enter: they stay the app's e-stop
-            // and its release.
-            if matches!(key.code, KeyCode::Char(' ') | KeyCode::Enter) {
+            // Any key closes the key list, except the app's e-stop and its release (Space and
+            // Enter): they stay what they are.
+            if matches!(command, Some(KeyCommand::EStop | KeyCommand::ReleaseStop)) {
                 return EditorOutcome::Ignored;
             }
             self.help = false;
             return EditorOutcome::Nothing;
         }
-        if key.code == KeyCode::Char('?') && !self.wants_text() {
+        if let Mode::Typing { draft, .. } = &mut self.mode
+            && let KeyCode::Char(c) = key.code
+            && !c.is_control()
+        {
+            let typed = draft.insert(c);
+            if !typed {
+                self.problem(&format!("A rule holds at most {MAX_RULE_CHARS} characters"));
+            }
+            return EditorOutcome::Nothing;
+        }
+        let Some(KeyCommand::Editor(command)) = command else {
+            // A key while typing is the text's, even one that does nothing.
+            return if self.wants_text() {
+                EditorOutcome::Nothing
+            } else {
+                EditorOutcome::Ignored
+            };
+        };
+        if command == EditorCommand::Keys {
             self.help = true;
             return EditorOutcome::Nothing;
         }
         match self.mode {
-            Mode::Browsing => self.browse_key(key.code),
-            Mode::Typing { .. } => self.typing_key(key.code),
-            Mode::ConfirmReset => self.confirm_key(key.code),
-            Mode::Examples { .. } => self.examples_key(key.code),
+            Mode::Browsing => self.browse_key(command),
+            Mode::Typing { .. } => self.typing_key(command),
+            Mode::ConfirmReset => self.confirm_key(command),
+            Mode::Examples { .. } => self.examples_key(command),
         }
     }
 
-    fn browse_key(&mut self, code: KeyCode) -> EditorOutcome {
+    /// Where the keys are read, for the keymap.
+    fn context(&self) -> Context {
+        match self.mode {
+            Mode::Browsing | Mode::Examples { .. } => Context::Editor,
+            Mode::Typing { .. } => Context::Typing,
+            Mode::ConfirmReset => Context::Confirm,
+        }
+    }
+
+    fn browse_key(&mut self, command: EditorCommand) -> EditorOutcome {
         let n = self.rules.len();
-        match code {
-            KeyCode::Up | KeyCode::Char('k') => self.selected = self.selected.saturating_sub(1),
-            KeyCode::Down | KeyCode::Char('j') => {
+        match command {
+            EditorCommand::Up => self.selected = self.selected.saturating_sub(1),
+            EditorCommand::Down => {
                 self.selected = (self.selected + 1).min(n.saturating_sub(1));
             }
-            KeyCode::PageUp => self.selected = self.selected.saturating_sub(5),
-            KeyCode::PageDown => self.selected = (self.selected + 5).min(n.saturating_sub(1)),
-            KeyCode::Home | KeyCode::Char('g') => self.selected = 0,
-            KeyCode::End | KeyCode::Char('G') => self.selected = n.saturating_sub(1),
-            KeyCode::Char('e') => {
+            EditorCommand::PageUp => self.selected = self.selected.saturating_sub(5),
+            EditorCommand::PageDown => self.selected = (self.selected + 5).min(n.saturating_sub(1)),
+            EditorCommand::First => self.selected = 0,
+            EditorCommand::Last => self.selected = n.saturating_sub(1),
+            EditorCommand::Edit => {
                 let Some(text) = self.rules.get(self.selected).cloned() else {
                     self.problem("No rule to edit: a adds one");
                     return EditorOutcome::Nothing;
@@ -233,14 +254,14 @@ impl RuleEditor {
                 };
                 self.message = None;
             }
-            KeyCode::Char('a') | KeyCode::Insert => {
+            EditorCommand::Add => {
                 self.mode = Mode::Typing {
                     target: None,
                     draft: Draft::new(""),
                 };
                 self.message = None;
             }
-            KeyCode::Char('d') | KeyCode::Delete => {
+            EditorCommand::Delete => {
                 if self.selected >= n {
                     self.problem("No rule to delete");
                     return EditorOutcome::Nothing;
@@ -250,7 +271,7 @@ impl RuleEditor {
                 let number = self.selected + 1;
                 return self.commit(rules, format!("Rule {number} deleted · u undoes"));
             }
-            KeyCode::Char('R') => {
+            EditorCommand::Reset => {
                 if n == 0 {
                     self.problem("There are no rules to reset");
                 } else {
@@ -258,7 +279,7 @@ impl RuleEditor {
                     self.message = None;
                 }
             }
-            KeyCode::Char('u') => {
+            EditorCommand::Undo => {
                 let Some(previous) = self.undo.pop() else {
                     self.problem("Nothing to undo");
                     return EditorOutcome::Nothing;
@@ -268,39 +289,33 @@ impl RuleEditor {
                 self.say(&format!("Undone · {} more to undo", self.undo.len()));
                 return EditorOutcome::Changed(self.rules.clone());
             }
-            KeyCode::Char('x') => {
+            EditorCommand::Examples => {
                 self.mode = Mode::Examples { scroll: 0 };
                 self.message = None;
             }
-            KeyCode::Esc | KeyCode::Char('q') => return EditorOutcome::Close,
+            EditorCommand::Close => return EditorOutcome::Close,
             _ => return EditorOutcome::Ignored,
         }
         EditorOutcome::Nothing
     }
 
-    fn typing_key(&mut self, code: KeyCode) -> EditorOutcome {
+    fn typing_key(&mut self, command: EditorCommand) -> EditorOutcome {
         let Mode::Typing { target, draft } = &mut self.mode else {
             return EditorOutcome::Ignored;
         };
-        match code {
-            KeyCode::Char(c) if !c.is_control() => {
-                let typed = draft.insert(c);
-                if !typed {
-                    self.problem(&format!("A rule holds at most {MAX_RULE_CHARS} characters"));
-                }
-            }
-            KeyCode::Backspace => draft.erase_back(),
-            KeyCode::Delete => draft.erase_forward(),
-            KeyCode::Left => draft.left(),
-            KeyCode::Right => draft.right(),
-            KeyCode::Home => draft.home(),
-            KeyCode::End => draft.end(),
-            KeyCode::Esc => {
+        match command {
+            EditorCommand::EraseBack => draft.erase_back(),
+            EditorCommand::EraseForward => draft.erase_forward(),
+            EditorCommand::Left => draft.left(),
+            EditorCommand::Right => draft.right(),
+            EditorCommand::Start => draft.home(),
+            EditorCommand::End => draft.end(),
+            EditorCommand::Cancel => {
                 let what = if target.is_some() { "Edit" } else { "New rule" };
                 self.mode = Mode::Browsing;
                 self.say(&format!("{what} cancelled"));
             }
-            KeyCode::Enter => {
+            EditorCommand::Save => {
                 let text = tidy_rule(&draft.text());
                 let target = target.clone();
                 return self.commit_text(target, text);
@@ -360,14 +375,14 @@ impl RuleEditor {
         }
     }
 
-    fn confirm_key(&mut self, code: KeyCode) -> EditorOutcome {
-        match code {
-            KeyCode::Char('y') | KeyCode::Char('Y') => {
+    fn confirm_key(&mut self, command: EditorCommand) -> EditorOutcome {
+        match command {
+            EditorCommand::Yes => {
                 self.mode = Mode::Browsing;
                 let n = self.rules.len();
                 self.commit(Vec::new(), format!("All {n} rules deleted · u undoes"))
             }
-            KeyCode::Char('n') | KeyCode::Char('N') | KeyCode::Esc => {
+            EditorCommand::No => {
                 self.mode = Mode::Browsing;
                 self.say("Reset cancelled");
                 EditorOutcome::Nothing
@@ -376,19 +391,19 @@ impl RuleEditor {
         }
     }
 
-    fn examples_key(&mut self, code: KeyCode) -> EditorOutcome {
+    fn examples_key(&mut self, command: EditorCommand) -> EditorOutcome {
         let Mode::Examples { scroll } = &mut self.mode else {
             return EditorOutcome::Ignored;
         };
         // The render clamps the scroll to what there is to show.
-        match code {
-            KeyCode::Up | KeyCode::Char('k') => *scroll = scroll.saturating_sub(1),
-            KeyCode::Down | KeyCode::Char('j') => *scroll = scroll.saturating_add(1),
-            KeyCode::PageUp => *scroll = scroll.saturating_sub(8),
-            KeyCode::PageDown => *scroll = scroll.saturating_add(8),
-            KeyCode::Home | KeyCode::Char('g') => *scroll = 0,
-            KeyCode::End | KeyCode::Char('G') => *scroll = usize::MAX / 2,
-            KeyCode::Esc | KeyCode::Char('x') | KeyCode::Char('q') => {
+        match command {
+            EditorCommand::Up => *scroll = scroll.saturating_sub(1),
+            EditorCommand::Down => *scroll = scroll.saturating_add(1),
+            EditorCommand::PageUp => *scroll = scroll.saturating_sub(8),
+            EditorCommand::PageDown => *scroll = scroll.saturating_add(8),
+            EditorCommand::First => *scroll = 0,
+            EditorCommand::Last => *scroll = usize::MAX / 2,
+            EditorCommand::Close | EditorCommand::Examples => {
                 self.mode = Mode::Browsing;
             }
             _ => return EditorOutcome::Ignored,

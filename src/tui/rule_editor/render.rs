@@ -10,6 +10,7 @@ use ratatui::widgets::{Block, Clear, Paragraph};
 
 use super::text::{cursor_cell, wrap_chars};
 use super::{Mode, RuleEditor, Tone};
+use crate::tui::keymap;
 use crate::tui::layout::{ellipsize, take_bottom, wrap};
 use crate::tui::theme::Theme;
 
@@ -90,16 +91,10 @@ impl RuleEditor {
         }
     }
 
-    /// The key hints of the mode, on at most `max_rows` rows of `width`; hints that do not fit
-    /// are left out (the help lists them all).
-    fn footer(&self, theme: &Theme, width: u16, max_rows: usize) -> Vec<Line<'static>> {
-        let room = usize::from(width);
-        if let Mode::ConfirmReset = self.mode {
-            let n = self.rules.len();
-            let text = format!(" Delete all {n} rules? y yes · n no ");
-            return vec![Line::styled(ellipsize(&text, room), theme.error_badge())];
-        }
-        let hints: &[(&str, &str)] = match self.mode {
+    /// The key hints of the mode, short names of keys the keymap binds in that mode (a test
+    /// holds them to it).
+    pub(super) fn hints(&self) -> &'static [(&'static str, &'static str)] {
+        match self.mode {
             Mode::Browsing if self.rules.is_empty() => &[
                 ("a", "add"),
                 ("u", "undo"),
@@ -124,8 +119,25 @@ impl RuleEditor {
                 ("←→", "move"),
             ],
             Mode::Examples { .. } => &[("↑↓", "scroll"), ("Esc", "back to rules")],
-            Mode::ConfirmReset => &[],
-        };
+            Mode::ConfirmReset => &[("y", "yes"), ("n", "no")],
+        }
+    }
+
+    /// The key hints of the mode, on at most `max_rows` rows of `width`; hints that do not fit
+    /// are left out (the help lists them all).
+    fn footer(&self, theme: &Theme, width: u16, max_rows: usize) -> Vec<Line<'static>> {
+        let room = usize::from(width);
+        if let Mode::ConfirmReset = self.mode {
+            let n = self.rules.len();
+            let answers: Vec<String> = self
+                .hints()
+                .iter()
+                .map(|(key, what)| format!("{key} {what}"))
+                .collect();
+            let text = format!(" Delete all {n} rules? {} ", answers.join(" · "));
+            return vec![Line::styled(ellipsize(&text, room), theme.error_badge())];
+        }
+        let hints = self.hints();
         let mut lines: Vec<Line<'static>> = Vec::new();
         let mut spans: Vec<Span<'static>> = Vec::new();
         let mut used = 0usize;
@@ -328,30 +340,14 @@ impl RuleEditor {
     }
 }
 
-/// What each key does, by mode, for the help overlay and the README.
-pub fn help() -> &'static [(&'static str, &'static str)] {
-    &[
-        ("↑ ↓ / k j", "select a rule (PgUp PgDn, Home End)"),
-        ("e", "edit the selected rule in place"),
-        ("a / Insert", "add a new rule at the end"),
-        ("d / Delete", "delete the selected rule"),
-        ("R", "reset: delete all rules (asks y / n)"),
-        ("u", "undo the last edit, add, delete or reset"),
-        ("x", "show the examples the rules were written from"),
-        ("Esc / q", "close the editor (in a text: cancel)"),
-        ("?", "this list (outside a text)"),
-        ("typing", "← → Home End move, Backspace Delete erase"),
-        ("typing", "Enter saves, Esc cancels; Space is a space"),
-        ("Ctrl-Space / F12", "emergency stop, even while typing"),
-    ]
-}
-
-/// The key list, centred over the editor; descriptions are cut to fit.
+/// The key list from the keymap, centred over the editor; descriptions are cut to fit.
 fn render_help(theme: &Theme, frame: &mut Frame, area: Rect) {
     if area.width < 10 || area.height < 3 {
         return;
     }
-    let keys = help();
+    let keys: Vec<(String, &str)> = keymap::editor_rows(false)
+        .map(|b| (b.label(), b.long))
+        .collect();
     let key_w = keys
         .iter()
         .map(|(k, _)| k.chars().count())
@@ -382,4 +378,57 @@ fn render_help(theme: &Theme, frame: &mut Frame, area: Rect) {
         " Rule editor keys ",
         " any key closes ",
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::text::Draft;
+    use super::*;
+    use crate::tui::keymap::{BINDINGS, Context};
+
+    /// The footer's short hints name keys that the keymap binds in the mode they are shown in
+    /// ("↑↓" is ↑ and ↓, "Ctrl-Space/F12" is both), so they cannot drift from the dispatch.
+    #[test]
+    fn the_hints_name_keys_the_mode_binds() {
+        let rules = vec!["Move up.".to_owned()];
+        let modes = [
+            (Mode::Browsing, Context::Editor, rules.clone()),
+            (Mode::Browsing, Context::Editor, vec![]),
+            (
+                Mode::Typing {
+                    target: None,
+                    draft: Draft::new(""),
+                },
+                Context::Typing,
+                rules.clone(),
+            ),
+            (Mode::ConfirmReset, Context::Confirm, rules.clone()),
+            (Mode::Examples { scroll: 0 }, Context::Editor, rules),
+        ];
+        for (mode, context, rules) in modes {
+            let mut editor = RuleEditor::new(rules, vec![]);
+            editor.mode = mode;
+            let bound: Vec<String> = BINDINGS
+                .iter()
+                .filter(|b| b.contexts.contains(&context))
+                .flat_map(|b| b.keys)
+                .map(|(k, _)| k.name())
+                .collect();
+            for (keys, what) in editor.hints() {
+                let names: Vec<String> = if keys.contains('/') {
+                    keys.split('/').map(str::to_owned).collect()
+                } else if keys.chars().count() == 2 && !keys.is_ascii() {
+                    keys.chars().map(String::from).collect()
+                } else {
+                    vec![(*keys).to_owned()]
+                };
+                for name in names {
+                    assert!(
+                        bound.contains(&name),
+                        "{context:?}: the hint {keys} {what} names {name}, not bound there"
+                    );
+                }
+            }
+        }
+    }
 }
