@@ -147,16 +147,7 @@ impl Harness {
         terminal
             .draw(|f| app.draw(trial, theme, f))
             .expect("draw on a test backend");
-        let buffer = terminal.backend().buffer();
-        let mut out = String::new();
-        for y in 0..buffer.area.height {
-            let row: String = (0..buffer.area.width)
-                .map(|x| buffer[(x, y)].symbol())
-                .collect();
-            out.push_str(row.trim_end());
-            out.push('\n');
-        }
-        out
+        support::screen_text(terminal.backend().buffer())
     }
 }
 

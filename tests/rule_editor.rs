@@ -64,14 +64,7 @@ fn screen(editor: &RuleEditor, width: u16, height: u16) -> String {
         .expect("draw");
     let backend = terminal.backend();
     let buffer = backend.buffer();
-    let mut out = String::new();
-    for y in 0..buffer.area.height {
-        let row: String = (0..buffer.area.width)
-            .map(|x| buffer[(x, y)].symbol())
-            .collect();
-        out.push_str(row.trim_end());
-        out.push('\n');
-    }
+    let mut out = support::screen_text(buffer);
     if backend.cursor_visible() {
         let p = backend.cursor_position();
         let cell = &buffer[(p.x, p.y)];

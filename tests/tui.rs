@@ -39,16 +39,7 @@ fn draw(view: &View, theme: &Theme, width: u16, height: u16) -> Buffer {
 
 /// The screen's text, one line per row, trailing blanks cut.
 fn text(buffer: &Buffer) -> String {
-    let area = buffer.area;
-    let mut out = String::new();
-    for y in area.top()..area.bottom() {
-        let row: String = (area.left()..area.right())
-            .map(|x| buffer[(x, y)].symbol())
-            .collect();
-        out.push_str(row.trim_end());
-        out.push('\n');
-    }
-    out
+    support::screen_text(buffer)
 }
 
 /// Every run of cells whose style is neither the theme's plain text nor its plain border, as

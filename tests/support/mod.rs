@@ -54,3 +54,18 @@ pub fn water_view() -> lams::tui::view::View {
         heading: [0.0, 0.0],
     }
 }
+
+/// A screen's text, one line per row, trailing blanks cut: what a snapshot of a screen shows.
+#[allow(dead_code)]
+pub fn screen_text(buffer: &ratatui::buffer::Buffer) -> String {
+    let area = buffer.area;
+    let mut out = String::new();
+    for y in area.top()..area.bottom() {
+        let row: String = (area.left()..area.right())
+            .map(|x| buffer[(x, y)].symbol())
+            .collect();
+        out.push_str(row.trim_end());
+        out.push('\n');
+    }
+    out
+}
