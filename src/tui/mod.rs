@@ -1,7 +1,12 @@
-//! The terminal UI: view state, pure rendering, themes.
+//! The terminal UI: the app's state and keys, pure rendering of the session's view, themes.
 
+pub mod app;
 mod help;
+pub mod keyboard;
+pub mod keymap;
+mod layout;
 mod mode_map;
+mod panels;
 mod render;
 pub mod rule_editor;
 pub mod setup_form;

@@ -1,5 +1,6 @@
 //! The whole screen as a pure function of a `View`: picks the full, compact or too-small layout
-//! by terminal size and draws every panel, then the help overlay on top.
+//! by terminal size, places the panels (`panels`) and draws the header, the status line and
+//! the message, then the help overlay on top.
 //!
 //! It runs up to 30 times a second over SSH, so it only lays out and formats; there is no
 //! state between frames and no clock but `view.now`.
@@ -10,7 +11,11 @@ use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, BorderType, Paragraph, Wrap};
 
-use crate::core::Initiator;
+use crate::tui::keymap::{self, Context, KeyCommand};
+use crate::tui::layout::{share, take_bottom, take_right, take_top};
+use crate::tui::panels::{
+    held_spans, render_arm, render_counter, render_held, render_legend, render_rules, render_sketch,
+};
 use crate::tui::theme::Theme;
 use crate::tui::view::{LinkStatus, MotionState, PredictorView, View};
 use crate::tui::{help, mode_map};
@@ -132,7 +137,7 @@ fn compact(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
                 frame,
                 header_row,
                 left,
-                Line::styled("? help", theme.muted()),
+                Line::styled(format!("{} help", help_key()), theme.muted()),
             );
         }
     }
@@ -213,8 +218,20 @@ fn render_header(view: &View, theme: &Theme, frame: &mut Frame, row: Rect) {
             Style::new().add_modifier(Modifier::BOLD),
         ),
     ]);
-    let hint = Line::styled("? help  q quit ", theme.muted());
+    let hint = Line::styled(
+        format!("{} help  {} quit ", help_key(), quit_key()),
+        theme.muted(),
+    );
     render_with_hint(frame, row, left, hint);
+}
+
+/// The keys the header names, from the keymap.
+fn help_key() -> String {
+    keymap::key_name(Context::Main, KeyCommand::ToggleHelp)
+}
+
+fn quit_key() -> String {
+    keymap::key_name(Context::Main, KeyCommand::Quit)
 }
 
 /// `left` on the row, and `hint` right-aligned only if both fit with a space between.
@@ -333,354 +350,5 @@ fn predictor_span<'a>(view: &View, p: &PredictorView, theme: &Theme, compact: bo
         ),
         None if compact => Span::styled("LLM ready", theme.muted()),
         None => Span::styled(format!("LLM {}", p.endpoint), theme.muted()),
-    }
-}
-
-fn render_counter(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
-    let block = panel(" Switches ", theme);
-    let inner = block.inner(area);
-    frame.render_widget(block, area);
-    let text = view.switches.to_string();
-    // Three-row digits, readable from the participant's seat; plain text if they don't fit.
-    let big_w = text.len() * 4;
-    let lines = if inner.height >= 3 && big_w <= usize::from(inner.width) {
-        (0..3)
-            .map(|row| {
-                let glyphs: Vec<&str> = text
-                    .bytes()
-                    .map(|b| BIG_DIGITS[usize::from(b.saturating_sub(b'0')).min(9)][row])
-                    .collect();
-                Line::styled(glyphs.join(" "), theme.accent())
-            })
-            .collect()
-    } else {
-        vec![Line::styled(text, theme.accent())]
-    };
-    let pad = inner.height.saturating_sub(lines.len() as u16) / 2;
-    let mut body = inner;
-    take_top(&mut body, pad);
-    frame.render_widget(Paragraph::new(lines).alignment(Alignment::Center), body);
-}
-
-const BIG_DIGITS: [[&str; 3]; 10] = [
-    ["┏━┓", "┃ ┃", "┗━┛"],
-    [" ┓ ", " ┃ ", " ┻ "],
-    ["╺━┓", "┏━┛", "┗━╸"],
-    ["╺━┓", " ━┫", "╺━┛"],
-    ["╻ ╻", "┗━┫", "  ╹"],
-    ["┏━╸", "┗━┓", "╺━┛"],
-    ["┏━╸", "┣━┓", "┗━┛"],
-    ["╺━┓", "  ┃", "  ╹"],
-    ["┏━┓", "┣━┫", "┗━┛"],
-    ["┏━┓", "┗━┫", "╺━┛"],
-];
-
-fn held_spans<'a>(view: &'a View, theme: &Theme) -> Vec<Span<'a>> {
-    match &view.held {
-        Some(object) => vec![
-            Span::styled("holding ", theme.muted()),
-            Span::styled(object.as_str(), Style::new().add_modifier(Modifier::BOLD)),
-        ],
-        None => vec![Span::styled("nothing held", theme.muted())],
-    }
-}
-
-fn render_held(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
-    let block = panel(" Holding ", theme);
-    let inner = block.inner(area);
-    frame.render_widget(block, area);
-    let line = match &view.held {
-        Some(object) => Line::styled(object.as_str(), Style::new().add_modifier(Modifier::BOLD)),
-        None => Line::styled("nothing held", theme.muted()),
-    };
-    frame.render_widget(Paragraph::new(line).alignment(Alignment::Center), inner);
-}
-
-fn render_arm(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
-    let block = panel(" Arm pose ", theme);
-    let inner = block.inner(area);
-    frame.render_widget(block, area);
-    let p = view.pose;
-    let axis = |name: &'static str, cm: f64, angle: &'static str, deg: f64| {
-        Line::from(vec![
-            Span::styled(name, theme.muted()),
-            Span::raw(format!("{cm:>7.1}")),
-            Span::styled(" cm   ", theme.muted()),
-            Span::styled(angle, theme.muted()),
-            Span::raw(format!("{deg:>7.1}")),
-            Span::styled("°", theme.muted()),
-        ])
-    };
-    let g = view.gripper;
-    let closed = g >= 0.5;
-    let percent = (g.clamp(0.0, 1.0) * 100.0).round();
-    let lines = vec![
-        axis("x", p[0], "θx", p[3]),
-        axis("y", p[1], "θy", p[4]),
-        axis("z", p[2], "θz", p[5]),
-        Line::from(vec![
-            Span::styled("gripper ", theme.muted()),
-            Span::styled(
-                if closed { "closed" } else { "open" },
-                Style::new().add_modifier(Modifier::BOLD),
-            ),
-            // NaN clamps to NaN and prints as such: a broken reading stays visible.
-            Span::raw(format!(" ({percent:.0}%)")),
-        ]),
-    ];
-    frame.render_widget(Paragraph::new(lines), inner);
-}
-
-/// The table seen from above, for the experimenter: forward is up, left is left; objects by
-/// their initials, the gripper as a cross with a stroke the way it points.
-fn render_sketch(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
-    use ratatui::widgets::canvas::{Canvas, Line as CanvasLine};
-    let finite = |v: f64| {
-        if v.is_finite() {
-            v.clamp(-1e4, 1e4)
-        } else {
-            0.0
-        }
-    };
-    let (ex, ey) = (finite(view.pose[0]), finite(view.pose[1]));
-    // Bounds that hold the study's tables and everything on screen, with a margin.
-    let xs = view
-        .objects
-        .iter()
-        .map(|o| finite(o.x))
-        .chain([ex, 15.0, 95.0]);
-    let ys = view
-        .objects
-        .iter()
-        .map(|o| finite(o.y))
-        .chain([ey, -20.0, 60.0]);
-    let (x0, x1) = xs.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
-    let (y0, y1) = ys.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
-    let held = theme.highlight(crate::core::Initiator::Manual);
-    let pointer = theme.accent().fg.unwrap_or_default();
-    let canvas = Canvas::default()
-        .block(panel(" Top view ", theme))
-        // Screen x is the base frame's -y (left is left), screen y its x (forward is up).
-        .x_bounds([-(y1 + 5.0), -(y0 - 5.0)])
-        .y_bounds([x0 - 5.0, x1 + 5.0])
-        .paint(move |ctx| {
-            let [hx, hy] = view.heading.map(finite);
-            ctx.draw(&CanvasLine {
-                x1: -ey,
-                y1: ex,
-                x2: -ey - hy * 15.0,
-                y2: ex + hx * 15.0,
-                color: pointer,
-            });
-            ctx.print(-ey, ex, Line::styled("+", theme.accent()));
-            for o in &view.objects {
-                let style = if o.held { held } else { theme.base() };
-                let initials: String = o
-                    .name
-                    .split_whitespace()
-                    .filter_map(|w| w.chars().next())
-                    .collect::<String>()
-                    .to_uppercase();
-                ctx.print(-finite(o.y), finite(o.x), Line::styled(initials, style));
-            }
-        });
-    frame.render_widget(canvas, area);
-}
-
-fn render_legend(theme: &Theme, frame: &mut Frame, area: Rect) {
-    let block = panel(" Legend ", theme);
-    let inner = block.inner(area);
-    frame.render_widget(block, area);
-    let sample = |who: Initiator, text: &'static str| {
-        Line::from(vec![
-            Span::styled(" ▲ ", theme.highlight(who)),
-            Span::raw(" "),
-            Span::raw(text),
-        ])
-    };
-    let lines = vec![
-        sample(Initiator::Llm, "changed by the LLM or heuristic"),
-        sample(Initiator::SecondChoice, "the LLM's second choice"),
-        sample(Initiator::Manual, "changed by you"),
-        Line::from(vec![
-            Span::styled("  •  ", theme.accent()),
-            Span::raw("changed, counted at next move"),
-        ]),
-        Line::from(vec![
-            Span::styled(" ┏━┓ ", theme.accent()),
-            Span::raw("stick pushed that way"),
-        ]),
-    ];
-    frame.render_widget(Paragraph::new(lines), inner);
-}
-
-fn render_rules(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
-    let title = if view.rules.is_empty() {
-        " Rules ".to_owned()
-    } else {
-        format!(" Rules ({}) ", view.rules.len())
-    };
-    let block = panel(&title, theme);
-    let inner = block.inner(area);
-    frame.render_widget(block, area);
-    if view.rules.is_empty() {
-        frame.render_widget(
-            Paragraph::new(Line::styled("No rules learned yet", theme.muted())),
-            inner,
-        );
-        return;
-    }
-    let rows = usize::from(inner.height);
-    let width = usize::from(inner.width);
-    let number_w = view.rules.len().to_string().len();
-    let room = width.saturating_sub(number_w + 2);
-    // Every rule gets a row before any gets a second; when they don't all fit, the last row
-    // says how many are hidden.
-    let shown = if view.rules.len() > rows {
-        rows.saturating_sub(1)
-    } else {
-        view.rules.len()
-    };
-    let hidden_row = usize::from(shown < view.rules.len());
-    let mut spare = rows.saturating_sub(shown + hidden_row);
-    let mut lines: Vec<Line> = Vec::with_capacity(rows);
-    for (i, rule) in view.rules.iter().take(shown).enumerate() {
-        let wrapped = wrap(rule, room);
-        let extra = wrapped.len().saturating_sub(1).min(spare);
-        spare -= extra;
-        let last = extra;
-        for (j, part) in wrapped.iter().take(extra + 1).enumerate() {
-            let lead = if j == 0 {
-                Span::styled(format!("{:>number_w$}. ", i + 1), theme.accent())
-            } else {
-                Span::raw(" ".repeat(number_w + 2))
-            };
-            // The rule's last visible row is cut with "…" if its text goes on.
-            let text = if j == last && wrapped.len() > last + 1 {
-                ellipsize(&format!("{part} {}", wrapped[last + 1]), room)
-            } else {
-                part.clone()
-            };
-            lines.push(Line::from(vec![lead, Span::raw(text)]));
-        }
-    }
-    if shown < view.rules.len() {
-        lines.push(Line::styled(
-            format!("… {} more", view.rules.len() - shown),
-            theme.muted(),
-        ));
-    }
-    frame.render_widget(Paragraph::new(lines), inner);
-}
-
-/// `text` broken at spaces into rows of at most `room` characters; a word longer than a row
-/// is split.
-pub(crate) fn wrap(text: &str, room: usize) -> Vec<String> {
-    let room = room.max(1);
-    let mut rows = vec![];
-    let mut row = String::new();
-    let mut row_len = 0;
-    for word in text.split_whitespace() {
-        let mut word: Vec<char> = word.chars().collect();
-        while word.len() > room {
-            if row_len > 0 {
-                rows.push(std::mem::take(&mut row));
-                row_len = 0;
-            }
-            rows.push(word.drain(..room).collect());
-        }
-        if word.is_empty() {
-            continue;
-        }
-        let gap = usize::from(row_len > 0);
-        if row_len + gap + word.len() > room {
-            rows.push(std::mem::take(&mut row));
-            row_len = 0;
-        } else if gap == 1 {
-            row.push(' ');
-            row_len += 1;
-        }
-        row_len += word.len();
-        row.extend(word);
-    }
-    if row_len > 0 || rows.is_empty() {
-        rows.push(row);
-    }
-    rows
-}
-
-fn panel<'a>(title: &str, theme: &Theme) -> Block<'a> {
-    Block::bordered()
-        .border_style(theme.border())
-        .title(Line::styled(title.to_owned(), theme.accent()))
-}
-
-/// `text` cut to `room` characters, ending in "…" when cut.
-pub(crate) fn ellipsize(text: &str, room: usize) -> String {
-    if text.chars().count() <= room {
-        return text.to_owned();
-    }
-    let mut out: String = text.chars().take(room.saturating_sub(1)).collect();
-    if room > 0 {
-        out.push('…');
-    }
-    out
-}
-
-/// `percent` of `cells`, without the overflow `cells * percent` has on a huge terminal.
-fn share(cells: u16, percent: u32) -> u16 {
-    u16::try_from(u32::from(cells) * percent / 100).unwrap_or(u16::MAX)
-}
-
-fn take_top(rect: &mut Rect, rows: u16) -> Rect {
-    let rows = rows.min(rect.height);
-    let top = Rect::new(rect.x, rect.y, rect.width, rows);
-    rect.y = rect.y.saturating_add(rows);
-    rect.height -= rows;
-    top
-}
-
-fn take_bottom(rect: &mut Rect, rows: u16) -> Rect {
-    let rows = rows.min(rect.height);
-    rect.height -= rows;
-    Rect::new(rect.x, rect.y.saturating_add(rect.height), rect.width, rows)
-}
-
-fn take_right(rect: &mut Rect, cols: u16) -> Rect {
-    let cols = cols.min(rect.width);
-    rect.width -= cols;
-    Rect::new(rect.x.saturating_add(rect.width), rect.y, cols, rect.height)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn ellipsize_cuts_at_room_and_marks_it() {
-        assert_eq!(ellipsize("Move up", 10), "Move up");
-        assert_eq!(ellipsize("Move up", 7), "Move up");
-        assert_eq!(ellipsize("Move up", 5), "Move…");
-        assert_eq!(ellipsize("Move up", 1), "…");
-        assert_eq!(ellipsize("Move up", 0), "");
-    }
-
-    #[test]
-    fn wrap_breaks_at_spaces_and_splits_long_words() {
-        assert_eq!(wrap("Move up to lift", 7), ["Move up", "to lift"]);
-        assert_eq!(wrap("abcdefghij x", 4), ["abcd", "efgh", "ij x"]);
-        assert_eq!(wrap("", 5), [""]);
-        assert_eq!(wrap("a  b", 0), ["a", "b"]);
-    }
-
-    #[test]
-    fn taking_rows_never_exceeds_the_rect() {
-        let mut r = Rect::new(2, 3, 10, 4);
-        assert_eq!(take_top(&mut r, 9), Rect::new(2, 3, 10, 4));
-        assert_eq!(r.height, 0);
-        let mut r = Rect::new(2, 3, 10, 4);
-        assert_eq!(take_bottom(&mut r, 1), Rect::new(2, 6, 10, 1));
-        assert_eq!(take_right(&mut r, 99), Rect::new(2, 3, 10, 3));
-        assert_eq!(r.width, 0);
     }
 }
