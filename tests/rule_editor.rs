@@ -12,9 +12,8 @@ use lams::core::learning::{Example, Learning};
 use lams::core::{Action, Direction};
 use lams::store::learning::{self, LearningError};
 use lams::tui::Theme;
-use lams::tui::rule_editor::{
-    AppKey, EditorOutcome, RuleEditor, app_key, editor_area, is_text_free_stop,
-};
+use lams::tui::keymap::is_text_free_stop;
+use lams::tui::rule_editor::{AppKey, EditorOutcome, RuleEditor, app_key, editor_area};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use ratatui::layout::Rect;
@@ -65,14 +64,7 @@ fn screen(editor: &RuleEditor, width: u16, height: u16) -> String {
         .expect("draw");
     let backend = terminal.backend();
     let buffer = backend.buffer();
-    let mut out = String::new();
-    for y in 0..buffer.area.height {
-        let row: String = (0..buffer.area.width)
-            .map(|x| buffer[(x, y)].symbol())
-            .collect();
-        out.push_str(row.trim_end());
-        out.push('\n');
-    }
+    let mut out = support::screen_text(buffer);
     if backend.cursor_visible() {
         let p = backend.cursor_position();
         let cell = &buffer[(p.x, p.y)];
