@@ -6,6 +6,7 @@
 
 use super::completion::Completion;
 use super::config::{ConfigError, LlmConfig, MAX_TOP_LOGPROBS, is_loopback};
+use super::error::{LlmError, excerpt};
 use super::schema::answer_response_format;
 use reqwest::StatusCode;
 use reqwest::header::{AUTHORIZATION, CONTENT_TYPE, HeaderMap, HeaderValue, RETRY_AFTER};
@@ -52,102 +53,8 @@ impl Message {
     }
 }
 
-/// Why a chat call failed. Messages name the server and say what to try; none holds the key.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum LlmError {
-    #[error("LLM configuration: {0}")]
-    Config(#[from] ConfigError),
-    #[error("cannot set up the HTTP client: {reason}")]
-    Client { reason: String },
-    #[error(
-        "cannot connect to the LLM server at {url} ({reason}) after {attempts} attempt(s); \
-         is the server running, and is OPENAI_BASE_URL right?"
-    )]
-    Connect {
-        url: String,
-        reason: String,
-        attempts: u32,
-    },
-    #[error(
-        "the LLM server at {url} did not answer within {after:?}; raise the request timeout, \
-         or use a smaller or faster model"
-    )]
-    Timeout { url: String, after: Duration },
-    #[error(
-        "lost the connection to the LLM server at {url} ({reason}) after {attempts} attempt(s)"
-    )]
-    Transport {
-        url: String,
-        reason: String,
-        attempts: u32,
-    },
-    #[error("the LLM server answered HTTP {status}{}: {excerpt}", status_hint(*status))]
-    Status {
-        status: u16,
-        /// The start of the response body, key redacted.
-        excerpt: String,
-        attempts: u32,
-    },
-    #[error(
-        "the LLM server is still rate limiting (HTTP 429) after {attempts} attempt(s){}; wait a \
-         little, or lower the request rate",
-        retry_after.map(|d| format!(", it asks to wait {}s", d.as_secs_f64().ceil())).unwrap_or_default()
-    )]
-    RateLimited {
-        attempts: u32,
-        retry_after: Option<Duration>,
-    },
-    #[error(
-        "the LLM server's answer is larger than {}; no chat completion of ours is that big \
-         (is max_tokens far too high, or the base URL wrong?)",
-        human_bytes(*limit)
-    )]
-    BodyTooLarge { limit: usize },
-    #[error("the LLM server's answer is not chat-completions JSON: {reason}")]
-    MalformedJson { reason: String },
-    #[error(
-        "the LLM server's answer has no choices{}",
-        message.as_ref().map(|m| format!(": {m}")).unwrap_or_default()
-    )]
-    NoChoices { message: Option<String> },
-}
-
-fn human_bytes(n: usize) -> String {
-    match n {
-        n if n >= 1 << 20 && n % (1 << 20) == 0 => format!("{} MiB", n >> 20),
-        n if n >= 1 << 10 && n % (1 << 10) == 0 => format!("{} KiB", n >> 10),
-        n => format!("{n} bytes"),
-    }
-}
-
-fn status_hint(status: u16) -> &'static str {
-    match status {
-        401 | 403 => " (check the API key)",
-        404 => " (check OPENAI_BASE_URL, it should end in /v1, and the model name)",
-        400 | 422 => " (the server rejected the request; does it support logprobs and this model?)",
-        429 => " (rate limited or out of quota)",
-        s if s >= 500 => " (a server error; it persisted through the retries)",
-        _ => "",
-    }
-}
-
-/// Characters of a server's error body kept in an error message.
-const EXCERPT_CHARS: usize = 200;
 /// Bytes of an error body read at most: enough for the excerpt, never a flood.
 const ERROR_BODY_BYTES: usize = 16 * 1024;
-
-/// The first [`EXCERPT_CHARS`] characters of `s`, control characters flattened to spaces.
-pub(crate) fn excerpt(s: &str) -> String {
-    let mut out: String = s
-        .chars()
-        .take(EXCERPT_CHARS)
-        .map(|c| if c.is_control() { ' ' } else { c })
-        .collect();
-    if s.chars().nth(EXCERPT_CHARS).is_some() {
-        out.push('…');
-    }
-    out.trim().to_owned()
-}
 
 /// A chat client for one server and model. Cheap to clone (the connection pool is shared).
 #[derive(Debug, Clone)]
@@ -541,14 +448,6 @@ mod tests {
         assert_eq!(retry_after(&h), None);
         h.insert(RETRY_AFTER, HeaderValue::from_static("-3"));
         assert_eq!(retry_after(&h), None);
-    }
-
-    #[test]
-    fn excerpts_are_short_and_flat() {
-        let long = "x\n".repeat(500);
-        let e = excerpt(&long);
-        assert!(e.chars().count() <= EXCERPT_CHARS + 1);
-        assert!(!e.contains('\n'));
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! (`bytes` or `top_logprobs` missing). Parsing walks a `serde_json::Value`, so a missing or
 //! oddly typed field is skipped instead of failing the whole answer.
 
-use super::client::LlmError;
+use super::error::LlmError;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::time::Duration;
@@ -99,7 +99,7 @@ impl Completion {
                         .map(str::to_owned)
                         .unwrap_or_else(|| e.to_string())
                 })
-                .map(|m| super::client::excerpt(&m));
+                .map(|m| super::error::excerpt(&m));
             return Err(LlmError::NoChoices { message });
         };
         let tokens: Vec<TokenLogprob> = choice

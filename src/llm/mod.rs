@@ -9,12 +9,14 @@
 pub mod client;
 pub mod completion;
 pub mod config;
+pub mod error;
 pub mod letters;
 pub mod predict;
 pub mod schema;
 
-pub use client::{LlmClient, LlmError, Message, Role};
+pub use client::{LlmClient, Message, Role};
 pub use completion::{Completion, TokenLogprob, Usage};
 pub use config::{ApiKey, ConfigError, LlmConfig};
+pub use error::LlmError;
 pub use letters::{GroupReading, ReadError, parse_answer, read_letters};
 pub use schema::answer_schema;
