@@ -397,13 +397,14 @@ async fn the_emergency_stop_works_while_an_llm_request_hangs() {
     let at = stopped_at.expect("the arm reports the e-stop");
     assert!(at >= ms(900) && at < ms(1000), "e-stop seen at {at:?}");
     let e = &rig.0;
-    assert_eq!(e.session.motion(), lams::tui::view::MotionState::EStop);
+    assert_eq!(e.session.motion(), lams::session::view::MotionState::EStop);
     assert!(!e.session.is_moving());
 }
 
 #[tokio::test]
 async fn a_trial_is_logged_line_by_line_with_prompts_once() {
-    use lams::store::session_log::{LogHeader, SessionLog};
+    use lams::session::record::LogHeader;
+    use lams::store::session_log::SessionLog;
     let server = MockServer::answering(|_| ok(mode_answer(TRANSLATE_ANSWER))).await;
     let dir = tempfile::tempdir().unwrap();
     let header = LogHeader {
@@ -413,7 +414,8 @@ async fn a_trial_is_logged_line_by_line_with_prompts_once() {
         trial: Some(1),
         method: "lams".into(),
     };
-    let log = SessionLog::create(dir.path(), &header).unwrap();
+    let (folders, stem) = header.filing();
+    let log = SessionLog::create(dir.path(), folders, &stem, |t| header.start(t)).unwrap();
     let path = log.path().to_path_buf();
     let task = Task::load("water-pouring", None).unwrap();
     let config = Config::default();

@@ -4,11 +4,11 @@
 use lams::arm::ArmCommand;
 use lams::core::{Action, Direction, Initiator, Mode, Stick, Time};
 use lams::session::methods::{self, Context, Decision, ModeSwitcher, Trigger};
+use lams::session::view::MotionState;
 use lams::session::{Effect, Event, InputSource, LogRecord, Session, Setup};
 use lams::store::config::Config;
 use lams::store::task::Task;
 use lams::study::lockstep::Lockstep;
-use lams::tui::view::MotionState;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 

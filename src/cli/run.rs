@@ -2,8 +2,9 @@
 
 use super::{CommonArgs, load_config, resolve};
 use crate::runtime::{self, RunOptions};
+use crate::session::record::LogHeader;
 use crate::store::config;
-use crate::store::session_log::{LogHeader, SessionLog};
+use crate::store::session_log::SessionLog;
 use crate::store::task::Task;
 use crate::tui::setup_form::SetupForm;
 use crate::tui::theme::Theme;
@@ -109,17 +110,20 @@ pub fn run(mut args: RunArgs) -> Result<()> {
         method: r.method.clone(),
     };
     let mut notices = r.notices;
-    let session_log = log_dir.and_then(|dir| match SessionLog::create(&dir, &header) {
-        Ok(log) => {
-            tracing::info!("session log: {}", log.path().display());
-            Some(log)
-        }
-        Err(e) => {
-            notices.push(format!(
-                "No session log: cannot write in {}: {e}",
-                dir.display()
-            ));
-            None
+    let (folders, stem) = header.filing();
+    let session_log = log_dir.and_then(|dir| {
+        match SessionLog::create(&dir, folders, &stem, |started| header.start(started)) {
+            Ok(log) => {
+                tracing::info!("session log: {}", log.path().display());
+                Some(log)
+            }
+            Err(e) => {
+                notices.push(format!(
+                    "No session log: cannot write in {}: {e}",
+                    dir.display()
+                ));
+                None
+            }
         }
     });
     runtime::run(RunOptions {

@@ -7,6 +7,7 @@ use crate::arm::sim::SimConfig;
 use crate::core::{Speeds, StickResponse};
 use crate::llm::LlmConfig;
 use crate::session::methods::lams::LamsConfig;
+use crate::session::{Control, Settings};
 use crate::store::LineCol;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -57,50 +58,14 @@ impl Default for Config {
     }
 }
 
-/// Timing of the control loop and of the method's triggers.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Control {
-    /// Commands per second sent to the arm while the stick is pushed.
-    pub rate_hz: f64,
-    /// The arm stops when no fresh stick reading came within this long.
-    pub watchdog_ms: u64,
-    /// A second D-pad press on the same direction within this long is ignored.
-    pub dpad_debounce_ms: u64,
-    /// Neutral stick for this long after a movement asks the method for a new mode.
-    pub pause_ms: u64,
-    /// Ask an LLM method as soon as the stick has settled at rest, and apply its answer at the
-    /// pause mark, so a slow LLM costs no visible latency.
-    pub prefetch: bool,
-    /// How long the stick must rest before a prefetch is sent.
-    pub prefetch_settle_ms: u64,
-}
-
-impl Default for Control {
-    fn default() -> Self {
-        Control {
-            rate_hz: 50.0,
-            watchdog_ms: 100,
-            dpad_debounce_ms: 500,
-            pause_ms: 1500,
-            prefetch: true,
-            prefetch_settle_ms: 200,
+/// What the session takes from the config: its `[control]`, `[stick]` and `[speeds]`.
+impl From<&Config> for Settings {
+    fn from(config: &Config) -> Settings {
+        Settings {
+            control: config.control,
+            stick: config.stick,
+            speeds: config.speeds,
         }
-    }
-}
-
-impl Control {
-    pub fn watchdog(&self) -> Duration {
-        Duration::from_millis(self.watchdog_ms)
-    }
-    pub fn dpad_debounce(&self) -> Duration {
-        Duration::from_millis(self.dpad_debounce_ms)
-    }
-    pub fn pause(&self) -> Duration {
-        Duration::from_millis(self.pause_ms)
-    }
-    pub fn prefetch_settle(&self) -> Duration {
-        Duration::from_millis(self.prefetch_settle_ms)
     }
 }
 

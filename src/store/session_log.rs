@@ -1,37 +1,14 @@
 //! Session logs: one JSONL file per trial, append-only, one whole line per event, flushed as it
 //! is written, so a crash loses at most the event being written. The first line says what the
-//! trial was; prompts are stored once, by hash.
+//! trial was; prompts are stored once, by hash. What the records are is the session's schema
+//! (`session::record`); this file writes any serializable record.
 
 use crate::core::prompt::Prompt;
-use crate::session::LogRecord;
 use serde::Serialize;
 use std::collections::HashSet;
 use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-
-/// Bumped when the format changes in a way readers must know.
-pub const SCHEMA: u32 = 1;
-
-/// What the first line of a log says.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct LogHeader {
-    pub participant: String,
-    pub task: String,
-    pub layout: usize,
-    pub trial: Option<u32>,
-    pub method: String,
-}
-
-#[derive(Serialize)]
-struct Start<'a> {
-    event: &'static str,
-    schema: u32,
-    #[serde(flatten)]
-    header: &'a LogHeader,
-    started: String,
-    lams_version: &'static str,
-}
 
 #[derive(Serialize)]
 struct PromptLine<'a> {
@@ -77,22 +54,25 @@ fn now_unix() -> u64 {
 }
 
 impl SessionLog {
-    /// Creates `<dir>/<participant>/<task>/<method>-trial<N>-<time>.jsonl` and writes its first
-    /// line. An existing file is never written over.
-    pub fn create(dir: &Path, header: &LogHeader) -> std::io::Result<SessionLog> {
+    /// Creates `<dir>/<folders…>/<stem>-<time>.jsonl` (for a trial's log: participant, task,
+    /// `<method>-trial<N>`) and writes as its first line the record `start` makes of the
+    /// creation time (RFC 3339). An existing file is never written over.
+    pub fn create<R: Serialize>(
+        dir: &Path,
+        folders: [&str; 2],
+        stem: &str,
+        start: impl FnOnce(String) -> R,
+    ) -> std::io::Result<SessionLog> {
         let started = now_unix();
         let stamp: String = rfc3339(started)
             .chars()
             .filter(|c| c.is_ascii_alphanumeric())
             .collect();
-        let trial = header
-            .trial
-            .map_or("notrial".to_string(), |t| format!("trial{t}"));
-        let folder = dir
-            .join(super::path_component(&header.participant))
-            .join(super::path_component(&header.task));
+        let folder = folders.iter().fold(dir.to_path_buf(), |f, name| {
+            f.join(super::path_component(name))
+        });
         std::fs::create_dir_all(&folder)?;
-        let base = format!("{}-{trial}-{stamp}", super::path_component(&header.method));
+        let base = format!("{}-{stamp}", super::path_component(stem));
         let mut n = 0;
         let (file, path) = loop {
             let name = if n == 0 {
@@ -112,13 +92,7 @@ impl SessionLog {
             path,
             prompts: HashSet::new(),
         };
-        log.line(&Start {
-            event: "log-start",
-            schema: SCHEMA,
-            header,
-            started: rfc3339(started),
-            lams_version: env!("CARGO_PKG_VERSION"),
-        })?;
+        log.record(&start(rfc3339(started)))?;
         Ok(log)
     }
 
@@ -126,16 +100,12 @@ impl SessionLog {
         &self.path
     }
 
-    /// Writes one whole line and flushes it.
-    fn line(&mut self, value: &impl Serialize) -> std::io::Result<()> {
-        let mut bytes = serde_json::to_vec(value).map_err(std::io::Error::other)?;
+    /// Writes one record as one whole line and flushes it.
+    pub fn record(&mut self, record: &impl Serialize) -> std::io::Result<()> {
+        let mut bytes = serde_json::to_vec(record).map_err(std::io::Error::other)?;
         bytes.push(b'\n');
         self.file.write_all(&bytes)?;
         self.file.flush()
-    }
-
-    pub fn record(&mut self, record: &LogRecord) -> std::io::Result<()> {
-        self.line(record)
     }
 
     /// Stores a prompt the first time its hash is seen.
@@ -144,7 +114,7 @@ impl SessionLog {
         if !self.prompts.insert(hash) {
             return Ok(());
         }
-        self.line(&PromptLine {
+        self.record(&PromptLine {
             event: "prompt",
             at_ms,
             hash: format!("{hash:016x}"),
@@ -166,27 +136,19 @@ mod tests {
     }
 
     #[test]
-    fn a_log_starts_with_its_header_stores_prompts_once_and_never_overwrites() {
+    fn a_log_starts_with_its_first_record_stores_prompts_once_and_never_overwrites() {
         let dir = tempfile::tempdir().unwrap();
-        let header = LogHeader {
-            participant: "P03".into(),
-            task: "water-pouring".into(),
-            layout: 1,
-            trial: Some(2),
-            method: "lams".into(),
-        };
-        let mut log = SessionLog::create(dir.path(), &header).unwrap();
+        let start = |started: String| serde_json::json!({"event": "log-start", "participant": "P03", "started": started});
+        let folders = ["P03", "water-pouring"];
+        let mut log = SessionLog::create(dir.path(), folders, "lams-trial2", start).unwrap();
         let p = Prompt {
             system: "s".into(),
             user: "u".into(),
         };
         log.prompt(5, &p).unwrap();
         log.prompt(9, &p).unwrap();
-        log.record(&LogRecord::Notice {
-            at_ms: 10,
-            message: "hello".into(),
-        })
-        .unwrap();
+        log.record(&serde_json::json!({"event": "notice", "at_ms": 10}))
+            .unwrap();
         let text = std::fs::read_to_string(log.path()).unwrap();
         let lines: Vec<serde_json::Value> = text
             .lines()
@@ -194,14 +156,15 @@ mod tests {
             .collect();
         assert_eq!(lines.len(), 3);
         assert_eq!(lines[0]["event"], "log-start");
-        assert_eq!(lines[0]["schema"], 1);
         assert_eq!(lines[0]["participant"], "P03");
-        assert_eq!(lines[0]["trial"], 2);
+        assert!(lines[0]["started"].as_str().unwrap().ends_with('Z'));
         assert_eq!(lines[1]["event"], "prompt");
         assert_eq!(lines[2]["event"], "notice");
         assert!(log.path().starts_with(dir.path().join("P03/water-pouring")));
+        let name = log.path().file_name().unwrap().to_string_lossy();
+        assert!(name.starts_with("lams-trial2-"), "{name}");
         // A second log of the same trial in the same second gets its own file.
-        let other = SessionLog::create(dir.path(), &header).unwrap();
+        let other = SessionLog::create(dir.path(), folders, "lams-trial2", start).unwrap();
         assert_ne!(other.path(), log.path());
     }
 }

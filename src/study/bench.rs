@@ -10,9 +10,10 @@ use crate::core::{Action, Stick};
 use crate::llm::LlmClient;
 use crate::report::{ReportOptions, ReportSummary};
 use crate::session::methods::{self, MethodSetup};
+use crate::session::record::LogHeader;
 use crate::session::{Event, InputSource, Setup};
 use crate::store::config::Config;
-use crate::store::session_log::{LogHeader, SessionLog};
+use crate::store::session_log::SessionLog;
 use crate::store::task::Task;
 use crate::study::lockstep::{Lockstep, Responder};
 use crate::study::participant::{Act, Participant, ParticipantConfig};
@@ -351,7 +352,8 @@ fn write_log(
         trial: Some(trial),
         method: method.into(),
     };
-    let mut log = SessionLog::create(dir, &header).map_err(err)?;
+    let (folders, stem) = header.filing();
+    let mut log = SessionLog::create(dir, folders, &stem, |t| header.start(t)).map_err(err)?;
     for (_, prompt) in &rig.prompts {
         log.prompt(0, prompt).map_err(err)?;
     }

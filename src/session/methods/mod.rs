@@ -1,11 +1,16 @@
 //! The methods that choose modes, behind one trait: the session asks them at its triggers,
 //! hands them the LLM's answers, and tells them about the user's corrections. This module has
-//! the trait and the baselines without a predictor: Manual (D-pad only) and Grouped Mapping
-//! (X cycles four fixed modes).
+//! the trait and what it speaks of; `registry` names the methods and builds them, `baselines`
+//! has the two without a predictor (Manual and Grouped Mapping).
 
+pub mod baselines;
 pub mod heuristic;
 pub mod lams;
 pub mod memory;
+pub mod registry;
+
+pub use baselines::{Grouped, Manual};
+pub use registry::{METHODS, MethodSetup, method, uses_llm};
 
 use crate::arm::ArmState;
 use crate::core::grounding::{GroundedState, GroundingConfig, Style};
@@ -13,7 +18,7 @@ use crate::core::learning::{Example, Learning};
 use crate::core::prompt::Prompt;
 use crate::core::scene::Scene;
 use crate::core::selection::Prediction;
-use crate::core::{Action, Direction, GROUPED_MODES, Initiator, Mode, Time};
+use crate::core::{Action, Direction, Initiator, Mode, Time};
 use crate::store::task::Task;
 use serde::Serialize;
 
@@ -164,116 +169,5 @@ pub trait ModeSwitcher: Send {
     /// The rules as stored (not in prompt order), for the rule editor.
     fn stored_rules(&self) -> Vec<String> {
         self.rules()
-    }
-}
-
-/// No automatic switching: a fixed start mode and the D-pad.
-pub struct Manual {
-    pub start: Mode,
-}
-
-impl ModeSwitcher for Manual {
-    fn name(&self) -> &'static str {
-        "manual"
-    }
-    fn start_mode(&self) -> Mode {
-        self.start
-    }
-}
-
-/// Grouped Mapping: X cycles METHOD's four fixed modes; the D-pad is not used.
-#[derive(Default)]
-pub struct Grouped {
-    index: usize,
-}
-
-impl ModeSwitcher for Grouped {
-    fn name(&self) -> &'static str {
-        "grouped"
-    }
-    fn start_mode(&self) -> Mode {
-        GROUPED_MODES[0]
-    }
-    fn uses_dpad(&self) -> bool {
-        false
-    }
-    fn on_cycle(&mut self, current: &Mode) -> Option<Mode> {
-        // Resynchronise if the mode was set from elsewhere.
-        if GROUPED_MODES[self.index] != *current
-            && let Some(i) = GROUPED_MODES.iter().position(|m| m == current)
-        {
-            self.index = i;
-        }
-        self.index = (self.index + 1) % GROUPED_MODES.len();
-        Some(GROUPED_MODES[self.index])
-    }
-}
-
-/// The methods lams knows, by name.
-pub const METHODS: &[&str] = &[
-    "manual",
-    "grouped",
-    "lams",
-    "static-llm",
-    "top-action",
-    "num-state",
-    "direct-examples",
-    "memory",
-    "heuristic",
-];
-
-/// Whether a method asks an LLM.
-pub fn uses_llm(name: &str) -> bool {
-    lams::Variant::from_name(name).is_some()
-}
-
-/// What the methods that learn or ask need besides their name.
-#[derive(Clone)]
-pub struct MethodSetup {
-    pub prompts: crate::core::prompt::Prompts,
-    pub lams: lams::LamsConfig,
-    /// What was learned before, for this participant and task.
-    pub learning: Learning,
-    /// The task's subtasks, for the heuristic baseline.
-    pub subtasks: Vec<crate::store::task::Subtask>,
-}
-
-impl Default for MethodSetup {
-    fn default() -> Self {
-        MethodSetup {
-            prompts: crate::core::prompt::Prompts::builtin(),
-            lams: lams::LamsConfig::default(),
-            learning: Learning::default(),
-            subtasks: Vec::new(),
-        }
-    }
-}
-
-pub fn method(name: &str, setup: &MethodSetup) -> Result<Box<dyn ModeSwitcher>, String> {
-    if let Some(variant) = lams::Variant::from_name(name) {
-        return Ok(Box::new(lams::Lams::new(
-            variant,
-            setup.prompts.clone(),
-            setup.lams,
-            setup.learning.clone(),
-        )));
-    }
-    match name {
-        "manual" => Ok(Box::new(Manual {
-            start: Mode::TRANSLATE,
-        })),
-        "grouped" => Ok(Box::new(Grouped::default())),
-        "heuristic" if setup.subtasks.is_empty() => {
-            Err("the heuristic method needs subtasks: this task file declares none".into())
-        }
-        "heuristic" => Ok(Box::new(heuristic::Heuristic::new(setup.subtasks.clone()))),
-        "memory" => Ok(Box::new(memory::Memory::new(
-            setup.lams.grounding,
-            setup.learning.clone(),
-        ))),
-        other => Err(format!(
-            "unknown method '{other}'; methods: {}",
-            METHODS.join(", ")
-        )),
     }
 }

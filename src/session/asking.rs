@@ -1,0 +1,306 @@
+//! Asking the method: the triggers (task start, the pause, grasp and release), the mode
+//! request in flight and its answer waiting for the pause mark, rule writing, and saving what
+//! the method learned. A late answer (for a state the user has left) is logged and dropped.
+
+use super::methods::{Decision, Trigger};
+use super::record::{LogRecord, RequestKind, StateObject};
+use super::{Effect, RequestId, Session, ms};
+use crate::core::Direction;
+use crate::core::Time;
+use crate::core::prompt::Prompt;
+use crate::core::selection::Prediction;
+
+/// A mode request in flight, or an answer waiting for the pause mark.
+#[derive(Debug, Clone)]
+pub(super) struct PendingMode {
+    id: Option<RequestId>,
+    /// The answer is applied no earlier than this (the pause mark, when prefetching).
+    apply_at: Time,
+    /// A method that answered at once (from its cache, say).
+    decided: Option<Decision>,
+    answer: Option<Prediction>,
+}
+
+impl Session {
+    /// After a movement, the stick at rest for the pause time asks the method for a mode. With
+    /// prefetch the stick at rest freezes the state, so the method is asked right after a short
+    /// settle and its answer waits for the pause mark.
+    pub(super) fn pause_trigger(&mut self, fx: &mut Vec<Effect>) {
+        if self.moving || self.adjusting {
+            return;
+        }
+        let Some(since) = self.neutral_since else {
+            return;
+        };
+        let pause = self.setup.control.pause();
+        let prefetch = self.setup.control.prefetch && self.switcher.prefetches();
+        let ask_at = if prefetch {
+            self.setup.control.prefetch_settle().min(pause)
+        } else {
+            pause
+        };
+        if self.now.saturating_sub(since) >= ask_at {
+            self.neutral_since = None;
+            self.trigger_at(Trigger::Pause, since + pause, fx);
+        }
+    }
+
+    pub(super) fn trigger(&mut self, trigger: Trigger, fx: &mut Vec<Effect>) {
+        self.trigger_at(trigger, self.now, fx);
+    }
+
+    /// Asks the method at `trigger`; whatever it decides takes effect no earlier than
+    /// `apply_at`. A new trigger supersedes a request still out.
+    pub(super) fn trigger_at(&mut self, trigger: Trigger, apply_at: Time, fx: &mut Vec<Effect>) {
+        fx.push(Effect::Log(LogRecord::Trigger {
+            at_ms: ms(self.now),
+            trigger: trigger.clone(),
+        }));
+        let pose = self.arm.as_ref().map_or(self.setup.task.start, |a| a.pose);
+        fx.push(Effect::Log(LogRecord::State {
+            at_ms: ms(self.now),
+            pose: pose.to_kinova(),
+            gripper: self
+                .arm
+                .as_ref()
+                .map_or(self.setup.task.start_gripper, |a| a.gripper),
+            objects: self
+                .scene
+                .objects()
+                .iter()
+                .map(|o| StateObject {
+                    name: o.name.clone(),
+                    pose: o.pose.to_kinova(),
+                    held: o.held,
+                    dropped: o.dropped,
+                })
+                .collect(),
+        }));
+        self.drop_pending_mode(fx);
+        let decision = self.switcher.on_trigger(&context!(self), &trigger);
+        match decision {
+            Decision::Keep => {}
+            Decision::Ask(prompt) => {
+                let id = self.request(RequestKind::Mode, &prompt, fx);
+                fx.push(Effect::Predict { id, prompt });
+                self.pending_mode = Some(PendingMode {
+                    id: Some(id),
+                    apply_at,
+                    decided: None,
+                    answer: None,
+                });
+                self.predictor.querying_since = Some(self.now);
+                fx.push(Effect::Redraw);
+            }
+            d @ Decision::Switch { .. } if apply_at > self.now => {
+                self.pending_mode = Some(PendingMode {
+                    id: None,
+                    apply_at,
+                    decided: Some(d),
+                    answer: None,
+                });
+            }
+            other => self.apply(other, fx),
+        }
+    }
+
+    pub(super) fn request(
+        &mut self,
+        kind: RequestKind,
+        prompt: &Prompt,
+        fx: &mut Vec<Effect>,
+    ) -> RequestId {
+        let id = self.next_request;
+        self.next_request += 1;
+        self.predictor.calls += 1;
+        fx.push(Effect::Log(LogRecord::LlmRequest {
+            at_ms: ms(self.now),
+            id,
+            kind,
+            prompt_hash: format!("{:016x}", prompt.hash()),
+            prompt_chars: prompt.len(),
+        }));
+        id
+    }
+
+    /// The state the request was about is gone (the user moved, adjusted by hand, or a new
+    /// trigger came): its answer must not be applied.
+    pub(super) fn drop_pending_mode(&mut self, fx: &mut Vec<Effect>) {
+        if let Some(p) = self.pending_mode.take() {
+            if let Some(id) = p.id
+                && p.answer.is_none()
+            {
+                fx.push(Effect::Cancel(id));
+            }
+            self.predictor.querying_since = None;
+            fx.push(Effect::Redraw);
+        }
+    }
+
+    pub(super) fn on_predicted(
+        &mut self,
+        id: RequestId,
+        result: Result<Prediction, String>,
+        fx: &mut Vec<Effect>,
+    ) {
+        let current = self
+            .pending_mode
+            .as_ref()
+            .is_some_and(|p| p.id == Some(id) && p.answer.is_none());
+        let latency = result.as_ref().ok().map(|p| p.latency);
+        fx.push(Effect::Log(LogRecord::LlmAnswer {
+            at_ms: ms(self.now),
+            id,
+            kind: RequestKind::Mode,
+            latency_ms: latency.map(|l| l.as_millis() as u64),
+            tokens: result.as_ref().ok().and_then(|p| p.tokens),
+            cached: result.as_ref().is_ok_and(|p| p.cached),
+            error: result.as_ref().err().cloned(),
+            reply: result.as_ref().ok().map(|p| p.reply.clone()),
+            prediction: result.as_ref().ok().cloned().map(Box::new),
+        }));
+        if !current {
+            // An answer for a state the user has since left.
+            return;
+        }
+        self.predictor.querying_since = None;
+        if let Some(l) = latency {
+            self.predictor.last_latency = Some(l);
+        }
+        match result {
+            Err(e) => {
+                self.pending_mode = None;
+                self.predictor.last_error = Some(e.clone());
+                self.notice(&format!("Prediction failed, mode unchanged: {e}"), fx);
+            }
+            Ok(prediction) => {
+                self.predictor.unread = Direction::ALL
+                    .into_iter()
+                    .filter(|d| prediction.errors[d.index()].is_some())
+                    .collect();
+                self.predictor.last_error = prediction.errors.iter().flatten().next().cloned();
+                if let Some(p) = self.pending_mode.as_mut() {
+                    p.answer = Some(prediction);
+                }
+                self.apply_due(fx);
+            }
+        }
+        fx.push(Effect::Redraw);
+    }
+
+    /// Applies a pending answer once its time has come and the stick is at rest.
+    pub(super) fn apply_due(&mut self, fx: &mut Vec<Effect>) {
+        let due = self.pending_mode.as_ref().is_some_and(|p| {
+            self.now >= p.apply_at
+                && (p.decided.is_some() || p.answer.is_some())
+                && !self.moving
+                && !self.adjusting
+        });
+        if !due {
+            return;
+        }
+        let Some(p) = self.pending_mode.take() else {
+            return;
+        };
+        let decision = match (p.decided, p.answer) {
+            (Some(d), _) => d,
+            (None, Some(prediction)) => self.switcher.on_prediction(&context!(self), &prediction),
+            (None, None) => Decision::Keep,
+        };
+        self.apply(decision, fx);
+    }
+
+    pub(super) fn on_rules_written(
+        &mut self,
+        id: RequestId,
+        result: Result<String, String>,
+        fx: &mut Vec<Effect>,
+    ) {
+        let asked = self.pending_rules.filter(|(p, _)| *p == id).map(|(_, t)| t);
+        fx.push(Effect::Log(LogRecord::LlmAnswer {
+            at_ms: ms(self.now),
+            id,
+            kind: RequestKind::Rules,
+            latency_ms: asked.map(|t| ms(self.now.saturating_sub(t))),
+            tokens: None,
+            cached: false,
+            error: result.as_ref().err().cloned(),
+            reply: result.as_ref().ok().cloned(),
+            prediction: None,
+        }));
+        if asked.is_none() {
+            return;
+        }
+        self.pending_rules = None;
+        let outcome = match result {
+            Ok(text) => self.switcher.on_rules_written(&context!(self), &text),
+            Err(e) => Err(e),
+        };
+        if let Err(e) = outcome {
+            self.predictor.last_error = Some(format!("rule writing: {e}"));
+            self.notice(&format!("Rule writing failed, rules unchanged: {e}"), fx);
+        }
+        self.save_learning(fx);
+        fx.push(Effect::Redraw);
+    }
+
+    pub(super) fn save_learning(&mut self, fx: &mut Vec<Effect>) {
+        if let Some(learning) = self.switcher.take_learning() {
+            // New examples go to the record one by one; the examples before this trial are in
+            // the learning file already.
+            let known = self
+                .examples_logged
+                .unwrap_or(learning.examples.len().saturating_sub(1));
+            for example in learning.examples.iter().skip(known) {
+                fx.push(Effect::Log(LogRecord::Example {
+                    at_ms: ms(self.now),
+                    state: example.state.clone(),
+                    corrections: example.corrections.clone(),
+                }));
+            }
+            self.examples_logged = Some(learning.examples.len());
+            fx.push(Effect::Log(LogRecord::RulesChanged {
+                at_ms: ms(self.now),
+                rules: learning.rules.clone(),
+                examples: learning.examples.len(),
+            }));
+            fx.push(Effect::SaveLearning(learning));
+        }
+    }
+
+    pub(super) fn apply(&mut self, decision: Decision, fx: &mut Vec<Effect>) {
+        match decision {
+            Decision::Keep => {}
+            Decision::Switch { mode, initiators } => {
+                self.set_mode(mode, initiators, fx);
+                if initiators.iter().all(|i| !i.is_user()) {
+                    // A new automatic mode: what the user did before no longer counts as "just
+                    // executed".
+                    self.last_executed = [None; 4];
+                }
+            }
+            Decision::Ask(prompt) => {
+                // Asked outside a trigger (after a correction, say): applied when it comes.
+                self.drop_pending_mode(fx);
+                let id = self.request(RequestKind::Mode, &prompt, fx);
+                fx.push(Effect::Predict { id, prompt });
+                self.pending_mode = Some(PendingMode {
+                    id: Some(id),
+                    apply_at: self.now,
+                    decided: None,
+                    answer: None,
+                });
+                self.predictor.querying_since = Some(self.now);
+            }
+            Decision::WriteRules(prompt) => {
+                if let Some((old, _)) = self.pending_rules.take() {
+                    // The new prompt holds every example, the old one's among them.
+                    fx.push(Effect::Cancel(old));
+                }
+                let id = self.request(RequestKind::Rules, &prompt, fx);
+                fx.push(Effect::WriteRules { id, prompt });
+                self.pending_rules = Some((id, self.now));
+            }
+        }
+    }
+}

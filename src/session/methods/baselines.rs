@@ -1,0 +1,47 @@
+//! The baselines without a predictor: Manual (a fixed start mode, the D-pad only) and Grouped
+//! Mapping (X cycles METHOD's four fixed modes).
+
+use super::ModeSwitcher;
+use crate::core::{GROUPED_MODES, Mode};
+
+/// No automatic switching: a fixed start mode and the D-pad.
+pub struct Manual {
+    pub start: Mode,
+}
+
+impl ModeSwitcher for Manual {
+    fn name(&self) -> &'static str {
+        "manual"
+    }
+    fn start_mode(&self) -> Mode {
+        self.start
+    }
+}
+
+/// Grouped Mapping: X cycles METHOD's four fixed modes; the D-pad is not used.
+#[derive(Default)]
+pub struct Grouped {
+    index: usize,
+}
+
+impl ModeSwitcher for Grouped {
+    fn name(&self) -> &'static str {
+        "grouped"
+    }
+    fn start_mode(&self) -> Mode {
+        GROUPED_MODES[0]
+    }
+    fn uses_dpad(&self) -> bool {
+        false
+    }
+    fn on_cycle(&mut self, current: &Mode) -> Option<Mode> {
+        // Resynchronise if the mode was set from elsewhere.
+        if GROUPED_MODES[self.index] != *current
+            && let Some(i) = GROUPED_MODES.iter().position(|m| m == current)
+        {
+            self.index = i;
+        }
+        self.index = (self.index + 1) % GROUPED_MODES.len();
+        Some(GROUPED_MODES[self.index])
+    }
+}

@@ -1,0 +1,101 @@
+//! The session's settings: the timing of the control loop and of the method's triggers, how the
+//! stick is read and how fast the arm moves, and the setup a session is built from besides its
+//! method. The config file's `[control]`, `[stick]` and `[speeds]` sections are these types.
+
+use crate::core::{Speeds, StickResponse};
+use crate::store::task::Task;
+use serde::{Deserialize, Serialize};
+use std::time::Duration;
+
+/// Timing of the control loop and of the method's triggers.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Control {
+    /// Commands per second sent to the arm while the stick is pushed.
+    pub rate_hz: f64,
+    /// The arm stops when no fresh stick reading came within this long.
+    pub watchdog_ms: u64,
+    /// A second D-pad press on the same direction within this long is ignored.
+    pub dpad_debounce_ms: u64,
+    /// Neutral stick for this long after a movement asks the method for a new mode.
+    pub pause_ms: u64,
+    /// Ask an LLM method as soon as the stick has settled at rest, and apply its answer at the
+    /// pause mark, so a slow LLM costs no visible latency.
+    pub prefetch: bool,
+    /// How long the stick must rest before a prefetch is sent.
+    pub prefetch_settle_ms: u64,
+}
+
+impl Default for Control {
+    fn default() -> Self {
+        Control {
+            rate_hz: 50.0,
+            watchdog_ms: 100,
+            dpad_debounce_ms: 500,
+            pause_ms: 1500,
+            prefetch: true,
+            prefetch_settle_ms: 200,
+        }
+    }
+}
+
+impl Control {
+    pub fn watchdog(&self) -> Duration {
+        Duration::from_millis(self.watchdog_ms)
+    }
+    pub fn dpad_debounce(&self) -> Duration {
+        Duration::from_millis(self.dpad_debounce_ms)
+    }
+    pub fn pause(&self) -> Duration {
+        Duration::from_millis(self.pause_ms)
+    }
+    pub fn prefetch_settle(&self) -> Duration {
+        Duration::from_millis(self.prefetch_settle_ms)
+    }
+}
+
+/// How the session turns input into motion: the control timing, the stick's response and the
+/// arm's speeds. The config makes one from its sections (`From<&Config>`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Settings {
+    pub control: Control,
+    pub stick: StickResponse,
+    pub speeds: Speeds,
+}
+
+/// Everything a session needs besides its method.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    pub task: Task,
+    pub layout: usize,
+    pub trial: Option<u32>,
+    /// The arm's name, e.g. "simulated Gen3".
+    pub arm: String,
+    pub control: Control,
+    pub stick: StickResponse,
+    pub speeds: Speeds,
+    /// Where the LLM predictor runs, or why there is none (shown on screen).
+    pub predictor: String,
+}
+
+impl Setup {
+    /// A setup for `task` and `layout` with `settings` (the config's, say: `&config`), no trial
+    /// number, and the simulated arm's name.
+    pub fn new(task: Task, layout: usize, settings: impl Into<Settings>) -> Setup {
+        let Settings {
+            control,
+            stick,
+            speeds,
+        } = settings.into();
+        Setup {
+            task,
+            layout,
+            trial: None,
+            arm: "simulated Gen3".into(),
+            control,
+            stick,
+            speeds,
+            predictor: "none".into(),
+        }
+    }
+}
