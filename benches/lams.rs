@@ -21,8 +21,8 @@ use lams::llm::predict::to_prediction;
 use lams::llm::{Completion, LlmClient, LlmConfig};
 use lams::runtime::engine::{Engine, EngineOptions};
 use lams::runtime::headless;
-use lams::session::methods::{self, MethodSetup};
-use lams::session::{Event, InputSource, Setup};
+use lams::session::methods::{self, Method, MethodSetup};
+use lams::session::{Event, InputSource, LlmFailure, Setup};
 use lams::store::config::Config;
 use lams::store::task::Task;
 use lams::study::lockstep::{Lockstep, Responder};
@@ -72,13 +72,13 @@ struct Growing {
 }
 
 impl Responder for Growing {
-    fn predict(&mut self, _prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
+    fn predict(&mut self, _prompt: &Prompt) -> (Duration, Result<Prediction, LlmFailure>) {
         (
             Duration::from_millis(300),
             Ok(Prediction::certain(&Mode::TRANSLATE)),
         )
     }
-    fn write_rules(&mut self, _prompt: &Prompt) -> (Duration, Result<String, String>) {
+    fn write_rules(&mut self, _prompt: &Prompt) -> (Duration, Result<String, LlmFailure>) {
         self.rules_written += 1;
         let text: Vec<String> = rules(self.rules_written)
             .iter()
@@ -97,7 +97,7 @@ fn prompt_after(n: usize) -> Prompt {
         trial: Some(1),
         ..Setup::new(task, 0, &config)
     };
-    let method = methods::method("lams", &MethodSetup::default()).unwrap();
+    let method = methods::method(Method::Lams, &MethodSetup::default()).unwrap();
     let mut rig = Lockstep::simulated(setup, method, &config)
         .unwrap()
         .with_responder(Box::new(Growing { rules_written: 0 }));
@@ -182,7 +182,7 @@ fn pause_to_mode(prefetch: bool) -> Duration {
             task,
             layout: 0,
             trial: None,
-            method: "lams".into(),
+            method: Method::Lams,
             method_setup: MethodSetup::default(),
             control: config.control,
             stick: config.stick,

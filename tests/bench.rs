@@ -1,20 +1,20 @@
 //! `lams bench`: simulated studies in virtual time are repeatable, write logs the report
 //! reads, and show learning where the method learns.
 
-use lams::session::methods::MethodSetup;
+use lams::session::methods::{Method, MethodSetup};
 use lams::store::config::Config;
 use lams::store::task::Task;
 use lams::study::bench::{BenchLlm, BenchOptions, TrialOutcome, run};
 use lams::study::participant::ParticipantConfig;
 use std::time::Duration;
 
-fn bench(methods: &[&str], llm: BenchLlm, out: &std::path::Path, seed: u64) -> Vec<TrialOutcome> {
+fn bench(methods: &[Method], llm: BenchLlm, out: &std::path::Path, seed: u64) -> Vec<TrialOutcome> {
     let opts = BenchOptions {
         tasks: vec![
             Task::load("water-pouring", None).unwrap(),
             Task::load("book-storage", None).unwrap(),
         ],
-        methods: methods.iter().map(|m| m.to_string()).collect(),
+        methods: methods.to_vec(),
         participants: 2,
         trials: 3,
         layouts: vec![0, 1, 2],
@@ -45,7 +45,12 @@ fn bench(methods: &[&str], llm: BenchLlm, out: &std::path::Path, seed: u64) -> V
 #[test]
 fn the_same_seed_gives_the_same_study_and_every_trial_completes() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let methods = ["manual", "grouped", "heuristic", "lams"];
+    let methods = [
+        Method::Manual,
+        Method::Grouped,
+        Method::Heuristic,
+        Method::Lams,
+    ];
     let one = bench(&methods, BenchLlm::Oracle, a.path(), 3);
     let two = bench(&methods, BenchLlm::Oracle, b.path(), 3);
     assert_eq!(one, two);
@@ -58,7 +63,7 @@ fn the_same_seed_gives_the_same_study_and_every_trial_completes() {
     // The oracle answers every need: LAMS needs no manual switch.
     assert!(
         one.iter()
-            .filter(|o| o.method == "lams")
+            .filter(|o| o.method == Method::Lams)
             .all(|o| o.switches == 0)
     );
 }
@@ -66,7 +71,7 @@ fn the_same_seed_gives_the_same_study_and_every_trial_completes() {
 #[test]
 fn the_memory_method_needs_fewer_corrections_in_trial_3_than_in_trial_1() {
     let dir = tempfile::tempdir().unwrap();
-    let out = bench(&["memory"], BenchLlm::None, dir.path(), 5);
+    let out = bench(&[Method::Memory], BenchLlm::None, dir.path(), 5);
     for task in ["water-pouring", "book-storage"] {
         let total = |trial: u32| -> u32 {
             out.iter()

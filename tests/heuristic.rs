@@ -3,8 +3,8 @@
 
 use lams::core::scene::Scene;
 use lams::core::{Action, Direction, Initiator, Mode, Stick};
-use lams::session::methods::{self, Context, Decision, MethodSetup, ModeSwitcher, Trigger};
-use lams::session::{Event, InputSource, LogRecord, Session, Setup};
+use lams::session::methods::{self, Context, Decision, Method, MethodSetup, ModeSwitcher, Trigger};
+use lams::session::{Command, Effect, Event, InputSource, LogRecord, Session, Setup};
 use lams::store::config::Config;
 use lams::store::task::Task;
 use lams::study::lockstep::Lockstep;
@@ -15,7 +15,7 @@ fn heuristic(task: &Task) -> Box<dyn ModeSwitcher> {
         subtasks: task.subtasks.clone(),
         ..MethodSetup::default()
     };
-    methods::method("heuristic", &setup).unwrap()
+    methods::method(Method::Heuristic, &setup).unwrap()
 }
 
 fn mode(up: Action, down: Action, left: Action, right: Action) -> Mode {
@@ -218,9 +218,36 @@ fn bad_subtasks_are_clear_errors() {
     }
     // Without subtasks the heuristic says why it cannot run.
     let task = Task::load("water-pouring", None).unwrap();
-    let e = methods::method("heuristic", &MethodSetup::default())
+    let e = methods::method(Method::Heuristic, &MethodSetup::default())
         .err()
-        .unwrap();
+        .unwrap()
+        .to_string();
     assert!(e.contains("needs subtasks"), "{e}");
     assert!(!task.subtasks.is_empty());
+}
+
+#[test]
+fn the_plan_shows_in_the_rule_panel_but_is_not_offered_as_rules_to_edit() {
+    let config = Config::default();
+    let task = Task::load("water-pouring", None).unwrap();
+    let h = heuristic(&task);
+    let mut session = Session::new(Setup::new(task.clone(), 0, &config), h).unwrap();
+    session.handle(Event::Start);
+    let panel = session.view().rules;
+    assert_eq!(panel.len(), task.subtasks.len());
+    assert!(panel[0].starts_with('▶'), "{panel:?}");
+    assert_eq!(session.editable_rules(), None);
+    assert!(session.stored_rules().is_empty());
+    // An edit is refused, and said so.
+    let fx = session.handle(Event::Experimenter(Command::SetRules(vec![
+        "A rule.".into(),
+    ])));
+    assert!(fx.iter().any(|e| matches!(e,
+        Effect::Log(LogRecord::Notice { message, .. })
+            if message == "The heuristic method has no rules to edit")));
+    assert_eq!(session.view().rules, panel);
+    // LAMS has rules to edit, none yet.
+    let lams = methods::method(Method::Lams, &MethodSetup::default()).unwrap();
+    let session = Session::new(Setup::new(task, 0, &config), lams).unwrap();
+    assert_eq!(session.editable_rules(), Some(vec![]));
 }

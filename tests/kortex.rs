@@ -16,7 +16,9 @@ use lams::arm::kortex::{KortexArm, KortexConfig, LinkState, Password};
 use lams::arm::safety::{Safe, SafetyConfig};
 use lams::arm::{ArmBackend, ArmCommand, ArmError};
 use lams::core::{Direction, Stick, Twist};
-use lams::session::{Event as SessionEvent, InputSource, LogRecord, Session, Setup, methods};
+use lams::session::{
+    Event as SessionEvent, InputSource, LogRecord, Method, Session, Setup, methods,
+};
 use lams::store::config::Config;
 use lams::store::task::Task;
 use lams::study::lockstep::Lockstep;
@@ -153,7 +155,7 @@ fn trial(fake: &FakeKortex) -> Lockstep {
     };
     let session = Session::new(
         setup,
-        methods::method("manual", &Default::default()).unwrap(),
+        methods::method(Method::Manual, &Default::default()).unwrap(),
     )
     .unwrap();
     let arm = Safe::new(connected(fake), SafetyConfig::default()).unwrap();

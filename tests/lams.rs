@@ -10,7 +10,7 @@ use lams::core::{Action, Direction, Initiator, Mode, Stick};
 use lams::llm::{LlmClient, LlmConfig};
 use lams::runtime::engine::{Engine, EngineOptions};
 use lams::runtime::headless;
-use lams::session::methods::MethodSetup;
+use lams::session::methods::{Method, MethodSetup};
 use lams::session::{Event, InputSource};
 use lams::store::config::Config;
 use lams::store::learning;
@@ -48,7 +48,7 @@ fn llm(base_url: String) -> Result<LlmClient, String> {
 type Answers = tokio::sync::mpsc::UnboundedReceiver<Event>;
 
 fn engine(
-    method: &str,
+    method: Method,
     llm: Result<LlmClient, String>,
     learning_path: Option<PathBuf>,
 ) -> (Engine, Answers) {
@@ -66,7 +66,7 @@ fn engine(
         task,
         layout: 0,
         trial: Some(1),
-        method: method.into(),
+        method,
         method_setup: MethodSetup {
             learning,
             ..MethodSetup::default()
@@ -134,7 +134,7 @@ async fn a_pause_asks_the_llm_and_its_answer_sets_the_mode_with_the_second_choic
         Reply::Delay(ms(150), Box::new(ok(body)))
     })
     .await;
-    let mut rig = engine("lams", llm(server.base_url()), None);
+    let mut rig = engine(Method::Lams, llm(server.base_url()), None);
     let changed_by = Arc::new(Mutex::new(None));
     let c = changed_by.clone();
     // Forward for 0.8 s (6 cm): the grounded state changes, so the prompt is a new one and
@@ -177,7 +177,7 @@ async fn a_pause_asks_the_llm_and_its_answer_sets_the_mode_with_the_second_choic
 async fn faulty(reply: Reply, base_url: Option<String>) -> (Engine, headless::Report) {
     let server = MockServer::answering(move |_| reply.clone()).await;
     let url = base_url.unwrap_or_else(|| server.base_url());
-    let mut rig = engine("lams", llm(url), None);
+    let mut rig = engine(Method::Lams, llm(url), None);
     let report = run(
         &mut rig,
         push(100, 300, 2500, Stick::new(0.0, 1.0)),
@@ -294,7 +294,7 @@ async fn broken_answers_keep_the_mode_where_they_are_broken() {
 
 #[tokio::test]
 async fn without_an_llm_lams_runs_and_manual_switching_works() {
-    let mut rig = engine("lams", Err("no LLM configured".into()), None);
+    let mut rig = engine(Method::Lams, Err("no LLM configured".into()), None);
     let mut script = vec![(ms(100), Event::DPad(Direction::Up))];
     script.extend(push(300, 200, 1500, Stick::new(0.0, 1.0)));
     run(&mut rig, script, ms(1500), |_, _| {}).await;
@@ -321,7 +321,7 @@ async fn a_correction_becomes_a_rule_in_the_next_prompt_and_survives_a_restart()
         }
     })
     .await;
-    let mut rig = engine("lams", llm(server.base_url()), Some(path.clone()));
+    let mut rig = engine(Method::Lams, llm(server.base_url()), Some(path.clone()));
     // The user corrects Up to Move up with the D-pad, then moves, then pauses.
     let mut script = vec![(ms(300), Event::DPad(Direction::Up))];
     script.extend(push(500, 200, 2200, Stick::new(0.0, 1.0)));
@@ -359,7 +359,7 @@ async fn a_correction_becomes_a_rule_in_the_next_prompt_and_survives_a_restart()
         saved.examples[0].corrections,
         vec![(Direction::Up, Action::MoveUp)]
     );
-    let (e2, _) = engine("lams", llm(server.base_url()), Some(path.clone()));
+    let (e2, _) = engine(Method::Lams, llm(server.base_url()), Some(path.clone()));
     assert_eq!(e2.session.view().rules, vec![RULE.to_string()]);
 }
 
@@ -374,7 +374,7 @@ async fn the_emergency_stop_works_while_an_llm_request_hangs() {
         ..LlmConfig::default()
     })
     .map_err(|e| e.to_string());
-    let mut rig = engine("lams", patient, None);
+    let mut rig = engine(Method::Lams, patient, None);
     // Left for 0.3 s, then at rest: the pause's request goes out at 0.6 s and hangs.
     let mut script = push(100, 300, 1500, Stick::new(-1.0, 0.0));
     script.push((ms(900), Event::EStop));
@@ -412,7 +412,7 @@ async fn a_trial_is_logged_line_by_line_with_prompts_once() {
         task: "water-pouring".into(),
         layout: 0,
         trial: Some(1),
-        method: "lams".into(),
+        method: Method::Lams,
     };
     let (folders, stem) = header.filing();
     let log = SessionLog::create(dir.path(), folders, &stem, |t| header.start(t)).unwrap();
@@ -424,7 +424,7 @@ async fn a_trial_is_logged_line_by_line_with_prompts_once() {
         task,
         layout: 0,
         trial: Some(1),
-        method: "lams".into(),
+        method: Method::Lams,
         method_setup: MethodSetup::default(),
         control: config.control,
         stick: config.stick,

@@ -16,7 +16,7 @@ use lams::core::selection::Prediction;
 use lams::core::{Direction, Stick};
 use lams::llm::predict::{messages, to_prediction};
 use lams::llm::{Completion, LlmClient, LlmConfig, read_letters};
-use lams::session::methods::{self, MethodSetup};
+use lams::session::methods::{self, Method, MethodSetup};
 use lams::session::{Event, InputSource, LogRecord, RequestKind, Setup};
 use lams::store::config::{Config, ENV_LOCAL_LLM_PORT, LlmSettings};
 use lams::store::task::Task;
@@ -127,7 +127,7 @@ fn prompt_at(pose: Option<[f64; 6]>) -> Prompt {
         .unwrap();
     rt.block_on(lams::cli::predict::predict(
         &situation,
-        "lams",
+        Method::Lams,
         &MethodSetup::default(),
         &Err("only the prompt is wanted".into()),
         |p| seen = Some(p.clone()),
@@ -273,7 +273,7 @@ fn a_correction_goes_through_the_real_rule_writer_into_the_next_prompt() {
         trial: Some(1),
         ..Setup::new(task, 0, &config)
     };
-    let method = methods::method("lams", &MethodSetup::default()).unwrap();
+    let method = methods::method(Method::Lams, &MethodSetup::default()).unwrap();
     // The real server, answering as in the bench.
     let server = lams::study::bench::Server::new(local.client(true)).unwrap();
     let mut rig = Lockstep::simulated(setup, method, &config)

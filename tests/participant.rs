@@ -5,8 +5,8 @@
 use lams::core::Action;
 use lams::core::prompt::Prompt;
 use lams::core::selection::Prediction;
-use lams::session::Setup;
-use lams::session::methods::{self, MethodSetup};
+use lams::session::methods::{self, Method, MethodSetup};
+use lams::session::{LlmFailure, Setup};
 use lams::store::config::Config;
 use lams::store::task::Task;
 use lams::study::lockstep::{Lockstep, Responder};
@@ -20,14 +20,14 @@ struct Oracle {
 }
 
 impl Responder for Oracle {
-    fn predict(&mut self, _prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
+    fn predict(&mut self, _prompt: &Prompt) -> (Duration, Result<Prediction, LlmFailure>) {
         let mut p = Prediction::default();
         if let Some(a) = *self.wanted.lock().unwrap() {
             p.set_certain(a);
         }
         (Duration::from_millis(300), Ok(p))
     }
-    fn write_rules(&mut self, _prompt: &Prompt) -> (Duration, Result<String, String>) {
+    fn write_rules(&mut self, _prompt: &Prompt) -> (Duration, Result<String, LlmFailure>) {
         (
             Duration::from_millis(300),
             Ok("1. Do as the user does.".into()),
@@ -36,14 +36,14 @@ impl Responder for Oracle {
 }
 
 /// Runs one trial; returns (success, manual switches, virtual seconds).
-fn trial(task_name: &str, layout: usize, method: &str) -> (bool, u32, f64) {
+fn trial(task_name: &str, layout: usize, method: Method) -> (bool, u32, f64) {
     trial_with(task_name, layout, method, ParticipantConfig::default())
 }
 
 fn trial_with(
     task_name: &str,
     layout: usize,
-    method: &str,
+    method: Method,
     cfg: ParticipantConfig,
 ) -> (bool, u32, f64) {
     let config = Config::default();
@@ -76,7 +76,7 @@ fn trial_with(
 fn the_participant_completes_both_tasks_on_every_layout_with_the_baselines() {
     for task in ["water-pouring", "book-storage"] {
         for layout in 0..4 {
-            for method in ["manual", "grouped", "heuristic"] {
+            for method in [Method::Manual, Method::Grouped, Method::Heuristic] {
                 let (ok, switches, secs) = trial(task, layout, method);
                 assert!(
                     ok,
@@ -95,7 +95,7 @@ fn the_participant_completes_both_tasks_on_every_layout_with_the_baselines() {
 fn with_an_oracle_llm_no_correction_is_needed() {
     for task in ["water-pouring", "book-storage"] {
         for layout in 0..4 {
-            let (ok, switches, secs) = trial(task, layout, "lams");
+            let (ok, switches, secs) = trial(task, layout, Method::Lams);
             assert!(ok, "{task} layout {layout}: not done after {secs:.0} s");
             assert_eq!(
                 switches, 0,
@@ -112,8 +112,8 @@ fn the_same_seed_gives_the_same_trial() {
         seed,
         ..ParticipantConfig::default()
     };
-    let a = trial_with("book-storage", 2, "manual", noisy(7));
-    let b = trial_with("book-storage", 2, "manual", noisy(7));
+    let a = trial_with("book-storage", 2, Method::Manual, noisy(7));
+    let b = trial_with("book-storage", 2, Method::Manual, noisy(7));
     assert_eq!(a, b);
     assert!(a.0, "a noisy participant still finishes");
 }

@@ -5,8 +5,8 @@
 use lams::core::prompt::Prompt;
 use lams::core::selection::Prediction;
 use lams::core::{Action, Direction, Initiator, Mode, Stick};
-use lams::session::methods::{self, MethodSetup};
-use lams::session::{Event, InputSource, LogRecord, Setup, StopReason};
+use lams::session::methods::{self, Method, MethodSetup};
+use lams::session::{Event, InputSource, LlmFailure, LogRecord, Setup, StopReason};
 use lams::store::config::Config;
 use lams::store::task::Task;
 use lams::study::lockstep::{Lockstep, Responder};
@@ -24,7 +24,7 @@ struct Slow {
 }
 
 impl Responder for Slow {
-    fn predict(&mut self, _prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
+    fn predict(&mut self, _prompt: &Prompt) -> (Duration, Result<Prediction, LlmFailure>) {
         let mut m = Mode::TRANSLATE;
         if self.calls > 0 {
             m.set(Direction::Up, Some(Action::MoveUp));
@@ -34,7 +34,7 @@ impl Responder for Slow {
         p.latency = self.latency;
         (self.latency, Ok(p))
     }
-    fn write_rules(&mut self, _prompt: &Prompt) -> (Duration, Result<String, String>) {
+    fn write_rules(&mut self, _prompt: &Prompt) -> (Duration, Result<String, LlmFailure>) {
         (self.latency, Ok("1. A rule.".into()))
     }
 }
@@ -47,7 +47,7 @@ fn rig(prefetch: bool, latency: u64) -> Lockstep {
         trial: Some(1),
         ..Setup::new(task, 0, &config)
     };
-    let method = methods::method("lams", &MethodSetup::default()).unwrap();
+    let method = methods::method(Method::Lams, &MethodSetup::default()).unwrap();
     let mut rig = Lockstep::simulated(setup, method, &config)
         .unwrap()
         .with_responder(Box::new(Slow {

@@ -334,7 +334,7 @@ fn no_motion_before_the_arm_has_reported_its_pose() {
 
 #[test]
 fn a_whole_session_runs_through_the_layer() {
-    use lams::session::{Event, InputSource, Session, Setup, methods};
+    use lams::session::{Event, InputSource, Method, Session, Setup, methods};
     use lams::store::config::Config;
     use lams::store::task::Task;
     use lams::study::lockstep::Lockstep;
@@ -348,7 +348,7 @@ fn a_whole_session_runs_through_the_layer() {
     };
     let session = Session::new(
         setup,
-        methods::method("manual", &Default::default()).unwrap(),
+        methods::method(Method::Manual, &Default::default()).unwrap(),
     )
     .unwrap();
     let safe: Box<dyn ArmBackend> = Box::new(Safe::new(arm, SafetyConfig::default()).unwrap());

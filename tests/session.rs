@@ -3,7 +3,7 @@
 
 use lams::arm::ArmCommand;
 use lams::core::{Action, Direction, Initiator, Mode, Stick, Time};
-use lams::session::methods::{self, Context, Decision, ModeSwitcher, Trigger};
+use lams::session::methods::{self, Context, Decision, Method, ModeSwitcher, Trigger};
 use lams::session::view::MotionState;
 use lams::session::{Effect, Event, InputSource, LogRecord, Session, Setup};
 use lams::store::config::Config;
@@ -42,7 +42,7 @@ fn rig(method: Box<dyn ModeSwitcher>) -> Lockstep {
 }
 
 fn manual() -> Lockstep {
-    rig(methods::method("manual", &Default::default()).unwrap())
+    rig(methods::method(Method::Manual, &Default::default()).unwrap())
 }
 
 /// A short push and release: the "next joystick movement" that commits corrections.
@@ -104,7 +104,7 @@ fn dpad_presses_within_the_debounce_are_ignored() {
 
 #[test]
 fn grouped_counts_one_per_x_press_and_ignores_the_dpad() {
-    let mut rig = rig(methods::method("grouped", &Default::default()).unwrap());
+    let mut rig = rig(methods::method(Method::Grouped, &Default::default()).unwrap());
     rig.send(Event::DPad(Direction::Up));
     assert_eq!(rig.session.mode(), Mode::TRANSLATE);
     for n in 1..=5 {
@@ -279,8 +279,9 @@ struct Recorder {
 }
 
 impl ModeSwitcher for Recorder {
-    fn name(&self) -> &'static str {
-        "recorder"
+    fn method(&self) -> Method {
+        // It stands in for an automatic method.
+        Method::Lams
     }
     fn start_mode(&self) -> Mode {
         Mode::TRANSLATE

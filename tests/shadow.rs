@@ -4,27 +4,30 @@
 use lams::core::prompt::Prompt;
 use lams::core::selection::Prediction;
 use lams::core::{Action, Direction, Mode};
-use lams::session::methods::MethodSetup;
-use lams::study::shadow::{Oracle, replay};
+use lams::session::LlmFailure;
+use lams::session::methods::{Method, MethodSetup};
+use lams::study::lockstep::Responder;
+use lams::study::shadow::replay;
+use std::time::Duration;
 
 /// Always predicts "Up: Pitch up" and counts rule-writer calls.
 struct PitchUp {
     rules: usize,
 }
 
-impl Oracle for PitchUp {
-    fn predict(&mut self, _p: &Prompt) -> Result<Prediction, String> {
+impl Responder for PitchUp {
+    fn predict(&mut self, _p: &Prompt) -> (Duration, Result<Prediction, LlmFailure>) {
         let mut m = Mode::TRANSLATE;
         m.set(Direction::Up, Some(Action::PitchUp));
         let mut p = Prediction::certain(&m);
         for i in 1..4 {
             p.distributions[i] = None;
         }
-        Ok(p)
+        (Duration::ZERO, Ok(p))
     }
-    fn write_rules(&mut self, _p: &Prompt) -> Result<String, String> {
+    fn write_rules(&mut self, _p: &Prompt) -> (Duration, Result<String, LlmFailure>) {
         self.rules += 1;
-        Ok("1. Move up above the cap.".into())
+        (Duration::ZERO, Ok("1. Move up above the cap.".into()))
     }
 }
 
@@ -47,11 +50,7 @@ const LOG: &str = r#"{"event":"log-start","schema":1,"participant":"P01","task":
 #[test]
 fn a_logged_trial_replays_to_the_counts_worked_out_by_hand() {
     let mut oracle = PitchUp { rules: 0 };
-    let methods = [
-        "manual".to_string(),
-        "lams".to_string(),
-        "static-llm".to_string(),
-    ];
+    let methods = [Method::Manual, Method::Lams, Method::StaticLlm];
     let mut carried = lams::study::shadow::Carried::new();
     let t = replay(
         std::path::Path::new("t.jsonl"),
@@ -71,9 +70,9 @@ fn a_logged_trial_replays_to_the_counts_worked_out_by_hand() {
     assert_eq!(
         t.estimates,
         vec![
-            ("manual".to_string(), 1),
-            ("lams".to_string(), 2),
-            ("static-llm".to_string(), 2)
+            (Method::Manual, 1),
+            (Method::Lams, 2),
+            (Method::StaticLlm, 2)
         ]
     );
     // LAMS learned from its corrections; static-llm does not write rules.
@@ -83,7 +82,7 @@ fn a_logged_trial_replays_to_the_counts_worked_out_by_hand() {
         "P01".to_string(),
         "water-pouring".to_string(),
         "manual".to_string(),
-        "lams".to_string(),
+        Method::Lams,
     );
     assert_eq!(
         carried[&key].rules,
@@ -99,12 +98,13 @@ fn a_file_that_is_not_a_log_is_refused() {
     let e = replay(
         std::path::Path::new("x.jsonl"),
         "{\"event\":\"notice\"}\n",
-        &["manual".into()],
+        &[Method::Manual],
         &MethodSetup::default(),
         None,
         &mut oracle,
         &mut carried,
     )
-    .unwrap_err();
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("not a session log"), "{e}");
 }

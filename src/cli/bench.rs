@@ -1,9 +1,9 @@
 //! `lams bench`: a simulated study, simulated participants running the real session in
 //! virtual time.
 
-use super::{LlmPreset, check_methods, llm_client, load_config};
+use super::{LlmPreset, llm_client, load_config};
 use crate::core::prompt::Prompts;
-use crate::session::methods::MethodSetup;
+use crate::session::methods::{Method, MethodSetup};
 use crate::store::task::Task;
 use clap::{Args, ValueEnum};
 use color_eyre::eyre::{Result, eyre};
@@ -21,10 +21,11 @@ pub struct BenchArgs {
     /// Methods, comma-separated.
     #[arg(
         long,
+        value_enum,
         value_delimiter = ',',
         default_value = "lams,static-llm,heuristic,grouped"
     )]
-    pub methods: Vec<String>,
+    pub methods: Vec<Method>,
     #[arg(long, default_value_t = 3)]
     pub participants: usize,
     #[arg(long, default_value_t = 3)]
@@ -65,7 +66,6 @@ pub enum BenchLlmKind {
 pub fn run(a: BenchArgs) -> Result<()> {
     use crate::study::bench::{BenchLlm, BenchOptions};
     let (config, config_dir) = load_config(a.config.as_deref())?;
-    check_methods(&a.methods)?;
     let tasks: Vec<Task> = a
         .tasks
         .iter()
@@ -89,10 +89,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         BenchLlmKind::Oracle => BenchLlm::Oracle,
         BenchLlmKind::None => BenchLlm::None,
         BenchLlmKind::Server | BenchLlmKind::Local => {
-            let uses = a
-                .methods
-                .iter()
-                .any(|m| crate::session::methods::uses_llm(m));
+            let uses = a.methods.iter().any(|m| m.uses_llm());
             let local = matches!(a.llm, BenchLlmKind::Local);
             if local && a.llm_url.is_some() {
                 return Err(eyre!(

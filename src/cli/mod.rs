@@ -11,7 +11,7 @@ pub mod study;
 
 use crate::core::prompt::Prompts;
 use crate::llm::LlmClient;
-use crate::session::methods::MethodSetup;
+use crate::session::methods::{Method, MethodSetup};
 use crate::store::config::{self, Config};
 use crate::store::learning;
 use crate::store::task::Task;
@@ -87,8 +87,8 @@ pub struct CommonArgs {
     #[arg(long)]
     pub layout: Option<usize>,
     /// Switching method.
-    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(crate::session::methods::METHODS))]
-    pub method: Option<String>,
+    #[arg(long, value_enum)]
+    pub method: Option<Method>,
     /// Participant id: learned rules are kept per participant and task.
     #[arg(long, default_value = "default")]
     pub participant: String,
@@ -154,7 +154,7 @@ pub struct Resolved {
     pub config_dir: Option<PathBuf>,
     pub task: Task,
     pub layout: usize,
-    pub method: String,
+    pub method: Method,
     pub method_setup: MethodSetup,
     pub llm: std::result::Result<LlmClient, String>,
     pub learning_path: Option<PathBuf>,
@@ -175,13 +175,7 @@ pub fn resolve(args: &CommonArgs) -> Result<Resolved> {
             task.layouts.len().saturating_sub(1)
         ));
     }
-    let method = args.method.clone().unwrap_or_else(|| config.method.clone());
-    if !crate::session::methods::METHODS.contains(&method.as_str()) {
-        return Err(eyre!(
-            "unknown method '{method}' in the config; methods: {}",
-            crate::session::methods::METHODS.join(", ")
-        ));
-    }
+    let method = args.method.unwrap_or(config.method);
     let prompts = Prompts::load(config_dir.as_deref())?;
     let mut notices = Vec::new();
     let learning_path =
@@ -201,7 +195,7 @@ pub fn resolve(args: &CommonArgs) -> Result<Resolved> {
         args.model.as_deref(),
     );
     if let Err(why) = &llm
-        && crate::session::methods::uses_llm(&method)
+        && method.uses_llm()
     {
         tracing::warn!("no LLM: {why}");
         notices.push(format!("No LLM, the mode stays as you set it: {why}"));
@@ -240,19 +234,6 @@ pub fn load_config(path: Option<&Path>) -> Result<(Config, Option<PathBuf>)> {
             .map_or("defaults".into(), |p| p.display().to_string())
     );
     Ok((config, dir))
-}
-
-pub fn check_methods(methods: &[String]) -> Result<()> {
-    match methods
-        .iter()
-        .find(|m| !crate::session::methods::METHODS.contains(&m.as_str()))
-    {
-        Some(m) => Err(eyre!(
-            "unknown method '{m}'; methods: {}",
-            crate::session::methods::METHODS.join(", ")
-        )),
-        None => Ok(()),
-    }
 }
 
 /// Logs go to a file, never to the screen (the screen is the TUI).

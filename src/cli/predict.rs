@@ -7,7 +7,7 @@ use crate::core::scene::Scene;
 use crate::core::selection::{Distribution, Prediction};
 use crate::core::{Action, Direction, Mode, Pose, Twist};
 use crate::llm::LlmClient;
-use crate::session::methods::{Context, Decision, MethodSetup, Trigger, method};
+use crate::session::methods::{Context, Decision, Method, MethodSetup, Trigger, method};
 use crate::store::task::Task;
 use serde_json::{Map, Value, json};
 use std::time::Duration;
@@ -74,13 +74,13 @@ impl Situation {
 /// `{"mode": {...}, "probabilities": {...}, "latency_ms": …, "errors": [...]}`.
 pub async fn predict(
     situation: &Situation,
-    method_name: &str,
+    method_name: Method,
     setup: &MethodSetup,
     llm: &Result<LlmClient, String>,
     mut show_prompt: impl FnMut(&Prompt),
 ) -> Result<Value, String> {
     let (scene, arm) = situation.build()?;
-    let mut switcher = method(method_name, setup)?;
+    let mut switcher = method(method_name, setup).map_err(|e| e.to_string())?;
     let start = switcher.start_mode();
     let context = Context {
         now: Duration::ZERO,
@@ -218,7 +218,7 @@ pub fn run(args: PredictArgs) -> color_eyre::eyre::Result<()> {
     let answer = rt
         .block_on(predict(
             &situation,
-            &r.method,
+            r.method,
             &r.method_setup,
             &r.llm,
             |p| {

@@ -56,7 +56,7 @@ pub fn run(mut args: RunArgs) -> Result<()> {
             .filter_map(|n| Task::load(n, config_dir.as_deref()).ok())
             .map(|t| (t.name.clone(), t.layouts.len()))
             .collect();
-        let methods = crate::session::methods::METHODS
+        let methods = crate::session::Method::ALL
             .iter()
             .map(|m| m.to_string())
             .collect();
@@ -72,7 +72,7 @@ pub fn run(mut args: RunArgs) -> Result<()> {
             args.common.task.as_deref().unwrap_or(&config.task),
             args.common.layout.unwrap_or(config.layout),
             args.trial.unwrap_or(1),
-            args.common.method.as_deref().unwrap_or(&config.method),
+            args.common.method.unwrap_or(config.method).name(),
         );
         let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
         let theme_name = args.theme.clone().unwrap_or_else(|| config.theme.clone());
@@ -83,7 +83,7 @@ pub fn run(mut args: RunArgs) -> Result<()> {
         args.common.participant = chosen.participant.clone();
         args.common.task = Some(chosen.task().to_string());
         args.common.layout = Some(chosen.layout);
-        args.common.method = Some(chosen.method().to_string());
+        args.common.method = Some(chosen.method().parse()?);
         args.trial = Some(chosen.trial);
     }
     let r = resolve(&args.common)?;
@@ -107,23 +107,23 @@ pub fn run(mut args: RunArgs) -> Result<()> {
         task: r.task.name.clone(),
         layout: r.layout,
         trial: args.trial,
-        method: r.method.clone(),
+        method: r.method,
     };
     let mut notices = r.notices;
     let (folders, stem) = header.filing();
-    let session_log = log_dir.and_then(|dir| {
-        match SessionLog::create(&dir, folders, &stem, |started| header.start(started)) {
-            Ok(log) => {
-                tracing::info!("session log: {}", log.path().display());
-                Some(log)
-            }
-            Err(e) => {
-                notices.push(format!(
-                    "No session log: cannot write in {}: {e}",
-                    dir.display()
-                ));
-                None
-            }
+    let create =
+        |dir: &std::path::Path| SessionLog::create(dir, folders, &stem, |t| header.start(t));
+    let session_log = log_dir.and_then(|dir| match create(&dir) {
+        Ok(log) => {
+            tracing::info!("session log: {}", log.path().display());
+            Some(log)
+        }
+        Err(e) => {
+            notices.push(format!(
+                "No session log: cannot write in {}: {e}",
+                dir.display()
+            ));
+            None
         }
     });
     runtime::run(RunOptions {

@@ -1,8 +1,12 @@
 //! `lams shadow`: replay logged trials' prediction points through other methods.
 
-use super::{LlmPreset, check_methods, llm_client, load_config};
+use super::{LlmPreset, llm_client, load_config};
 use crate::core::prompt::Prompts;
-use crate::session::methods::MethodSetup;
+use crate::session::methods::{Method, MethodSetup};
+use crate::session::record::read_header;
+use crate::study::bench::Server;
+use crate::study::lockstep::{NoLlm, Responder};
+use crate::study::shadow::{Carried, render, replay};
 use clap::Args;
 use color_eyre::eyre::{Result, eyre};
 use std::path::PathBuf;
@@ -15,10 +19,11 @@ pub struct ShadowArgs {
     /// The methods to replay, comma-separated.
     #[arg(
         long,
+        value_enum,
         value_delimiter = ',',
         default_value = "lams,static-llm,memory,manual"
     )]
-    pub methods: Vec<String>,
+    pub methods: Vec<Method>,
     /// `local`: the llama.cpp server of `scripts/local-llm.sh` (as for run).
     #[arg(long, value_enum, conflicts_with = "llm_url")]
     pub llm: Option<LlmPreset>,
@@ -32,7 +37,6 @@ pub struct ShadowArgs {
 
 pub fn run(a: ShadowArgs) -> Result<()> {
     let (config, config_dir) = load_config(a.config.as_deref())?;
-    check_methods(&a.methods)?;
     let files = if a.logs.is_file() {
         vec![a.logs.clone()]
     } else {
@@ -42,19 +46,12 @@ pub fn run(a: ShadowArgs) -> Result<()> {
         }
         files
     };
-    let uses = a
-        .methods
-        .iter()
-        .any(|m| crate::session::methods::uses_llm(m));
-    let mut oracle: Box<dyn crate::study::shadow::Oracle> = if uses {
+    let mut llm: Box<dyn Responder> = if a.methods.iter().any(|m| m.uses_llm()) {
         let client = llm_client(&config, a.llm, a.llm_url.as_deref(), a.model.as_deref())
             .map_err(|why| eyre!("no LLM for the LLM methods: {why}"))?;
-        let rt = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()?;
-        Box::new(crate::study::shadow::Server { client, rt })
+        Box::new(Server::new(client)?)
     } else {
-        Box::new(crate::study::shadow::NoLlm)
+        Box::new(NoLlm)
     };
     let setup = MethodSetup {
         prompts: Prompts::load(config_dir.as_deref())?,
@@ -62,37 +59,33 @@ pub fn run(a: ShadowArgs) -> Result<()> {
         ..MethodSetup::default()
     };
     let mut trials = Vec::new();
-    let mut carried = crate::study::shadow::Carried::new();
-    // A participant's trials in order, so what a method learns carries forward.
+    let mut carried = Carried::new();
+    // A participant's trials in order, so what a method learns carries forward (a file that is
+    // not a log sorts first, and is skipped below with its reason).
     let mut files = files;
-    files.sort_by_key(|f| {
+    files.sort_by_cached_key(|f| {
         let first = std::fs::read_to_string(f)
             .ok()
             .and_then(|t| t.lines().next().map(str::to_string));
-        let v: serde_json::Value = first
-            .and_then(|l| serde_json::from_str(&l).ok())
-            .unwrap_or_default();
-        (
-            v["participant"].as_str().unwrap_or_default().to_string(),
-            v["task"].as_str().unwrap_or_default().to_string(),
-            v["trial"].as_u64().unwrap_or(0),
-        )
+        first
+            .and_then(|l| read_header::<String>(&l).ok())
+            .map(|s| (s.header.participant, s.header.task, s.header.trial))
     });
     for f in files {
         let text = std::fs::read_to_string(&f)?;
-        match crate::study::shadow::replay(
+        match replay(
             &f,
             &text,
             &a.methods,
             &setup,
             config_dir.as_deref(),
-            oracle.as_mut(),
+            llm.as_mut(),
             &mut carried,
         ) {
             Ok(t) => trials.push(t),
             Err(e) => eprintln!("lams: skipped {}: {e}", f.display()),
         }
     }
-    print!("{}", crate::study::shadow::render(&trials));
+    print!("{}", render(&trials));
     Ok(())
 }

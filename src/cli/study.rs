@@ -1,5 +1,6 @@
 //! `lams study`: counterbalanced study plans.
 
+use crate::session::Method;
 use crate::study::plan;
 use clap::{Subcommand, ValueEnum};
 use color_eyre::eyre::{Result, eyre};
@@ -14,10 +15,11 @@ pub enum StudyCommand {
         /// The methods to compare, comma-separated.
         #[arg(
             long,
+            value_enum,
             value_delimiter = ',',
             default_value = "lams,static-llm,heuristic,grouped"
         )]
-        methods: Vec<String>,
+        methods: Vec<Method>,
         /// Trials per task.
         #[arg(long, default_value_t = 3)]
         trials: u32,
@@ -47,11 +49,10 @@ pub fn run(command: StudyCommand) -> Result<()> {
 
 fn study_plan(
     participants: usize,
-    methods: &[String],
+    methods: &[Method],
     trials: u32,
     format: PlanFormat,
 ) -> Result<()> {
-    super::check_methods(methods)?;
     if participants == 0 || methods.is_empty() || trials == 0 {
         return Err(eyre!(
             "a plan needs at least one participant, method and trial"

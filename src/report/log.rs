@@ -2,6 +2,7 @@
 //! unknown events and fields are ignored, a torn or malformed line is skipped with a warning.
 
 use super::{LogWarning, ReportError};
+use crate::session::record::read_header;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -76,18 +77,15 @@ pub fn parse_log(path: &Path, text: &str) -> Result<(TrialRecord, Vec<LogWarning
         if raw.is_empty() {
             continue;
         }
+        if id.is_none() {
+            id = Some(trial_id(path, number, raw)?);
+            continue;
+        }
         let parsed: Option<serde_json::Map<String, Value>> = match serde_json::from_str(raw) {
             Ok(Value::Object(map)) => Some(map),
             _ => None,
         };
         let Some(object) = parsed else {
-            if id.is_none() {
-                return Err(ReportError::NotALog {
-                    path: path.to_path_buf(),
-                    line: number,
-                    message: "the first line is not a JSON object".into(),
-                });
-            }
             let torn = Some(index) == last_content && !ends_with_newline;
             let message = if torn {
                 "the last line is torn (the program probably stopped while writing it); skipped"
@@ -99,20 +97,6 @@ pub fn parse_log(path: &Path, text: &str) -> Result<(TrialRecord, Vec<LogWarning
             continue;
         };
         let event = object.get("event").and_then(Value::as_str).unwrap_or("");
-        if id.is_none() {
-            if event != "log-start" {
-                return Err(ReportError::NotALog {
-                    path: path.to_path_buf(),
-                    line: number,
-                    message: format!(
-                        "the first event is {:?}, not \"log-start\"",
-                        if event.is_empty() { "(none)" } else { event }
-                    ),
-                });
-            }
-            id = Some(trial_id(path, number, &object)?);
-            continue;
-        }
         if event.is_empty() {
             warn(
                 &mut warnings,
@@ -164,36 +148,26 @@ pub fn parse_log(path: &Path, text: &str) -> Result<(TrialRecord, Vec<LogWarning
     ))
 }
 
-fn trial_id(
-    path: &Path,
-    line: usize,
-    object: &serde_json::Map<String, Value>,
-) -> Result<TrialId, ReportError> {
-    let text = |key: &str| -> Result<String, ReportError> {
-        match object.get(key).and_then(Value::as_str) {
-            Some(s) if !s.trim().is_empty() => Ok(s.trim().to_string()),
-            _ => Err(ReportError::NotALog {
-                path: path.to_path_buf(),
-                line,
-                message: format!("log-start has no {key:?}"),
-            }),
-        }
+/// The trial's identity from the log's first line. The method is read as text: a log naming a
+/// method this lams does not know (from another version, say) is still a trial of the study.
+fn trial_id(path: &Path, line: usize, raw: &str) -> Result<TrialId, ReportError> {
+    let not_a_log = |message: String| ReportError::NotALog {
+        path: path.to_path_buf(),
+        line,
+        message,
     };
-    let trial =
-        object
-            .get("trial")
-            .and_then(Value::as_u64)
-            .ok_or_else(|| ReportError::NotALog {
-                path: path.to_path_buf(),
-                line,
-                message: "log-start has no \"trial\" number".into(),
-            })?;
+    let header = read_header::<String>(raw)
+        .map_err(|e| not_a_log(e.to_string()))?
+        .header;
+    let trial = header
+        .trial
+        .ok_or_else(|| not_a_log("log-start has no \"trial\" number".into()))?;
     Ok(TrialId {
-        participant: text("participant")?,
-        task: text("task")?,
-        layout: object.get("layout").and_then(Value::as_u64),
-        trial,
-        method: text("method")?,
+        participant: header.participant.trim().to_string(),
+        task: header.task.trim().to_string(),
+        layout: Some(header.layout as u64),
+        trial: u64::from(trial),
+        method: header.method.trim().to_string(),
     })
 }
 

@@ -9,8 +9,8 @@ use crate::core::{Speeds, StickResponse};
 use crate::llm::LlmClient;
 use crate::llm::predict::{predict, write_rules};
 use crate::session::LogRecord;
-use crate::session::methods::MethodSetup;
-use crate::session::{Control, Effect, Event, RequestId, Session, Setup};
+use crate::session::methods::{Method, MethodError, MethodSetup};
+use crate::session::{Control, Effect, Event, LlmFailure, RequestId, Session, Setup};
 use crate::store::learning;
 use crate::store::session_log::SessionLog;
 use crate::store::task::{Task, TaskError};
@@ -23,7 +23,7 @@ pub struct EngineOptions {
     pub task: Task,
     pub layout: usize,
     pub trial: Option<u32>,
-    pub method: String,
+    pub method: Method,
     pub method_setup: MethodSetup,
     pub control: Control,
     pub stick: StickResponse,
@@ -39,8 +39,8 @@ pub struct EngineOptions {
 
 #[derive(Debug, thiserror::Error)]
 pub enum EngineError {
-    #[error("{0}")]
-    Method(String),
+    #[error(transparent)]
+    Method(#[from] MethodError),
     #[error(transparent)]
     Task(#[from] TaskError),
 }
@@ -70,13 +70,13 @@ impl LlmLink {
     fn predict(&mut self, id: RequestId, prompt: Prompt) {
         match self.client.clone() {
             Ok(client) => self.start(id, async move {
-                let result = predict(&client, &prompt).await.map_err(|e| e.to_string());
+                let result = predict(&client, &prompt).await.map_err(LlmFailure::from);
                 Event::Predicted { id, result }
             }),
             Err(why) => {
                 let _ = self.answers.send(Event::Predicted {
                     id,
-                    result: Err(why),
+                    result: Err(LlmFailure::no_llm(why)),
                 });
             }
         }
@@ -87,13 +87,13 @@ impl LlmLink {
             Ok(client) => self.start(id, async move {
                 let result = write_rules(&client, &prompt)
                     .await
-                    .map_err(|e| e.to_string());
+                    .map_err(LlmFailure::from);
                 Event::RulesWritten { id, result }
             }),
             Err(why) => {
                 let _ = self.answers.send(Event::RulesWritten {
                     id,
-                    result: Err(why),
+                    result: Err(LlmFailure::no_llm(why)),
                 });
             }
         }
@@ -163,8 +163,7 @@ impl Engine {
                 Err(why) => format!("offline: {why}"),
             },
         };
-        let switcher = crate::session::methods::method(&o.method, &o.method_setup)
-            .map_err(EngineError::Method)?;
+        let switcher = crate::session::methods::method(o.method, &o.method_setup)?;
         let task_name = setup.task.name.clone();
         let session = Session::new(setup, switcher)?;
         let (answers, answers_rx) = tokio::sync::mpsc::unbounded_channel();
@@ -199,15 +198,11 @@ impl Engine {
         }
     }
 
-    pub fn session_log_path(&self) -> Option<&std::path::Path> {
-        self.session_log.as_ref().map(SessionLog::path)
-    }
-
     /// Polls the arm and passes its state (or its loss) to the session.
     pub fn poll_arm(&mut self, now: crate::core::Time) {
         match self.arm.poll(now) {
             Ok(state) => self.feed(Event::Arm(state)),
-            Err(e) => self.feed(crate::study::lockstep::arm_error_event(e)),
+            Err(e) => self.feed(Event::from(e)),
         }
     }
 
@@ -223,9 +218,7 @@ impl Engine {
                     if let Err(e) = self.arm.send(&command) {
                         tracing::warn!("arm command {command:?} failed: {e}");
                         if report_failures {
-                            let follow = self
-                                .session
-                                .handle(crate::study::lockstep::arm_error_event(e));
+                            let follow = self.session.handle(Event::from(e));
                             self.perform(follow, false);
                         }
                     }

@@ -14,7 +14,7 @@ use crate::arm::kortex::KortexArm;
 use crate::arm::safety::Safe;
 use crate::arm::sim::SimArm;
 use crate::llm::LlmClient;
-use crate::session::methods::MethodSetup;
+use crate::session::methods::{Method, MethodSetup};
 use crate::session::{Command, Event, InputSource};
 use crate::store::config::Config;
 use crate::store::task::Task;
@@ -40,7 +40,7 @@ pub struct RunOptions {
     pub task: Task,
     pub layout: usize,
     pub trial: Option<u32>,
-    pub method: String,
+    pub method: Method,
     pub theme: Theme,
     /// What the method starts from (prompts, settings, what was learned before).
     pub method_setup: MethodSetup,

@@ -4,7 +4,7 @@
 
 use super::methods::{Decision, Trigger};
 use super::record::{LogRecord, RequestKind, StateObject};
-use super::{Effect, RequestId, Session, ms};
+use super::{Effect, LlmFailure, RequestId, Session, ms};
 use crate::core::Direction;
 use crate::core::Time;
 use crate::core::prompt::Prompt;
@@ -140,7 +140,7 @@ impl Session {
     pub(super) fn on_predicted(
         &mut self,
         id: RequestId,
-        result: Result<Prediction, String>,
+        result: Result<Prediction, LlmFailure>,
         fx: &mut Vec<Effect>,
     ) {
         let current = self
@@ -155,7 +155,7 @@ impl Session {
             latency_ms: latency.map(|l| l.as_millis() as u64),
             tokens: result.as_ref().ok().and_then(|p| p.tokens),
             cached: result.as_ref().is_ok_and(|p| p.cached),
-            error: result.as_ref().err().cloned(),
+            error: result.as_ref().err().map(ToString::to_string),
             reply: result.as_ref().ok().map(|p| p.reply.clone()),
             prediction: result.as_ref().ok().cloned().map(Box::new),
         }));
@@ -170,7 +170,7 @@ impl Session {
         match result {
             Err(e) => {
                 self.pending_mode = None;
-                self.predictor.last_error = Some(e.clone());
+                self.predictor.last_error = Some(e.to_string());
                 self.notice(&format!("Prediction failed, mode unchanged: {e}"), fx);
             }
             Ok(prediction) => {
@@ -213,7 +213,7 @@ impl Session {
     pub(super) fn on_rules_written(
         &mut self,
         id: RequestId,
-        result: Result<String, String>,
+        result: Result<String, LlmFailure>,
         fx: &mut Vec<Effect>,
     ) {
         let asked = self.pending_rules.filter(|(p, _)| *p == id).map(|(_, t)| t);
@@ -224,7 +224,7 @@ impl Session {
             latency_ms: asked.map(|t| ms(self.now.saturating_sub(t))),
             tokens: None,
             cached: false,
-            error: result.as_ref().err().cloned(),
+            error: result.as_ref().err().map(ToString::to_string),
             reply: result.as_ref().ok().cloned(),
             prediction: None,
         }));
@@ -232,11 +232,16 @@ impl Session {
             return;
         }
         self.pending_rules = None;
-        let outcome = match result {
-            Ok(text) => self.switcher.on_rules_written(&context!(self), &text),
-            Err(e) => Err(e),
+        // Why the rules stay as they were, if they do: the call failed, or its answer was unusable.
+        let failure = match result {
+            Ok(text) => self
+                .switcher
+                .on_rules_written(&context!(self), &text)
+                .err()
+                .map(|e| e.to_string()),
+            Err(e) => Some(e.to_string()),
         };
-        if let Err(e) = outcome {
+        if let Some(e) = failure {
             self.predictor.last_error = Some(format!("rule writing: {e}"));
             self.notice(&format!("Rule writing failed, rules unchanged: {e}"), fx);
         }

@@ -3,11 +3,12 @@
 //! the errors events carry.
 
 use super::record::LogRecord;
-use crate::arm::{ArmCommand, ArmState};
+use crate::arm::{ArmCommand, ArmError, ArmState};
 use crate::core::learning::Learning;
 use crate::core::prompt::Prompt;
 use crate::core::selection::Prediction;
 use crate::core::{Direction, Stick, Time};
+use crate::llm::LlmError;
 use serde::Serialize;
 
 /// Identifies an LLM request, so its answer finds its question (and a late one is dropped).
@@ -60,12 +61,12 @@ pub enum Event {
     /// The answer to `Effect::Predict`: the letter probabilities, or what went wrong.
     Predicted {
         id: RequestId,
-        result: Result<Prediction, String>,
+        result: Result<Prediction, LlmFailure>,
     },
     /// The answer to `Effect::WriteRules`: the rule writer's text, or what went wrong.
     RulesWritten {
         id: RequestId,
-        result: Result<String, String>,
+        result: Result<String, LlmFailure>,
     },
     Quit,
 }
@@ -104,4 +105,98 @@ pub enum Command {
     MarkRelease,
     /// Put the objects back where the layout has them.
     ResetLayout,
+}
+
+/// The session event for a failed arm command: a lost link, or a refusal.
+impl From<ArmError> for Event {
+    fn from(e: ArmError) -> Event {
+        match e {
+            ArmError::LinkLost(why) => Event::ArmLost(why),
+            ArmError::Refused(why) => Event::ArmRefused(why),
+        }
+    }
+}
+
+/// Why an LLM request got no answer, as the session hears of it: cheap to clone and compare
+/// (events are), and its text is what the log and the screen say.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{message}")]
+pub struct LlmFailure {
+    pub kind: LlmFailureKind,
+    pub message: String,
+}
+
+/// What kind of failure an [`LlmFailure`] is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LlmFailureKind {
+    /// No LLM answers this request in this run: none is configured or reachable at start, or
+    /// a mock does not answer this kind of request.
+    NoLlm,
+    /// The client could not be set up (its configuration).
+    Setup,
+    /// The server could not be reached, or did not answer in time.
+    Unreachable,
+    /// The server refused the request (an HTTP error status, rate limiting).
+    Refused,
+    /// The server's answer could not be read.
+    BadAnswer,
+}
+
+impl LlmFailure {
+    /// No LLM answers in this run, for the reason `why` (shown as it is).
+    pub fn no_llm(why: impl Into<String>) -> LlmFailure {
+        LlmFailure {
+            kind: LlmFailureKind::NoLlm,
+            message: why.into(),
+        }
+    }
+}
+
+impl From<LlmError> for LlmFailure {
+    fn from(e: LlmError) -> LlmFailure {
+        let kind = match &e {
+            LlmError::Config(_) | LlmError::Client { .. } => LlmFailureKind::Setup,
+            LlmError::Connect { .. } | LlmError::Timeout { .. } | LlmError::Transport { .. } => {
+                LlmFailureKind::Unreachable
+            }
+            LlmError::Status { .. } | LlmError::RateLimited { .. } => LlmFailureKind::Refused,
+            LlmError::BodyTooLarge { .. }
+            | LlmError::MalformedJson { .. }
+            | LlmError::NoChoices { .. } => LlmFailureKind::BadAnswer,
+        };
+        LlmFailure {
+            kind,
+            message: e.to_string(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    #[test]
+    fn a_failed_call_keeps_its_text_and_says_what_kind_of_failure_it_was() {
+        let timeout = LlmError::Timeout {
+            url: "http://127.0.0.1:8080/v1".into(),
+            after: Duration::from_secs(5),
+        };
+        let failure = LlmFailure::from(timeout.clone());
+        assert_eq!(failure.to_string(), timeout.to_string());
+        assert_eq!(failure.kind, LlmFailureKind::Unreachable);
+        let status = LlmError::Status {
+            status: 401,
+            excerpt: "no".into(),
+            attempts: 1,
+        };
+        assert_eq!(LlmFailure::from(status).kind, LlmFailureKind::Refused);
+        let bad = LlmError::NoChoices { message: None };
+        assert_eq!(LlmFailure::from(bad).kind, LlmFailureKind::BadAnswer);
+        let none = LlmFailure::no_llm("offline: no API key");
+        assert_eq!(
+            (none.kind, none.to_string()),
+            (LlmFailureKind::NoLlm, "offline: no API key".into())
+        );
+    }
 }

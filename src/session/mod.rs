@@ -31,8 +31,8 @@ pub mod settings;
 mod switching;
 pub mod view;
 
-pub use event::{Command, Effect, Event, InputSource, RequestId};
-pub use methods::{Context, Correction, Decision, ModeSwitcher, Trigger};
+pub use event::{Command, Effect, Event, InputSource, LlmFailure, LlmFailureKind, RequestId};
+pub use methods::{Context, Correction, Decision, Method, ModeSwitcher, Trigger};
 pub use record::{EndReason, LogRecord, RequestKind, StateObject, StopReason};
 pub use settings::{Control, Settings, Setup};
 pub use view::HIGHLIGHT;
@@ -162,8 +162,8 @@ impl Session {
     pub fn arm_state(&self) -> Option<&ArmState> {
         self.arm.as_ref()
     }
-    pub fn method(&self) -> &'static str {
-        self.switcher.name()
+    pub fn method(&self) -> Method {
+        self.switcher.method()
     }
 
     pub fn handle(&mut self, event: Event) -> Vec<Effect> {
@@ -212,7 +212,7 @@ impl Session {
             task: self.setup.task.name.clone(),
             layout: self.setup.layout,
             trial: self.setup.trial,
-            method: self.switcher.name().to_string(),
+            method: self.switcher.method(),
             mode,
         }));
         self.trigger(Trigger::TaskStart, fx);
@@ -336,7 +336,7 @@ impl Session {
                     self.save_learning(fx);
                 } else {
                     self.notice(
-                        &format!("The {} method has no rules to edit", self.switcher.name()),
+                        &format!("The {} method has no rules to edit", self.switcher.method()),
                         fx,
                     );
                 }
@@ -375,8 +375,15 @@ impl Session {
         self.switcher.examples()
     }
 
-    /// The method's rules as stored, in their own order (for the rule editor).
+    /// The method's rules as stored, in their own order (for the rule editor); empty when the
+    /// method has none to edit.
     pub fn stored_rules(&self) -> Vec<String> {
+        self.editable_rules().unwrap_or_default()
+    }
+
+    /// The rules the rule editor may edit, or `None`: this method has no rules to edit (the
+    /// rule panel may still show lines, such as the heuristic's plan).
+    pub fn editable_rules(&self) -> Option<Vec<String>> {
         self.switcher.stored_rules()
     }
 

@@ -3,13 +3,15 @@
 //! `report`, `shadow` and the study read back.
 
 use super::RequestId;
-use super::methods::Trigger;
+use super::methods::{Method, Trigger};
 use crate::core::selection::Prediction;
 use crate::core::{Action, Direction, Initiator, Mode};
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
+use serde_json::Value;
 
 /// Why motion ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum StopReason {
     Neutral,
@@ -23,8 +25,8 @@ pub enum StopReason {
 }
 
 /// What the session reports for the record: the runtime writes these to its log, the study
-/// workflow to session files.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// workflow to session files; `shadow` reads them back.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "event", rename_all = "kebab-case")]
 pub enum LogRecord {
     TrialStart {
@@ -32,7 +34,7 @@ pub enum LogRecord {
         task: String,
         layout: usize,
         trial: Option<u32>,
-        method: String,
+        method: Method,
         mode: Mode,
     },
     ModeChange {
@@ -130,7 +132,7 @@ pub enum LogRecord {
 }
 
 /// An object as a `state` record holds it.
-#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StateObject {
     pub name: String,
     pub pose: [f64; 6],
@@ -139,7 +141,7 @@ pub struct StateObject {
 }
 
 /// Why a trial ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum EndReason {
     TaskComplete,
@@ -147,7 +149,7 @@ pub enum EndReason {
     Quit,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum RequestKind {
     Mode,
@@ -157,24 +159,26 @@ pub enum RequestKind {
 /// The version of this schema, in every log's first line; bumped when readers must know.
 pub const SCHEMA: u32 = 1;
 
-/// What a trial's log is of: who, which task and layout, which trial, which method.
+/// What a trial's log is of: who, which task and layout, which trial, which method. `M` is
+/// the method: a [`Method`] in the logs lams writes; readers that take any log (`report`,
+/// `shadow`) read it as text, so a log naming a method this lams does not know still counts.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LogHeader {
+pub struct LogHeader<M = Method> {
     pub participant: String,
     pub task: String,
     pub layout: usize,
     pub trial: Option<u32>,
-    pub method: String,
+    pub method: M,
 }
 
 /// A log's first line, the `log-start` record: the header, the schema, and when and by which
 /// lams the log was started.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "event", rename = "log-start")]
-pub struct LogStart {
+pub struct LogStart<M = Method> {
     pub schema: u32,
     #[serde(flatten)]
-    pub header: LogHeader,
+    pub header: LogHeader<M>,
     /// When the log was created (RFC 3339, UTC).
     pub started: String,
     pub lams_version: String,
@@ -204,6 +208,46 @@ impl LogHeader {
     }
 }
 
+/// Why a line is not a log's first line.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum HeaderError {
+    #[error("the first line is not a JSON object")]
+    NotJson,
+    #[error("the first event is {0:?}, not \"log-start\"")]
+    NotLogStart(String),
+    #[error("log-start has no {0:?}")]
+    Missing(&'static str),
+    #[error("log-start: {0}")]
+    Invalid(String),
+}
+
+/// Reads a log's first line (the `log-start` record). `M` is how the method is read: as a
+/// [`Method`], or as text to take logs that name a method this lams does not know.
+pub fn read_header<M: DeserializeOwned>(line: &str) -> Result<LogStart<M>, HeaderError> {
+    let value: Value = serde_json::from_str(line.trim()).map_err(|_| HeaderError::NotJson)?;
+    let Some(object) = value.as_object() else {
+        return Err(HeaderError::NotJson);
+    };
+    match object.get("event").and_then(Value::as_str) {
+        Some("log-start") => {}
+        Some(event) if !event.is_empty() => {
+            return Err(HeaderError::NotLogStart(event.to_string()));
+        }
+        _ => return Err(HeaderError::NotLogStart("(none)".into())),
+    }
+    for field in ["participant", "task", "method"] {
+        let given = object.get(field);
+        if given.is_none()
+            || given
+                .and_then(Value::as_str)
+                .is_some_and(|s| s.trim().is_empty())
+        {
+            return Err(HeaderError::Missing(field));
+        }
+    }
+    serde_json::from_value(value).map_err(|e| HeaderError::Invalid(e.to_string()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -215,7 +259,7 @@ mod tests {
             task: "water-pouring".into(),
             layout: 1,
             trial: Some(2),
-            method: "lams".into(),
+            method: Method::Lams,
         };
         let start = header.start("2026-12-13T06:00:00Z".into());
         let line = serde_json::to_string(&start).unwrap();
@@ -230,5 +274,90 @@ mod tests {
             header.filing(),
             (["P03", "water-pouring"], "lams-trial2".into())
         );
+    }
+
+    #[test]
+    fn the_header_reader_says_what_is_wrong_with_a_first_line() {
+        let good = r#"{"event":"log-start","schema":1,"participant":"P01","task":"t","layout":2,"trial":3,"method":"teleport","started":"x","lams_version":"0.1.0"}"#;
+        let start = read_header::<String>(good).unwrap();
+        assert_eq!(start.header.method, "teleport");
+        assert_eq!((start.header.layout, start.header.trial), (2, Some(3)));
+        // As a `Method`, a name this lams does not know is refused.
+        let e = read_header::<Method>(good).unwrap_err().to_string();
+        assert!(e.contains("unknown method 'teleport'"), "{e}");
+        for (line, want) in [
+            ("not json", "not a JSON object"),
+            ("[1]", "not a JSON object"),
+            (
+                r#"{"event":"notice"}"#,
+                r#"the first event is "notice", not "log-start""#,
+            ),
+            (r#"{"at_ms":1}"#, r#""(none)""#),
+            (
+                r#"{"event":"log-start","task":"t"}"#,
+                r#"log-start has no "participant""#,
+            ),
+            (
+                r#"{"event":"log-start","participant":" ","task":"t","method":"m"}"#,
+                r#"log-start has no "participant""#,
+            ),
+            (
+                r#"{"event":"log-start","participant":"P","task":"t","method":"m"}"#,
+                "log-start: missing field",
+            ),
+        ] {
+            let e = read_header::<String>(line).unwrap_err().to_string();
+            assert!(e.contains(want), "{line}: {e}");
+        }
+    }
+
+    #[test]
+    fn records_read_back_as_they_were_written() {
+        let records = [
+            LogRecord::TrialStart {
+                at_ms: 0,
+                task: "water-pouring".into(),
+                layout: 1,
+                trial: Some(2),
+                method: Method::StaticLlm,
+                mode: Mode::TRANSLATE,
+            },
+            LogRecord::Trigger {
+                at_ms: 5,
+                trigger: Trigger::Release {
+                    object: "cup".into(),
+                    dropped: true,
+                },
+            },
+            LogRecord::LlmAnswer {
+                at_ms: 9,
+                id: 3,
+                kind: RequestKind::Mode,
+                latency_ms: Some(700),
+                tokens: None,
+                cached: false,
+                error: Some("the LLM server answered HTTP 500".into()),
+                reply: None,
+                prediction: Some(Box::new(Prediction::certain(&Mode::TRANSLATE))),
+            },
+            LogRecord::Stop {
+                at_ms: 10,
+                reason: StopReason::Refused,
+            },
+            LogRecord::TrialEnd {
+                at_ms: 11,
+                switches: 4,
+                success: true,
+                reason: EndReason::Experimenter,
+            },
+        ];
+        for r in records {
+            let line = serde_json::to_string(&r).unwrap();
+            assert_eq!(
+                serde_json::from_str::<LogRecord>(&line).unwrap(),
+                r,
+                "{line}"
+            );
+        }
     }
 }

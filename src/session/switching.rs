@@ -14,7 +14,7 @@ impl Session {
             self.notice(
                 &format!(
                     "The D-pad is not used with {}: press X to change mode",
-                    self.switcher.name()
+                    self.switcher.method()
                 ),
                 fx,
             );
@@ -54,7 +54,7 @@ impl Session {
             self.notice(
                 &format!(
                     "X changes modes only in Grouped Mapping (method: {})",
-                    self.switcher.name()
+                    self.switcher.method()
                 ),
                 fx,
             );

@@ -71,7 +71,9 @@ pub struct View {
     pub link: LinkStatus,
     /// Input devices in use, e.g. ["keyboard", "Xbox Wireless Controller"].
     pub inputs: Vec<String>,
-    /// The learned rules, in prompt order (empty until an LLM method learns some).
+    /// The rule panel's lines: the learned rules in prompt order (empty until an LLM method
+    /// learns some), or what the method shows there instead (the heuristic's plan, memory's
+    /// remembered corrections).
     pub rules: Vec<String>,
     /// The task's success condition holds.
     pub success: bool,
@@ -126,7 +128,7 @@ impl Session {
             task: self.setup.task.title.clone(),
             layout: self.setup.layout,
             trial: self.setup.trial,
-            method: self.switcher.name().to_string(),
+            method: self.switcher.method().to_string(),
             mode: self.mode,
             highlights: self
                 .highlights
@@ -152,7 +154,7 @@ impl Session {
                         .map(|(_, n)| n.clone())
                 })
                 .collect(),
-            rules: self.switcher.rules(),
+            rules: self.switcher.panel_lines(),
             success: self.success,
             message: self.message.clone(),
             help: false,

@@ -7,7 +7,7 @@ use crate::arm::sim::SimConfig;
 use crate::core::{Speeds, StickResponse};
 use crate::llm::LlmConfig;
 use crate::session::methods::lams::LamsConfig;
-use crate::session::{Control, Settings};
+use crate::session::{Control, Method, Settings};
 use crate::store::LineCol;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -22,8 +22,9 @@ pub struct Config {
     /// Task name or path to a task file.
     pub task: String,
     pub layout: usize,
-    /// Switching method: manual or grouped.
-    pub method: String,
+    /// Switching method, by its name (`manual`, `grouped`, `lams`, … : `Method`); an unknown
+    /// name is refused with the methods listed.
+    pub method: Method,
     pub stick: StickResponse,
     pub speeds: Speeds,
     pub control: Control,
@@ -43,7 +44,7 @@ impl Default for Config {
             theme: "default-dark".into(),
             task: "water-pouring".into(),
             layout: 0,
-            method: "manual".into(),
+            method: Method::Manual,
             stick: StickResponse::default(),
             speeds: Speeds::default(),
             control: Control::default(),
@@ -389,6 +390,20 @@ mod tests {
         assert!(e.to_string().contains("speeds.translation = 3"), "{e}");
         let e = Config::parse("[control]\nwatchdog_ms = 5\n", Path::new("c.toml")).unwrap_err();
         assert!(e.to_string().contains("watchdog_ms"), "{e}");
+    }
+
+    #[test]
+    fn the_method_is_one_of_the_methods_and_an_unknown_one_is_named_with_the_choices() {
+        let c = Config::parse("method = \"static-llm\"\n", Path::new("c.toml")).unwrap();
+        assert_eq!(c.method, Method::StaticLlm);
+        let e = Config::parse("layout = 1\nmethod = \"teleport\"\n", Path::new("c.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("c.toml:2:"), "{e}");
+        assert!(
+            e.contains("unknown method 'teleport'; methods: manual, grouped, lams, static-llm"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -9,9 +9,9 @@ use crate::core::selection::Prediction;
 use crate::core::{Action, Stick};
 use crate::llm::LlmClient;
 use crate::report::{ReportOptions, ReportSummary};
-use crate::session::methods::{self, MethodSetup};
+use crate::session::methods::{self, Method, MethodError, MethodSetup};
 use crate::session::record::LogHeader;
-use crate::session::{Event, InputSource, Setup};
+use crate::session::{Event, InputSource, LlmFailure, Setup};
 use crate::store::config::Config;
 use crate::store::session_log::SessionLog;
 use crate::store::task::Task;
@@ -36,7 +36,7 @@ pub enum BenchLlm {
 
 pub struct BenchOptions {
     pub tasks: Vec<Task>,
-    pub methods: Vec<String>,
+    pub methods: Vec<Method>,
     pub participants: usize,
     pub trials: u32,
     /// Layouts by trial (trial t uses `layouts[(t - 1) % len]`).
@@ -55,7 +55,7 @@ pub struct BenchOptions {
 pub struct TrialOutcome {
     pub participant: String,
     pub task: String,
-    pub method: String,
+    pub method: Method,
     pub trial: u32,
     pub layout: usize,
     pub success: bool,
@@ -101,8 +101,8 @@ impl Latencies {
 
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
-    #[error("{0}")]
-    Method(String),
+    #[error(transparent)]
+    Method(#[from] MethodError),
     #[error(transparent)]
     Task(#[from] crate::store::task::TaskError),
     #[error("cannot write the session logs in {path}: {source}")]
@@ -139,23 +139,23 @@ impl Server {
 }
 
 impl Responder for Server {
-    fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
+    fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, LlmFailure>) {
         let start = Instant::now();
         let r = self
             .rt
             .block_on(crate::llm::predict::predict(&self.client, prompt))
-            .map_err(|e| e.to_string());
+            .map_err(LlmFailure::from);
         let took = start.elapsed();
         self.latencies.predictions.push(took);
         (took, r)
     }
 
-    fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, String>) {
+    fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, LlmFailure>) {
         let start = Instant::now();
         let r = self
             .rt
             .block_on(crate::llm::predict::write_rules(&self.client, prompt))
-            .map_err(|e| e.to_string());
+            .map_err(LlmFailure::from);
         let took = start.elapsed();
         self.latencies.rule_writes.push(took);
         (took, r)
@@ -172,13 +172,13 @@ struct Answers {
 struct Shared(Arc<Mutex<Answers>>);
 
 impl Responder for Shared {
-    fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
+    fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, LlmFailure>) {
         self.0
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .predict(prompt)
     }
-    fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, String>) {
+    fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, LlmFailure>) {
         self.0
             .lock()
             .unwrap_or_else(|e| e.into_inner())
@@ -187,7 +187,7 @@ impl Responder for Shared {
 }
 
 impl Responder for Answers {
-    fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, String>) {
+    fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, LlmFailure>) {
         if self.oracle {
             let mut p = Prediction::default();
             if let Some(a) = *self.wanted.lock().unwrap_or_else(|e| e.into_inner()) {
@@ -197,17 +197,26 @@ impl Responder for Answers {
         }
         match self.server.as_mut() {
             Some(s) => s.predict(prompt),
-            None => (Duration::ZERO, Err("no LLM in this bench".into())),
+            None => (
+                Duration::ZERO,
+                Err(LlmFailure::no_llm("no LLM in this bench")),
+            ),
         }
     }
 
-    fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, String>) {
+    fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, LlmFailure>) {
         if self.oracle {
-            return (Duration::ZERO, Err("the oracle writes no rules".into()));
+            return (
+                Duration::ZERO,
+                Err(LlmFailure::no_llm("the oracle writes no rules")),
+            );
         }
         match self.server.as_mut() {
             Some(s) => s.write_rules(prompt),
-            None => (Duration::ZERO, Err("no LLM in this bench".into())),
+            None => (
+                Duration::ZERO,
+                Err(LlmFailure::no_llm("no LLM in this bench")),
+            ),
         }
     }
 }
@@ -240,7 +249,7 @@ pub fn run(
     for p in 0..opts.participants {
         let pid = participant_id(p);
         for task in &opts.tasks {
-            for method in &opts.methods {
+            for &method in &opts.methods {
                 // What the method learns carries over between a participant's trials of a task.
                 let mut learning = Learning::default();
                 for trial in 1..=opts.trials {
@@ -250,7 +259,7 @@ pub fn run(
                         subtasks: task.subtasks.clone(),
                         ..opts.setup.clone()
                     };
-                    let switcher = methods::method(method, &setup).map_err(BenchError::Method)?;
+                    let switcher = methods::method(method, &setup)?;
                     let mut s = Setup::new(task.clone(), layout, &opts.config);
                     s.trial = Some(trial);
                     let mut rig = Lockstep::simulated(s, switcher, &opts.config)?
@@ -269,7 +278,7 @@ pub fn run(
                     outcomes.push(TrialOutcome {
                         participant: pid.clone(),
                         task: task.name.clone(),
-                        method: method.clone(),
+                        method,
                         trial,
                         layout,
                         success: rig.session.success(),
@@ -336,7 +345,7 @@ fn write_log(
     dir: &Path,
     pid: &str,
     task: &Task,
-    method: &str,
+    method: Method,
     trial: u32,
     layout: usize,
     rig: &Lockstep,
@@ -350,7 +359,7 @@ fn write_log(
         task: task.name.clone(),
         layout,
         trial: Some(trial),
-        method: method.into(),
+        method,
     };
     let (folders, stem) = header.filing();
     let mut log = SessionLog::create(dir, folders, &stem, |t| header.start(t)).map_err(err)?;

@@ -1,25 +1,47 @@
 //! Runs a session against an arm backend synchronously, in virtual time: the runtime's effect
 //! handling without tokio or a terminal. Tests drive whole trials with it, far faster than
-//! real time.
+//! real time. The LLM answers come from a `Responder`, after a delay counted on the virtual
+//! clock.
 
 use crate::arm::sim::SimArm;
-use crate::arm::{ArmBackend, ArmCommand, ArmError};
+use crate::arm::{ArmBackend, ArmCommand};
 use crate::core::learning::Learning;
 use crate::core::prompt::Prompt;
 use crate::core::selection::Prediction;
 use crate::core::{Stick, Time};
 use crate::session::methods::ModeSwitcher;
-use crate::session::{Effect, Event, InputSource, LogRecord, RequestId, Session, Setup};
+use crate::session::{
+    Effect, Event, InputSource, LlmFailure, LogRecord, RequestId, Session, Setup,
+};
 use crate::store::config::Config;
 use crate::store::task::TaskError;
 use std::time::Duration;
 
-/// Answers a session's LLM requests in virtual time: a scripted or simulated LLM.
+/// Answers LLM requests synchronously: a scripted or simulated LLM, or a real server waited
+/// for. Lockstep delivers the answer after the delay; `shadow` uses the answer at once.
 pub trait Responder {
     /// The answer to a mode request, and how long it takes to come.
-    fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, String>);
+    fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, LlmFailure>);
     /// The rule writer's answer, and how long it takes to come.
-    fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, String>);
+    fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, LlmFailure>);
+}
+
+/// No LLM: every request fails at once.
+pub struct NoLlm;
+
+impl Responder for NoLlm {
+    fn predict(&mut self, _prompt: &Prompt) -> (Duration, Result<Prediction, LlmFailure>) {
+        (
+            Duration::ZERO,
+            Err(LlmFailure::no_llm("no LLM in this run")),
+        )
+    }
+    fn write_rules(&mut self, _prompt: &Prompt) -> (Duration, Result<String, LlmFailure>) {
+        (
+            Duration::ZERO,
+            Err(LlmFailure::no_llm("no LLM in this run")),
+        )
+    }
 }
 
 pub struct Lockstep {
@@ -31,7 +53,7 @@ pub struct Lockstep {
     pub commands: Vec<(Time, ArmCommand)>,
     pub logs: Vec<LogRecord>,
     pub quit: bool,
-    responder: Option<Box<dyn Responder>>,
+    responder: Box<dyn Responder>,
     /// Answers on their way, due at their time.
     in_flight: Vec<(Time, RequestId, Event)>,
     /// Every prompt sent, with its request id.
@@ -56,7 +78,7 @@ impl Lockstep {
             commands: Vec::new(),
             logs: Vec::new(),
             quit: false,
-            responder: None,
+            responder: Box::new(NoLlm),
             in_flight: Vec::new(),
             prompts: Vec::new(),
             saved: Vec::new(),
@@ -81,7 +103,7 @@ impl Lockstep {
 
     /// Answers LLM requests with `responder`; without one they fail at once.
     pub fn with_responder(mut self, responder: Box<dyn Responder>) -> Lockstep {
-        self.responder = Some(responder);
+        self.responder = responder;
         self
     }
 
@@ -92,16 +114,18 @@ impl Lockstep {
     /// Feeds one event and performs its effects.
     pub fn send(&mut self, event: Event) {
         let effects = self.session.handle(event);
-        self.perform(effects);
+        self.perform(effects, true);
     }
 
-    fn perform(&mut self, effects: Vec<Effect>) {
+    fn perform(&mut self, effects: Vec<Effect>, report_failures: bool) {
         for effect in effects {
             match effect {
                 Effect::Arm(command) => {
                     self.commands.push((self.now, command));
-                    if let Err(e) = self.arm.send(&command) {
-                        let follow = self.session.handle(arm_error_event(e));
+                    if let Err(e) = self.arm.send(&command)
+                        && report_failures
+                    {
+                        let follow = self.session.handle(Event::from(e));
                         // Refusals are reported; their own effects are performed once, without
                         // recursing into further refusals.
                         for f in follow {
@@ -112,19 +136,13 @@ impl Lockstep {
                     }
                 }
                 Effect::Predict { id, prompt } => {
-                    let (delay, result) = match self.responder.as_mut() {
-                        Some(r) => r.predict(&prompt),
-                        None => (Duration::ZERO, Err("no LLM in this run".to_string())),
-                    };
+                    let (delay, result) = self.responder.predict(&prompt);
                     self.prompts.push((id, prompt));
                     self.in_flight
                         .push((self.now + delay, id, Event::Predicted { id, result }));
                 }
                 Effect::WriteRules { id, prompt } => {
-                    let (delay, result) = match self.responder.as_mut() {
-                        Some(r) => r.write_rules(&prompt),
-                        None => (Duration::ZERO, Err("no LLM in this run".to_string())),
-                    };
+                    let (delay, result) = self.responder.write_rules(&prompt);
                     self.prompts.push((id, prompt));
                     self.in_flight
                         .push((self.now + delay, id, Event::RulesWritten { id, result }));
@@ -143,7 +161,7 @@ impl Lockstep {
         self.now += self.period;
         match self.arm.poll(self.now) {
             Ok(state) => self.send(Event::Arm(state)),
-            Err(e) => self.send(arm_error_event(e)),
+            Err(e) => self.send(Event::from(e)),
         }
         if let Some((source, stick)) = input {
             self.send(Event::Stick(source, stick));
@@ -207,13 +225,5 @@ impl Lockstep {
         while self.now + self.period <= end {
             self.period_step(Some((source, stick)));
         }
-    }
-}
-
-/// The session event for a failed arm command.
-pub fn arm_error_event(e: ArmError) -> Event {
-    match e {
-        ArmError::LinkLost(why) => Event::ArmLost(why),
-        ArmError::Refused(why) => Event::ArmRefused(why),
     }
 }

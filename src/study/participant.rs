@@ -6,7 +6,7 @@
 
 use crate::core::grounding::{Axis, offsets};
 use crate::core::{Action, Direction, Mode, Pose, Stick, Time};
-use crate::session::Session;
+use crate::session::{Method, Session};
 use crate::store::task::PlanStep;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -81,16 +81,16 @@ pub struct Participant {
 }
 
 impl Participant {
-    /// `method` decides how modes get switched: "manual" (D-pad), "grouped" (X), anything else
-    /// automatic (pause, then correct).
-    pub fn new(plan: Vec<PlanStep>, method: &str, cfg: ParticipantConfig) -> Participant {
+    /// `method` decides how modes get switched: Manual with the D-pad, Grouped with X, any
+    /// other automatically (pause, then correct).
+    pub fn new(plan: Vec<PlanStep>, method: Method, cfg: ParticipantConfig) -> Participant {
         Participant {
             plan,
             step: 0,
             goal: None,
             cfg,
-            automatic: !matches!(method, "manual" | "grouped"),
-            grouped: method == "grouped",
+            automatic: !matches!(method, Method::Manual | Method::Grouped),
+            grouped: method == Method::Grouped,
             axis: None,
             wanted: None,
             waiting_since: None,

@@ -1,6 +1,7 @@
 //! Study planning: counterbalanced method orders (balanced Latin squares), so that every method
 //! stands in every position equally often and follows every other method equally often.
 
+use crate::session::Method;
 use serde::Serialize;
 
 /// A balanced Latin square of `n` treatments: rows are orders. For even `n`, `n` rows in which
@@ -40,7 +41,7 @@ pub fn balanced_latin_square(n: usize) -> Vec<Vec<usize>> {
 pub struct PlanRow {
     pub participant: String,
     pub trial: u32,
-    pub order: Vec<String>,
+    pub order: Vec<Method>,
 }
 
 /// Participant ids as a study writes them: P01, P02, …
@@ -50,7 +51,7 @@ pub fn participant_id(i: usize) -> String {
 
 /// The plan: participant `p` in trial `t` takes row `(p + t) mod rows` of the square, so each
 /// trial is counterbalanced across participants and each participant meets different orders.
-pub fn plan(methods: &[String], participants: usize, trials: u32) -> Vec<PlanRow> {
+pub fn plan(methods: &[Method], participants: usize, trials: u32) -> Vec<PlanRow> {
     let square = balanced_latin_square(methods.len());
     let mut out = Vec::new();
     if square.is_empty() {
@@ -62,7 +63,7 @@ pub fn plan(methods: &[String], participants: usize, trials: u32) -> Vec<PlanRow
             out.push(PlanRow {
                 participant: participant_id(p),
                 trial: t + 1,
-                order: row.iter().map(|i| methods[*i].clone()).collect(),
+                order: row.iter().map(|i| methods[*i]).collect(),
             });
         }
     }
@@ -80,7 +81,7 @@ pub fn plan_table(rows: &[PlanRow], methods: usize) -> String {
     for r in rows {
         let mut line = format!("{:<11}  {:>5}", r.participant, r.trial);
         for m in &r.order {
-            line.push_str(&format!("  {m:<16}"));
+            line.push_str(&format!("  {:<16}", m.name()));
         }
         s.push_str(line.trim_end());
         s.push('\n');
@@ -142,9 +143,12 @@ mod tests {
 
     #[test]
     fn every_method_appears_once_per_position_across_participants_in_each_trial() {
-        let methods: Vec<String> = ["lams", "static-llm", "heuristic", "grouped"]
-            .map(String::from)
-            .to_vec();
+        let methods = [
+            Method::Lams,
+            Method::StaticLlm,
+            Method::Heuristic,
+            Method::Grouped,
+        ];
         let rows = plan(&methods, 8, 3);
         assert_eq!(rows.len(), 24);
         for trial in 1..=3 {

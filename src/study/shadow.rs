@@ -5,16 +5,16 @@
 //! learning, as the user's correction would have been.
 
 use crate::arm::ArmState;
+use crate::core::learning::Learning;
 use crate::core::scene::{Scene, SceneObject};
-use crate::core::selection::Prediction;
-use crate::core::{Action, Direction, Mode, Pose, Twist};
-use crate::llm::LlmClient;
-use crate::session::StateObject;
+use crate::core::{Direction, Mode, Pose, Twist};
 use crate::session::methods::{
-    Context, Correction, Decision, MethodSetup, ModeSwitcher, Trigger, method,
+    Context, Correction, Decision, Method, MethodError, MethodSetup, ModeSwitcher, Trigger, method,
 };
-use crate::store::task::Task;
-use serde_json::Value;
+use crate::session::record::{HeaderError, LogRecord, read_header};
+use crate::store::task::{Task, TaskError};
+use crate::study::lockstep::Responder;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -22,68 +22,45 @@ use std::time::Duration;
 #[derive(Debug, Clone, PartialEq)]
 pub struct ShadowTrial {
     pub file: PathBuf,
+    /// The logged method, as the log names it.
     pub method: String,
     pub real: u64,
-    pub estimates: Vec<(String, u32)>,
+    pub estimates: Vec<(Method, u32)>,
 }
 
-/// Where a shadow method's LLM requests go.
-pub trait Oracle {
-    fn predict(&mut self, prompt: &crate::core::prompt::Prompt) -> Result<Prediction, String>;
-    fn write_rules(&mut self, prompt: &crate::core::prompt::Prompt) -> Result<String, String>;
-}
-
-/// A real server, called synchronously.
-pub struct Server {
-    pub client: LlmClient,
-    pub rt: tokio::runtime::Runtime,
-}
-
-impl Oracle for Server {
-    fn predict(&mut self, prompt: &crate::core::prompt::Prompt) -> Result<Prediction, String> {
-        self.rt
-            .block_on(crate::llm::predict::predict(&self.client, prompt))
-            .map_err(|e| e.to_string())
-    }
-    fn write_rules(&mut self, prompt: &crate::core::prompt::Prompt) -> Result<String, String> {
-        self.rt
-            .block_on(crate::llm::predict::write_rules(&self.client, prompt))
-            .map_err(|e| e.to_string())
-    }
+/// Why a log cannot be replayed.
+#[derive(Debug, thiserror::Error)]
+pub enum ShadowError {
+    #[error("{}: not a session log: {source}", path.display())]
+    NotALog { path: PathBuf, source: HeaderError },
+    #[error(transparent)]
+    Task(#[from] TaskError),
+    #[error(transparent)]
+    Method(#[from] MethodError),
 }
 
 struct Shadow {
-    name: String,
+    method: Method,
     switcher: Box<dyn ModeSwitcher>,
     mode: Mode,
     corrections: u32,
 }
 
-fn action_of(v: &Value) -> Option<Action> {
-    v.as_str().and_then(Action::from_label)
-}
-
-fn mode_of(v: &Value) -> Option<Mode> {
-    let a = v.as_array()?;
-    let mut m = Mode([None; 4]);
-    for (i, d) in Direction::ALL.into_iter().enumerate() {
-        m.set(d, a.get(i).and_then(action_of));
-    }
-    Some(m)
-}
-
-fn run_decision(s: &mut Shadow, cx: &Context, decision: Decision, oracle: &mut dyn Oracle) {
+/// Performs a shadow method's decision at once: its LLM requests are answered by `llm` (a
+/// failed one keeps the mode, as in a session).
+fn run_decision(s: &mut Shadow, cx: &Context, decision: Decision, llm: &mut dyn Responder) {
     match decision {
         Decision::Switch { mode, .. } => s.mode = mode,
         Decision::Ask(prompt) => {
-            if let Ok(p) = oracle.predict(&prompt)
+            if let (_, Ok(p)) = llm.predict(&prompt)
                 && let Decision::Switch { mode, .. } = s.switcher.on_prediction(cx, &p)
             {
                 s.mode = mode;
             }
         }
         Decision::WriteRules(prompt) => {
-            if let Ok(text) = oracle.write_rules(&prompt) {
+            if let (_, Ok(text)) = llm.write_rules(&prompt) {
+                // An answer without rules leaves the rules as they were, as in a session.
                 let _ = s.switcher.on_rules_written(cx, &text);
             }
         }
@@ -93,48 +70,57 @@ fn run_decision(s: &mut Shadow, cx: &Context, decision: Decision, oracle: &mut d
 
 /// What each shadow method has learned so far, by participant, task, logged method and shadow
 /// method: a participant's later trials of the same condition start from it, as in a study.
-pub type Carried =
-    std::collections::HashMap<(String, String, String, String), crate::core::learning::Learning>;
+pub type Carried = HashMap<(String, String, String, Method), Learning>;
+
+/// The direction a stick reading pushes most, if it pushes at all.
+fn pushed(x: f64, y: f64) -> Option<Direction> {
+    if x == 0.0 && y == 0.0 {
+        return None;
+    }
+    Some(if y.abs() >= x.abs() {
+        if y > 0.0 {
+            Direction::Up
+        } else {
+            Direction::Down
+        }
+    } else if x < 0.0 {
+        Direction::Left
+    } else {
+        Direction::Right
+    })
+}
 
 /// Replays one log through `methods`, starting each from what it learned in the participant's
-/// earlier trials of the task (`carried`, updated).
+/// earlier trials of the task (`carried`, updated). Their LLM requests go to `llm`.
 pub fn replay(
     path: &Path,
     text: &str,
-    methods: &[String],
+    methods: &[Method],
     setup: &MethodSetup,
     config_dir: Option<&Path>,
-    oracle: &mut dyn Oracle,
+    llm: &mut dyn Responder,
     carried: &mut Carried,
-) -> Result<ShadowTrial, String> {
-    let lines: Vec<Value> = text
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect();
-    let start = lines
-        .first()
-        .filter(|l| l["event"] == "log-start")
-        .ok_or_else(|| format!("{}: not a session log", path.display()))?;
-    let task = Task::load(start["task"].as_str().unwrap_or_default(), config_dir)
-        .map_err(|e| e.to_string())?;
-    let layout = start["layout"].as_u64().unwrap_or(0) as usize;
-    let layout_scene = task.scene(layout).map_err(|e| e.to_string())?;
-    let participant = start["participant"]
-        .as_str()
-        .unwrap_or_default()
-        .to_string();
-    let logged = start["method"].as_str().unwrap_or_default().to_string();
-    let key = |m: &str| {
+) -> Result<ShadowTrial, ShadowError> {
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header = read_header::<String>(lines.next().unwrap_or_default())
+        .map_err(|source| ShadowError::NotALog {
+            path: path.to_path_buf(),
+            source,
+        })?
+        .header;
+    let task = Task::load(&header.task, config_dir)?;
+    let layout_scene = task.scene(header.layout)?;
+    let key = |m: Method| {
         (
-            participant.clone(),
+            header.participant.clone(),
             task.name.clone(),
-            logged.clone(),
-            m.to_string(),
+            header.method.clone(),
+            m,
         )
     };
     let mut shadows: Vec<Shadow> = methods
         .iter()
-        .map(|m| {
+        .map(|&m| {
             let learning = carried.get(&key(m)).cloned().unwrap_or_default();
             let setup = MethodSetup {
                 subtasks: task.subtasks.clone(),
@@ -142,7 +128,7 @@ pub fn replay(
                 ..setup.clone()
             };
             method(m, &setup).map(|sw| Shadow {
-                name: m.clone(),
+                method: m,
                 mode: sw.start_mode(),
                 switcher: sw,
                 corrections: 0,
@@ -152,15 +138,20 @@ pub fn replay(
     let mut real_mode = Mode::TRANSLATE;
     let mut real = 0;
     let mut state: Option<(Scene, ArmState)> = None;
-    for l in &lines {
-        match l["event"].as_str() {
-            Some("trial-start") => real_mode = mode_of(&l["mode"]).unwrap_or(real_mode),
-            Some("mode-change") => real_mode = mode_of(&l["mode"]).unwrap_or(real_mode),
-            Some("manual-switches") => real = l["total"].as_u64().unwrap_or(real),
-            Some("trial-end") => real = l["switches"].as_u64().unwrap_or(real),
-            Some("state") => {
-                let objects: Vec<StateObject> =
-                    serde_json::from_value(l["objects"].clone()).unwrap_or_default();
+    // Records this lams does not know (prompts, or a newer log's) are passed over.
+    for record in lines.filter_map(|l| serde_json::from_str::<LogRecord>(l).ok()) {
+        match record {
+            LogRecord::TrialStart { mode, .. } | LogRecord::ModeChange { mode, .. } => {
+                real_mode = mode
+            }
+            LogRecord::ManualSwitches { total, .. } => real = u64::from(total),
+            LogRecord::TrialEnd { switches, .. } => real = u64::from(switches),
+            LogRecord::State {
+                pose,
+                gripper,
+                objects,
+                ..
+            } => {
                 let now: Vec<SceneObject> = layout_scene
                     .objects()
                     .iter()
@@ -175,12 +166,10 @@ pub fn replay(
                     })
                     .collect();
                 let scene = Scene::restored(layout_scene.objects().to_vec(), now, task.grasp);
-                let pose: [f64; 6] =
-                    serde_json::from_value(l["pose"].clone()).unwrap_or(task.start.to_kinova());
                 let arm = ArmState {
                     time: Duration::ZERO,
                     pose: Pose::from_kinova(pose),
-                    gripper: l["gripper"].as_f64().unwrap_or(0.0),
+                    gripper,
                     twist: Twist::ZERO,
                     faults: vec![],
                 };
@@ -195,28 +184,13 @@ pub fn replay(
                         last_executed: &[None; 4],
                     };
                     let d = s.switcher.on_trigger(&cx, &Trigger::Pause);
-                    run_decision(s, &cx, d, oracle);
+                    run_decision(s, &cx, d, llm);
                 }
                 state = Some((scene, arm));
             }
-            Some("stick") => {
-                let (x, y) = (
-                    l["x"].as_f64().unwrap_or(0.0),
-                    l["y"].as_f64().unwrap_or(0.0),
-                );
-                if x == 0.0 && y == 0.0 {
+            LogRecord::Stick { x, y, .. } => {
+                let Some(d) = pushed(x, y) else {
                     continue;
-                }
-                let d = if y.abs() >= x.abs() {
-                    if y > 0.0 {
-                        Direction::Up
-                    } else {
-                        Direction::Down
-                    }
-                } else if x < 0.0 {
-                    Direction::Left
-                } else {
-                    Direction::Right
                 };
                 let Some(used) = real_mode.get(d) else {
                     continue;
@@ -247,7 +221,7 @@ pub fn replay(
                         last_executed: &[None; 4],
                     };
                     let decision = s.switcher.on_correction(&cx, &correction);
-                    run_decision(s, &cx, decision, oracle);
+                    run_decision(s, &cx, decision, llm);
                 }
             }
             _ => {}
@@ -255,30 +229,18 @@ pub fn replay(
     }
     for s in shadows.iter_mut() {
         if let Some(l) = s.switcher.take_learning() {
-            carried.insert(key(&s.name), l);
+            carried.insert(key(s.method), l);
         }
     }
     Ok(ShadowTrial {
         file: path.to_path_buf(),
-        method: start["method"].as_str().unwrap_or_default().to_string(),
+        method: header.method.clone(),
         real,
         estimates: shadows
             .into_iter()
-            .map(|s| (s.name, s.corrections))
+            .map(|s| (s.method, s.corrections))
             .collect(),
     })
-}
-
-/// No LLM: LLM methods keep their mode (their estimates then count every needed change).
-pub struct NoLlm;
-
-impl Oracle for NoLlm {
-    fn predict(&mut self, _prompt: &crate::core::prompt::Prompt) -> Result<Prediction, String> {
-        Err("no LLM".into())
-    }
-    fn write_rules(&mut self, _prompt: &crate::core::prompt::Prompt) -> Result<String, String> {
-        Err("no LLM".into())
-    }
 }
 
 /// The trials as a table: the logged method and its real count, then each shadow method's
@@ -287,7 +249,7 @@ pub fn render(trials: &[ShadowTrial]) -> String {
     let Some(first) = trials.first() else {
         return "no trials\n".into();
     };
-    let names: Vec<&str> = first.estimates.iter().map(|(n, _)| n.as_str()).collect();
+    let names: Vec<&str> = first.estimates.iter().map(|(m, _)| m.name()).collect();
     let mut s = format!(
         "| log | method | real |{}\n|---|---|---:|",
         names.iter().map(|n| format!(" {n} |")).collect::<String>()

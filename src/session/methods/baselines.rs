@@ -1,7 +1,7 @@
 //! The baselines without a predictor: Manual (a fixed start mode, the D-pad only) and Grouped
 //! Mapping (X cycles METHOD's four fixed modes).
 
-use super::ModeSwitcher;
+use super::{Method, ModeSwitcher};
 use crate::core::{GROUPED_MODES, Mode};
 
 /// No automatic switching: a fixed start mode and the D-pad.
@@ -10,8 +10,8 @@ pub struct Manual {
 }
 
 impl ModeSwitcher for Manual {
-    fn name(&self) -> &'static str {
-        "manual"
+    fn method(&self) -> Method {
+        Method::Manual
     }
     fn start_mode(&self) -> Mode {
         self.start
@@ -25,8 +25,8 @@ pub struct Grouped {
 }
 
 impl ModeSwitcher for Grouped {
-    fn name(&self) -> &'static str {
-        "grouped"
+    fn method(&self) -> Method {
+        Method::Grouped
     }
     fn start_mode(&self) -> Mode {
         GROUPED_MODES[0]

@@ -2,7 +2,7 @@
 //! task file), each with a fixed best mode; the mode switches when the kinematic event that
 //! ends a subtask happens (the gripper closing on an object, or letting it go).
 
-use super::{Context, Decision, ModeSwitcher, Trigger};
+use super::{Context, Decision, Method, ModeSwitcher, Trigger};
 use crate::core::{Initiator, Mode};
 use crate::store::task::{Subtask, SubtaskEnd};
 
@@ -37,8 +37,8 @@ impl Heuristic {
 }
 
 impl ModeSwitcher for Heuristic {
-    fn name(&self) -> &'static str {
-        "heuristic"
+    fn method(&self) -> Method {
+        Method::Heuristic
     }
 
     fn start_mode(&self) -> Mode {
@@ -63,7 +63,7 @@ impl ModeSwitcher for Heuristic {
         }
     }
 
-    fn rules(&self) -> Vec<String> {
+    fn panel_lines(&self) -> Vec<String> {
         // What the experimenter sees in the rules panel: the plan and where it stands.
         self.subtasks
             .iter()

@@ -2,7 +2,7 @@
 //! Num-State, Direct-Examples) and the Static LLM baseline, all one `ModeSwitcher` that differs
 //! only in what it puts in the prompt, how it selects, and what it learns.
 
-use super::{Context, Correction, Decision, ModeSwitcher, Trigger, ground};
+use super::{Context, Correction, Decision, Method, ModeSwitcher, RulesError, Trigger, ground};
 use crate::core::grounding::{GroundedState, GroundingConfig, Style};
 use crate::core::learning::{Example, Learning, parse_rules};
 use crate::core::prompt::Prompts;
@@ -28,28 +28,6 @@ pub enum Variant {
 }
 
 impl Variant {
-    pub const ALL: [Variant; 5] = [
-        Variant::Lams,
-        Variant::StaticLlm,
-        Variant::TopAction,
-        Variant::NumState,
-        Variant::DirectExamples,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Variant::Lams => "lams",
-            Variant::StaticLlm => "static-llm",
-            Variant::TopAction => "top-action",
-            Variant::NumState => "num-state",
-            Variant::DirectExamples => "direct-examples",
-        }
-    }
-
-    pub fn from_name(name: &str) -> Option<Variant> {
-        Variant::ALL.into_iter().find(|v| v.name() == name)
-    }
-
     fn style(self) -> Style {
         if self == Variant::NumState {
             Style::Numbers
@@ -208,8 +186,8 @@ impl Lams {
 }
 
 impl ModeSwitcher for Lams {
-    fn name(&self) -> &'static str {
-        self.variant.name()
+    fn method(&self) -> Method {
+        self.variant.into()
     }
 
     fn start_mode(&self) -> Mode {
@@ -291,12 +269,12 @@ impl ModeSwitcher for Lams {
         }
     }
 
-    fn on_rules_written(&mut self, _cx: &Context, text: &str) -> Result<(), String> {
+    fn on_rules_written(&mut self, _cx: &Context, text: &str) -> Result<(), RulesError> {
         // What the writer was shown of the examples is never a rule, however it is echoed.
         let given = crate::core::prompt::examples_text(&self.learning.examples);
         let rules = parse_rules(text, self.cfg.max_rules, &given);
         if rules.is_empty() {
-            return Err("the rule writer's answer held no rules".into());
+            return Err(RulesError::NoRules);
         }
         if rules != self.learning.rules {
             self.learning.rules = rules;
@@ -310,7 +288,7 @@ impl ModeSwitcher for Lams {
         true
     }
 
-    fn rules(&self) -> Vec<String> {
+    fn panel_lines(&self) -> Vec<String> {
         if self.variant == Variant::DirectExamples {
             return self
                 .prompt_examples()
@@ -343,8 +321,11 @@ impl ModeSwitcher for Lams {
         self.learning.examples.clone()
     }
 
-    fn stored_rules(&self) -> Vec<String> {
-        self.learning.rules.clone()
+    fn stored_rules(&self) -> Option<Vec<String>> {
+        // The methods that write rules are the ones whose rules can be edited.
+        self.variant
+            .writes_rules()
+            .then(|| self.learning.rules.clone())
     }
 
     fn take_learning(&mut self) -> Option<Learning> {

@@ -2,7 +2,7 @@
 //! grounded state is nearest the current one and applies its actions; with nothing near, the
 //! mapping stays as it is.
 
-use super::{Context, Correction, Decision, ModeSwitcher, Trigger, ground};
+use super::{Context, Correction, Decision, Method, ModeSwitcher, Trigger, ground};
 use crate::core::grounding::{GroundedState, GroundingConfig, Style};
 use crate::core::learning::Learning;
 use crate::core::{Initiator, Mode};
@@ -63,8 +63,8 @@ pub fn distance(a: &GroundedState, b: &GroundedState) -> u32 {
 }
 
 impl ModeSwitcher for Memory {
-    fn name(&self) -> &'static str {
-        "memory"
+    fn method(&self) -> Method {
+        Method::Memory
     }
 
     fn start_mode(&self) -> Mode {
@@ -108,7 +108,7 @@ impl ModeSwitcher for Memory {
         false
     }
 
-    fn rules(&self) -> Vec<String> {
+    fn panel_lines(&self) -> Vec<String> {
         self.learning
             .examples
             .iter()

@@ -10,7 +10,7 @@ pub mod memory;
 pub mod registry;
 
 pub use baselines::{Grouped, Manual};
-pub use registry::{METHODS, MethodSetup, method, uses_llm};
+pub use registry::{Method, MethodError, MethodSetup, UnknownMethod, method};
 
 use crate::arm::ArmState;
 use crate::core::grounding::{GroundedState, GroundingConfig, Style};
@@ -20,7 +20,7 @@ use crate::core::scene::Scene;
 use crate::core::selection::Prediction;
 use crate::core::{Action, Direction, Initiator, Mode, Time};
 use crate::store::task::Task;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// What the session knows when it asks a method.
 pub struct Context<'a> {
@@ -35,7 +35,7 @@ pub struct Context<'a> {
 }
 
 /// Why the session asks for a mode.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case")]
 pub enum Trigger {
     /// The trial started.
@@ -113,9 +113,16 @@ impl Decision {
     }
 }
 
+/// Why a rule writer's answer was not used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RulesError {
+    #[error("the rule writer's answer held no rules")]
+    NoRules,
+}
+
 pub trait ModeSwitcher: Send {
-    /// The method's name as the command line and the logs spell it.
-    fn name(&self) -> &'static str;
+    /// Which method this is.
+    fn method(&self) -> Method;
     fn start_mode(&self) -> Mode;
     /// Whether the D-pad may change single directions (Grouped Mapping uses X only).
     fn uses_dpad(&self) -> bool {
@@ -137,7 +144,7 @@ pub trait ModeSwitcher: Send {
     }
     /// The rule writer answered a `WriteRules` with this text. An error says why the answer
     /// was not used (the rules stay as they were).
-    fn on_rules_written(&mut self, _cx: &Context, _text: &str) -> Result<(), String> {
+    fn on_rules_written(&mut self, _cx: &Context, _text: &str) -> Result<(), RulesError> {
         Ok(())
     }
     /// Whether the method may be asked as soon as the stick is let go (its answer is applied at
@@ -149,8 +156,10 @@ pub trait ModeSwitcher: Send {
     fn prefetches_or_asks(&self) -> bool {
         self.prefetches()
     }
-    /// The rules the method has learned, in prompt order.
-    fn rules(&self) -> Vec<String> {
+    /// The rule panel's lines: the rules the method has learned, in prompt order, or what it
+    /// shows there instead (the heuristic's plan, memory's remembered corrections). Not rules
+    /// to edit: those are `stored_rules`.
+    fn panel_lines(&self) -> Vec<String> {
         Vec::new()
     }
     /// What the method learned, when it changed since the last call: the session saves it.
@@ -166,8 +175,9 @@ pub trait ModeSwitcher: Send {
     fn examples(&self) -> Vec<Example> {
         Vec::new()
     }
-    /// The rules as stored (not in prompt order), for the rule editor.
-    fn stored_rules(&self) -> Vec<String> {
-        self.rules()
+    /// The rules as stored (not in prompt order), for the rule editor; `None` when the method
+    /// has no rules to edit (then `set_rules` refuses an edit).
+    fn stored_rules(&self) -> Option<Vec<String>> {
+        None
     }
 }
