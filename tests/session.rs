@@ -1,11 +1,12 @@
 //! The session in virtual time: switch counting, the watchdog, lost input, the e-stop, the
 //! pause trigger, and a whole scripted grasp on the simulated arm. No terminal, no network.
 
-use lams::arm::ArmCommand;
-use lams::core::{Action, Direction, Initiator, Mode, Stick, Time};
+use lams::arm::sim::SimArm;
+use lams::arm::{ArmBackend, ArmCommand, ArmError, ArmState};
+use lams::core::{Action, Direction, Initiator, Mode, Stick, Time, Twist};
 use lams::session::methods::{self, Context, Decision, Method, ModeSwitcher, Trigger};
 use lams::session::view::MotionState;
-use lams::session::{Effect, Event, InputSource, LogRecord, Session, Setup};
+use lams::session::{Effect, Event, InputSource, LogRecord, Session, Setup, StopReason};
 use lams::store::config::Config;
 use lams::store::task::Task;
 use lams::study::lockstep::Lockstep;
@@ -214,6 +215,83 @@ fn a_lost_gamepad_stops_the_arm_at_once() {
     );
     assert_eq!(rig.session.motion(), MotionState::InputLost);
     assert!(rig.session.view().inputs.is_empty());
+}
+
+/// The simulated arm behind a safety layer that refuses every motion (a dead-man button not
+/// held, say), keeping what it was sent.
+struct RefusingArm {
+    sim: SimArm,
+    received: Arc<Mutex<Vec<ArmCommand>>>,
+}
+
+impl ArmBackend for RefusingArm {
+    fn name(&self) -> &str {
+        "refusing Gen3"
+    }
+    fn send(&mut self, command: &ArmCommand) -> Result<(), ArmError> {
+        self.received.lock().unwrap().push(*command);
+        match command {
+            ArmCommand::Move(t) if *t != Twist::ZERO => {
+                Err(ArmError::Refused("dead-man button not held".into()))
+            }
+            other => self.sim.send(other),
+        }
+    }
+    fn poll(&mut self, now: Time) -> Result<ArmState, ArmError> {
+        self.sim.poll(now)
+    }
+}
+
+#[test]
+fn a_refused_motion_in_virtual_time_stops_the_arm_as_the_engine_does() {
+    let setup = setup("water-pouring", 0);
+    let config = Config::default();
+    let received = Arc::new(Mutex::new(Vec::new()));
+    let arm = RefusingArm {
+        sim: SimArm::new(config.sim, setup.task.start, setup.task.start_gripper),
+        received: received.clone(),
+    };
+    let session = Session::new(
+        setup,
+        methods::method(Method::Manual, &Default::default()).unwrap(),
+    )
+    .unwrap();
+    let mut rig = Lockstep::new(session, Box::new(arm), config.control.rate_hz);
+    rig.send(Event::Start);
+    rig.advance(ms(20));
+    rig.hold(PAD, up(), ms(100));
+    // The refused push reached the arm, and then the zero twist and Stop that end motion.
+    let received = received.lock().unwrap().clone();
+    let refused = received
+        .iter()
+        .position(|c| matches!(c, ArmCommand::Move(t) if *t != Twist::ZERO))
+        .expect("the push was sent");
+    assert_eq!(
+        received.get(refused + 1..refused + 3),
+        Some(&[ArmCommand::Move(Twist::ZERO), ArmCommand::Stop][..]),
+        "{received:?}"
+    );
+    assert!(!rig.session.is_moving());
+    assert!(rig.logs.iter().any(|r| matches!(
+        r,
+        LogRecord::Stop {
+            reason: StopReason::Refused,
+            ..
+        }
+    )));
+    // Told once, though the stick stays pushed; the stick must come back before it moves again.
+    let told = |rig: &Lockstep| {
+        rig.logs
+            .iter()
+            .filter(
+                |r| matches!(r, LogRecord::Notice { message, .. } if message.contains("refused")),
+            )
+            .count()
+    };
+    assert_eq!(told(&rig), 1);
+    rig.hold(PAD, up(), ms(200));
+    assert_eq!(told(&rig), 1);
+    assert!(!rig.session.is_moving());
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! Runs a session against an arm backend synchronously, in virtual time: the runtime's effect
 //! handling without tokio or a terminal. Tests drive whole trials with it, far faster than
-//! real time. The LLM answers come from a `Responder`, after a delay counted on the virtual
-//! clock.
+//! real time. Effects are performed as the engine (`runtime::engine`) performs them; only the
+//! LLM answers come from a `Responder`, after a delay counted on the virtual clock.
 
 use crate::arm::sim::SimArm;
 use crate::arm::{ArmBackend, ArmCommand};
@@ -117,6 +117,9 @@ impl Lockstep {
         self.perform(effects, true);
     }
 
+    /// Performs `effects` in order. A failed arm command goes back to the session, and the
+    /// effects of that (the zero twist and Stop after a refusal) are performed in turn, as the
+    /// engine does; their own failures are not reported again, so a refusing arm cannot loop.
     fn perform(&mut self, effects: Vec<Effect>, report_failures: bool) {
         for effect in effects {
             match effect {
@@ -126,13 +129,7 @@ impl Lockstep {
                         && report_failures
                     {
                         let follow = self.session.handle(Event::from(e));
-                        // Refusals are reported; their own effects are performed once, without
-                        // recursing into further refusals.
-                        for f in follow {
-                            if let Effect::Log(r) = f {
-                                self.logs.push(r);
-                            }
-                        }
+                        self.perform(follow, false);
                     }
                 }
                 Effect::Predict { id, prompt } => {
