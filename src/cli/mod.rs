@@ -10,11 +10,11 @@ pub mod shadow;
 pub mod study;
 
 use crate::core::prompt::Prompts;
-use crate::llm::LlmClient;
-use crate::session::methods::MethodSetup;
+use crate::core::task::Task;
+use crate::llm::{LlmClient, NoLlm};
+use crate::session::methods::{Method, MethodSetup};
 use crate::store::config::{self, Config};
 use crate::store::learning;
-use crate::store::task::Task;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use color_eyre::eyre::{Result, eyre};
 use std::path::{Path, PathBuf};
@@ -87,8 +87,8 @@ pub struct CommonArgs {
     #[arg(long)]
     pub layout: Option<usize>,
     /// Switching method.
-    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(crate::session::methods::METHODS))]
-    pub method: Option<String>,
+    #[arg(long, value_enum)]
+    pub method: Option<Method>,
     /// Participant id: learned rules are kept per participant and task.
     #[arg(long, default_value = "default")]
     pub participant: String,
@@ -120,13 +120,13 @@ pub fn llm_client(
     preset: Option<LlmPreset>,
     url: Option<&str>,
     model: Option<&str>,
-) -> std::result::Result<LlmClient, String> {
+) -> std::result::Result<LlmClient, NoLlm> {
     let env = |n: &str| std::env::var(n).ok();
     let client = match preset {
         Some(LlmPreset::Local) => config.llm.resolve_local(model, env),
         None => config.llm.resolve(url, model, env),
     }
-    .and_then(|c| LlmClient::new(c).map_err(|e| e.to_string()))?;
+    .and_then(|c| LlmClient::new(c).map_err(NoLlm::settings))?;
     if preset == Some(LlmPreset::Local) {
         check_local_llm(&client)?;
     }
@@ -134,17 +134,18 @@ pub fn llm_client(
 }
 
 /// With `--llm local`: whether the local server listens, and if not, how to start it.
-pub fn check_local_llm(client: &LlmClient) -> std::result::Result<(), String> {
+pub fn check_local_llm(client: &LlmClient) -> std::result::Result<(), NoLlm> {
     let url = &client.config().base_url;
     let addr = reqwest::Url::parse(url)
         .ok()
         .and_then(|u| u.socket_addrs(|| None).ok())
         .and_then(|a| a.into_iter().next())
-        .ok_or_else(|| format!("{url} is not a loopback address"))?;
+        .ok_or_else(|| NoLlm::NotLoopback { url: url.clone() })?;
     std::net::TcpStream::connect_timeout(&addr, std::time::Duration::from_millis(500))
         .map(drop)
-        .map_err(|e| {
-            format!("no local LLM answers at {url} ({e}); start it with `bash scripts/local-llm.sh start`")
+        .map_err(|e| NoLlm::LocalNotListening {
+            url: url.clone(),
+            reason: e.to_string(),
         })
 }
 
@@ -154,9 +155,9 @@ pub struct Resolved {
     pub config_dir: Option<PathBuf>,
     pub task: Task,
     pub layout: usize,
-    pub method: String,
+    pub method: Method,
     pub method_setup: MethodSetup,
-    pub llm: std::result::Result<LlmClient, String>,
+    pub llm: std::result::Result<LlmClient, NoLlm>,
     pub learning_path: Option<PathBuf>,
     /// Things to tell the user once the screen is up.
     pub notices: Vec<String>,
@@ -175,13 +176,7 @@ pub fn resolve(args: &CommonArgs) -> Result<Resolved> {
             task.layouts.len().saturating_sub(1)
         ));
     }
-    let method = args.method.clone().unwrap_or_else(|| config.method.clone());
-    if !crate::session::methods::METHODS.contains(&method.as_str()) {
-        return Err(eyre!(
-            "unknown method '{method}' in the config; methods: {}",
-            crate::session::methods::METHODS.join(", ")
-        ));
-    }
+    let method = args.method.unwrap_or(config.method);
     let prompts = Prompts::load(config_dir.as_deref())?;
     let mut notices = Vec::new();
     let learning_path =
@@ -201,7 +196,7 @@ pub fn resolve(args: &CommonArgs) -> Result<Resolved> {
         args.model.as_deref(),
     );
     if let Err(why) = &llm
-        && crate::session::methods::uses_llm(&method)
+        && method.uses_llm()
     {
         tracing::warn!("no LLM: {why}");
         notices.push(format!("No LLM, the mode stays as you set it: {why}"));
@@ -240,19 +235,6 @@ pub fn load_config(path: Option<&Path>) -> Result<(Config, Option<PathBuf>)> {
             .map_or("defaults".into(), |p| p.display().to_string())
     );
     Ok((config, dir))
-}
-
-pub fn check_methods(methods: &[String]) -> Result<()> {
-    match methods
-        .iter()
-        .find(|m| !crate::session::methods::METHODS.contains(&m.as_str()))
-    {
-        Some(m) => Err(eyre!(
-            "unknown method '{m}'; methods: {}",
-            crate::session::methods::METHODS.join(", ")
-        )),
-        None => Ok(()),
-    }
 }
 
 /// Logs go to a file, never to the screen (the screen is the TUI).

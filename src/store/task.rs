@@ -7,8 +7,7 @@ use crate::core::task::is_task_name;
 use crate::store::assets::{self, Asset, Assets, Origin, ReadError};
 use std::path::Path;
 
-// Moved to core::task; re-exported until every caller imports them from there.
-pub use crate::core::task::{Layout, ObjectSpec, PlanStep, Subtask, SubtaskEnd, Task, TaskError};
+use crate::core::task::{Task, TaskError};
 
 /// The built-in tasks: `tasks/<name>.toml`, overridable from `<config dir>/tasks/`.
 pub const TASKS: Assets = Assets {

@@ -11,7 +11,6 @@ mod render;
 pub mod rule_editor;
 pub mod setup_form;
 pub mod theme;
-pub mod view;
 
 pub use render::{FULL_SIZE, MIN_SIZE, render};
 pub use theme::{Palette, Theme, ThemeError};

@@ -13,8 +13,8 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, BorderType, Paragraph};
 
 use crate::core::{Direction, Initiator};
+use crate::session::view::View;
 use crate::tui::theme::Theme;
-use crate::tui::view::View;
 
 /// A highlight lasts this long after the change …
 const HIGHLIGHT: Duration = Duration::from_secs(1);

@@ -9,9 +9,9 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Paragraph};
 
 use crate::core::Initiator;
+use crate::session::view::View;
 use crate::tui::layout::{ellipsize, take_top, wrap};
 use crate::tui::theme::Theme;
-use crate::tui::view::View;
 
 pub(super) fn render_counter(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
     let block = panel(" Switches ", theme);

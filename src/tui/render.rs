@@ -11,13 +11,13 @@ use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, BorderType, Paragraph, Wrap};
 
+use crate::session::view::{LinkStatus, MotionState, PredictorView, View};
 use crate::tui::keymap::{self, Context, KeyCommand};
 use crate::tui::layout::{share, take_bottom, take_right, take_top};
 use crate::tui::panels::{
     held_spans, render_arm, render_counter, render_held, render_legend, render_rules, render_sketch,
 };
 use crate::tui::theme::Theme;
-use crate::tui::view::{LinkStatus, MotionState, PredictorView, View};
 use crate::tui::{help, mode_map};
 
 /// Smallest terminal the compact layout fits in.

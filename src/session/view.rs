@@ -1,7 +1,13 @@
-//! The immutable snapshot of everything the screen shows. The session and the runtime build
-//! it; rendering only reads it.
+//! The view model: the immutable snapshot of everything the screen shows. The session builds
+//! it (`Session::view`) and the runtime adds what only it knows (the help overlay); rendering
+//! only reads it.
 
-use crate::core::{Initiator, Mode, Time};
+use super::{InputSource, Session};
+use crate::core::{Direction, Initiator, Mode, Time};
+use std::time::Duration;
+
+/// How long a changed direction stays highlighted.
+pub const HIGHLIGHT: Duration = Duration::from_secs(1);
 
 /// A direction whose mapping changed recently, and who changed it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,7 +71,9 @@ pub struct View {
     pub link: LinkStatus,
     /// Input devices in use, e.g. ["keyboard", "Xbox Wireless Controller"].
     pub inputs: Vec<String>,
-    /// The learned rules, in prompt order (empty until an LLM method learns some).
+    /// The rule panel's lines: the learned rules in prompt order (empty until an LLM method
+    /// learns some), or what the method shows there instead (the heuristic's plan, memory's
+    /// remembered corrections).
     pub rules: Vec<String>,
     /// The task's success condition holds.
     pub success: bool,
@@ -100,13 +108,83 @@ pub struct PredictorView {
     /// A mode request is out since then.
     pub querying_since: Option<Time>,
     /// Time the last answer took.
-    pub last_latency: Option<std::time::Duration>,
+    pub last_latency: Option<Duration>,
     /// The last failure (a call that failed, or a direction that could not be read).
     pub last_error: Option<String>,
     /// Directions the last answer did not cover (they kept their mapping).
-    pub unread: Vec<crate::core::Direction>,
+    pub unread: Vec<Direction>,
     /// Requests made so far (mode and rules).
     pub calls: u32,
     /// Where the predictor runs, e.g. "gpt-4o at 127.0.0.1:8080", or why there is none.
     pub endpoint: String,
+}
+
+impl Session {
+    pub fn view(&self) -> View {
+        let pending = Direction::ALL.map(|d| self.mode.get(d) != self.committed.get(d));
+        let pose = self.arm.as_ref().map_or(self.setup.task.start, |a| a.pose);
+        View {
+            now: self.now,
+            task: self.setup.task.title.clone(),
+            layout: self.setup.layout,
+            trial: self.setup.trial,
+            method: self.switcher.method().to_string(),
+            mode: self.mode,
+            highlights: self
+                .highlights
+                .map(|h| h.filter(|h| self.now.saturating_sub(h.at) < HIGHLIGHT)),
+            pending,
+            pushed: self.effective.per_direction(),
+            switches: self.switches,
+            held: self.scene.held().map(|o| o.name.clone()),
+            pose: pose.to_kinova(),
+            gripper: self
+                .arm
+                .as_ref()
+                .map_or(self.setup.task.start_gripper, |a| a.gripper),
+            motion: self.motion,
+            arm: self.setup.arm.clone(),
+            link: self.link.clone(),
+            inputs: InputSource::ALL
+                .iter()
+                .flat_map(|s| {
+                    self.inputs
+                        .iter()
+                        .filter(move |(src, _)| src == s)
+                        .map(|(_, n)| n.clone())
+                })
+                .collect(),
+            rules: self.switcher.panel_lines(),
+            success: self.success,
+            message: self.message.clone(),
+            help: false,
+            faults: self
+                .arm
+                .as_ref()
+                .map(|a| a.faults.clone())
+                .unwrap_or_default(),
+            objects: self
+                .scene
+                .objects()
+                .iter()
+                .map(|o| {
+                    let p = o.pose.position_cm();
+                    ObjectView {
+                        name: o.name.clone(),
+                        x: p.x,
+                        y: p.y,
+                        held: o.held,
+                    }
+                })
+                .collect(),
+            heading: {
+                let z = pose.tool_axis(2);
+                [z.x, z.y]
+            },
+            predictor: self.switcher.prefetches_or_asks().then(|| PredictorView {
+                endpoint: self.setup.predictor.clone(),
+                ..self.predictor.clone()
+            }),
+        }
+    }
 }
