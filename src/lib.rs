@@ -1,9 +1,10 @@
 //! lams: LLM-driven automatic mode switching for assistive robot teleoperation.
 //!
-//! Layers, top to bottom: `runtime` (tokio tasks, devices, the arm link) feeds `session` (a
-//! pure state machine) with events and performs the effects it returns; `session` uses
-//! `core` (plain types and pure functions); `tui` renders a `tui::View` of the session;
-//! `store` reads and writes files.
+//! Layers, top to bottom (each imports only from those below it): `cli` (the sub-commands)
+//! uses `runtime` (tokio tasks, devices, the terminal), `tui` (the pure app and rendering),
+//! `study` (virtual-time tooling: lockstep, bench, shadow) and `report`; all of them drive
+//! `session` (a pure state machine: events in, effects out) and read files through `store`;
+//! `session` uses `llm`'s types, `arm`'s commands and `core` (plain types and pure functions).
 
 pub mod arm;
 pub mod cli;
