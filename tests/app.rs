@@ -14,12 +14,12 @@ use std::time::Duration;
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use lams::core::Stick;
 use lams::core::learning::{Example, Learning};
+use lams::session::view::{MotionState, View};
 use lams::session::{Command, Event};
 use lams::store::config::Keyboard;
 use lams::store::learning;
 use lams::tui::Theme;
 use lams::tui::app::{App, SessionFacts};
-use lams::tui::view::{MotionState, View};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 

@@ -350,7 +350,7 @@ fn key_list() {
 /// line stay in view.
 #[test]
 fn over_the_app_screen_the_stop_stays_in_view() {
-    use lams::tui::view::{MotionState, View};
+    use lams::session::view::{MotionState, View};
     let view = View {
         method: "lams".to_owned(),
         motion: MotionState::EStop,

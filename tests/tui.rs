@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use lams::core::{Direction, GROUPED_MODES, Initiator};
-use lams::tui::view::{Highlight, LinkStatus, MotionState, View};
+use lams::session::view::{Highlight, LinkStatus, MotionState, View};
 use lams::tui::{Theme, ThemeError, render};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
@@ -558,7 +558,7 @@ fn lams_view() -> View {
         initiator: Initiator::SecondChoice,
         at: v.now,
     });
-    v.predictor = Some(lams::tui::view::PredictorView {
+    v.predictor = Some(lams::session::view::PredictorView {
         querying_since: Some(v.now - Duration::from_millis(400)),
         last_latency: Some(Duration::from_millis(812)),
         last_error: None,
@@ -616,7 +616,7 @@ fn the_status_line_shows_the_predictor_and_the_arms_faults() {
 
 #[test]
 fn a_wide_terminal_shows_the_table_from_above() {
-    use lams::tui::view::ObjectView;
+    use lams::session::view::ObjectView;
     let theme = Theme::resolve("default-dark", None, false).unwrap();
     let mut v = water_view();
     v.objects = vec![

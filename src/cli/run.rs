@@ -1,10 +1,11 @@
 //! `lams run` (the default): the terminal UI on the simulated or a real arm.
 
 use super::{CommonArgs, load_config, resolve};
+use crate::core::task::Task;
 use crate::runtime::{self, RunOptions};
+use crate::session::record::LogHeader;
 use crate::store::config;
-use crate::store::session_log::{LogHeader, SessionLog};
-use crate::store::task::Task;
+use crate::store::session_log::SessionLog;
 use crate::tui::setup_form::SetupForm;
 use crate::tui::theme::Theme;
 use clap::{Args, ValueEnum};
@@ -55,7 +56,7 @@ pub fn run(mut args: RunArgs) -> Result<()> {
             .filter_map(|n| Task::load(n, config_dir.as_deref()).ok())
             .map(|t| (t.name.clone(), t.layouts.len()))
             .collect();
-        let methods = crate::session::methods::METHODS
+        let methods = crate::session::Method::ALL
             .iter()
             .map(|m| m.to_string())
             .collect();
@@ -71,7 +72,7 @@ pub fn run(mut args: RunArgs) -> Result<()> {
             args.common.task.as_deref().unwrap_or(&config.task),
             args.common.layout.unwrap_or(config.layout),
             args.trial.unwrap_or(1),
-            args.common.method.as_deref().unwrap_or(&config.method),
+            args.common.method.unwrap_or(config.method).name(),
         );
         let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
         let theme_name = args.theme.clone().unwrap_or_else(|| config.theme.clone());
@@ -82,7 +83,7 @@ pub fn run(mut args: RunArgs) -> Result<()> {
         args.common.participant = chosen.participant.clone();
         args.common.task = Some(chosen.task().to_string());
         args.common.layout = Some(chosen.layout);
-        args.common.method = Some(chosen.method().to_string());
+        args.common.method = Some(chosen.method().parse()?);
         args.trial = Some(chosen.trial);
     }
     let r = resolve(&args.common)?;
@@ -106,10 +107,13 @@ pub fn run(mut args: RunArgs) -> Result<()> {
         task: r.task.name.clone(),
         layout: r.layout,
         trial: args.trial,
-        method: r.method.clone(),
+        method: r.method,
     };
     let mut notices = r.notices;
-    let session_log = log_dir.and_then(|dir| match SessionLog::create(&dir, &header) {
+    let (folders, stem) = header.filing();
+    let create =
+        |dir: &std::path::Path| SessionLog::create(dir, folders, &stem, |t| header.start(t));
+    let session_log = log_dir.and_then(|dir| match create(&dir) {
         Ok(log) => {
             tracing::info!("session log: {}", log.path().display());
             Some(log)

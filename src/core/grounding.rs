@@ -262,12 +262,9 @@ fn object_state(o: &SceneObject, ee: &Pose, cfg: &GroundingConfig) -> ObjectStat
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::arm::sim::{SimArm, SimConfig, Workspace};
-    use crate::arm::{ArmBackend, ArmCommand};
     use crate::core::scene::GraspTolerance;
     use crate::core::{Speeds, Twist};
     use proptest::prelude::*;
-    use std::time::Duration;
 
     fn scene(objects: &[(&str, [f64; 6])]) -> Scene {
         Scene::new(
@@ -373,7 +370,8 @@ Objects, relative to the gripper:\n\
         #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
 
         /// For every relation the grounding states, the action its phrase suggests reduces
-        /// that offset when the simulated arm executes it.
+        /// that offset when the arm executes it (`Pose::moved` integrates a MIXED-frame
+        /// twist, as the simulated arm does).
         #[test]
         fn every_phrase_suggests_an_action_that_closes_the_gap(ee in arb_pose(), obj in arb_pose()) {
             let ee = Pose::from_kinova(ee);
@@ -383,7 +381,6 @@ Objects, relative to the gripper:\n\
             let s = Scene::new(vec![SceneObject::new("thing", obj_pose, false)], GraspTolerance::default());
             let g = GroundedState::new(&s, &ee, 0.0, &GroundingConfig::default());
             let o = &g.objects[0];
-            let big = Workspace { min_cm: [-500.0; 3], max_cm: [500.0; 3] };
             for (i, axis) in Axis::ALL.iter().enumerate() {
                 let (pos, neg) = axis.actions();
                 let action = match o.relations[i] {
@@ -391,9 +388,8 @@ Objects, relative to the gripper:\n\
                     Relation::Negative => neg,
                     Relation::Close => continue,
                 };
-                let mut arm = SimArm::new(SimConfig { workspace: big, ..SimConfig::default() }, ee, 0.0);
-                arm.send(&ArmCommand::Move(Twist::for_action(action, 1.0, &Speeds::default()))).unwrap();
-                let after = arm.poll(Duration::from_millis(200)).unwrap().pose;
+                let twist = Twist::for_action(action, 1.0, &Speeds::default());
+                let after = ee.moved(&twist.linear, &twist.angular, 0.2);
                 let before = o.offsets[i].abs();
                 let now = offsets(&after, &obj_pose)[i].abs();
                 prop_assert!(now < before, "{} {:?}: {} -> {}", axis.name(), action, before, now);

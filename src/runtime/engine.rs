@@ -5,16 +5,15 @@
 use crate::arm::{ArmBackend, StopOnDrop};
 use crate::core::learning::Learning;
 use crate::core::prompt::Prompt;
+use crate::core::task::{Task, TaskError};
 use crate::core::{Speeds, StickResponse};
-use crate::llm::LlmClient;
 use crate::llm::predict::{predict, write_rules};
+use crate::llm::{LlmClient, NoLlm};
 use crate::session::LogRecord;
-use crate::session::methods::MethodSetup;
-use crate::session::{Effect, Event, RequestId, Session, Setup};
-use crate::store::config::Control;
+use crate::session::methods::{Method, MethodError, MethodSetup};
+use crate::session::{Control, Effect, Event, LlmFailure, RequestId, Session, Setup};
 use crate::store::learning;
 use crate::store::session_log::SessionLog;
-use crate::store::task::{Task, TaskError};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use tokio::sync::mpsc::{UnboundedReceiver, UnboundedSender};
@@ -24,14 +23,14 @@ pub struct EngineOptions {
     pub task: Task,
     pub layout: usize,
     pub trial: Option<u32>,
-    pub method: String,
+    pub method: Method,
     pub method_setup: MethodSetup,
     pub control: Control,
     pub stick: StickResponse,
     pub speeds: Speeds,
     pub arm: Box<dyn ArmBackend>,
     /// The LLM, or why there is none (LLM methods then keep their mode and say so).
-    pub llm: Result<LlmClient, String>,
+    pub llm: Result<LlmClient, NoLlm>,
     /// Where the method's learning is saved (per participant and task).
     pub learning_path: Option<PathBuf>,
     /// The trial's session log, if one is kept.
@@ -40,8 +39,8 @@ pub struct EngineOptions {
 
 #[derive(Debug, thiserror::Error)]
 pub enum EngineError {
-    #[error("{0}")]
-    Method(String),
+    #[error(transparent)]
+    Method(#[from] MethodError),
     #[error(transparent)]
     Task(#[from] TaskError),
 }
@@ -49,7 +48,7 @@ pub enum EngineError {
 /// The LLM calls in flight: each runs as its own task and answers through the channel, so the
 /// control loop never waits on one.
 pub(crate) struct LlmLink {
-    client: std::result::Result<LlmClient, String>,
+    client: std::result::Result<LlmClient, NoLlm>,
     calls: HashMap<RequestId, tokio::task::AbortHandle>,
     answers: UnboundedSender<Event>,
 }
@@ -71,13 +70,13 @@ impl LlmLink {
     fn predict(&mut self, id: RequestId, prompt: Prompt) {
         match self.client.clone() {
             Ok(client) => self.start(id, async move {
-                let result = predict(&client, &prompt).await.map_err(|e| e.to_string());
+                let result = predict(&client, &prompt).await.map_err(LlmFailure::from);
                 Event::Predicted { id, result }
             }),
             Err(why) => {
                 let _ = self.answers.send(Event::Predicted {
                     id,
-                    result: Err(why),
+                    result: Err(LlmFailure::no_llm(why.to_string())),
                 });
             }
         }
@@ -88,13 +87,13 @@ impl LlmLink {
             Ok(client) => self.start(id, async move {
                 let result = write_rules(&client, &prompt)
                     .await
-                    .map_err(|e| e.to_string());
+                    .map_err(LlmFailure::from);
                 Event::RulesWritten { id, result }
             }),
             Err(why) => {
                 let _ = self.answers.send(Event::RulesWritten {
                     id,
-                    result: Err(why),
+                    result: Err(LlmFailure::no_llm(why.to_string())),
                 });
             }
         }
@@ -164,8 +163,7 @@ impl Engine {
                 Err(why) => format!("offline: {why}"),
             },
         };
-        let switcher = crate::session::methods::method(&o.method, &o.method_setup)
-            .map_err(EngineError::Method)?;
+        let switcher = crate::session::methods::method(o.method, &o.method_setup)?;
         let task_name = setup.task.name.clone();
         let session = Session::new(setup, switcher)?;
         let (answers, answers_rx) = tokio::sync::mpsc::unbounded_channel();
@@ -200,15 +198,11 @@ impl Engine {
         }
     }
 
-    pub fn session_log_path(&self) -> Option<&std::path::Path> {
-        self.session_log.as_ref().map(SessionLog::path)
-    }
-
     /// Polls the arm and passes its state (or its loss) to the session.
     pub fn poll_arm(&mut self, now: crate::core::Time) {
         match self.arm.poll(now) {
             Ok(state) => self.feed(Event::Arm(state)),
-            Err(e) => self.feed(crate::study::lockstep::arm_error_event(e)),
+            Err(e) => self.feed(Event::from(e)),
         }
     }
 
@@ -224,9 +218,7 @@ impl Engine {
                     if let Err(e) = self.arm.send(&command) {
                         tracing::warn!("arm command {command:?} failed: {e}");
                         if report_failures {
-                            let follow = self
-                                .session
-                                .handle(crate::study::lockstep::arm_error_event(e));
+                            let follow = self.session.handle(Event::from(e));
                             self.perform(follow, false);
                         }
                     }

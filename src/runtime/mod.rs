@@ -14,11 +14,11 @@ use crate::arm::ArmBackend;
 use crate::arm::kortex::KortexArm;
 use crate::arm::safety::Safe;
 use crate::arm::sim::SimArm;
-use crate::llm::LlmClient;
-use crate::session::methods::MethodSetup;
+use crate::core::task::Task;
+use crate::llm::{LlmClient, NoLlm};
+use crate::session::methods::{Method, MethodSetup};
 use crate::session::{Event, InputSource};
 use crate::store::config::Config;
-use crate::store::task::Task;
 use crate::tui::app::App;
 use crate::tui::theme::Theme;
 use color_eyre::eyre::{Result, WrapErr};
@@ -38,12 +38,12 @@ pub struct RunOptions {
     pub task: Task,
     pub layout: usize,
     pub trial: Option<u32>,
-    pub method: String,
+    pub method: Method,
     pub theme: Theme,
     /// What the method starts from (prompts, settings, what was learned before).
     pub method_setup: MethodSetup,
     /// The LLM, or why there is none (lams then runs offline: LLM methods keep their mode).
-    pub llm: std::result::Result<LlmClient, String>,
+    pub llm: std::result::Result<LlmClient, NoLlm>,
     /// Where the method's learning is saved (per participant and task).
     pub learning_path: Option<PathBuf>,
     /// Shown on the status line once the screen is up.

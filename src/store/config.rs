@@ -6,8 +6,9 @@ use crate::arm::safety::SafetyConfig;
 use crate::arm::sim::SimConfig;
 use crate::core::LineCol;
 use crate::core::{Speeds, StickResponse};
-use crate::llm::LlmConfig;
+use crate::llm::{LlmConfig, NoLlm};
 use crate::session::methods::lams::LamsConfig;
+use crate::session::{Control, Method, Settings};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -21,8 +22,9 @@ pub struct Config {
     /// Task name or path to a task file.
     pub task: String,
     pub layout: usize,
-    /// Switching method: manual or grouped.
-    pub method: String,
+    /// Switching method, by its name (`manual`, `grouped`, `lams`, … : `Method`); an unknown
+    /// name is refused with the methods listed.
+    pub method: Method,
     pub stick: StickResponse,
     pub speeds: Speeds,
     pub control: Control,
@@ -42,7 +44,7 @@ impl Default for Config {
             theme: "default-dark".into(),
             task: "water-pouring".into(),
             layout: 0,
-            method: "manual".into(),
+            method: Method::Manual,
             stick: StickResponse::default(),
             speeds: Speeds::default(),
             control: Control::default(),
@@ -57,50 +59,14 @@ impl Default for Config {
     }
 }
 
-/// Timing of the control loop and of the method's triggers.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Control {
-    /// Commands per second sent to the arm while the stick is pushed.
-    pub rate_hz: f64,
-    /// The arm stops when no fresh stick reading came within this long.
-    pub watchdog_ms: u64,
-    /// A second D-pad press on the same direction within this long is ignored.
-    pub dpad_debounce_ms: u64,
-    /// Neutral stick for this long after a movement asks the method for a new mode.
-    pub pause_ms: u64,
-    /// Ask an LLM method as soon as the stick has settled at rest, and apply its answer at the
-    /// pause mark, so a slow LLM costs no visible latency.
-    pub prefetch: bool,
-    /// How long the stick must rest before a prefetch is sent.
-    pub prefetch_settle_ms: u64,
-}
-
-impl Default for Control {
-    fn default() -> Self {
-        Control {
-            rate_hz: 50.0,
-            watchdog_ms: 100,
-            dpad_debounce_ms: 500,
-            pause_ms: 1500,
-            prefetch: true,
-            prefetch_settle_ms: 200,
+/// What the session takes from the config: its `[control]`, `[stick]` and `[speeds]`.
+impl From<&Config> for Settings {
+    fn from(config: &Config) -> Settings {
+        Settings {
+            control: config.control,
+            stick: config.stick,
+            speeds: config.speeds,
         }
-    }
-}
-
-impl Control {
-    pub fn watchdog(&self) -> Duration {
-        Duration::from_millis(self.watchdog_ms)
-    }
-    pub fn dpad_debounce(&self) -> Duration {
-        Duration::from_millis(self.dpad_debounce_ms)
-    }
-    pub fn pause(&self) -> Duration {
-        Duration::from_millis(self.pause_ms)
-    }
-    pub fn prefetch_settle(&self) -> Duration {
-        Duration::from_millis(self.prefetch_settle_ms)
     }
 }
 
@@ -169,7 +135,7 @@ impl LlmSettings {
         url_flag: Option<&str>,
         model_flag: Option<&str>,
         env: impl Fn(&str) -> Option<String>,
-    ) -> Result<LlmConfig, String> {
+    ) -> Result<LlmConfig, NoLlm> {
         use crate::llm::config::{ENV_API_KEY_FILE, ENV_BASE_URL, ENV_MODEL};
         let file = |v: &str| Some(v.to_string()).filter(|v| !v.trim().is_empty());
         let lookup = |name: &str| -> Option<String> {
@@ -182,7 +148,7 @@ impl LlmSettings {
             flag.or_else(|| env(name).filter(|v| !v.trim().is_empty()))
                 .or(from_file)
         };
-        let cfg = LlmConfig::from_lookup(lookup).map_err(|e| e.to_string())?;
+        let cfg = LlmConfig::from_lookup(lookup).map_err(NoLlm::settings)?;
         Ok(self.tune(cfg))
     }
 
@@ -195,7 +161,7 @@ impl LlmSettings {
         &self,
         model_flag: Option<&str>,
         env: impl Fn(&str) -> Option<String>,
-    ) -> Result<LlmConfig, String> {
+    ) -> Result<LlmConfig, NoLlm> {
         let port = match env(ENV_LOCAL_LLM_PORT).filter(|v| !v.trim().is_empty()) {
             None => DEFAULT_LOCAL_LLM_PORT,
             Some(v) => v
@@ -203,7 +169,10 @@ impl LlmSettings {
                 .parse::<u16>()
                 .ok()
                 .filter(|p| *p > 0)
-                .ok_or_else(|| format!("{ENV_LOCAL_LLM_PORT}={v:?} is not a port number"))?,
+                .ok_or_else(|| NoLlm::LocalPort {
+                    variable: ENV_LOCAL_LLM_PORT,
+                    value: v.clone(),
+                })?,
         };
         let cfg = LlmConfig {
             base_url: format!("http://127.0.0.1:{port}/v1"),
@@ -427,6 +396,20 @@ mod tests {
     }
 
     #[test]
+    fn the_method_is_one_of_the_methods_and_an_unknown_one_is_named_with_the_choices() {
+        let c = Config::parse("method = \"static-llm\"\n", Path::new("c.toml")).unwrap();
+        assert_eq!(c.method, Method::StaticLlm);
+        let e = Config::parse("layout = 1\nmethod = \"teleport\"\n", Path::new("c.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("c.toml:2:"), "{e}");
+        assert!(
+            e.contains("unknown method 'teleport'; methods: manual, grouped, lams, static-llm"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn the_readme_shows_the_defaults() {
         let readme = include_str!("../../README.md");
         let start = readme
@@ -492,7 +475,7 @@ mod tests {
         assert_eq!(cfg.model, "smollm2");
         for bad in ["0", "http", "70000"] {
             let err = settings.resolve_local(None, port(bad)).unwrap_err();
-            assert!(err.contains(ENV_LOCAL_LLM_PORT), "{err}");
+            assert!(err.to_string().contains(ENV_LOCAL_LLM_PORT), "{err}");
         }
     }
 }

@@ -9,13 +9,13 @@ use ratatui::Frame;
 
 use crate::core::learning::Example;
 use crate::core::{Stick, Time};
+use crate::session::view::View;
 use crate::session::{Command, Event, Session};
 use crate::store::config::Keyboard;
 use crate::tui::keyboard::KeyStick;
 use crate::tui::keymap::{self, Context, KeyCommand};
 use crate::tui::rule_editor::{self, AppKey, EditorOutcome, RuleEditor};
 use crate::tui::theme::Theme;
-use crate::tui::view::View;
 
 /// What the app reads of the session: for the keys that depend on it and for the frame.
 pub trait SessionFacts {
@@ -43,7 +43,7 @@ impl SessionFacts for Session {
         self.scene().held().is_some()
     }
     fn editable_rules(&self) -> Option<Vec<String>> {
-        Some(self.stored_rules())
+        Session::editable_rules(self)
     }
     fn examples(&self) -> Vec<Example> {
         Session::examples(self)

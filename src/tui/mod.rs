@@ -13,7 +13,6 @@ pub mod rule_editor;
 pub mod setup_form;
 pub mod study_screen;
 pub mod theme;
-pub mod view;
 
 pub use render::{FULL_SIZE, MIN_SIZE, render};
 pub use theme::{Palette, Theme, ThemeError};

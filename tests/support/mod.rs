@@ -18,9 +18,9 @@ pub fn lams(home: &std::path::Path) -> std::process::Command {
 
 /// The water-pouring task mid-trial: the cap is in the gripper after three switches.
 #[allow(dead_code)]
-pub fn water_view() -> lams::tui::view::View {
+pub fn water_view() -> lams::session::view::View {
     use lams::core::{Action, Mode};
-    use lams::tui::view::{LinkStatus, MotionState, View};
+    use lams::session::view::{LinkStatus, MotionState, View};
     View {
         now: std::time::Duration::from_secs(42),
         task: "Water pouring".to_owned(),
