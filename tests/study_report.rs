@@ -1,8 +1,9 @@
 //! `lams report` on a study's folder: repeated trials count once (the repeat), skip records
 //! and questionnaires are not trials, and the questionnaires make the preference outputs.
 
+use lams::core::questionnaire::{QuestionnaireRecord, labels};
 use lams::report::{FontSource, ReportOptions, report};
-use lams::study::questionnaire::{QuestionnaireLog, QuestionnaireRecord, labels};
+use lams::store::questionnaire::QuestionnaireLog;
 use std::path::Path;
 
 fn write_log(dir: &Path, name: &str, method: &str, switches: u32, extra: &[&str]) {

@@ -7,6 +7,7 @@ pub mod homing;
 pub mod learning;
 pub mod pose;
 pub mod prompt;
+pub mod questionnaire;
 pub mod scene;
 pub mod selection;
 pub mod task;

@@ -35,7 +35,7 @@ pub use log::{TrialId, TrialMetrics, TrialRecord, parse_log, read_log};
 pub use stats::{PairTest, Wilcoxon, erfc, holm, pairwise_tests, wilcoxon};
 pub use table::{StudyTable, Summary, render_csv, render_markdown, render_trials_csv};
 
-use crate::study::questionnaire::Questionnaire;
+use crate::core::questionnaire::Questionnaire;
 use std::fmt;
 use std::path::{Path, PathBuf};
 

@@ -10,7 +10,7 @@ use super::LogWarning;
 use super::figure::{Bar, BarChart, BarGroup, Panel};
 use super::multinomial::{Multinomial, MultinomialMethod, multinomial_equal};
 use super::table::{csv_field, method_order};
-use crate::study::questionnaire::{GROUPED, QUESTIONS, Questionnaire};
+use crate::core::questionnaire::{GROUPED, QUESTIONS, Questionnaire};
 use std::fmt::Write as _;
 
 /// One question of one task.
@@ -105,7 +105,7 @@ pub fn aggregate(qs: &[Questionnaire]) -> Vec<PreferenceRow> {
 }
 
 fn short(number: u8) -> &'static str {
-    crate::study::questionnaire::question(number).map_or("?", |q| q.short)
+    crate::core::questionnaire::question(number).map_or("?", |q| q.short)
 }
 
 fn p_text(test: &Multinomial) -> String {
@@ -246,7 +246,7 @@ pub fn chart(rows: &[PreferenceRow]) -> BarChart {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::study::questionnaire::Label;
+    use crate::core::questionnaire::Label;
     use std::path::PathBuf;
 
     fn q(participant: &str, task: &str, answers: &[(u8, &str)]) -> Questionnaire {

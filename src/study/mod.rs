@@ -5,6 +5,5 @@ pub mod bench;
 pub mod lockstep;
 pub mod participant;
 pub mod plan;
-pub mod questionnaire;
 pub mod schedule;
 pub mod shadow;

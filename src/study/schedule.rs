@@ -11,6 +11,7 @@
 //! repeat counts.
 
 use super::plan::PlanRow;
+use crate::session::methods::Method;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -26,7 +27,7 @@ pub struct ScheduledTrial {
     pub trial: u32,
     /// 1-based position of the method within the trial.
     pub position: usize,
-    pub method: String,
+    pub method: Method,
 }
 
 /// A task of the study and the layout of each of its trials (trial 1 on the first).
@@ -91,7 +92,7 @@ pub fn schedule(
                     layout: task.layouts[trial as usize - 1],
                     trial,
                     position: i + 1,
-                    method: method.clone(),
+                    method: *method,
                 });
             }
         }
@@ -107,6 +108,7 @@ pub struct LoggedTrial {
     pub task: String,
     pub layout: usize,
     pub trial: Option<u32>,
+    /// As the log names it (a log of another lams version may name a method this one lacks).
     pub method: String,
     /// It has its `trial-end`.
     pub ended: bool,
@@ -121,7 +123,7 @@ impl LoggedTrial {
         self.participant == t.participant
             && self.task == t.task
             && self.trial == Some(t.trial)
-            && self.method == t.method
+            && self.method == t.method.to_string()
     }
 }
 
@@ -210,11 +212,13 @@ mod tests {
     use super::*;
     use crate::study::plan::plan;
 
-    fn methods() -> Vec<String> {
-        ["lams", "static-llm", "heuristic", "grouped"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect()
+    fn methods() -> Vec<Method> {
+        vec![
+            Method::Lams,
+            Method::StaticLlm,
+            Method::Heuristic,
+            Method::Grouped,
+        ]
     }
 
     fn tasks() -> Vec<StudyTask> {
@@ -243,8 +247,8 @@ mod tests {
             .find(|r| r.participant == "P03" && r.trial == 2)
             .unwrap()
             .order;
-        let t2: Vec<&str> = s[4..8].iter().map(|t| t.method.as_str()).collect();
-        assert_eq!(t2, order2.iter().map(String::as_str).collect::<Vec<_>>());
+        let t2: Vec<Method> = s[4..8].iter().map(|t| t.method).collect();
+        assert_eq!(&t2, order2);
         assert!(s[4..8].iter().all(|t| t.layout == 1 && t.trial == 2));
         assert_eq!(s[12].task, "book-storage");
         assert_eq!(
@@ -268,7 +272,7 @@ mod tests {
             task: t.task.clone(),
             layout: t.layout,
             trial: Some(t.trial),
-            method: t.method.clone(),
+            method: t.method.to_string(),
             ended: true,
             skipped: None,
             repeated: false,

@@ -3,7 +3,7 @@
 //! abstract ([`Input`]), so the keyboard and the gamepad drive it alike; every answer is
 //! handed out as it is given, so the caller writes it at once.
 
-use crate::study::questionnaire::{Label, QUESTIONS, Question, choices};
+use crate::core::questionnaire::{Label, QUESTIONS, Question, choices};
 use crate::tui::theme::Theme;
 use ratatui::Frame;
 use ratatui::layout::Rect;
@@ -201,7 +201,7 @@ impl QuestionnaireForm {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::study::questionnaire::labels;
+    use crate::core::questionnaire::labels;
 
     fn form() -> QuestionnaireForm {
         let methods: Vec<String> = ["lams", "grouped", "heuristic"]

@@ -3,6 +3,7 @@
 //! trial, repeat the last one, skip the next one with a reason, bring the arm back to the start
 //! pose, or pause the study. The method is shown only when the screen is not blind.
 
+use crate::session::methods::Method;
 use crate::study::schedule::{ScheduledTrial, TrialStatus};
 use crate::tui::theme::Theme;
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
@@ -113,11 +114,11 @@ impl StudyScreen {
         }
     }
 
-    fn method<'a>(&self, t: &'a ScheduledTrial) -> &'a str {
-        if self.blind && t.method != crate::study::questionnaire::GROUPED {
-            "(hidden)"
+    fn method(&self, t: &ScheduledTrial) -> String {
+        if self.blind && t.method != Method::Grouped {
+            "(hidden)".into()
         } else {
-            &t.method
+            t.method.to_string()
         }
     }
 
@@ -235,10 +236,12 @@ mod tests {
     use crate::study::schedule::{StudyTask, schedule};
 
     fn screen(status_of: impl Fn(usize) -> TrialStatus) -> StudyScreen {
-        let methods: Vec<String> = ["lams", "static-llm", "heuristic", "grouped"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
+        let methods = [
+            Method::Lams,
+            Method::StaticLlm,
+            Method::Heuristic,
+            Method::Grouped,
+        ];
         let rows = plan(&methods, 4, 3);
         let tasks = [StudyTask {
             name: "water-pouring".into(),
@@ -293,10 +296,10 @@ mod tests {
     #[test]
     fn the_blind_screen_hides_the_method_but_grouped_mapping() {
         let mut s = screen(|_| TrialStatus::Pending);
-        let next_method = s.next().unwrap().method.clone();
+        let next_method = s.next().unwrap().method.to_string();
         let blind = text(&s, 80, 24);
         assert!(blind.contains("trial 1 of 12"), "{blind}");
-        if next_method != "grouped" {
+        if next_method != Method::Grouped.to_string() {
             assert!(!blind.contains(&next_method), "{blind}");
             assert!(blind.contains("(hidden)"));
         }
