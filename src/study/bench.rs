@@ -221,6 +221,110 @@ impl Responder for Answers {
     }
 }
 
+/// Simulated participants and the LLM they meet, for one trial at a time: what the bench runs
+/// in a loop, and what a study run by simulated participants runs trial by trial.
+pub struct Simulator {
+    answers: Arc<Mutex<Answers>>,
+    wanted: Arc<Mutex<Option<Action>>>,
+    pub config: Config,
+    pub setup: MethodSetup,
+    pub participant: ParticipantConfig,
+    /// Longest a trial may run, in virtual time.
+    pub limit: Duration,
+}
+
+/// One simulated trial: the rig after the trial ended (its records, prompts and what the
+/// method saved).
+pub struct SimulatedTrial {
+    pub rig: Lockstep,
+}
+
+impl SimulatedTrial {
+    /// What the method learned by the end of the trial, if it saved anything.
+    pub fn learning(&self) -> Option<&Learning> {
+        self.rig.saved.last()
+    }
+
+    /// Writes the trial's session log (its header, prompts and records) into `log`.
+    pub fn write(&self, log: &mut SessionLog) -> std::io::Result<()> {
+        for (_, prompt) in &self.rig.prompts {
+            log.prompt(0, prompt)?;
+        }
+        for r in &self.rig.logs {
+            log.record(r)?;
+        }
+        Ok(())
+    }
+}
+
+impl Simulator {
+    pub fn new(
+        llm: BenchLlm,
+        config: Config,
+        setup: MethodSetup,
+        participant: ParticipantConfig,
+        limit: Duration,
+    ) -> Simulator {
+        let (client, oracle) = match llm {
+            BenchLlm::Server(c) => (Some(*c), false),
+            BenchLlm::Oracle => (None, true),
+            BenchLlm::None => (None, false),
+        };
+        let wanted: Arc<Mutex<Option<Action>>> = Arc::default();
+        let answers = Arc::new(Mutex::new(Answers {
+            server: client.and_then(|c| Server::new(c).ok()),
+            oracle,
+            wanted: wanted.clone(),
+        }));
+        Simulator {
+            answers,
+            wanted,
+            config,
+            setup,
+            participant,
+            limit,
+        }
+    }
+
+    /// Participant number `p` (0-based) does `trial` of `task` on `layout` with `method`,
+    /// starting from what the method learned before (`learning`); the trial ends as the
+    /// experimenter would end it.
+    pub fn trial(
+        &self,
+        p: usize,
+        task: &Task,
+        method: Method,
+        trial: u32,
+        layout: usize,
+        learning: Learning,
+    ) -> Result<SimulatedTrial, BenchError> {
+        let setup = MethodSetup {
+            learning,
+            subtasks: task.subtasks.clone(),
+            ..self.setup.clone()
+        };
+        let switcher = methods::method(method, &setup)?;
+        let mut s = Setup::new(task.clone(), layout, &self.config);
+        s.trial = Some(trial);
+        let mut rig = Lockstep::simulated(s, switcher, &self.config)?
+            .with_responder(Box::new(Shared(self.answers.clone())));
+        let cfg = ParticipantConfig {
+            seed: self.participant.seed ^ (p as u64 * 7919 + trial as u64),
+            ..self.participant
+        };
+        let mut sim = Participant::new(task.plan.clone(), method, cfg);
+        drive(&mut rig, &mut sim, &self.wanted, self.limit);
+        rig.send(Event::Experimenter(crate::session::Command::EndTrial));
+        Ok(SimulatedTrial { rig })
+    }
+
+    /// With a server: how long its calls took.
+    pub fn latencies(&self) -> Option<Latencies> {
+        let answers = self.answers.lock().unwrap_or_else(|e| e.into_inner());
+        answers.server.as_ref().map(|s| s.latencies.clone())
+    }
+}
+
 /// Runs the study; `progress(done, total)` after each trial.
 pub fn run(
     opts: BenchOptions,
@@ -233,17 +337,13 @@ pub fn run(
     }
     let logs = opts.out.join("logs");
     let total = opts.participants * opts.tasks.len() * opts.methods.len() * opts.trials as usize;
-    let (client, oracle) = match opts.llm {
-        BenchLlm::Server(c) => (Some(*c), false),
-        BenchLlm::Oracle => (None, true),
-        BenchLlm::None => (None, false),
-    };
-    let wanted: Arc<Mutex<Option<Action>>> = Arc::default();
-    let answers = Arc::new(Mutex::new(Answers {
-        server: client.and_then(|c| Server::new(c).ok()),
-        oracle,
-        wanted: wanted.clone(),
-    }));
+    let sim = Simulator::new(
+        opts.llm,
+        opts.config,
+        opts.setup,
+        opts.participant,
+        opts.limit,
+    );
     let mut outcomes = Vec::new();
     let cpu = Instant::now();
     for p in 0..opts.participants {
@@ -254,27 +354,12 @@ pub fn run(
                 let mut learning = Learning::default();
                 for trial in 1..=opts.trials {
                     let layout = opts.layouts[(trial as usize - 1) % opts.layouts.len().max(1)];
-                    let setup = MethodSetup {
-                        learning: learning.clone(),
-                        subtasks: task.subtasks.clone(),
-                        ..opts.setup.clone()
-                    };
-                    let switcher = methods::method(method, &setup)?;
-                    let mut s = Setup::new(task.clone(), layout, &opts.config);
-                    s.trial = Some(trial);
-                    let mut rig = Lockstep::simulated(s, switcher, &opts.config)?
-                        .with_responder(Box::new(Shared(answers.clone())));
-                    let cfg = ParticipantConfig {
-                        seed: opts.participant.seed ^ (p as u64 * 7919 + trial as u64),
-                        ..opts.participant
-                    };
-                    let mut sim = Participant::new(task.plan.clone(), method, cfg);
-                    drive(&mut rig, &mut sim, &wanted, opts.limit);
-                    rig.send(Event::Experimenter(crate::session::Command::EndTrial));
-                    if let Some(l) = rig.saved.last() {
+                    let done = sim.trial(p, task, method, trial, layout, learning.clone())?;
+                    if let Some(l) = done.learning() {
                         learning = l.clone();
                     }
-                    write_log(&logs, &pid, task, method, trial, layout, &rig)?;
+                    write_log(&logs, &pid, task, method, trial, layout, &done)?;
+                    let rig = &done.rig;
                     outcomes.push(TrialOutcome {
                         participant: pid.clone(),
                         task: task.name.clone(),
@@ -297,13 +382,11 @@ pub fn run(
         source,
     })?;
     let report = crate::report::report(&logs, &opts.out, &ReportOptions::default())?;
-    let answers = answers.lock().unwrap_or_else(|e| e.into_inner());
-    let latencies = answers.server.as_ref().map(|s| s.latencies.clone());
     Ok(BenchSummary {
         outcomes,
         report,
         cpu,
-        latencies,
+        latencies: sim.latencies(),
     })
 }
 
@@ -348,7 +431,7 @@ fn write_log(
     method: Method,
     trial: u32,
     layout: usize,
-    rig: &Lockstep,
+    done: &SimulatedTrial,
 ) -> Result<(), BenchError> {
     let err = |source| BenchError::Log {
         path: dir.to_path_buf(),
@@ -363,13 +446,7 @@ fn write_log(
     };
     let (folders, stem) = header.filing();
     let mut log = SessionLog::create(dir, folders, &stem, |t| header.start(t)).map_err(err)?;
-    for (_, prompt) in &rig.prompts {
-        log.prompt(0, prompt).map_err(err)?;
-    }
-    for r in &rig.logs {
-        log.record(r).map_err(err)?;
-    }
-    Ok(())
+    done.write(&mut log).map_err(err)
 }
 
 #[cfg(test)]

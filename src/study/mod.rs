@@ -5,5 +5,6 @@ pub mod bench;
 pub mod lockstep;
 pub mod participant;
 pub mod plan;
+pub mod runner;
 pub mod schedule;
 pub mod shadow;
