@@ -139,6 +139,9 @@ pub fn run(mut args: RunArgs) -> Result<()> {
         notices,
         session_log,
         wait_start: args.wait,
+        blind: false,
+        end_with_trial: false,
     })
-    .wrap_err("lams stopped with an error (the arm was stopped)")
+    .wrap_err("lams stopped with an error (the arm was stopped)")?;
+    Ok(())
 }

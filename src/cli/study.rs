@@ -1,9 +1,22 @@
-//! `lams study`: counterbalanced study plans.
+//! `lams study`: counterbalanced study plans, and a participant's whole study run from one
+//! command (`lams study run`).
 
+use super::run::ArmKind;
+use super::{CommonArgs, LlmPreset, load_config, resolve};
+use crate::core::homing::Homing;
+use crate::core::task::Task;
+use crate::runtime::study::Choice;
+use crate::runtime::{self, RunOptions};
 use crate::session::Method;
+use crate::store::{config, learning};
 use crate::study::plan;
-use clap::{Subcommand, ValueEnum};
-use color_eyre::eyre::{Result, eyre};
+use crate::study::runner::{Next, Study};
+use crate::study::schedule::{ScheduledTrial, StudyTask, schedule};
+use crate::tui::study_screen::StudyScreen;
+use crate::tui::theme::Theme;
+use clap::{Args, Subcommand, ValueEnum};
+use color_eyre::eyre::{Result, WrapErr, eyre};
+use std::path::PathBuf;
 
 #[derive(Subcommand)]
 pub enum StudyCommand {
@@ -27,6 +40,64 @@ pub enum StudyCommand {
         #[arg(long, value_enum, default_value_t = PlanFormat::Table)]
         format: PlanFormat,
     },
+    /// Run a participant's whole study: every task, trial and method in the plan's order, with
+    /// the experimenter's screen between trials and the questionnaire after each task's last
+    /// trial. Running it again resumes where the logs say.
+    Run(Box<StudyRunArgs>),
+}
+
+#[derive(Args, Clone)]
+pub struct StudyRunArgs {
+    /// The participant, as the plan names them (P01, P02, …).
+    #[arg(long)]
+    pub participant: String,
+    /// A plan file (`lams study plan --format json`); without it, the plan of
+    /// --participants, --methods and --trials.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["participants", "methods", "trials"])]
+    pub plan: Option<PathBuf>,
+    /// Participants in the study (the plan counterbalances over them).
+    #[arg(long, default_value_t = 10)]
+    pub participants: usize,
+    /// The methods compared, comma-separated.
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "lams,static-llm,heuristic,grouped"
+    )]
+    pub methods: Vec<Method>,
+    /// Trials per task (trial t on layout t-1).
+    #[arg(long, default_value_t = 3)]
+    pub trials: u32,
+    /// The tasks, in order, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "water-pouring,book-storage"
+    )]
+    pub tasks: Vec<String>,
+    /// Where the session logs go (default: $XDG_DATA_HOME/lams/sessions).
+    #[arg(long, value_name = "DIR")]
+    pub log_dir: Option<PathBuf>,
+    /// Show the method on the screens from the start (the participant then sees it too).
+    #[arg(long)]
+    pub not_blind: bool,
+    /// Theme, as for run.
+    #[arg(long)]
+    pub theme: Option<String>,
+    /// Arm backend (default: the config's `arm`, else the simulated Gen3).
+    #[arg(long, value_enum)]
+    pub arm: Option<ArmKind>,
+    #[arg(long, value_name = "IP")]
+    pub arm_ip: Option<String>,
+    #[arg(long, value_name = "PATH")]
+    pub config: Option<PathBuf>,
+    #[arg(long, value_enum, conflicts_with = "llm_url")]
+    pub llm: Option<LlmPreset>,
+    #[arg(long, value_name = "URL")]
+    pub llm_url: Option<String>,
+    #[arg(long)]
+    pub model: Option<String>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -44,7 +115,206 @@ pub fn run(command: StudyCommand) -> Result<()> {
             trials,
             format,
         } => study_plan(participants, &methods, trials, format),
+        StudyCommand::Run(args) => study_run(*args),
     }
+}
+
+/// `lams study run`: the loop of screens and trials, each step read back from the files.
+fn study_run(a: StudyRunArgs) -> Result<()> {
+    let (config, config_dir) = load_config(a.config.as_deref())?;
+    let rows: Vec<plan::PlanRow> = match &a.plan {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .wrap_err_with(|| format!("cannot read the plan {}", path.display()))?;
+            serde_json::from_str(&text).wrap_err_with(|| {
+                format!(
+                    "{} is not a plan (make one with `lams study plan --format json`)",
+                    path.display()
+                )
+            })?
+        }
+        None => {
+            if a.participants == 0 || a.methods.is_empty() || a.trials == 0 {
+                return Err(eyre!(
+                    "a study needs at least one participant, method and trial"
+                ));
+            }
+            plan::plan(&a.methods, a.participants, a.trials)
+        }
+    };
+    let tasks: Vec<Task> = a
+        .tasks
+        .iter()
+        .map(|t| Task::load(t, config_dir.as_deref()))
+        .collect::<Result<_, _>>()?;
+    let trials = rows.iter().map(|r| r.trial).max().unwrap_or(0);
+    let slots: Vec<StudyTask> = tasks
+        .iter()
+        .map(|t| StudyTask {
+            name: t.name.clone(),
+            layouts: (0..trials as usize)
+                .map(|i| i % t.layouts.len().max(1))
+                .collect(),
+        })
+        .collect();
+    let schedule = schedule(&rows, &a.participant, &slots)?;
+    let log_dir = a
+        .log_dir
+        .clone()
+        .or_else(|| config::data_dir().map(|d| d.join("sessions")))
+        .ok_or_else(|| eyre!("no data folder for the logs (is HOME set?); give --log-dir"))?;
+    let data_dir =
+        config::data_dir().ok_or_else(|| eyre!("no data folder for learning (is HOME set?)"))?;
+    let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
+    let theme_name = a.theme.clone().unwrap_or_else(|| config.theme.clone());
+    let theme = Theme::resolve(&theme_name, config_dir.as_deref(), no_color)?;
+    let mut blind = !a.not_blind;
+    loop {
+        let study = Study::new(&a.participant, schedule.clone(), &log_dir);
+        let next = study.next();
+        if let Next::Questionnaire { task, .. } = &next {
+            let title = tasks
+                .iter()
+                .find(|t| &t.name == task)
+                .map_or(task.clone(), |t| t.title.clone());
+            if !runtime::study::questionnaire(&study, &next, &title, &theme)? {
+                return Ok(());
+            }
+            continue;
+        }
+        let mut screen = StudyScreen::new(schedule.clone(), study.status(), blind);
+        // A real arm is brought back to the next trial's start by hand (hold h); the simulated
+        // one starts every trial there.
+        let mut arm_config = config.clone();
+        match a.arm {
+            Some(ArmKind::Kortex) => arm_config.arm = "kortex".into(),
+            Some(ArmKind::Sim) => arm_config.arm = "sim".into(),
+            None => {}
+        }
+        if let Some(ip) = &a.arm_ip {
+            arm_config.kortex.ip = ip.clone();
+        }
+        let next_task = match &next {
+            Next::Trial { trial, .. } => tasks.iter().find(|t| t.name == trial.task),
+            _ => None,
+        };
+        let mut real_arm = match next_task {
+            Some(task) if arm_config.arm == "kortex" => {
+                Some((runtime::connect_arm(&arm_config, task)?, task))
+            }
+            _ => None,
+        };
+        if real_arm.is_none() {
+            screen.arm = "simulated: every trial starts at the start pose".into();
+        }
+        let home = real_arm
+            .as_mut()
+            .map(|(arm, task)| runtime::study::HomeArm {
+                arm,
+                target: task.start,
+                gripper: task.start_gripper,
+                homing: Homing::default(),
+            });
+        let choice = runtime::study::choose(&mut screen, &theme, home)?;
+        // The trial connects on its own.
+        drop(real_arm);
+        blind = screen.blind;
+        match choice {
+            Choice::Pause => {
+                eprintln!(
+                    "lams: study paused at {} of {} trials; `lams study run --participant {}` resumes",
+                    screen.settled(),
+                    schedule.len(),
+                    a.participant
+                );
+                return Ok(());
+            }
+            Choice::RepeatLast => {
+                study.repeat_last()?;
+            }
+            Choice::Skip(reason) => {
+                if let Next::Trial { trial, .. } = &next {
+                    study.skip(trial, &reason)?;
+                }
+            }
+            Choice::Start => {
+                let Next::Trial { trial, .. } = &next else {
+                    continue;
+                };
+                study.begin(&next)?;
+                let task = tasks
+                    .iter()
+                    .find(|t| t.name == trial.task)
+                    .ok_or_else(|| eyre!("task {} is not loaded", trial.task))?;
+                let ending = run_trial(&a, &study, trial, task, &data_dir, &theme, blind)?;
+                if ending == runtime::Ending::Quit {
+                    eprintln!(
+                        "lams: study paused during trial {}; it runs again when the study resumes",
+                        trial.number
+                    );
+                    return Ok(());
+                }
+            }
+        }
+    }
+}
+
+/// One trial of the study through the live runtime, on its own log and its method's learning.
+fn run_trial(
+    a: &StudyRunArgs,
+    study: &Study,
+    trial: &ScheduledTrial,
+    task: &Task,
+    data_dir: &std::path::Path,
+    theme: &Theme,
+    blind: bool,
+) -> Result<runtime::Ending> {
+    let common = CommonArgs {
+        config: a.config.clone(),
+        task: Some(task.name.clone()),
+        layout: Some(trial.layout),
+        method: Some(trial.method),
+        participant: trial.participant.clone(),
+        llm: a.llm,
+        llm_url: a.llm_url.clone(),
+        model: a.model.clone(),
+    };
+    let mut r = resolve(&common)?;
+    let learning_path =
+        Study::learning_path(data_dir, &trial.participant, &task.name, trial.method);
+    let mut notices = r.notices;
+    r.method_setup.learning = learning::load(&learning_path, &task.name).unwrap_or_else(|e| {
+        notices.push(e.to_string());
+        Default::default()
+    });
+    let mut config = r.config;
+    match a.arm {
+        Some(ArmKind::Sim) => config.arm = "sim".into(),
+        Some(ArmKind::Kortex) => config.arm = "kortex".into(),
+        None => {}
+    }
+    if let Some(ip) = &a.arm_ip {
+        config.kortex.ip = ip.clone();
+    }
+    let log = study.create_log(trial)?;
+    tracing::info!("study trial {}: {}", trial.number, log.path().display());
+    runtime::run(RunOptions {
+        config,
+        task: r.task,
+        layout: trial.layout,
+        trial: Some(trial.trial),
+        method: trial.method,
+        theme: theme.clone(),
+        method_setup: r.method_setup,
+        llm: r.llm,
+        learning_path: Some(learning_path),
+        notices,
+        session_log: Some(log),
+        wait_start: true,
+        blind,
+        end_with_trial: true,
+    })
+    .wrap_err("lams stopped with an error (the arm was stopped)")
 }
 
 fn study_plan(

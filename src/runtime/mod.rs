@@ -9,6 +9,7 @@ pub mod engine;
 #[cfg(feature = "gamepad")]
 pub mod gamepad;
 pub mod headless;
+pub mod study;
 
 use crate::arm::ArmBackend;
 use crate::arm::kortex::KortexArm;
@@ -52,25 +53,39 @@ pub struct RunOptions {
     pub session_log: Option<crate::store::session_log::SessionLog>,
     /// Wait for the experimenter (t) before the trial starts.
     pub wait_start: bool,
+    /// Start with the participant's blind view (`b` toggles it).
+    pub blind: bool,
+    /// Return as soon as the trial ends (a study's trial), instead of at quit.
+    pub end_with_trial: bool,
 }
 
-pub fn run(opts: RunOptions) -> Result<()> {
-    // The arm is reached before the screen is taken, so a wrong address or password is said
-    // plainly; every backend runs under the safety layer.
-    let backend: Box<dyn ArmBackend> = match &opts.config.arm[..] {
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ending {
+    /// The trial ended (the experimenter ended it); with `end_with_trial` only.
+    TrialEnded,
+    /// Quit: q, Ctrl-C, a signal, or the terminal went away.
+    Quit,
+}
+
+/// The configured arm under the safety layer: the Kortex arm, or a simulated Gen3 standing at
+/// `task`'s start. It is reached before the screen is taken, so a wrong address or password is
+/// said plainly.
+pub fn connect_arm(config: &Config, task: &Task) -> Result<Safe<Box<dyn ArmBackend>>> {
+    let backend: Box<dyn ArmBackend> = match &config.arm[..] {
         "kortex" => {
-            let mut k = opts.config.kortex.clone();
+            let mut k = config.kortex.clone();
             k.apply_env();
             eprintln!("lams: connecting to the arm at {}…", k.address());
             Box::new(KortexArm::connect(k, Duration::from_secs(5))?)
         }
-        _ => Box::new(SimArm::new(
-            opts.config.sim,
-            opts.task.start,
-            opts.task.start_gripper,
-        )),
+        _ => Box::new(SimArm::new(config.sim, task.start, task.start_gripper)),
     };
-    let arm = Safe::new(backend, opts.config.safety)?;
+    Ok(Safe::new(backend, config.safety)?)
+}
+
+pub fn run(opts: RunOptions) -> Result<Ending> {
+    let arm = connect_arm(&opts.config, &opts.task)?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
@@ -98,7 +113,7 @@ fn restore_terminal(enhanced: bool) {
     ratatui::restore();
 }
 
-async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
+async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<Ending> {
     let t0 = Instant::now();
     let now = move || t0.elapsed();
     let config = opts.config;
@@ -117,7 +132,7 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
         session_log: opts.session_log,
     })
     .wrap_err("cannot start the session")?;
-    let mut app = App::new(&config.keyboard);
+    let mut app = App::new(&config.keyboard).with_blind(opts.blind);
 
     let mut sigterm = signal(SignalKind::terminate())?;
     let mut sighup = signal(SignalKind::hangup())?;
@@ -172,7 +187,8 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut last_draw: Option<Instant> = None;
 
-    while !engine.quit {
+    let trial_over = |e: &Engine| opts.end_with_trial && e.session.ended();
+    while !(engine.quit || trial_over(&engine)) {
         tokio::select! {
             _ = tick.tick() => {
                 let t = now();
@@ -212,8 +228,13 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<()> {
             _ = sigint.recv() => { tracing::info!("SIGINT"); engine.feed(Event::Quit) }
         }
     }
-    tracing::info!("quit");
-    Ok(())
+    if engine.quit {
+        tracing::info!("quit");
+        Ok(Ending::Quit)
+    } else {
+        tracing::info!("the trial ended");
+        Ok(Ending::TrialEnded)
+    }
 }
 
 #[cfg(feature = "gamepad")]

@@ -2,7 +2,7 @@
 //! stands in every position equally often and follows every other method equally often.
 
 use crate::session::Method;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// A balanced Latin square of `n` treatments: rows are orders. For even `n`, `n` rows in which
 /// every treatment follows every other exactly once; for odd `n`, `2n` rows (each order and
@@ -37,7 +37,7 @@ pub fn balanced_latin_square(n: usize) -> Vec<Vec<usize>> {
 }
 
 /// One participant's method order in one trial.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PlanRow {
     pub participant: String,
     pub trial: u32,

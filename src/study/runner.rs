@@ -93,9 +93,10 @@ fn logged_trial(path: &Path, text: &str) -> Option<LoggedTrial> {
     };
     for line in text.lines().skip(1) {
         // Cheap tests first; only the study's own marks and the trial's end matter here.
+        // A trial ended by quitting lams was not finished: the study runs it again.
         if line.contains("\"trial-end\"")
             && serde_json::from_str::<serde_json::Value>(line)
-                .is_ok_and(|v| v["event"] == "trial-end")
+                .is_ok_and(|v| v["event"] == "trial-end" && v["reason"] != "quit")
         {
             t.ended = true;
         } else if line.contains("\"trial-repeated\"")

@@ -108,6 +108,12 @@ impl App {
     }
 
     /// The method's name is hidden from the participant.
+    /// The same app, starting blind (a study's participant view) or not.
+    pub fn with_blind(mut self, blind: bool) -> App {
+        self.blind = blind;
+        self
+    }
+
     pub fn blind(&self) -> bool {
         self.blind
     }

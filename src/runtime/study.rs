@@ -1,0 +1,185 @@
+//! The study's screens on the terminal, between trials: the experimenter's screen (next trial,
+//! progress, start / repeat / skip / pause), the hold-to-run key that brings a real arm back
+//! to the start pose, and the preference questionnaire. Trials themselves run through
+//! `runtime::run`; what comes next is always read back from the files (`study::runner`).
+
+use super::TerminalGuard;
+use crate::arm::{ArmBackend, ArmCommand};
+use crate::core::homing::Homing;
+use crate::core::questionnaire::QuestionnaireRecord;
+use crate::core::{Pose, Time};
+use crate::study::runner::{Next, Study};
+use crate::tui::questionnaire::{Input, QuestionnaireForm, Step};
+use crate::tui::study_screen::{StudyChoice, StudyScreen};
+use crate::tui::theme::Theme;
+use color_eyre::eyre::{Result, WrapErr};
+use crossterm::event::{Event as TermEvent, KeyCode, KeyEventKind, KeyModifiers};
+use std::time::{Duration, Instant};
+
+/// What the experimenter chose on the study screen.
+pub enum Choice {
+    Start,
+    RepeatLast,
+    Skip(String),
+    Pause,
+}
+
+/// The arm to bring home, for a real arm; `None` on the simulated arm (each trial starts a new
+/// one at the start pose).
+pub struct HomeArm<'a> {
+    pub arm: &'a mut dyn ArmBackend,
+    pub target: Pose,
+    pub gripper: f64,
+    pub homing: Homing,
+}
+
+/// A key held down as the terminal reports it: presses and repeats renew the hold, which ends
+/// when the repeats stop (or at a release, where the terminal reports releases).
+const FIRST_HOLD: Duration = Duration::from_millis(550);
+const REPEAT_HOLD: Duration = Duration::from_millis(150);
+const PERIOD: Duration = Duration::from_millis(20);
+
+/// Shows the study screen until the experimenter chooses; holding `h` drives `home` toward
+/// the start pose meanwhile (only while held, under the arm's safety layer).
+pub fn choose(
+    screen: &mut StudyScreen,
+    theme: &Theme,
+    mut home: Option<HomeArm<'_>>,
+) -> Result<Choice> {
+    let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
+    let _guard = TerminalGuard { enhanced: false };
+    let t0 = Instant::now();
+    let mut held_until: Option<Time> = None;
+    let mut moving = false;
+    loop {
+        let now = t0.elapsed();
+        if let Some(h) = home.as_mut() {
+            match h.arm.poll(now) {
+                Ok(state) => {
+                    let arrived =
+                        h.homing
+                            .arrived(&state.pose, state.gripper, &h.target, h.gripper);
+                    screen.arm = if arrived {
+                        "at the start pose".into()
+                    } else {
+                        format!(
+                            "{:.1} cm and {:.0}° from the start pose: hold h to bring it there",
+                            state.pose.distance_cm(&h.target),
+                            state.pose.angle_to_deg(&h.target)
+                        )
+                    };
+                    let want = held_until.is_some_and(|t| t > now) && !arrived;
+                    if want {
+                        let twist =
+                            h.homing
+                                .twist(&state.pose, state.gripper, &h.target, h.gripper);
+                        let _ = h.arm.send(&ArmCommand::Move(twist));
+                        moving = true;
+                    } else if moving {
+                        let _ = h.arm.send(&ArmCommand::Move(crate::core::Twist::ZERO));
+                        let _ = h.arm.send(&ArmCommand::Stop);
+                        moving = false;
+                    }
+                }
+                Err(e) => screen.arm = format!("no arm: {e}"),
+            }
+        }
+        terminal.draw(|f| screen.render(theme, f))?;
+        if !crossterm::event::poll(PERIOD)? {
+            continue;
+        }
+        let TermEvent::Key(key) = crossterm::event::read()? else {
+            continue;
+        };
+        let now = t0.elapsed();
+        if key.code == KeyCode::Char('h') {
+            held_until = match key.kind {
+                KeyEventKind::Release => None,
+                _ if held_until.is_some_and(|t| t > now) => Some(now + REPEAT_HOLD),
+                _ => Some(now + FIRST_HOLD),
+            };
+            continue;
+        }
+        if key.kind != KeyEventKind::Press {
+            continue;
+        }
+        let stop_home = |home: &mut Option<HomeArm<'_>>| {
+            if let Some(h) = home.as_mut() {
+                let _ = h.arm.send(&ArmCommand::Stop);
+            }
+        };
+        // Space stops a homing arm at once, as everywhere in lams.
+        if key.code == KeyCode::Char(' ') {
+            held_until = None;
+            stop_home(&mut home);
+            continue;
+        }
+        let choice = match screen.key(key) {
+            StudyChoice::Nothing | StudyChoice::Home(_) => continue,
+            StudyChoice::Start => Choice::Start,
+            StudyChoice::RepeatLast => Choice::RepeatLast,
+            StudyChoice::Skip(reason) => Choice::Skip(reason),
+            StudyChoice::Pause => Choice::Pause,
+        };
+        stop_home(&mut home);
+        return Ok(choice);
+    }
+}
+
+/// Asks the questionnaire of `task`, writing each answer as it is given. Returns false when the
+/// experimenter broke off (Ctrl-C): the answers so far are kept, and it is asked again next
+/// time.
+pub fn questionnaire(study: &Study, next: &Next, task_title: &str, theme: &Theme) -> Result<bool> {
+    let Next::Questionnaire { task, labels } = next else {
+        return Ok(true);
+    };
+    let mut log = study.questionnaire(task)?;
+    let mut form = QuestionnaireForm::new(task_title, labels.clone());
+    let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
+    let _guard = TerminalGuard { enhanced: false };
+    loop {
+        terminal.draw(|f| {
+            f.render_widget(ratatui::widgets::Block::new().style(theme.base()), f.area());
+            form.render(theme, f, f.area())
+        })?;
+        let TermEvent::Key(key) = crossterm::event::read()? else {
+            continue;
+        };
+        if key.kind != KeyEventKind::Press {
+            continue;
+        }
+        if key.modifiers.contains(KeyModifiers::CONTROL) && key.code == KeyCode::Char('c') {
+            return Ok(false);
+        }
+        let typing = form.current().is_none();
+        let input = match key.code {
+            KeyCode::Up => Input::Up,
+            KeyCode::Down => Input::Down,
+            KeyCode::Enter => Input::Confirm,
+            KeyCode::Left if !typing => Input::Back,
+            KeyCode::Backspace if typing => Input::Delete,
+            KeyCode::Backspace | KeyCode::Esc => Input::Back,
+            KeyCode::Char(c) if typing => Input::Char(c),
+            _ => continue,
+        };
+        match form.input(input) {
+            Step::Nothing => {}
+            Step::Answered {
+                question,
+                label,
+                method,
+            } => log.write(&QuestionnaireRecord::Answer {
+                question,
+                label,
+                method,
+            })?,
+            Step::Done { comment } => {
+                if let Some(text) = comment {
+                    log.write(&QuestionnaireRecord::Comment { text })?;
+                }
+                log.write(&QuestionnaireRecord::QuestionnaireEnd)?;
+                return Ok(true);
+            }
+        }
+    }
+}
