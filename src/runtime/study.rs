@@ -92,7 +92,7 @@ pub fn choose(
             continue;
         };
         let now = t0.elapsed();
-        if key.code == KeyCode::Char('h') {
+        if key.code == KeyCode::Char('h') && !screen.typing() {
             held_until = match key.kind {
                 KeyEventKind::Release => None,
                 _ if held_until.is_some_and(|t| t > now) => Some(now + REPEAT_HOLD),
@@ -108,8 +108,8 @@ pub fn choose(
                 let _ = h.arm.send(&ArmCommand::Stop);
             }
         };
-        // Space stops a homing arm at once, as everywhere in lams.
-        if key.code == KeyCode::Char(' ') {
+        // Space stops a homing arm at once, as everywhere in lams (but in a typed reason).
+        if key.code == KeyCode::Char(' ') && !screen.typing() {
             held_until = None;
             stop_home(&mut home);
             continue;

@@ -68,6 +68,11 @@ impl StudyScreen {
             .map(|i| &self.schedule[i])
     }
 
+    /// A skip reason is being typed (every key is text then, Space included).
+    pub fn typing(&self) -> bool {
+        self.reason.is_some()
+    }
+
     pub fn settled(&self) -> usize {
         self.status.iter().filter(|s| s.is_settled()).count()
     }
@@ -149,7 +154,7 @@ impl StudyScreen {
                     Span::styled("  next  ", theme.muted()),
                     Span::styled(
                         format!(
-                            "{} · {} · layout {} · trial {} · method {} ({} of {per_trial})",
+                            "{} · {} · layout {} · trial {} · {} ({} of {per_trial})",
                             t.participant,
                             t.task,
                             t.layout,
@@ -216,7 +221,7 @@ impl StudyScreen {
                 lines.push(Line::styled("  Enter skip  Esc back", theme.muted()));
             }
             None => lines.push(Line::styled(
-                "  Enter start  r repeat last  s skip  h (hold) arm to start  b blind  q pause",
+                "  Enter start · r repeat last · s skip · hold h: arm home · b blind · q pause",
                 theme.muted(),
             )),
         }
@@ -225,7 +230,12 @@ impl StudyScreen {
             .border_style(theme.border())
             .title(Line::styled(" Study ", theme.accent()));
         frame.render_widget(Clear, rect);
-        frame.render_widget(Paragraph::new(lines).block(block), rect);
+        frame.render_widget(
+            Paragraph::new(lines)
+                .wrap(ratatui::widgets::Wrap { trim: false })
+                .block(block),
+            rect,
+        );
     }
 }
 
