@@ -14,7 +14,7 @@ use std::time::Duration;
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use lams::core::Stick;
 use lams::core::learning::{Example, Learning};
-use lams::session::view::{MotionState, View};
+use lams::session::view::{MotionState, Notice, NoticeKind, View};
 use lams::session::{Command, Event};
 use lams::store::config::Keyboard;
 use lams::store::learning;
@@ -68,6 +68,16 @@ impl SessionFacts for Trial {
 }
 
 impl Trial {
+    /// A notice as the session tells it: on the experimenter's status line, and on the
+    /// participant's when they may read it.
+    fn notice(&mut self, kind: NoticeKind, text: &str) {
+        let notice = Notice::new(kind, text);
+        if let Some(shown) = notice.for_participant() {
+            self.view.participant_message = Some(shown);
+        }
+        self.view.message = Some(notice);
+    }
+
     fn take(&mut self, events: &[Event]) {
         for event in events {
             match event {
@@ -75,17 +85,17 @@ impl Trial {
                 Event::ReleaseStop => self.view.motion = MotionState::Idle,
                 Event::Start => {
                     self.started = true;
-                    self.view.message = Some("Trial started".to_owned());
+                    self.notice(NoticeKind::Task, "Trial started");
                 }
                 Event::Experimenter(Command::EndTrial) => {
-                    self.view.message = Some("Trial ended".to_owned());
+                    self.notice(NoticeKind::Task, "Trial ended");
                 }
                 Event::Experimenter(Command::SetRules(rules)) => {
                     self.rules = Some(rules.clone());
                     self.view.rules = rules.clone();
-                    self.view.message = Some("Rules saved".to_owned());
+                    self.notice(NoticeKind::Method, "Rules saved");
                 }
-                Event::Notice(text) => self.view.message = Some(text.clone()),
+                Event::Notice(text) => self.notice(NoticeKind::Experimenter, text),
                 _ => {}
             }
         }
@@ -326,17 +336,30 @@ fn help_toggles_and_holds_the_stick_still() {
     assert_eq!(h.stick(), Stick::NEUTRAL);
 }
 
+/// The blind view is the participant's: no method name, no rules; the task's notice stays.
+/// The rule editor does not open over it (it would show the rules).
 #[test]
 fn the_blind_view_hides_the_method() {
     let mut h = Harness::new();
-    assert!(h.screen().contains("method manual"));
+    let experimenter = h.screen();
+    assert!(experimenter.contains("method manual"), "{experimenter}");
+    assert!(
+        experimenter.contains("1. When the gripper is open"),
+        "{experimenter}"
+    );
     assert_eq!(h.key(ch('b')), vec![]);
     let screen = h.screen();
     assert!(screen.contains("method hidden"), "{screen}");
     assert!(!screen.contains("manual"), "{screen}");
+    assert!(!screen.contains("When the gripper"), "{screen}");
+    assert!(screen.contains("› Grasped the bottle cap"), "{screen}");
     insta::assert_snapshot!("blind", screen);
+    assert_eq!(h.key(ch('r')), vec![]);
+    assert_eq!(h.screen(), screen, "r opens no editor while blind");
     h.key(ch('B'));
-    assert!(h.screen().contains("method manual"));
+    assert_eq!(h.screen(), experimenter);
+    assert_eq!(h.key(ch('r')), vec![]);
+    assert!(h.screen().contains("Esc close"), "r opens the editor again");
 }
 
 #[test]

@@ -147,8 +147,8 @@ async fn a_pause_asks_the_llm_and_its_answer_sets_the_mode_with_the_second_choic
             let v = e.session.view();
             if v.mode.get(Direction::Up) == Some(Action::MoveUp) && c.lock().unwrap().is_none() {
                 *c.lock().unwrap() = Some((
-                    v.highlights[0].map(|h| h.initiator),
-                    v.highlights[1].map(|h| h.initiator),
+                    v.highlights[0].and_then(|h| h.initiator()),
+                    v.highlights[1].and_then(|h| h.initiator()),
                 ));
             }
         },

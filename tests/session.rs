@@ -120,7 +120,7 @@ fn grouped_counts_one_per_x_press_and_ignores_the_dpad() {
     );
     let v = rig.session.view();
     assert_eq!(
-        v.highlights[0].map(|h| h.initiator),
+        v.highlights[0].and_then(|h| h.initiator()),
         Some(Initiator::Grouped)
     );
 }
@@ -131,7 +131,7 @@ fn x_does_nothing_in_manual() {
     rig.send(Event::CycleGroup);
     assert_eq!(rig.session.mode(), Mode::TRANSLATE);
     assert_eq!(rig.session.switches(), 0);
-    assert!(rig.session.view().message.unwrap().contains("Grouped"));
+    assert!(rig.session.view().message.unwrap().text.contains("Grouped"));
 }
 
 fn stop_times(rig: &Lockstep) -> Vec<Time> {
@@ -392,7 +392,10 @@ fn a_pause_of_1_5_s_after_a_movement_triggers_the_method_but_not_while_adjusting
     );
     // The automatic change is highlighted as automatic and is not a manual switch.
     let v = rig.session.view();
-    assert_eq!(v.highlights[0].map(|h| h.initiator), Some(Initiator::Llm));
+    assert_eq!(
+        v.highlights[0].and_then(|h| h.initiator()),
+        Some(Initiator::Llm)
+    );
     assert_eq!(rig.session.mode().get(Direction::Up), Some(Action::PitchUp));
     rig.advance(ms(1100));
     assert_eq!(
@@ -500,6 +503,7 @@ fn the_experimenter_marks_a_missed_grasp_and_release_resets_the_layout_and_ends_
             .view()
             .message
             .unwrap()
+            .text
             .contains("no object is held")
     );
     // Reset puts everything back.

@@ -9,13 +9,15 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use lams::core::{Direction, GROUPED_MODES, Initiator};
-use lams::session::view::{Highlight, LinkStatus, MotionState, View};
+use lams::session::view::{
+    ChangedBy, Highlight, LinkStatus, MotionState, Notice, NoticeKind, View,
+};
 use lams::tui::{Theme, ThemeError, render};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use ratatui::buffer::Buffer;
 use ratatui::style::{Color, Modifier, Style};
-use support::water_view;
+use support::{find, water_view};
 
 fn with_rules(mut view: View) -> View {
     view.rules = vec![
@@ -180,7 +182,7 @@ fn marked_view() -> View {
     view.pushed[Direction::Down.index()] = 0.8;
     view.pending[Direction::Left.index()] = true;
     view.highlights[Direction::Right.index()] = Some(Highlight {
-        initiator: Initiator::Llm,
+        by: Initiator::Llm.into(),
         at: view.now - Duration::from_millis(200),
     });
     view.motion = MotionState::Moving;
@@ -221,28 +223,12 @@ fn after_manual_switch(after: Duration) -> View {
     let at = view.now;
     view.mode = view.mode.cycled(Direction::Up);
     view.highlights[Direction::Up.index()] = Some(Highlight {
-        initiator: Initiator::Manual,
+        by: Initiator::Manual.into(),
         at,
     });
     view.pending[Direction::Up.index()] = true;
     view.now = at + after;
     view
-}
-
-fn find(buffer: &Buffer, needle: &str) -> Option<(u16, u16)> {
-    let area = buffer.area;
-    for y in area.top()..area.bottom() {
-        let row: Vec<&str> = (area.left()..area.right())
-            .map(|x| buffer[(x, y)].symbol())
-            .collect();
-        let joined = row.concat();
-        if let Some(byte) = joined.find(needle) {
-            // Columns are cells, not bytes.
-            let col = joined[..byte].chars().count() as u16;
-            return Some((area.left() + col, y));
-        }
-    }
-    None
 }
 
 #[test]
@@ -287,21 +273,20 @@ fn manual_switch_is_red_then_fades_then_is_gone() {
 #[test]
 fn highlight_colour_follows_the_initiator() {
     let theme = Theme::load("default-dark", None).expect("theme");
-    for (initiator, colour) in [
-        (Initiator::Llm, Color::LightBlue),
-        (Initiator::Heuristic, Color::LightBlue),
-        (Initiator::SecondChoice, Color::Yellow),
-        (Initiator::Manual, Color::LightRed),
-        (Initiator::Grouped, Color::LightRed),
+    for (by, colour) in [
+        (Initiator::Llm.into(), Color::LightBlue),
+        (Initiator::Heuristic.into(), Color::LightBlue),
+        (Initiator::SecondChoice.into(), Color::Yellow),
+        (Initiator::Manual.into(), Color::LightRed),
+        (Initiator::Grouped.into(), Color::LightRed),
+        // The participant's blind view: any automatic method.
+        (ChangedBy::Automatic, Color::LightBlue),
     ] {
         let mut view = water_view();
-        view.highlights[Direction::Left.index()] = Some(Highlight {
-            initiator,
-            at: view.now,
-        });
+        view.highlights[Direction::Left.index()] = Some(Highlight { by, at: view.now });
         let buffer = draw(&view, &theme, 80, 24);
         let (x, y) = find(&buffer, "Yaw left").expect("label");
-        assert_eq!(buffer[(x, y)].bg, colour, "{initiator:?}");
+        assert_eq!(buffer[(x, y)].bg, colour, "{by:?}");
     }
 }
 
@@ -344,12 +329,13 @@ fn no_panic_at_any_size() {
     odd.rules = (0..120)
         .map(|i| format!("rule {i} {}", "界".repeat(i)))
         .collect();
-    odd.message = Some("m".repeat(500));
+    odd.message = Some(Notice::new(NoticeKind::Method, "m".repeat(500)));
     // A highlight stamped in the future.
     odd.highlights[Direction::Down.index()] = Some(Highlight {
-        initiator: Initiator::SecondChoice,
+        by: Initiator::SecondChoice.into(),
         at: odd.now + Duration::from_secs(5),
     });
+    views.push(odd.for_participant());
     views.push(odd);
 
     let mut sizes: Vec<(u16, u16)> = vec![
@@ -555,7 +541,7 @@ fn lams_view() -> View {
     let mut v = with_rules(water_view());
     v.method = "lams".to_owned();
     v.highlights[0] = Some(Highlight {
-        initiator: Initiator::SecondChoice,
+        by: Initiator::SecondChoice.into(),
         at: v.now,
     });
     v.predictor = Some(lams::session::view::PredictorView {

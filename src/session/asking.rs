@@ -4,6 +4,7 @@
 
 use super::methods::{Decision, Trigger};
 use super::record::{LogRecord, RequestKind, StateObject};
+use super::view::NoticeKind;
 use super::{Effect, LlmFailure, RequestId, Session, ms};
 use crate::core::Direction;
 use crate::core::Time;
@@ -171,7 +172,11 @@ impl Session {
             Err(e) => {
                 self.pending_mode = None;
                 self.predictor.last_error = Some(e.to_string());
-                self.notice(&format!("Prediction failed, mode unchanged: {e}"), fx);
+                self.notice(
+                    NoticeKind::Method,
+                    &format!("Prediction failed, mode unchanged: {e}"),
+                    fx,
+                );
             }
             Ok(prediction) => {
                 self.predictor.unread = Direction::ALL
@@ -243,7 +248,11 @@ impl Session {
         };
         if let Some(e) = failure {
             self.predictor.last_error = Some(format!("rule writing: {e}"));
-            self.notice(&format!("Rule writing failed, rules unchanged: {e}"), fx);
+            self.notice(
+                NoticeKind::Method,
+                &format!("Rule writing failed, rules unchanged: {e}"),
+                fx,
+            );
         }
         self.save_learning(fx);
         fx.push(Effect::Redraw);

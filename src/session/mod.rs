@@ -43,7 +43,7 @@ use crate::core::task::{Task, TaskError};
 use crate::core::{Action, Mode, Stick, Time};
 use asking::PendingMode;
 use std::time::Duration;
-use view::{Highlight, LinkStatus, MotionState, PredictorView};
+use view::{Highlight, LinkStatus, MotionState, Notice, NoticeKind, PredictorView};
 
 pub struct Session {
     setup: Setup,
@@ -77,7 +77,9 @@ pub struct Session {
     arm: Option<ArmState>,
     link: LinkStatus,
     success: bool,
-    message: Option<String>,
+    message: Option<Notice>,
+    /// The last notice the participant may read, as they read it.
+    participant_message: Option<Notice>,
     next_request: RequestId,
     pending_mode: Option<PendingMode>,
     /// The rule-writing request in flight, and when it was asked.
@@ -124,6 +126,7 @@ impl Session {
             link: LinkStatus::Connecting,
             success: false,
             message: None,
+            participant_message: None,
             next_request: 1,
             pending_mode: None,
             pending_rules: None,
@@ -180,13 +183,19 @@ impl Session {
                 if !self.inputs.iter().any(|(s, n)| *s == source && *n == name) {
                     self.inputs.push((source, name.clone()));
                 }
-                self.notice(&format!("Input connected: {name}"), &mut fx);
+                self.notice(
+                    NoticeKind::Safety,
+                    &format!("Input connected: {name}"),
+                    &mut fx,
+                );
             }
             Event::InputLost(source, name) => self.input_lost(source, name, &mut fx),
             Event::Arm(state) => self.on_arm(state, &mut fx),
             Event::ArmLost(reason) => self.arm_lost(reason, &mut fx),
             Event::ArmRefused(reason) => self.arm_refused(reason, &mut fx),
-            Event::Notice(message) => self.notice(&message, &mut fx),
+            // From outside the session: files, the session log, the LLM's set-up, the
+            // experimenter's keys.
+            Event::Notice(message) => self.notice(NoticeKind::Experimenter, &message, &mut fx),
             Event::Predicted { id, result } => self.on_predicted(id, result, &mut fx),
             Event::RulesWritten { id, result } => self.on_rules_written(id, result, &mut fx),
             Event::Experimenter(command) => self.experimenter(command, &mut fx),
@@ -248,7 +257,7 @@ impl Session {
             // Stopped on the arm's side (its own e-stop button): latch here too.
             self.estop = true;
             self.halt(StopReason::EStop, fx);
-            self.notice("The arm reports an emergency stop", fx);
+            self.notice(NoticeKind::Safety, "The arm reports an emergency stop", fx);
         }
         let changed = self
             .arm
@@ -272,7 +281,7 @@ impl Session {
                     at_ms: ms(self.now),
                     object: object.clone(),
                 }));
-                self.notice(&format!("Holding the {object}"), fx);
+                self.notice(NoticeKind::Task, &format!("Holding the {object}"), fx);
                 self.trigger(Trigger::Grasp { object }, fx);
             }
             SceneEvent::Released { object, dropped } => {
@@ -282,7 +291,7 @@ impl Session {
                     dropped,
                 }));
                 let what = if dropped { "Dropped" } else { "Released" };
-                self.notice(&format!("{what} the {object}"), fx);
+                self.notice(NoticeKind::Task, &format!("{what} the {object}"), fx);
                 self.trigger(Trigger::Release { object, dropped }, fx);
             }
         }
@@ -295,7 +304,7 @@ impl Session {
                 at_ms: ms(self.now),
                 switches: self.switches,
             }));
-            self.notice("Task complete", fx);
+            self.notice(NoticeKind::Task, "Task complete", fx);
         }
         self.success = success;
     }
@@ -316,11 +325,12 @@ impl Session {
                 };
                 match event {
                     Some(e) => {
-                        self.notice("Marked by the experimenter", fx);
+                        self.notice(NoticeKind::Experimenter, "Marked by the experimenter", fx);
                         self.scene_event(e, fx);
                         self.check_success(fx);
                     }
                     None => self.notice(
+                        NoticeKind::Experimenter,
                         if command == Command::MarkGrasp {
                             "Nothing to mark: an object is already held"
                         } else {
@@ -332,10 +342,15 @@ impl Session {
             }
             Command::SetRules(rules) => {
                 if self.switcher.set_rules(rules) {
-                    self.notice("Rules saved; the next prediction uses them", fx);
+                    self.notice(
+                        NoticeKind::Method,
+                        "Rules saved; the next prediction uses them",
+                        fx,
+                    );
                     self.save_learning(fx);
                 } else {
                     self.notice(
+                        NoticeKind::Method,
                         &format!("The {} method has no rules to edit", self.switcher.method()),
                         fx,
                     );
@@ -344,7 +359,11 @@ impl Session {
             Command::ResetLayout => {
                 self.scene.reset();
                 self.success = false;
-                self.notice("Layout reset: the objects are back in place", fx);
+                self.notice(
+                    NoticeKind::Task,
+                    "Layout reset: the objects are back in place",
+                    fx,
+                );
             }
         }
     }
@@ -362,7 +381,7 @@ impl Session {
             reason,
         }));
         if reason == EndReason::Experimenter {
-            self.notice("Trial ended", fx);
+            self.notice(NoticeKind::Task, "Trial ended", fx);
         }
     }
 
@@ -385,11 +404,17 @@ impl Session {
         self.started
     }
 
-    fn notice(&mut self, message: &str, fx: &mut Vec<Effect>) {
-        self.message = Some(message.to_string());
+    /// Tells `text` on the status line and in the log; `kind` says what it is about, and so
+    /// whether the participant's view shows it.
+    fn notice(&mut self, kind: NoticeKind, text: &str, fx: &mut Vec<Effect>) {
+        let notice = Notice::new(kind, text);
+        if let Some(shown) = notice.for_participant() {
+            self.participant_message = Some(shown);
+        }
+        self.message = Some(notice);
         fx.push(Effect::Log(LogRecord::Notice {
             at_ms: ms(self.now),
-            message: message.to_string(),
+            message: text.to_string(),
         }));
         fx.push(Effect::Redraw);
     }

@@ -5,7 +5,7 @@
 //! ends motion with a zero twist and Stop, through `halt`.
 
 use super::record::{LogRecord, StopReason};
-use super::view::{LinkStatus, MotionState};
+use super::view::{LinkStatus, MotionState, NoticeKind};
 use super::{Effect, InputSource, Session, ms};
 use crate::arm::ArmCommand;
 use crate::core::twist::twist_for;
@@ -45,7 +45,11 @@ impl Session {
         if tripped && self.moving {
             self.halt(StopReason::Watchdog, fx);
             self.rearm = true;
-            self.notice("No fresh stick command: the arm was stopped", fx);
+            self.notice(
+                NoticeKind::Safety,
+                "No fresh stick command: the arm was stopped",
+                fx,
+            );
         }
     }
 
@@ -54,7 +58,11 @@ impl Session {
         self.drop_pending_mode(fx);
         self.halt(StopReason::EStop, fx);
         fx.push(Effect::Arm(ArmCommand::EmergencyStop));
-        self.notice("EMERGENCY STOP: press Enter (or Start) to release", fx);
+        self.notice(
+            NoticeKind::Safety,
+            "EMERGENCY STOP: press Enter (or Start) to release",
+            fx,
+        );
     }
 
     /// Enter (or Start): releases the e-stop, or clears the arm's faults. Either way the stick
@@ -66,6 +74,7 @@ impl Session {
             fx.push(Effect::Arm(ArmCommand::ClearFaults));
             self.rearm = true;
             self.notice(
+                NoticeKind::Safety,
                 "Faults cleared: let go of the stick, then push it to move",
                 fx,
             );
@@ -76,6 +85,7 @@ impl Session {
             self.motion = MotionState::Idle;
             fx.push(Effect::Arm(ArmCommand::ClearFaults));
             self.notice(
+                NoticeKind::Safety,
                 "Stop released: let go of the stick, then push it to move",
                 fx,
             );
@@ -89,7 +99,11 @@ impl Session {
             self.halt(StopReason::InputLost, fx);
         }
         self.rearm = true;
-        self.notice(&format!("Input lost: {name}; the arm was stopped"), fx);
+        self.notice(
+            NoticeKind::Safety,
+            &format!("Input lost: {name}; the arm was stopped"),
+            fx,
+        );
     }
 
     pub(super) fn arm_lost(&mut self, reason: String, fx: &mut Vec<Effect>) {
@@ -101,7 +115,7 @@ impl Session {
         let lost = LinkStatus::Lost(reason.clone());
         if self.link != lost {
             self.link = lost;
-            self.notice(&format!("Arm link lost: {reason}"), fx);
+            self.notice(NoticeKind::Safety, &format!("Arm link lost: {reason}"), fx);
         }
     }
 
@@ -113,7 +127,11 @@ impl Session {
         }
         // Refused on every tick while it lasts: tell once.
         if self.last_refusal.as_deref() != Some(reason.as_str()) {
-            self.notice(&format!("The arm refused a command: {reason}"), fx);
+            self.notice(
+                NoticeKind::Safety,
+                &format!("The arm refused a command: {reason}"),
+                fx,
+            );
             self.last_refusal = Some(reason);
         }
     }

@@ -4,7 +4,7 @@
 
 use super::methods::Correction;
 use super::record::LogRecord;
-use super::view::Highlight;
+use super::view::{Highlight, NoticeKind};
 use super::{Effect, Session, ms};
 use crate::core::{Direction, Initiator, Mode};
 
@@ -12,6 +12,9 @@ impl Session {
     pub(super) fn dpad(&mut self, d: Direction, fx: &mut Vec<Effect>) {
         if !self.switcher.uses_dpad() {
             self.notice(
+                NoticeKind::Control {
+                    participant: "The D-pad is not used: press X to change mode",
+                },
                 &format!(
                     "The D-pad is not used with {}: press X to change mode",
                     self.switcher.method()
@@ -29,7 +32,7 @@ impl Session {
         self.dpad_last[d.index()] = Some(self.now);
         self.mode = self.mode.cycled(d);
         self.highlights[d.index()] = Some(Highlight {
-            initiator: Initiator::Manual,
+            by: Initiator::Manual.into(),
             at: self.now,
         });
         self.adjusting = true;
@@ -52,6 +55,9 @@ impl Session {
     pub(super) fn cycle(&mut self, fx: &mut Vec<Effect>) {
         let Some(next) = self.switcher.on_cycle(&self.mode) else {
             self.notice(
+                NoticeKind::Control {
+                    participant: "X is not used here: the D-pad changes a direction",
+                },
                 &format!(
                     "X changes modes only in Grouped Mapping (method: {})",
                     self.switcher.method()
@@ -113,7 +119,7 @@ impl Session {
         }
         for d in &directions {
             self.highlights[d.index()] = Some(Highlight {
-                initiator: initiators[d.index()],
+                by: initiators[d.index()].into(),
                 at: self.now,
             });
         }

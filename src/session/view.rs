@@ -1,6 +1,7 @@
 //! The view model: the immutable snapshot of everything the screen shows. The session builds
 //! it (`Session::view`) and the runtime adds what only it knows (the help overlay); rendering
-//! only reads it.
+//! only reads it. [`View::for_participant`] makes the blind view from it: what the participant
+//! sees, with nothing that tells the automatic methods apart.
 
 use super::{InputSource, Session};
 use crate::core::{Direction, Initiator, Mode, Time};
@@ -12,10 +13,108 @@ pub const HIGHLIGHT: Duration = Duration::from_secs(1);
 /// A direction whose mapping changed recently, and who changed it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Highlight {
-    pub initiator: Initiator,
+    pub by: ChangedBy,
     /// When the change happened; the highlight fades out 1 s later.
     pub at: Time,
 }
+
+impl Highlight {
+    /// Who changed the direction, when the view names them (the experimenter's does).
+    pub fn initiator(&self) -> Option<Initiator> {
+        match self.by {
+            ChangedBy::Initiator(i) => Some(i),
+            ChangedBy::Automatic => None,
+        }
+    }
+}
+
+/// Who changed a direction's mapping, as far as a screen tells.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChangedBy {
+    /// The experimenter's view names who it was.
+    Initiator(Initiator),
+    /// An automatic method, whichever it was (the LLM, its second choice, the heuristic,
+    /// memory): the participant's view, blind to the method.
+    Automatic,
+}
+
+impl From<Initiator> for ChangedBy {
+    fn from(initiator: Initiator) -> ChangedBy {
+        ChangedBy::Initiator(initiator)
+    }
+}
+
+impl ChangedBy {
+    /// What the participant may know of it: that they made the change, or that it was made
+    /// for them.
+    pub fn for_participant(self) -> ChangedBy {
+        match self {
+            ChangedBy::Initiator(i) if i.is_user() => self,
+            _ => ChangedBy::Automatic,
+        }
+    }
+}
+
+/// A message for the status line, and what it is about: its kind decides whether the
+/// participant's screen shows it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Notice {
+    pub kind: NoticeKind,
+    /// What the experimenter reads, and the session log keeps.
+    pub text: String,
+}
+
+/// What a notice is about. The session sets it where it makes the notice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoticeKind {
+    /// The arm and the input devices: stops, the e-stop, devices connected or lost, a lost
+    /// link, faults, refusals. Every screen shows it.
+    Safety,
+    /// The task and the trial: what the gripper holds or let go, the task complete, the trial
+    /// ended, the layout reset. Every screen shows it.
+    Task,
+    /// A control the method does not use (X outside Grouped Mapping, the D-pad in it); the
+    /// text names the method, so the participant reads `participant` instead, which does not.
+    Control { participant: &'static str },
+    /// The method at work: its predictions, its rules, the LLM. The experimenter's screen only.
+    Method,
+    /// For the experimenter: answers to their keys, and what the session is told from outside
+    /// it (files, the session log, the LLM's set-up). The experimenter's screen only.
+    Experimenter,
+}
+
+impl Notice {
+    pub fn new(kind: NoticeKind, text: impl Into<String>) -> Notice {
+        Notice {
+            kind,
+            text: text.into(),
+        }
+    }
+
+    /// The notice as the participant reads it, blind to the method, or `None` when they do not
+    /// see it at all.
+    pub fn for_participant(&self) -> Option<Notice> {
+        match self.kind {
+            NoticeKind::Safety | NoticeKind::Task => Some(self.clone()),
+            NoticeKind::Control { participant } => Some(Notice::new(self.kind, participant)),
+            NoticeKind::Method | NoticeKind::Experimenter => None,
+        }
+    }
+}
+
+/// Who a view is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Audience {
+    /// Everything, as the session has it.
+    Experimenter,
+    /// The participant, blind to the method ([`View::for_participant`]): the rule panel and the
+    /// legend say no more than "hidden" and "changed automatically".
+    Participant,
+}
+
+/// What the participant's screen says in place of what it hides: the method's name, the rule
+/// panel.
+pub const HIDDEN: &str = "hidden";
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum LinkStatus {
@@ -41,6 +140,7 @@ pub enum MotionState {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct View {
+    pub audience: Audience,
     /// The session clock, for fading highlights.
     pub now: Time,
     /// Task title, e.g. "Water pouring".
@@ -48,7 +148,8 @@ pub struct View {
     /// Study layout index (0-based, shown as is).
     pub layout: usize,
     pub trial: Option<u32>,
-    /// Method name as the user chose it: "manual", "grouped", … .
+    /// Method name as the user chose it: "manual", "grouped", … ([`HIDDEN`] for the
+    /// participant).
     pub method: String,
     pub mode: Mode,
     /// Per direction, in `Direction::ALL` order.
@@ -78,7 +179,11 @@ pub struct View {
     /// The task's success condition holds.
     pub success: bool,
     /// A one-line message for the status bar (the last notable thing that happened).
-    pub message: Option<String>,
+    pub message: Option<Notice>,
+    /// The last notice the participant may read, as they read it
+    /// ([`Notice::for_participant`]): their view shows it in place of `message`, so a notice
+    /// they must not see leaves the one before it in view, as under any other method.
+    pub participant_message: Option<Notice>,
     /// The key-help overlay is open.
     pub help: bool,
     /// The LLM predictor's state, for methods that have one.
@@ -124,6 +229,7 @@ impl Session {
         let pending = Direction::ALL.map(|d| self.mode.get(d) != self.committed.get(d));
         let pose = self.arm.as_ref().map_or(self.setup.task.start, |a| a.pose);
         View {
+            audience: Audience::Experimenter,
             now: self.now,
             task: self.setup.task.title.clone(),
             layout: self.setup.layout,
@@ -157,6 +263,7 @@ impl Session {
             rules: self.switcher.panel_lines(),
             success: self.success,
             message: self.message.clone(),
+            participant_message: self.participant_message.clone(),
             help: false,
             faults: self
                 .arm
@@ -186,5 +293,151 @@ impl Session {
                 ..self.predictor.clone()
             }),
         }
+    }
+}
+
+impl View {
+    /// The blind view: what the participant's screen shows, with nothing that tells the
+    /// automatic methods (LAMS, Static LLM, Heuristic, memory) apart. The method's name, the
+    /// rule panel (rules, the heuristic's plan, memory's corrections) and the LLM predictor's
+    /// state are left out; every automatic change is highlighted alike; the status line keeps
+    /// the last notice the participant may read. Everything about the arm's safety and the
+    /// task stays. Grouped Mapping stays recognisable by its X button, as it must.
+    pub fn for_participant(&self) -> View {
+        View {
+            audience: Audience::Participant,
+            method: HIDDEN.to_owned(),
+            highlights: self.highlights.map(|h| {
+                h.map(|h| Highlight {
+                    by: h.by.for_participant(),
+                    ..h
+                })
+            }),
+            rules: Vec::new(),
+            message: self.participant_message.clone(),
+            predictor: None,
+            ..self.clone()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::task::Task;
+    use crate::session::methods::Manual;
+    use crate::session::{Event, Settings, Setup};
+
+    fn session() -> Session {
+        let task = Task::load("water-pouring", None).expect("built-in task");
+        let manual = Manual {
+            start: Mode::TRANSLATE,
+        };
+        Session::new(Setup::new(task, 0, Settings::default()), Box::new(manual)).expect("a session")
+    }
+
+    fn highlight(initiator: Initiator) -> Option<Highlight> {
+        Some(Highlight {
+            by: initiator.into(),
+            at: Time::ZERO,
+        })
+    }
+
+    #[test]
+    fn the_participant_sees_no_method_and_every_automatic_change_alike() {
+        let task_notice = Notice::new(NoticeKind::Task, "Holding the bottle cap");
+        let view = View {
+            method: "lams".into(),
+            highlights: [
+                highlight(Initiator::Llm),
+                highlight(Initiator::SecondChoice),
+                highlight(Initiator::Heuristic),
+                highlight(Initiator::Manual),
+            ],
+            rules: vec!["When holding the cap, map up to Move up.".into()],
+            message: Some(Notice::new(NoticeKind::Method, "Prediction failed")),
+            participant_message: Some(task_notice.clone()),
+            predictor: Some(PredictorView {
+                last_error: Some("connection refused".into()),
+                ..PredictorView::default()
+            }),
+            motion: MotionState::EStop,
+            faults: vec!["emergency stop".into()],
+            held: Some("bottle cap".into()),
+            switches: 4,
+            ..session().view()
+        };
+        let blind = view.for_participant();
+        assert_eq!(blind.audience, Audience::Participant);
+        assert_eq!(blind.method, HIDDEN);
+        assert_eq!(blind.rules, Vec::<String>::new());
+        assert_eq!(blind.predictor, None);
+        assert_eq!(blind.message, Some(task_notice));
+        assert_eq!(
+            blind.highlights.map(|h| h.map(|h| h.by)),
+            [
+                Some(ChangedBy::Automatic),
+                Some(ChangedBy::Automatic),
+                Some(ChangedBy::Automatic),
+                Some(Initiator::Manual.into()),
+            ]
+        );
+        // Safety and the task stay as they are.
+        assert_eq!(
+            (&blind.motion, &blind.faults, &blind.held, blind.switches),
+            (&view.motion, &view.faults, &view.held, view.switches)
+        );
+        assert_eq!(blind.mode, view.mode);
+        assert_eq!(blind.for_participant(), blind, "blind twice is blind once");
+    }
+
+    #[test]
+    fn a_notices_kind_decides_what_the_participant_reads_of_it() {
+        let notice = |kind| Notice::new(kind, "The D-pad is not used with grouped");
+        for kind in [NoticeKind::Safety, NoticeKind::Task] {
+            assert_eq!(notice(kind).for_participant(), Some(notice(kind)));
+        }
+        for kind in [NoticeKind::Method, NoticeKind::Experimenter] {
+            assert_eq!(notice(kind).for_participant(), None);
+        }
+        let control = NoticeKind::Control {
+            participant: "The D-pad is not used",
+        };
+        assert_eq!(
+            notice(control).for_participant(),
+            Some(Notice::new(control, "The D-pad is not used"))
+        );
+    }
+
+    #[test]
+    fn a_notice_the_participant_may_not_read_leaves_the_last_one_they_may() {
+        let mut s = session();
+        s.handle(Event::Start);
+        s.handle(Event::EStop);
+        let stop = s.view().message.expect("the stop is told");
+        assert_eq!(stop.kind, NoticeKind::Safety);
+        assert_eq!(s.view().participant_message, Some(stop.clone()));
+        s.handle(Event::Notice("No LLM, the mode stays as you set it".into()));
+        let v = s.view();
+        assert_eq!(
+            v.message.map(|m| (m.kind, m.text)),
+            Some((
+                NoticeKind::Experimenter,
+                "No LLM, the mode stays as you set it".into()
+            ))
+        );
+        assert_eq!(v.participant_message, Some(stop));
+        // X in Manual: the method's name for the experimenter, none for the participant.
+        s.handle(Event::CycleGroup);
+        let v = s.view();
+        assert!(
+            v.message
+                .as_ref()
+                .expect("told")
+                .text
+                .contains("(method: manual)")
+        );
+        let shown = v.for_participant().message.expect("told").text;
+        assert!(!shown.contains("manual"), "{shown}");
     }
 }

@@ -75,8 +75,7 @@ impl Reaction {
     }
 }
 
-/// Said on the status line when `r` is pressed under a method without rules. It names no
-/// method, so the blind view stays blind.
+/// Said on the experimenter's status line when `r` is pressed under a method without rules.
 pub const NO_RULES_TO_EDIT: &str = "This method has no rules to edit";
 
 /// The app's state between keys.
@@ -107,7 +106,7 @@ impl App {
         self.help
     }
 
-    /// The method's name is hidden from the participant.
+    /// The screen is the participant's, blind to the method ([`View::for_participant`]).
     pub fn blind(&self) -> bool {
         self.blind
     }
@@ -175,6 +174,8 @@ impl App {
                 }))
             }
             KeyCommand::ResetLayout => Reaction::event(Event::Experimenter(Command::ResetLayout)),
+            // The editor, or the lack of rules to edit, would tell the participant the method.
+            KeyCommand::EditRules if self.blind => Reaction::default(),
             KeyCommand::EditRules => match session.editable_rules() {
                 Some(rules) => {
                     self.keys.release_all();
@@ -234,12 +235,14 @@ impl App {
                 self.editor_rules = rules;
             }
         }
-        let mut view = session.view();
+        let view = session.view();
+        // The participant must not know which method runs.
+        let mut view = if self.blind {
+            view.for_participant()
+        } else {
+            view
+        };
         view.help = self.help;
-        if self.blind {
-            // The participant must not know which method runs.
-            view.method = "hidden".into();
-        }
         crate::tui::render(&view, theme, frame);
         if let Some(editor) = &self.editor {
             editor.render(theme, frame, rule_editor::editor_area(frame.area()));

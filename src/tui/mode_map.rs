@@ -12,8 +12,8 @@ use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, BorderType, Paragraph};
 
-use crate::core::{Direction, Initiator};
-use crate::session::view::View;
+use crate::core::Direction;
+use crate::session::view::{ChangedBy, View};
 use crate::tui::theme::Theme;
 
 /// A highlight lasts this long after the change …
@@ -44,14 +44,14 @@ pub(crate) enum Fade {
 }
 
 /// Whether and how a direction's change highlight shows at `view.now`.
-pub(crate) fn highlight_state(view: &View, d: Direction) -> Option<(Initiator, Fade)> {
+pub(crate) fn highlight_state(view: &View, d: Direction) -> Option<(ChangedBy, Fade)> {
     let h = view.highlights[d.index()]?;
     // A change stamped after `now` (clocks from two sources) counts as just made.
     let age = view.now.checked_sub(h.at).unwrap_or_default();
     if age < FADE_FROM {
-        Some((h.initiator, Fade::Full))
+        Some((h.by, Fade::Full))
     } else if age < HIGHLIGHT {
-        Some((h.initiator, Fade::Fading))
+        Some((h.by, Fade::Fading))
     } else {
         None
     }

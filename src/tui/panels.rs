@@ -9,7 +9,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Paragraph};
 
 use crate::core::Initiator;
-use crate::session::view::View;
+use crate::session::view::{Audience, ChangedBy, HIDDEN, View};
 use crate::tui::layout::{ellipsize, take_top, wrap};
 use crate::tui::theme::Theme;
 
@@ -133,7 +133,7 @@ pub(super) fn render_sketch(view: &View, theme: &Theme, frame: &mut Frame, area:
         .chain([ey, -20.0, 60.0]);
     let (x0, x1) = xs.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
     let (y0, y1) = ys.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
-    let held = theme.highlight(crate::core::Initiator::Manual);
+    let held = theme.highlight(Initiator::Manual.into());
     let pointer = theme.accent().fg.unwrap_or_default();
     let canvas = Canvas::default()
         .block(panel(" Top view ", theme))
@@ -164,21 +164,27 @@ pub(super) fn render_sketch(view: &View, theme: &Theme, frame: &mut Frame, area:
     frame.render_widget(canvas, area);
 }
 
-pub(super) fn render_legend(theme: &Theme, frame: &mut Frame, area: Rect) {
+pub(super) fn render_legend(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
     let block = panel(" Legend ", theme);
     let inner = block.inner(area);
     frame.render_widget(block, area);
-    let sample = |who: Initiator, text: &'static str| {
+    let sample = |by: ChangedBy, text: &'static str| {
         Line::from(vec![
-            Span::styled(" ▲ ", theme.highlight(who)),
+            Span::styled(" ▲ ", theme.highlight(by)),
             Span::raw(" "),
             Span::raw(text),
         ])
     };
-    let lines = vec![
-        sample(Initiator::Llm, "changed by the LLM or heuristic"),
-        sample(Initiator::SecondChoice, "the LLM's second choice"),
-        sample(Initiator::Manual, "changed by you"),
+    let mut lines = match view.audience {
+        Audience::Experimenter => vec![
+            sample(Initiator::Llm.into(), "changed by the LLM or heuristic"),
+            sample(Initiator::SecondChoice.into(), "the LLM's second choice"),
+        ],
+        // The participant's highlights tell only who changed a direction: they or the method.
+        Audience::Participant => vec![sample(ChangedBy::Automatic, "changed automatically")],
+    };
+    lines.extend([
+        sample(Initiator::Manual.into(), "changed by you"),
         Line::from(vec![
             Span::styled("  •  ", theme.accent()),
             Span::raw("changed, counted at next move"),
@@ -187,7 +193,7 @@ pub(super) fn render_legend(theme: &Theme, frame: &mut Frame, area: Rect) {
             Span::styled(" ┏━┓ ", theme.accent()),
             Span::raw("stick pushed that way"),
         ]),
-    ];
+    ]);
     frame.render_widget(Paragraph::new(lines), inner);
 }
 
@@ -200,6 +206,11 @@ pub(super) fn render_rules(view: &View, theme: &Theme, frame: &mut Frame, area: 
     let block = panel(&title, theme);
     let inner = block.inner(area);
     frame.render_widget(block, area);
+    if view.audience == Audience::Participant {
+        // Whether there are rules, a plan or remembered corrections would tell the method.
+        frame.render_widget(Paragraph::new(Line::styled(HIDDEN, theme.muted())), inner);
+        return;
+    }
     if view.rules.is_empty() {
         frame.render_widget(
             Paragraph::new(Line::styled("No rules learned yet", theme.muted())),

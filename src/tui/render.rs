@@ -90,7 +90,7 @@ fn full(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
     let arm = take_top(&mut side, 6);
     render_arm(view, theme, frame, arm);
     if side.height >= 7 {
-        render_legend(theme, frame, side);
+        render_legend(view, theme, frame, side);
     }
 
     // A wide experimenter's terminal has room for a top-down sketch beside the rules.
@@ -159,7 +159,7 @@ fn render_message(view: &View, theme: &Theme, frame: &mut Frame, row: Rect) {
         frame.render_widget(
             Paragraph::new(Line::from(vec![
                 Span::styled("› ", theme.muted()),
-                Span::raw(message.as_str()),
+                Span::raw(message.text.as_str()),
             ])),
             row,
         );

@@ -178,7 +178,7 @@ impl SetupForm {
         for (i, f) in FIELDS.iter().enumerate() {
             let on = i == self.field;
             let style = if on {
-                theme.highlight(crate::core::Initiator::Llm)
+                theme.highlight(crate::core::Initiator::Llm.into())
             } else {
                 theme.base()
             };

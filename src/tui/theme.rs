@@ -11,6 +11,7 @@ use ratatui::style::{Color, Modifier, Style};
 use serde::Deserialize;
 
 use crate::core::{Initiator, LineCol};
+use crate::session::view::ChangedBy;
 use crate::store::assets::{self, Assets, Origin, ReadError};
 
 /// Built-in themes, name and TOML text; the first is the default.
@@ -47,7 +48,8 @@ pub struct Palette {
     pub accent: Color,
     /// Text drawn on a coloured fill (highlights, warning and error badges).
     pub on_highlight: Color,
-    /// A direction changed by an automatic method (LLM or heuristic).
+    /// A direction changed by an automatic method (LLM or heuristic); in the participant's
+    /// blind view, every automatic change.
     pub highlight_auto: Color,
     /// A direction changed to the LLM's second choice.
     pub highlight_second: Color,
@@ -310,23 +312,23 @@ impl Theme {
     }
 
     /// The fill of a direction whose mapping just changed, by who changed it.
-    pub fn highlight(&self, initiator: Initiator) -> Style {
+    pub fn highlight(&self, by: ChangedBy) -> Style {
         match &self.palette {
             Some(p) => Style::new()
                 .fg(p.on_highlight)
-                .bg(highlight_colour(p, initiator))
+                .bg(highlight_colour(p, by))
                 .add_modifier(Modifier::BOLD),
-            None => Style::new().add_modifier(Modifier::REVERSED | mono(initiator)),
+            None => Style::new().add_modifier(Modifier::REVERSED | mono(by)),
         }
     }
 
     /// The border of a direction whose highlight is fading out.
-    pub fn highlight_border(&self, initiator: Initiator) -> Style {
+    pub fn highlight_border(&self, by: ChangedBy) -> Style {
         match &self.palette {
             Some(p) => Style::new()
-                .fg(highlight_colour(p, initiator))
+                .fg(highlight_colour(p, by))
                 .add_modifier(Modifier::BOLD),
-            None => Style::new().add_modifier(Modifier::BOLD | mono(initiator)),
+            None => Style::new().add_modifier(Modifier::BOLD | mono(by)),
         }
     }
 }
@@ -339,20 +341,39 @@ impl Default for Theme {
     }
 }
 
-fn highlight_colour(p: &Palette, initiator: Initiator) -> Color {
-    match initiator {
-        Initiator::Llm | Initiator::Heuristic | Initiator::Memory => p.highlight_auto,
-        Initiator::SecondChoice => p.highlight_second,
-        Initiator::Manual | Initiator::Grouped => p.highlight_manual,
+/// The three looks a change can have: automatic, the LLM's second choice, the user's.
+#[derive(Clone, Copy)]
+enum Look {
+    Automatic,
+    SecondChoice,
+    User,
+}
+
+fn look(by: ChangedBy) -> Look {
+    match by {
+        ChangedBy::Automatic
+        | ChangedBy::Initiator(Initiator::Llm | Initiator::Heuristic | Initiator::Memory) => {
+            Look::Automatic
+        }
+        ChangedBy::Initiator(Initiator::SecondChoice) => Look::SecondChoice,
+        ChangedBy::Initiator(Initiator::Manual | Initiator::Grouped) => Look::User,
+    }
+}
+
+fn highlight_colour(p: &Palette, by: ChangedBy) -> Color {
+    match look(by) {
+        Look::Automatic => p.highlight_auto,
+        Look::SecondChoice => p.highlight_second,
+        Look::User => p.highlight_manual,
     }
 }
 
 /// Without colour, who changed a direction is told apart by a modifier of its own.
-fn mono(initiator: Initiator) -> Modifier {
-    match initiator {
-        Initiator::Llm | Initiator::Heuristic | Initiator::Memory => Modifier::empty(),
-        Initiator::SecondChoice => Modifier::UNDERLINED,
-        Initiator::Manual | Initiator::Grouped => Modifier::BOLD,
+fn mono(by: ChangedBy) -> Modifier {
+    match look(by) {
+        Look::Automatic => Modifier::empty(),
+        Look::SecondChoice => Modifier::UNDERLINED,
+        Look::User => Modifier::BOLD,
     }
 }
 
@@ -388,7 +409,7 @@ mod tests {
         let t = Theme::no_color();
         let styles: Vec<Style> = [Initiator::Llm, Initiator::SecondChoice, Initiator::Manual]
             .into_iter()
-            .map(|i| t.highlight(i))
+            .map(|i| t.highlight(i.into()))
             .collect();
         assert_ne!(styles[0], styles[1]);
         assert_ne!(styles[1], styles[2]);
@@ -396,6 +417,30 @@ mod tests {
         for s in styles {
             assert_eq!((s.fg, s.bg), (None, None));
             assert!(s.add_modifier.contains(Modifier::REVERSED));
+        }
+    }
+
+    #[test]
+    fn an_unnamed_automatic_change_looks_like_the_llms_in_every_theme() {
+        let mut themes: Vec<Theme> = Theme::builtin_names()
+            .iter()
+            .map(|name| Theme::load(name, None).expect(name))
+            .collect();
+        themes.push(Theme::no_color());
+        for t in themes {
+            let llm = ChangedBy::Initiator(Initiator::Llm);
+            assert_eq!(
+                t.highlight(ChangedBy::Automatic),
+                t.highlight(llm),
+                "{}",
+                t.name
+            );
+            assert_eq!(
+                t.highlight_border(ChangedBy::Automatic),
+                t.highlight_border(llm),
+                "{}",
+                t.name
+            );
         }
     }
 }

@@ -20,8 +20,10 @@ pub fn lams(home: &std::path::Path) -> std::process::Command {
 #[allow(dead_code)]
 pub fn water_view() -> lams::session::view::View {
     use lams::core::{Action, Mode};
-    use lams::session::view::{LinkStatus, MotionState, View};
+    use lams::session::view::{Audience, LinkStatus, MotionState, Notice, NoticeKind, View};
+    let grasped = Notice::new(NoticeKind::Task, "Grasped the bottle cap");
     View {
+        audience: Audience::Experimenter,
         now: std::time::Duration::from_secs(42),
         task: "Water pouring".to_owned(),
         layout: 0,
@@ -46,7 +48,8 @@ pub fn water_view() -> lams::session::view::View {
         inputs: vec!["keyboard".to_owned()],
         rules: vec![],
         success: false,
-        message: Some("Grasped the bottle cap".to_owned()),
+        message: Some(grasped.clone()),
+        participant_message: Some(grasped),
         help: false,
         predictor: None,
         faults: vec![],
@@ -68,4 +71,22 @@ pub fn screen_text(buffer: &ratatui::buffer::Buffer) -> String {
         out.push('\n');
     }
     out
+}
+
+/// Where `needle` first starts on the screen, as (column, row).
+#[allow(dead_code)]
+pub fn find(buffer: &ratatui::buffer::Buffer, needle: &str) -> Option<(u16, u16)> {
+    let area = buffer.area;
+    for y in area.top()..area.bottom() {
+        let row: Vec<&str> = (area.left()..area.right())
+            .map(|x| buffer[(x, y)].symbol())
+            .collect();
+        let joined = row.concat();
+        if let Some(byte) = joined.find(needle) {
+            // Columns are cells, not bytes.
+            let col = joined[..byte].chars().count() as u16;
+            return Some((area.left() + col, y));
+        }
+    }
+    None
 }
