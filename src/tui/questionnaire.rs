@@ -153,7 +153,7 @@ impl QuestionnaireForm {
                 for (i, l) in choices(&self.labels, q).iter().enumerate() {
                     let on = i == self.selected[self.page];
                     let (mark, style) = if on {
-                        ("▶ ", theme.highlight(crate::core::Initiator::Llm))
+                        ("▶ ", theme.highlight(crate::core::Initiator::Llm.into()))
                     } else {
                         ("  ", theme.base())
                     };
