@@ -137,30 +137,45 @@ pub fn questionnaire(study: &Study, next: &Next, task_title: &str, theme: &Theme
     let mut form = QuestionnaireForm::new(task_title, labels.clone());
     let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
     let _guard = TerminalGuard { enhanced: false };
+    // The participant may answer with the gamepad: D-pad up/down to choose, left to go back,
+    // Start to confirm.
+    #[cfg_attr(not(feature = "gamepad"), allow(unused_mut, unused_variables))]
+    let (pad_tx, mut pad_rx) = tokio::sync::mpsc::unbounded_channel::<Input>();
+    #[cfg(feature = "gamepad")]
+    let _pad = spawn_pad(pad_tx);
+    #[cfg(not(feature = "gamepad"))]
+    drop(pad_tx);
     loop {
         terminal.draw(|f| {
             f.render_widget(ratatui::widgets::Block::new().style(theme.base()), f.area());
             form.render(theme, f, f.area())
         })?;
-        let TermEvent::Key(key) = crossterm::event::read()? else {
-            continue;
-        };
-        if key.kind != KeyEventKind::Press {
-            continue;
-        }
-        if key.modifiers.contains(KeyModifiers::CONTROL) && key.code == KeyCode::Char('c') {
-            return Ok(false);
-        }
-        let typing = form.current().is_none();
-        let input = match key.code {
-            KeyCode::Up => Input::Up,
-            KeyCode::Down => Input::Down,
-            KeyCode::Enter => Input::Confirm,
-            KeyCode::Left if !typing => Input::Back,
-            KeyCode::Backspace if typing => Input::Delete,
-            KeyCode::Backspace | KeyCode::Esc => Input::Back,
-            KeyCode::Char(c) if typing => Input::Char(c),
-            _ => continue,
+        let input = if let Ok(input) = pad_rx.try_recv() {
+            input
+        } else {
+            if !crossterm::event::poll(PERIOD)? {
+                continue;
+            }
+            let TermEvent::Key(key) = crossterm::event::read()? else {
+                continue;
+            };
+            if key.kind != KeyEventKind::Press {
+                continue;
+            }
+            if key.modifiers.contains(KeyModifiers::CONTROL) && key.code == KeyCode::Char('c') {
+                return Ok(false);
+            }
+            let typing = form.current().is_none();
+            match key.code {
+                KeyCode::Up => Input::Up,
+                KeyCode::Down => Input::Down,
+                KeyCode::Enter => Input::Confirm,
+                KeyCode::Left if !typing => Input::Back,
+                KeyCode::Backspace if typing => Input::Delete,
+                KeyCode::Backspace | KeyCode::Esc => Input::Back,
+                KeyCode::Char(c) if typing => Input::Char(c),
+                _ => continue,
+            }
         };
         match form.input(input) {
             Step::Nothing => {}
@@ -182,4 +197,32 @@ pub fn questionnaire(study: &Study, next: &Next, task_title: &str, theme: &Theme
             }
         }
     }
+}
+
+/// Forwards the gamepad's D-pad and Start as questionnaire input until the receiver goes.
+#[cfg(feature = "gamepad")]
+fn spawn_pad(tx: tokio::sync::mpsc::UnboundedSender<Input>) -> Option<std::thread::JoinHandle<()>> {
+    use super::gamepad::{self, PadEvent};
+    use crate::core::Direction;
+    let (pad_tx, mut pad_rx) = tokio::sync::mpsc::unbounded_channel();
+    let pad = gamepad::spawn(pad_tx).ok()?;
+    let forward = std::thread::Builder::new()
+        .name("lams-questionnaire-pad".into())
+        .spawn(move || {
+            while let Some(ev) = pad_rx.blocking_recv() {
+                let input = match ev {
+                    PadEvent::DPad(Direction::Up) => Input::Up,
+                    PadEvent::DPad(Direction::Down) => Input::Down,
+                    PadEvent::DPad(Direction::Left) => Input::Back,
+                    PadEvent::ReleaseStop => Input::Confirm,
+                    _ => continue,
+                };
+                if tx.send(input).is_err() {
+                    break;
+                }
+            }
+        })
+        .ok();
+    drop(pad);
+    forward
 }

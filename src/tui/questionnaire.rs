@@ -17,7 +17,7 @@ pub enum Input {
     Up,
     /// The next choice (↓, the D-pad's down).
     Down,
-    /// Choose (Enter, the gamepad's A).
+    /// Choose (Enter, the gamepad's Start).
     Confirm,
     /// Back to the previous question (Backspace with an empty comment, the D-pad's left).
     Back,
@@ -164,7 +164,7 @@ impl QuestionnaireForm {
                 }
                 lines.push(Line::raw(""));
                 lines.push(Line::styled(
-                    " ↑↓ choose  Enter (A) confirm  ← back",
+                    " ↑↓ choose  Enter (Start) confirm  ← back",
                     theme.muted(),
                 ));
             }
@@ -180,7 +180,7 @@ impl QuestionnaireForm {
                     Span::styled(format!("{}▏", self.comment), theme.base()),
                 ]));
                 lines.push(Line::raw(""));
-                lines.push(Line::styled(" Enter (A) finish", theme.muted()));
+                lines.push(Line::styled(" Enter (Start) finish", theme.muted()));
             }
         }
         let block = Block::bordered()
