@@ -196,3 +196,175 @@ fn rules_edited_by_the_experimenter_are_in_the_next_prompt_and_saved() {
         last.system
     );
 }
+
+/// Answers the task-start request with a mode whose Down closes the gripper; every later one
+/// puts 0.6 on Close gripper and 0.4 on Move down, so right after the user closed the gripper
+/// the second choice, Move down, is taken.
+struct AfterGrasp {
+    latency: Duration,
+    calls: usize,
+}
+
+impl Responder for AfterGrasp {
+    fn predict(&mut self, _prompt: &Prompt) -> (Duration, Result<Prediction, LlmFailure>) {
+        let mut p = if self.calls == 0 {
+            let mut m = Mode::TRANSLATE;
+            m.set(Direction::Down, Some(Action::CloseGripper));
+            Prediction::certain(&m)
+        } else {
+            let mut p = Prediction::default();
+            p.distributions[Direction::Down.index()] = Some(vec![
+                (Action::MoveBackward, 0.0),
+                (Action::MoveDown, 0.4),
+                (Action::PitchDown, 0.0),
+                (Action::CloseGripper, 0.6),
+            ]);
+            p
+        };
+        self.calls += 1;
+        p.latency = self.latency;
+        (self.latency, Ok(p))
+    }
+    fn write_rules(&mut self, _prompt: &Prompt) -> (Duration, Result<String, LlmFailure>) {
+        (self.latency, Ok("1. A rule.".into()))
+    }
+}
+
+/// LAMS on the simulated arm, which starts with the gripper open around the bottle cap
+/// (layout 0); the task-start answer (Down: Close gripper) has come.
+fn rig_at_the_cap(latency: u64) -> Lockstep {
+    let config = Config::default();
+    let mut task = Task::load("water-pouring", None).unwrap();
+    let scene = task.scene(0).unwrap();
+    let cap = scene
+        .objects()
+        .iter()
+        .find(|o| o.name == "bottle cap")
+        .unwrap()
+        .pose;
+    task.start.0.translation = cap.0.translation;
+    let setup = Setup {
+        trial: Some(1),
+        ..Setup::new(task, 0, &config)
+    };
+    let method = methods::method(Method::Lams, &MethodSetup::default()).unwrap();
+    let mut rig = Lockstep::simulated(setup, method, &config)
+        .unwrap()
+        .with_responder(Box::new(AfterGrasp {
+            latency: ms(latency),
+            calls: 0,
+        }));
+    rig.send(Event::Start);
+    rig.advance(ms(latency + 100));
+    assert_eq!(
+        rig.session.mode().get(Direction::Down),
+        Some(Action::CloseGripper)
+    );
+    rig
+}
+
+/// Closes the gripper on the cap with the stick held down — the grasp comes while the gripper
+/// is still closing — then lets go.
+fn close_on_the_cap(rig: &mut Lockstep) {
+    let down = Stick::new(0.0, -1.0);
+    assert!(rig.hold_until(PAD, down, ms(3000), |s| s.scene().held().is_some()));
+    rig.hold(PAD, down, ms(600));
+    assert!(rig.session.is_moving(), "the grasp came while moving");
+    rig.hold(PAD, Stick::NEUTRAL, ms(20));
+}
+
+fn triggers(rig: &Lockstep) -> Vec<lams::session::Trigger> {
+    rig.logs
+        .iter()
+        .filter_map(|r| match r {
+            LogRecord::Trigger { trigger, .. } => Some(trigger.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_grasp_while_closing_the_gripper_and_the_rest_after_it_ask_for_one_mode() {
+    use lams::session::Trigger;
+    let mut rig = rig_at_the_cap(800);
+    let before = mode_requests(&rig).len();
+    close_on_the_cap(&mut rig);
+    rig.hold(PAD, Stick::NEUTRAL, ms(3000));
+    assert_eq!(
+        mode_requests(&rig).len(),
+        before + 1,
+        "one call for the grasp and the rest after it; triggers: {:?}",
+        triggers(&rig)
+    );
+    assert_eq!(
+        triggers(&rig)[1..],
+        [Trigger::Grasp {
+            object: "bottle cap".into()
+        }]
+    );
+    // Its answer came: the second choice, as the user had just closed the gripper.
+    assert_eq!(
+        rig.session.mode().get(Direction::Down),
+        Some(Action::MoveDown)
+    );
+    // A new movement, and its pause asks again as usual.
+    rig.hold(PAD, Stick::new(-1.0, 0.0), ms(500));
+    rig.hold(PAD, Stick::NEUTRAL, ms(2500));
+    assert_eq!(mode_requests(&rig).len(), before + 2);
+    assert_eq!(triggers(&rig).last(), Some(&Trigger::Pause));
+}
+
+#[test]
+fn the_second_choice_made_at_a_grasp_is_not_overwritten_by_the_pause() {
+    // A fast answer: in by the time the stick is let go.
+    let mut rig = rig_at_the_cap(50);
+    close_on_the_cap(&mut rig);
+    rig.hold(PAD, Stick::NEUTRAL, ms(3000));
+    assert_eq!(
+        rig.session.mode().get(Direction::Down),
+        Some(Action::MoveDown)
+    );
+    let down_changes: Vec<Initiator> = rig
+        .logs
+        .iter()
+        .filter_map(|r| match r {
+            LogRecord::ModeChange {
+                directions,
+                initiator,
+                ..
+            } if directions.contains(&Direction::Down) => Some(*initiator),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(down_changes, [Initiator::Llm, Initiator::SecondChoice]);
+}
+
+#[test]
+fn a_grasp_marked_at_rest_takes_the_place_of_that_rests_pause() {
+    use lams::session::{Command, Trigger};
+    let mut rig = rig(true, 800);
+    let before = mode_requests(&rig).len();
+    move_and_release(&mut rig);
+    rig.hold(PAD, Stick::NEUTRAL, ms(100));
+    rig.send(Event::Experimenter(Command::MarkGrasp));
+    rig.hold(PAD, Stick::NEUTRAL, ms(3000));
+    assert_eq!(
+        mode_requests(&rig).len(),
+        before + 1,
+        "triggers: {:?}",
+        triggers(&rig)
+    );
+    assert!(matches!(triggers(&rig).last(), Some(Trigger::Grasp { .. })));
+    assert!(
+        up_switched_at(&rig).is_some(),
+        "the grasp's answer was applied"
+    );
+    // Later in the same rest, a release is a trigger of its own.
+    rig.send(Event::Experimenter(Command::MarkRelease));
+    rig.hold(PAD, Stick::NEUTRAL, ms(1000));
+    assert_eq!(mode_requests(&rig).len(), before + 2);
+    assert!(matches!(
+        triggers(&rig).last(),
+        Some(Trigger::Release { .. })
+    ));
+}

@@ -1,6 +1,8 @@
 //! Asking the method: the triggers (task start, the pause, grasp and release), the mode
 //! request in flight and its answer waiting for the pause mark, rule writing, and saving what
 //! the method learned. A late answer (for a state the user has left) is logged and dropped.
+//! Each trigger asks once: a rest that follows a grasp or release yields one prediction, not
+//! the grasp's and then the pause's.
 
 use super::methods::{Decision, Trigger};
 use super::record::{LogRecord, RequestKind, StateObject};
@@ -22,11 +24,21 @@ pub(super) struct PendingMode {
 }
 
 impl Session {
-    /// After a movement, the stick at rest for the pause time asks the method for a mode. With
-    /// prefetch the stick at rest freezes the state, so the method is asked right after a short
-    /// settle and its answer waits for the pause mark.
-    pub(super) fn pause_trigger(&mut self, fx: &mut Vec<Effect>) {
-        if self.moving || self.adjusting {
+    /// The triggers of the stick at rest, on every tick. A grasp or release that came during the
+    /// movement is asked first, in place of the pause. Otherwise, after a movement, the stick at
+    /// rest for the pause time asks the method for a mode. With prefetch the stick at rest
+    /// freezes the state, so the method is asked right after a short settle and its answer
+    /// waits for the pause mark.
+    pub(super) fn rest_triggers(&mut self, fx: &mut Vec<Effect>) {
+        if self.moving {
+            return;
+        }
+        if let Some(trigger) = self.rest_trigger.take() {
+            self.neutral_since = None;
+            self.trigger(trigger, fx);
+            return;
+        }
+        if self.adjusting {
             return;
         }
         let Some(since) = self.neutral_since else {
@@ -47,6 +59,22 @@ impl Session {
 
     pub(super) fn trigger(&mut self, trigger: Trigger, fx: &mut Vec<Effect>) {
         self.trigger_at(trigger, self.now, fx);
+    }
+
+    /// A grasp or a release asks the method once, as the published code does. At rest it asks
+    /// at once and takes the place of that rest's pause trigger. While moving (the gripper
+    /// closes under a held stick) it waits for the stick to come to rest and takes the place of
+    /// the pause after this movement. Asked mid-motion, an LLM's answer would wait for the rest
+    /// anyway, and a method that switches at once (the heuristic) would change the mode under
+    /// the user's held stick.
+    pub(super) fn kinematic_trigger(&mut self, trigger: Trigger, fx: &mut Vec<Effect>) {
+        if self.moving {
+            // A release after a grasp in the same movement: the latest event is the state.
+            self.rest_trigger = Some(trigger);
+            return;
+        }
+        self.neutral_since = None;
+        self.trigger(trigger, fx);
     }
 
     /// Asks the method at `trigger`; whatever it decides takes effect no earlier than

@@ -70,6 +70,9 @@ pub struct Session {
     rearm: bool,
     /// When the stick returned to neutral after a movement, until the pause trigger fires.
     neutral_since: Option<Time>,
+    /// A grasp or release that came while moving: asked when the stick comes to rest, in place
+    /// of that rest's pause trigger.
+    rest_trigger: Option<Trigger>,
     /// D-pad presses since the last movement: the user is adjusting by hand.
     adjusting: bool,
     dpad_last: [Option<Time>; 4],
@@ -117,6 +120,7 @@ impl Session {
             estop: false,
             rearm: false,
             neutral_since: None,
+            rest_trigger: None,
             adjusting: false,
             dpad_last: [None; 4],
             last_executed: [None; 4],
@@ -224,7 +228,7 @@ impl Session {
         self.now = self.now.max(t);
         self.watch(fx);
         self.drive(fx, true);
-        self.pause_trigger(fx);
+        self.rest_triggers(fx);
         self.apply_due(fx);
         if had_highlight || self.highlighted() {
             fx.push(Effect::Redraw);
@@ -273,7 +277,7 @@ impl Session {
                     object: object.clone(),
                 }));
                 self.notice(&format!("Holding the {object}"), fx);
-                self.trigger(Trigger::Grasp { object }, fx);
+                self.kinematic_trigger(Trigger::Grasp { object }, fx);
             }
             SceneEvent::Released { object, dropped } => {
                 fx.push(Effect::Log(LogRecord::Release {
@@ -283,7 +287,7 @@ impl Session {
                 }));
                 let what = if dropped { "Dropped" } else { "Released" };
                 self.notice(&format!("{what} the {object}"), fx);
-                self.trigger(Trigger::Release { object, dropped }, fx);
+                self.kinematic_trigger(Trigger::Release { object, dropped }, fx);
             }
         }
     }
