@@ -156,7 +156,17 @@ fn grasping_the_cap_on_the_simulated_arm_switches_to_the_lifting_mode() {
         rig.session.mode().get(Direction::Down),
         Some(Action::CloseGripper)
     );
-    rig.hold(s, Stick::new(0.0, -1.0), ms(1200));
+    assert!(rig.hold_until(s, Stick::new(0.0, -1.0), ms(1200), |ss| {
+        ss.scene().held().is_some()
+    }));
+    // The grasp comes while the stick still closes the gripper: the mode under the held stick
+    // stays as it is (Down would otherwise move the arm down) until the stick is let go.
+    rig.hold(s, Stick::new(0.0, -1.0), ms(400));
+    assert!(rig.session.is_moving());
+    assert_eq!(
+        rig.session.mode().get(Direction::Down),
+        Some(Action::CloseGripper)
+    );
     rig.hold(s, Stick::NEUTRAL, ms(100));
     assert_eq!(
         rig.session.scene().held().map(|o| o.name.as_str()),
