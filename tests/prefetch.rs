@@ -43,19 +43,25 @@ fn rig(prefetch: bool, latency: u64) -> Lockstep {
     let mut config = Config::default();
     config.control.prefetch = prefetch;
     let task = Task::load("water-pouring", None).unwrap();
+    let slow = Slow {
+        latency: ms(latency),
+        calls: 0,
+    };
+    started(task, &config, Box::new(slow), latency)
+}
+
+/// LAMS on `task`, layout 0, answered by `responder` in `latency`; started, and its task-start
+/// answer come and gone.
+fn started(task: Task, config: &Config, responder: Box<dyn Responder>, latency: u64) -> Lockstep {
     let setup = Setup {
         trial: Some(1),
-        ..Setup::new(task, 0, &config)
+        ..Setup::new(task, 0, config)
     };
     let method = methods::method(Method::Lams, &MethodSetup::default()).unwrap();
-    let mut rig = Lockstep::simulated(setup, method, &config)
+    let mut rig = Lockstep::simulated(setup, method, config)
         .unwrap()
-        .with_responder(Box::new(Slow {
-            latency: ms(latency),
-            calls: 0,
-        }));
+        .with_responder(responder);
     rig.send(Event::Start);
-    // Let the task-start answer come and go.
     rig.advance(ms(latency + 100));
     rig
 }
@@ -243,19 +249,11 @@ fn rig_at_the_cap(latency: u64) -> Lockstep {
         .unwrap()
         .pose;
     task.start.0.translation = cap.0.translation;
-    let setup = Setup {
-        trial: Some(1),
-        ..Setup::new(task, 0, &config)
+    let answers = AfterGrasp {
+        latency: ms(latency),
+        calls: 0,
     };
-    let method = methods::method(Method::Lams, &MethodSetup::default()).unwrap();
-    let mut rig = Lockstep::simulated(setup, method, &config)
-        .unwrap()
-        .with_responder(Box::new(AfterGrasp {
-            latency: ms(latency),
-            calls: 0,
-        }));
-    rig.send(Event::Start);
-    rig.advance(ms(latency + 100));
+    let rig = started(task, &config, Box::new(answers), latency);
     assert_eq!(
         rig.session.mode().get(Direction::Down),
         Some(Action::CloseGripper)
