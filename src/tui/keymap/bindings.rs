@@ -180,7 +180,7 @@ pub const BINDINGS: &[Binding] = &[
     row(
         MAIN,
         &[(Key::Letter('b'), KeyCommand::ToggleBlind)],
-        "blind view: hide the method's name",
+        "blind view: hide which method runs",
         "blind view",
     ),
     row(
