@@ -39,6 +39,66 @@ const FIRST_HOLD: Duration = Duration::from_millis(550);
 const REPEAT_HOLD: Duration = Duration::from_millis(150);
 const PERIOD: Duration = Duration::from_millis(20);
 
+/// The hold-to-run key for homing: held from a press until the repeats that should follow it
+/// stop (or a release), and the arm driven toward the start only while it is held.
+#[derive(Debug, Default)]
+pub struct HomeKey {
+    held_until: Option<Time>,
+    moving: bool,
+}
+
+impl HomeKey {
+    /// A press, repeat or release of the key at `now`.
+    pub fn key(&mut self, kind: KeyEventKind, now: Time) {
+        self.held_until = match kind {
+            KeyEventKind::Release => None,
+            _ if self.held_until.is_some_and(|t| t > now) => Some(now + REPEAT_HOLD),
+            _ => Some(now + FIRST_HOLD),
+        };
+    }
+
+    /// Lets go at once (Space, or leaving the screen).
+    pub fn release(&mut self) {
+        self.held_until = None;
+    }
+
+    /// One control period: polls the arm, sends the homing twist while the key is held and
+    /// the arm is not there yet, else a zero twist and Stop once after moving. Returns the line
+    /// the screen shows about the arm.
+    pub fn step(&mut self, h: &mut HomeArm<'_>, now: Time) -> String {
+        let state = match h.arm.poll(now) {
+            Ok(state) => state,
+            Err(e) => {
+                self.moving = false;
+                return format!("no arm: {e}");
+            }
+        };
+        let arrived = h
+            .homing
+            .arrived(&state.pose, state.gripper, &h.target, h.gripper);
+        if self.held_until.is_some_and(|t| t > now) && !arrived {
+            let twist = h
+                .homing
+                .twist(&state.pose, state.gripper, &h.target, h.gripper);
+            let _ = h.arm.send(&ArmCommand::Move(twist));
+            self.moving = true;
+        } else if self.moving {
+            let _ = h.arm.send(&ArmCommand::Move(crate::core::Twist::ZERO));
+            let _ = h.arm.send(&ArmCommand::Stop);
+            self.moving = false;
+        }
+        if arrived {
+            "at the start pose".into()
+        } else {
+            format!(
+                "{:.1} cm and {:.0}° from the start pose: hold h to bring it there",
+                state.pose.distance_cm(&h.target),
+                state.pose.angle_to_deg(&h.target)
+            )
+        }
+    }
+}
+
 /// Shows the study screen until the experimenter chooses; holding `h` drives `home` toward
 /// the start pose meanwhile (only while held, under the arm's safety layer).
 pub fn choose(
@@ -49,40 +109,10 @@ pub fn choose(
     let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
     let _guard = TerminalGuard { enhanced: false };
     let t0 = Instant::now();
-    let mut held_until: Option<Time> = None;
-    let mut moving = false;
+    let mut key_h = HomeKey::default();
     loop {
-        let now = t0.elapsed();
         if let Some(h) = home.as_mut() {
-            match h.arm.poll(now) {
-                Ok(state) => {
-                    let arrived =
-                        h.homing
-                            .arrived(&state.pose, state.gripper, &h.target, h.gripper);
-                    screen.arm = if arrived {
-                        "at the start pose".into()
-                    } else {
-                        format!(
-                            "{:.1} cm and {:.0}° from the start pose: hold h to bring it there",
-                            state.pose.distance_cm(&h.target),
-                            state.pose.angle_to_deg(&h.target)
-                        )
-                    };
-                    let want = held_until.is_some_and(|t| t > now) && !arrived;
-                    if want {
-                        let twist =
-                            h.homing
-                                .twist(&state.pose, state.gripper, &h.target, h.gripper);
-                        let _ = h.arm.send(&ArmCommand::Move(twist));
-                        moving = true;
-                    } else if moving {
-                        let _ = h.arm.send(&ArmCommand::Move(crate::core::Twist::ZERO));
-                        let _ = h.arm.send(&ArmCommand::Stop);
-                        moving = false;
-                    }
-                }
-                Err(e) => screen.arm = format!("no arm: {e}"),
-            }
+            screen.arm = key_h.step(h, t0.elapsed());
         }
         terminal.draw(|f| screen.render(theme, f))?;
         if !crossterm::event::poll(PERIOD)? {
@@ -93,11 +123,7 @@ pub fn choose(
         };
         let now = t0.elapsed();
         if key.code == KeyCode::Char('h') && !screen.typing() {
-            held_until = match key.kind {
-                KeyEventKind::Release => None,
-                _ if held_until.is_some_and(|t| t > now) => Some(now + REPEAT_HOLD),
-                _ => Some(now + FIRST_HOLD),
-            };
+            key_h.key(key.kind, now);
             continue;
         }
         if key.kind != KeyEventKind::Press {
@@ -110,7 +136,7 @@ pub fn choose(
         };
         // Space stops a homing arm at once, as everywhere in lams (but in a typed reason).
         if key.code == KeyCode::Char(' ') && !screen.typing() {
-            held_until = None;
+            key_h.release();
             stop_home(&mut home);
             continue;
         }
@@ -225,4 +251,74 @@ fn spawn_pad(tx: tokio::sync::mpsc::UnboundedSender<Input>) -> Option<std::threa
         .ok();
     drop(pad);
     forward
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::safety::{Safe, SafetyConfig};
+    use crate::arm::sim::{SimArm, SimConfig};
+
+    fn ms(v: u64) -> Time {
+        Duration::from_millis(v)
+    }
+
+    #[test]
+    fn the_arm_moves_home_only_while_h_is_held_and_stops_when_let_go() {
+        let target = Pose::from_kinova([30.0, 10.0, 30.0, 180.0, 0.0, 90.0]);
+        let away = Pose::from_kinova([40.0, 10.0, 30.0, 180.0, 0.0, 90.0]);
+        let mut arm = Safe::new(
+            SimArm::new(SimConfig::default(), away, 0.0),
+            SafetyConfig::default(),
+        )
+        .unwrap();
+        let mut home = HomeArm {
+            arm: &mut arm,
+            target,
+            gripper: 0.0,
+            homing: Homing::default(),
+        };
+        let mut k = HomeKey::default();
+        let at = |home: &mut HomeArm<'_>, t: u64| home.arm.poll(ms(t)).unwrap().pose;
+        // Not held: nothing moves.
+        for t in (0..400).step_by(20) {
+            k.step(&mut home, ms(t));
+        }
+        assert!(at(&mut home, 400).distance_cm(&away) < 1e-9);
+        // Held with key repeats for 2 s: it moves toward the start.
+        k.key(KeyEventKind::Press, ms(400));
+        for t in (400..2400).step_by(20) {
+            if t % 60 == 0 && t > 900 {
+                k.key(KeyEventKind::Repeat, ms(t));
+            }
+            k.step(&mut home, ms(t));
+        }
+        let moved = at(&mut home, 2400);
+        assert!(
+            moved.distance_cm(&target) < away.distance_cm(&target) - 3.0,
+            "{moved:?}"
+        );
+        // The repeats stop: the hold ends within REPEAT_HOLD and the arm stays where it is.
+        for t in (2400..3000).step_by(20) {
+            k.step(&mut home, ms(t));
+        }
+        let still = at(&mut home, 3000);
+        for t in (3000..4000).step_by(20) {
+            k.step(&mut home, ms(t));
+        }
+        assert!(
+            at(&mut home, 4000).distance_cm(&still) < 1e-6,
+            "no motion after the key"
+        );
+        // Held long enough, it arrives and stops by itself.
+        k.key(KeyEventKind::Press, ms(4000));
+        let mut line = String::new();
+        for t in (4000..30000).step_by(20) {
+            k.key(KeyEventKind::Repeat, ms(t));
+            line = k.step(&mut home, ms(t));
+        }
+        assert_eq!(line, "at the start pose");
+        let end = at(&mut home, 30000);
+        assert!(end.distance_cm(&target) <= 0.5);
+    }
 }
