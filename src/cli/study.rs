@@ -171,7 +171,7 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
     let mut blind = !a.not_blind;
     loop {
         let study = Study::new(&a.participant, schedule.clone(), &log_dir);
-        let next = study.next();
+        let (status, next) = study.state();
         if let Next::Questionnaire { task, .. } = &next {
             let title = tasks
                 .iter()
@@ -182,7 +182,7 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
             }
             continue;
         }
-        let mut screen = StudyScreen::new(schedule.clone(), study.status(), blind);
+        let mut screen = StudyScreen::new(schedule.clone(), status, blind);
         // A real arm is brought back to the next trial's start by hand (hold h); the simulated
         // one starts every trial there.
         let mut arm_config = config.clone();

@@ -36,6 +36,7 @@ pub use stats::{PairTest, Wilcoxon, erfc, holm, pairwise_tests, wilcoxon};
 pub use table::{StudyTable, Summary, render_csv, render_markdown, render_trials_csv};
 
 use crate::core::questionnaire::Questionnaire;
+use crate::session::record::LogMarks;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -244,30 +245,17 @@ enum LogKind {
 
 /// Classifies a file by its first line and its study marks.
 fn log_kind(text: &str) -> LogKind {
-    let event = |line: &str| {
-        serde_json::from_str::<serde_json::Value>(line)
-            .ok()
-            .and_then(|v| v["event"].as_str().map(str::to_string))
-    };
-    if text
+    let first = text
         .lines()
         .next()
-        .and_then(event)
-        .is_some_and(|e| e == "questionnaire-start")
-    {
+        .and_then(|l| serde_json::from_str::<serde_json::Value>(l).ok());
+    if first.is_some_and(|v| v["event"] == "questionnaire-start") {
         return LogKind::Questionnaire;
     }
-    // The marks are whole lines the study runner appends; a cheap test first.
-    let marked = |mark: &str| {
-        text.contains(mark)
-            && text
-                .lines()
-                .filter(|l| l.contains(mark))
-                .any(|l| event(l).is_some_and(|e| mark.contains(e.as_str())))
-    };
-    if marked("\"trial-skipped\"") {
+    let marks = LogMarks::of(text);
+    if marks.skipped.is_some() {
         LogKind::Skipped
-    } else if marked("\"trial-repeated\"") {
+    } else if marks.repeated {
         LogKind::Repeated
     } else {
         LogKind::Trial

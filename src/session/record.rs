@@ -248,6 +248,58 @@ pub fn read_header<M: DeserializeOwned>(line: &str) -> Result<LogStart<M>, Heade
     serde_json::from_value(value).map_err(|e| HeaderError::Invalid(e.to_string()))
 }
 
+// The study's marks: whole lines the study runner appends to (or writes in) a session log.
+
+/// The line appended to a log whose trial is run again.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "event", rename = "trial-repeated")]
+pub struct TrialRepeated {
+    /// When the repeat was decided (RFC 3339, UTC).
+    pub at: String,
+    /// Why: "experimenter" (the trial failed) or "interrupted" (the study resumed after it).
+    pub reason: String,
+}
+
+/// The line of a skip record (after its `log-start`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "event", rename = "trial-skipped")]
+pub struct TrialSkipped {
+    pub at: String,
+    pub reason: String,
+}
+
+/// What the study's marks and the trial's end say about a log, from its text.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct LogMarks {
+    /// A `trial-end` other than by quitting lams (a trial quit half-way was not finished).
+    pub ended: bool,
+    /// A `trial-repeated` line: the trial was run again, this log does not count.
+    pub repeated: bool,
+    /// A `trial-skipped` line, with its reason: no trial in this log.
+    pub skipped: Option<String>,
+}
+
+impl LogMarks {
+    /// Reads the marks of a log's text; lines that do not parse are passed over.
+    pub fn of(text: &str) -> LogMarks {
+        let mut m = LogMarks::default();
+        for line in text.lines() {
+            // Cheap tests first: a log has thousands of lines and few marks.
+            if line.contains("\"trial-end\"") {
+                m.ended |= serde_json::from_str::<Value>(line)
+                    .is_ok_and(|v| v["event"] == "trial-end" && v["reason"] != "quit");
+            } else if line.contains("\"trial-repeated\"") {
+                m.repeated |= serde_json::from_str::<TrialRepeated>(line).is_ok();
+            } else if line.contains("\"trial-skipped\"")
+                && let Ok(s) = serde_json::from_str::<TrialSkipped>(line)
+            {
+                m.skipped = Some(s.reason);
+            }
+        }
+        m
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -359,5 +411,37 @@ mod tests {
                 "{line}"
             );
         }
+    }
+
+    #[test]
+    fn the_marks_are_one_json_line_each() {
+        let r = TrialRepeated {
+            at: "2026-12-16T07:00:00Z".into(),
+            reason: "interrupted".into(),
+        };
+        let line = serde_json::to_string(&r).unwrap();
+        assert_eq!(
+            line,
+            r#"{"event":"trial-repeated","at":"2026-12-16T07:00:00Z","reason":"interrupted"}"#
+        );
+        assert_eq!(serde_json::from_str::<TrialRepeated>(&line).unwrap(), r);
+    }
+
+    #[test]
+    fn marks_say_ended_repeated_and_skipped() {
+        let end = r#"{"event":"trial-end","at_ms":1,"switches":0,"success":true,"reason":"experimenter"}"#;
+        let quit =
+            r#"{"event":"trial-end","at_ms":1,"switches":0,"success":false,"reason":"quit"}"#;
+        let rep = r#"{"event":"trial-repeated","at":"x","reason":"interrupted"}"#;
+        let skip = r#"{"event":"trial-skipped","at":"x","reason":"arm fault"}"#;
+        assert_eq!(LogMarks::of(""), LogMarks::default());
+        assert!(LogMarks::of(end).ended);
+        assert!(
+            !LogMarks::of(quit).ended,
+            "quitting does not finish a trial"
+        );
+        let m = LogMarks::of(&format!("{end}\n{{torn\n{rep}"));
+        assert!(m.ended && m.repeated);
+        assert_eq!(LogMarks::of(skip).skipped.as_deref(), Some("arm fault"));
     }
 }

@@ -47,6 +47,11 @@ pub fn rfc3339(unix_secs: u64) -> String {
     )
 }
 
+/// Now, as RFC 3339 in UTC (whole seconds).
+pub fn now_rfc3339() -> String {
+    rfc3339(now_unix())
+}
+
 fn now_unix() -> u64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)

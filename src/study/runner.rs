@@ -6,14 +6,12 @@
 //!
 //! Driven by `lams study run` on a terminal, and by tests with simulated participants.
 
-use super::schedule::{
-    LoggedTrial, ScheduledTrial, TrialRepeated, TrialSkipped, TrialStatus, next, progress,
-};
+use super::schedule::{LoggedTrial, ScheduledTrial, TrialStatus, next, progress};
 use crate::core::questionnaire::{Label, Questionnaire, labels};
 use crate::session::methods::Method;
-use crate::session::record::{LogHeader, read_header};
+use crate::session::record::{LogHeader, LogMarks, TrialRepeated, TrialSkipped, read_header};
 use crate::store::questionnaire::QuestionnaireLog;
-use crate::store::session_log::{SessionLog, rfc3339};
+use crate::store::session_log::{SessionLog, now_rfc3339};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -56,60 +54,21 @@ pub struct Study {
     pub log_dir: PathBuf,
 }
 
-fn now_rfc3339() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    rfc3339(secs)
-}
-
-fn jsonl_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for entry in entries.flatten() {
-        let path = entry.path();
-        if path.is_dir() {
-            jsonl_files(&path, out);
-        } else if path.extension().is_some_and(|e| e == "jsonl") {
-            out.push(path);
-        }
-    }
-}
-
 /// What the schedule needs of one log file, or `None` if it is not a session log.
 fn logged_trial(path: &Path, text: &str) -> Option<LoggedTrial> {
     let start = read_header::<String>(text.lines().next()?).ok()?;
-    let mut t = LoggedTrial {
+    let marks = LogMarks::of(text);
+    Some(LoggedTrial {
         file: path.to_path_buf(),
         participant: start.header.participant,
         task: start.header.task,
         layout: start.header.layout,
         trial: start.header.trial,
         method: start.header.method,
-        ended: false,
-        skipped: None,
-        repeated: false,
-    };
-    for line in text.lines().skip(1) {
-        // Cheap tests first; only the study's own marks and the trial's end matter here.
-        // A trial ended by quitting lams was not finished: the study runs it again.
-        if line.contains("\"trial-end\"")
-            && serde_json::from_str::<serde_json::Value>(line)
-                .is_ok_and(|v| v["event"] == "trial-end" && v["reason"] != "quit")
-        {
-            t.ended = true;
-        } else if line.contains("\"trial-repeated\"")
-            && serde_json::from_str::<TrialRepeated>(line).is_ok()
-        {
-            t.repeated = true;
-        } else if line.contains("\"trial-skipped\"")
-            && let Ok(s) = serde_json::from_str::<TrialSkipped>(line)
-        {
-            t.skipped = Some(s.reason);
-        }
-    }
-    Some(t)
+        ended: marks.ended,
+        skipped: marks.skipped,
+        repeated: marks.repeated,
+    })
 }
 
 fn append_line(path: &Path, line: &str) -> Result<(), StudyError> {
@@ -149,39 +108,40 @@ impl Study {
             .join(crate::store::path_component(&self.participant))
     }
 
-    fn files(&self) -> Vec<(PathBuf, String)> {
-        let mut files = Vec::new();
-        jsonl_files(&self.folder(), &mut files);
-        files.sort();
-        files
-            .into_iter()
-            .filter_map(|f| {
-                let bytes = std::fs::read(&f).ok()?;
-                Some((f, String::from_utf8_lossy(&bytes).into_owned()))
-            })
-            .collect()
-    }
-
-    /// The participant's session logs.
-    pub fn logs(&self) -> Vec<LoggedTrial> {
-        self.files()
-            .iter()
-            .filter_map(|(f, text)| logged_trial(f, text))
-            .filter(|l| l.participant == self.participant)
-            .collect()
-    }
-
-    /// The participant's questionnaires (any state).
-    pub fn questionnaires(&self) -> Vec<Questionnaire> {
-        self.files()
-            .iter()
-            .filter_map(|(f, text)| Questionnaire::parse(f, text).ok())
-            .filter(|q| q.participant == self.participant)
-            .collect()
+    /// The participant's session logs and questionnaires, each file read once.
+    fn read(&self) -> (Vec<LoggedTrial>, Vec<Questionnaire>) {
+        let folder = self.folder();
+        // A participant who has not started yet has no folder.
+        let files = if folder.is_dir() {
+            crate::report::find_logs(&folder).map_or_else(|_| Vec::new(), |(files, _)| files)
+        } else {
+            Vec::new()
+        };
+        let mut logs = Vec::new();
+        let mut questionnaires = Vec::new();
+        for f in files {
+            let Ok(bytes) = std::fs::read(&f) else {
+                continue;
+            };
+            let text = String::from_utf8_lossy(&bytes);
+            if let Some(l) = logged_trial(&f, &text) {
+                logs.push(l);
+            } else if let Ok(q) = Questionnaire::parse(&f, &text) {
+                questionnaires.push(q);
+            }
+        }
+        logs.retain(|l| l.participant == self.participant);
+        questionnaires.retain(|q| q.participant == self.participant);
+        (logs, questionnaires)
     }
 
     pub fn status(&self) -> Vec<TrialStatus> {
-        progress(&self.schedule, &self.logs())
+        progress(&self.schedule, &self.read().0)
+    }
+
+    /// What comes next; see [`Study::state`].
+    pub fn next(&self) -> Next {
+        self.state().1
     }
 
     /// The methods of `task` in the order the participant first met them.
@@ -195,13 +155,14 @@ impl Study {
         labels(&order)
     }
 
-    /// What comes next: the first task whose trials are all settled and whose questionnaire is
-    /// not complete gets it before any later trial runs; else the first unsettled trial.
-    pub fn next(&self) -> Next {
-        let status = self.status();
+    /// Every trial's status and what comes next, from one read of the files: the first task
+    /// whose trials are all settled and whose questionnaire is not complete gets it before any
+    /// later trial runs; else the first unsettled trial.
+    pub fn state(&self) -> (Vec<TrialStatus>, Next) {
+        let (logs, questionnaires) = self.read();
+        let status = progress(&self.schedule, &logs);
         let upto = next(&status).unwrap_or(self.schedule.len());
-        let answered: Vec<String> = self
-            .questionnaires()
+        let answered: Vec<String> = questionnaires
             .into_iter()
             .filter(|q| q.complete)
             .map(|q| q.task)
@@ -221,13 +182,14 @@ impl Study {
                 .all(|(_, s)| s.is_settled());
             let before_next = self.schedule[..upto].iter().any(|t| t.task == task);
             if settled && before_next && !answered.iter().any(|a| a == task) {
-                return Next::Questionnaire {
+                let next = Next::Questionnaire {
                     task: task.to_string(),
                     labels: self.labels(task),
                 };
+                return (status, next);
             }
         }
-        match status.get(upto) {
+        let next = match status.get(upto) {
             None => Next::Complete,
             Some(s) => Next::Trial {
                 index: upto,
@@ -237,7 +199,8 @@ impl Study {
                     _ => None,
                 },
             },
-        }
+        };
+        (status, next)
     }
 
     /// Before running the trial of `next`: marks the log of an interrupted run repeated.

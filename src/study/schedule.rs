@@ -12,7 +12,7 @@
 
 use super::plan::PlanRow;
 use crate::session::methods::Method;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::path::PathBuf;
 
 /// One trial of the schedule.
@@ -189,24 +189,6 @@ pub fn next(status: &[TrialStatus]) -> Option<usize> {
     status.iter().position(|s| !s.is_settled())
 }
 
-/// The line appended to a log whose trial is run again.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(tag = "event", rename = "trial-repeated")]
-pub struct TrialRepeated {
-    /// When the repeat was decided (RFC 3339, UTC).
-    pub at: String,
-    /// Why: "experimenter" (the trial failed) or "interrupted" (the study resumed after it).
-    pub reason: String,
-}
-
-/// The line of a skip record (after its `log-start`).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(tag = "event", rename = "trial-skipped")]
-pub struct TrialSkipped {
-    pub at: String,
-    pub reason: String,
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -311,19 +293,5 @@ mod tests {
         logs[0].repeated = true;
         assert_eq!(progress(&s, &logs)[0], TrialStatus::Pending);
         assert_eq!(next(&progress(&s, &logs)), Some(0));
-    }
-
-    #[test]
-    fn the_marks_are_one_json_line_each() {
-        let r = TrialRepeated {
-            at: "2026-12-16T07:00:00Z".into(),
-            reason: "interrupted".into(),
-        };
-        let line = serde_json::to_string(&r).unwrap();
-        assert_eq!(
-            line,
-            r#"{"event":"trial-repeated","at":"2026-12-16T07:00:00Z","reason":"interrupted"}"#
-        );
-        assert_eq!(serde_json::from_str::<TrialRepeated>(&line).unwrap(), r);
     }
 }
