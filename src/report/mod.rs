@@ -265,6 +265,11 @@ fn log_kind(text: &str) -> LogKind {
 /// Every trial log under `dir`: what `read_logs` found.
 pub struct LogsRead {
     pub trials: Vec<TrialRecord>,
+    /// Each trial's rotation counts, by its file.
+    pub rotations: std::collections::HashMap<PathBuf, rotation::RotationCounts>,
+    /// The questionnaires found (each participant's latest per task; the others are warned
+    /// about).
+    pub questionnaires: Vec<Questionnaire>,
     /// Files skipped whole (not a log, unreadable, duplicate trial).
     pub skipped: usize,
     /// Logs of trials that were run again, not counted.
@@ -278,9 +283,13 @@ pub struct LogsRead {
 pub fn read_logs(dir: &Path) -> Result<LogsRead, ReportError> {
     let (files, mut warnings) = find_logs(dir)?;
     let mut trials: Vec<TrialRecord> = Vec::new();
+    let mut rotations = std::collections::HashMap::new();
+    let mut questionnaires = Vec::new();
     let mut skipped = 0;
     let mut repeated = 0;
     for file in files {
+        // Each file is read once: its kind, its trial, its rotation counts or its answers.
+        let mut counts = None;
         let parsed = std::fs::read(&file)
             .map_err(|source| ReportError::Read {
                 path: file.clone(),
@@ -289,12 +298,26 @@ pub fn read_logs(dir: &Path) -> Result<LogsRead, ReportError> {
             .and_then(|bytes| {
                 let text = String::from_utf8_lossy(&bytes);
                 match log_kind(&text) {
-                    LogKind::Trial => parse_log(&file, &text).map(Some),
+                    LogKind::Trial => {
+                        counts = Some(rotation::count_log(&text));
+                        parse_log(&file, &text).map(Some)
+                    }
                     LogKind::Repeated => {
                         repeated += 1;
                         Ok(None)
                     }
-                    LogKind::Skipped | LogKind::Questionnaire => Ok(None),
+                    LogKind::Questionnaire => {
+                        match Questionnaire::parse(&file, &text) {
+                            Ok(q) => questionnaires.push(q),
+                            Err(e) => warnings.push(LogWarning {
+                                file: file.clone(),
+                                line: None,
+                                message: format!("{e}; skipped"),
+                            }),
+                        }
+                        Ok(None)
+                    }
+                    LogKind::Skipped => Ok(None),
                 }
             });
         match parsed {
@@ -318,6 +341,9 @@ pub fn read_logs(dir: &Path) -> Result<LogsRead, ReportError> {
                     });
                     skipped += 1;
                 } else {
+                    if let Some(c) = counts {
+                        rotations.insert(file.clone(), c);
+                    }
                     trials.push(record);
                 }
             }
@@ -347,43 +373,16 @@ pub fn read_logs(dir: &Path) -> Result<LogsRead, ReportError> {
             }
         }
     }
+    let (questionnaires, mut older) = preferences::latest(questionnaires);
+    warnings.append(&mut older);
     Ok(LogsRead {
         trials,
+        rotations,
+        questionnaires,
         skipped,
         repeated,
         warnings,
     })
-}
-
-/// Every questionnaire under `dir` (each participant's latest per task counts); unreadable
-/// or malformed ones are warnings.
-pub fn read_questionnaires(
-    dir: &Path,
-) -> Result<(Vec<Questionnaire>, Vec<LogWarning>), ReportError> {
-    let (files, _) = find_logs(dir)?;
-    let mut found = Vec::new();
-    let mut warnings = Vec::new();
-    for file in files {
-        // Unreadable files are warned about by `read_logs`.
-        let Ok(bytes) = std::fs::read(&file) else {
-            continue;
-        };
-        let text = String::from_utf8_lossy(&bytes);
-        if !matches!(log_kind(&text), LogKind::Questionnaire) {
-            continue;
-        }
-        match Questionnaire::parse(&file, &text) {
-            Ok(q) => found.push(q),
-            Err(e) => warnings.push(LogWarning {
-                file,
-                line: None,
-                message: format!("{e}; skipped"),
-            }),
-        }
-    }
-    let (kept, mut older) = preferences::latest(found);
-    warnings.append(&mut older);
-    Ok((kept, warnings))
 }
 
 /// File names the report writes into its output folder.
@@ -414,12 +413,12 @@ pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSum
     }
     let LogsRead {
         trials,
+        rotations,
+        questionnaires,
         skipped,
         repeated,
-        mut warnings,
+        warnings,
     } = read_logs(logs)?;
-    let (questionnaires, mut q_warnings) = read_questionnaires(logs)?;
-    warnings.append(&mut q_warnings);
     if trials.is_empty() {
         return Err(ReportError::NoTrials {
             dir: logs.to_path_buf(),
@@ -451,11 +450,7 @@ pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSum
         markdown.push('\n');
         markdown.push_str(&stats::render_stats_markdown(tests));
     }
-    let rotations = rotation::aggregate(&trials, |t| {
-        std::fs::read(&t.file)
-            .ok()
-            .map(|b| rotation::count_log(&String::from_utf8_lossy(&b)))
-    });
+    let rotations = rotation::aggregate(&trials, |t| rotations.get(&t.file).copied());
     markdown.push('\n');
     markdown.push_str(&rotation::render_markdown(&rotations));
     let preferences = preferences::aggregate(&questionnaires);
