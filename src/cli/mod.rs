@@ -15,6 +15,7 @@ use crate::llm::{LlmClient, NoLlm};
 use crate::session::methods::{Method, MethodSetup};
 use crate::store::config::{self, Config};
 use crate::store::learning;
+use crate::tui::theme::Theme;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use color_eyre::eyre::{Result, eyre};
 use std::path::{Path, PathBuf};
@@ -92,6 +93,13 @@ pub struct CommonArgs {
     /// Participant id: learned rules are kept per participant and task.
     #[arg(long, default_value = "default")]
     pub participant: String,
+    #[command(flatten)]
+    pub llm: LlmArgs,
+}
+
+/// Which LLM server the LLM methods ask: what run, predict, shadow and study share.
+#[derive(Args, Clone, Default)]
+pub struct LlmArgs {
     /// `local`: the llama.cpp server that `scripts/local-llm.sh start` runs on loopback
     /// (port $LAMS_LOCAL_LLM_PORT, default 8080), with no API key.
     #[arg(long, value_enum, conflicts_with = "llm_url")]
@@ -104,6 +112,62 @@ pub struct CommonArgs {
     /// Model name (default: $LAMS_MODEL, else the config file, else gpt-4o).
     #[arg(long)]
     pub model: Option<String>,
+}
+
+impl LlmArgs {
+    /// The client these flags name, over the environment over `config` (see [`llm_client`]).
+    pub fn client(&self, config: &Config) -> std::result::Result<LlmClient, NoLlm> {
+        llm_client(
+            config,
+            self.llm,
+            self.llm_url.as_deref(),
+            self.model.as_deref(),
+        )
+    }
+}
+
+/// Which arm to drive: what run and study share.
+#[derive(Args, Clone, Default)]
+pub struct ArmArgs {
+    /// Arm backend (default: the config's `arm`, else the simulated Gen3).
+    #[arg(long, value_enum)]
+    pub arm: Option<ArmKind>,
+    /// The Kinova arm's address (with --arm kortex); the login comes from LAMS_ARM_USER and
+    /// LAMS_ARM_PASSWORD or the config's [kortex] section.
+    #[arg(long, value_name = "IP")]
+    pub arm_ip: Option<String>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ArmKind {
+    /// The simulated Gen3.
+    Sim,
+    /// A real Kinova Gen3 over the Kortex protocol.
+    Kortex,
+}
+
+impl ArmArgs {
+    /// `config` with these flags over its `arm` and `[kortex] ip`.
+    pub fn apply(&self, config: &mut Config) {
+        match self.arm {
+            Some(ArmKind::Sim) => config.arm = "sim".into(),
+            Some(ArmKind::Kortex) => config.arm = "kortex".into(),
+            None => {}
+        }
+        if let Some(ip) = &self.arm_ip {
+            config.kortex.ip = ip.clone();
+        }
+    }
+}
+
+/// The theme `--theme` names, else the config's, in monochrome under `NO_COLOR`.
+pub fn theme(flag: Option<&str>, config: &Config, config_dir: Option<&Path>) -> Result<Theme> {
+    let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
+    Ok(Theme::resolve(
+        flag.unwrap_or(&config.theme),
+        config_dir,
+        no_color,
+    )?)
 }
 
 /// A named LLM server.
@@ -189,12 +253,7 @@ pub fn resolve(args: &CommonArgs) -> Result<Resolved> {
         }),
         None => Default::default(),
     };
-    let llm = llm_client(
-        &config,
-        args.llm,
-        args.llm_url.as_deref(),
-        args.model.as_deref(),
-    );
+    let llm = args.llm.client(&config);
     if let Err(why) = &llm
         && method.uses_llm()
     {

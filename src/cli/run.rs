@@ -1,14 +1,13 @@
 //! `lams run` (the default): the terminal UI on the simulated or a real arm.
 
-use super::{CommonArgs, load_config, resolve};
+use super::{ArmArgs, CommonArgs, load_config, resolve};
 use crate::core::task::Task;
 use crate::runtime::{self, RunOptions};
 use crate::session::record::LogHeader;
 use crate::store::config;
 use crate::store::session_log::SessionLog;
 use crate::tui::setup_form::SetupForm;
-use crate::tui::theme::Theme;
-use clap::{Args, ValueEnum};
+use clap::Args;
 use color_eyre::eyre::{Result, WrapErr};
 use std::path::PathBuf;
 
@@ -22,13 +21,8 @@ pub struct RunArgs {
     /// Theme: default-dark, light, high-contrast, or a file name in <config dir>/themes/.
     #[arg(long)]
     pub theme: Option<String>,
-    /// Arm backend (default: the config's `arm`, else the simulated Gen3).
-    #[arg(long, value_enum)]
-    pub arm: Option<ArmKind>,
-    /// The Kinova arm's address (with --arm kortex); the login comes from LAMS_ARM_USER and
-    /// LAMS_ARM_PASSWORD or the config's [kortex] section.
-    #[arg(long, value_name = "IP")]
-    pub arm_ip: Option<String>,
+    #[command(flatten)]
+    pub arm: ArmArgs,
     /// Where session logs go (default: $XDG_DATA_HOME/lams/sessions); one JSONL file per trial.
     #[arg(long, value_name = "DIR")]
     pub log_dir: Option<PathBuf>,
@@ -38,14 +32,6 @@ pub struct RunArgs {
     /// Choose participant, task, layout, trial and method on screen first.
     #[arg(long)]
     pub setup: bool,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-pub enum ArmKind {
-    /// The simulated Gen3.
-    Sim,
-    /// A real Kinova Gen3 over the Kortex protocol.
-    Kortex,
 }
 
 pub fn run(mut args: RunArgs) -> Result<()> {
@@ -74,9 +60,7 @@ pub fn run(mut args: RunArgs) -> Result<()> {
             args.trial.unwrap_or(1),
             args.common.method.unwrap_or(config.method).name(),
         );
-        let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
-        let theme_name = args.theme.clone().unwrap_or_else(|| config.theme.clone());
-        let theme = Theme::resolve(&theme_name, config_dir.as_deref(), no_color)?;
+        let theme = super::theme(args.theme.as_deref(), &config, config_dir.as_deref())?;
         let Some(chosen) = runtime::choose(form, &theme)? else {
             return Ok(());
         };
@@ -87,18 +71,9 @@ pub fn run(mut args: RunArgs) -> Result<()> {
         args.trial = Some(chosen.trial);
     }
     let r = resolve(&args.common)?;
-    let theme_name = args.theme.unwrap_or_else(|| r.config.theme.clone());
-    let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
-    let theme = Theme::resolve(&theme_name, r.config_dir.as_deref(), no_color)?;
+    let theme = super::theme(args.theme.as_deref(), &r.config, r.config_dir.as_deref())?;
     let mut config = r.config;
-    match args.arm {
-        Some(ArmKind::Sim) => config.arm = "sim".into(),
-        Some(ArmKind::Kortex) => config.arm = "kortex".into(),
-        None => {}
-    }
-    if let Some(ip) = args.arm_ip {
-        config.kortex.ip = ip;
-    }
+    args.arm.apply(&mut config);
     let log_dir = args
         .log_dir
         .or_else(|| config::data_dir().map(|d| d.join("sessions")));

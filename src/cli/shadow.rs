@@ -1,6 +1,6 @@
 //! `lams shadow`: replay logged trials' prediction points through other methods.
 
-use super::{LlmPreset, llm_client, load_config};
+use super::{LlmArgs, load_config};
 use crate::core::prompt::Prompts;
 use crate::session::methods::{Method, MethodSetup};
 use crate::session::record::read_header;
@@ -24,13 +24,8 @@ pub struct ShadowArgs {
         default_value = "lams,static-llm,memory,manual"
     )]
     pub methods: Vec<Method>,
-    /// `local`: the llama.cpp server of `scripts/local-llm.sh` (as for run).
-    #[arg(long, value_enum, conflicts_with = "llm_url")]
-    pub llm: Option<LlmPreset>,
-    #[arg(long, value_name = "URL")]
-    pub llm_url: Option<String>,
-    #[arg(long)]
-    pub model: Option<String>,
+    #[command(flatten)]
+    pub llm: LlmArgs,
     #[arg(long, value_name = "PATH")]
     pub config: Option<PathBuf>,
 }
@@ -47,7 +42,9 @@ pub fn run(a: ShadowArgs) -> Result<()> {
         files
     };
     let mut llm: Box<dyn Responder> = if a.methods.iter().any(|m| m.uses_llm()) {
-        let client = llm_client(&config, a.llm, a.llm_url.as_deref(), a.model.as_deref())
+        let client = a
+            .llm
+            .client(&config)
             .map_err(|why| eyre!("no LLM for the LLM methods: {why}"))?;
         Box::new(Server::new(client)?)
     } else {

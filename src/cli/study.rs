@@ -1,8 +1,7 @@
 //! `lams study`: counterbalanced study plans, and a participant's whole study run from one
 //! command (`lams study run`).
 
-use super::run::ArmKind;
-use super::{CommonArgs, LlmPreset, load_config, resolve};
+use super::{ArmArgs, CommonArgs, LlmArgs, load_config, resolve};
 use crate::core::homing::Homing;
 use crate::core::task::Task;
 use crate::runtime::study::Choice;
@@ -85,19 +84,13 @@ pub struct StudyRunArgs {
     /// Theme, as for run.
     #[arg(long)]
     pub theme: Option<String>,
-    /// Arm backend (default: the config's `arm`, else the simulated Gen3).
-    #[arg(long, value_enum)]
-    pub arm: Option<ArmKind>,
-    #[arg(long, value_name = "IP")]
-    pub arm_ip: Option<String>,
+    #[command(flatten)]
+    pub arm: ArmArgs,
+    /// Config file (default: $XDG_CONFIG_HOME/lams/config.toml if it exists).
     #[arg(long, value_name = "PATH")]
     pub config: Option<PathBuf>,
-    #[arg(long, value_enum, conflicts_with = "llm_url")]
-    pub llm: Option<LlmPreset>,
-    #[arg(long, value_name = "URL")]
-    pub llm_url: Option<String>,
-    #[arg(long)]
-    pub model: Option<String>,
+    #[command(flatten)]
+    pub llm: LlmArgs,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -165,9 +158,7 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
         .ok_or_else(|| eyre!("no data folder for the logs (is HOME set?); give --log-dir"))?;
     let data_dir =
         config::data_dir().ok_or_else(|| eyre!("no data folder for learning (is HOME set?)"))?;
-    let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
-    let theme_name = a.theme.clone().unwrap_or_else(|| config.theme.clone());
-    let theme = Theme::resolve(&theme_name, config_dir.as_deref(), no_color)?;
+    let theme = super::theme(a.theme.as_deref(), &config, config_dir.as_deref())?;
     let mut blind = !a.not_blind;
     loop {
         let study = Study::new(&a.participant, schedule.clone(), &log_dir);
@@ -186,14 +177,7 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
         // A real arm is brought back to the next trial's start by hand (hold h); the simulated
         // one starts every trial there.
         let mut arm_config = config.clone();
-        match a.arm {
-            Some(ArmKind::Kortex) => arm_config.arm = "kortex".into(),
-            Some(ArmKind::Sim) => arm_config.arm = "sim".into(),
-            None => {}
-        }
-        if let Some(ip) = &a.arm_ip {
-            arm_config.kortex.ip = ip.clone();
-        }
+        a.arm.apply(&mut arm_config);
         let next_task = match &next {
             Next::Trial { trial, .. } => tasks.iter().find(|t| t.name == trial.task),
             _ => None,
@@ -275,9 +259,7 @@ fn run_trial(
         layout: Some(trial.layout),
         method: Some(trial.method),
         participant: trial.participant.clone(),
-        llm: a.llm,
-        llm_url: a.llm_url.clone(),
-        model: a.model.clone(),
+        llm: a.llm.clone(),
     };
     let mut r = resolve(&common)?;
     let learning_path =
@@ -288,14 +270,7 @@ fn run_trial(
         Default::default()
     });
     let mut config = r.config;
-    match a.arm {
-        Some(ArmKind::Sim) => config.arm = "sim".into(),
-        Some(ArmKind::Kortex) => config.arm = "kortex".into(),
-        None => {}
-    }
-    if let Some(ip) = &a.arm_ip {
-        config.kortex.ip = ip.clone();
-    }
+    a.arm.apply(&mut config);
     let log = study.create_log(trial)?;
     tracing::info!("study trial {}: {}", trial.number, log.path().display());
     runtime::run(RunOptions {
