@@ -227,7 +227,19 @@ pub struct Resolved {
     pub notices: Vec<String>,
 }
 
+/// Resolves `args`, with the learning kept where `lams run` keeps it: per participant and task.
 pub fn resolve(args: &CommonArgs) -> Result<Resolved> {
+    resolve_with(args, |data, task, _method| {
+        learning::path(data, &args.participant, &task.name)
+    })
+}
+
+/// Resolves `args`; `learning_path(data dir, task, method)` says where the method's learning is
+/// kept (a study keeps each method's apart).
+pub fn resolve_with(
+    args: &CommonArgs,
+    learning_path: impl FnOnce(&Path, &Task, Method) -> PathBuf,
+) -> Result<Resolved> {
     let (config, config_dir) = load_config(args.config.as_deref())?;
     let task_name = args.task.clone().unwrap_or_else(|| config.task.clone());
     let task = Task::load(&task_name, config_dir.as_deref())?;
@@ -243,8 +255,7 @@ pub fn resolve(args: &CommonArgs) -> Result<Resolved> {
     let method = args.method.unwrap_or(config.method);
     let prompts = Prompts::load(config_dir.as_deref())?;
     let mut notices = Vec::new();
-    let learning_path =
-        config::data_dir().map(|d| learning::path(&d, &args.participant, &task.name));
+    let learning_path = config::data_dir().map(|d| learning_path(&d, &task, method));
     let learning = match &learning_path {
         Some(p) => learning::load(p, &task.name).unwrap_or_else(|e| {
             tracing::error!("{e}");

@@ -1,13 +1,13 @@
 //! `lams study`: counterbalanced study plans, and a participant's whole study run from one
 //! command (`lams study run`).
 
-use super::{ArmArgs, CommonArgs, LlmArgs, load_config, resolve};
+use super::{ArmArgs, CommonArgs, LlmArgs, load_config, resolve_with};
 use crate::core::homing::Homing;
 use crate::core::task::Task;
 use crate::runtime::study::Choice;
 use crate::runtime::{self, RunOptions};
 use crate::session::Method;
-use crate::store::{config, learning};
+use crate::store::config;
 use crate::study::plan;
 use crate::study::runner::{Next, Study};
 use crate::study::schedule::{ScheduledTrial, StudyTask, schedule};
@@ -156,8 +156,10 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
         .clone()
         .or_else(|| config::data_dir().map(|d| d.join("sessions")))
         .ok_or_else(|| eyre!("no data folder for the logs (is HOME set?); give --log-dir"))?;
-    let data_dir =
-        config::data_dir().ok_or_else(|| eyre!("no data folder for learning (is HOME set?)"))?;
+    // What the methods learn must be kept between trials.
+    if config::data_dir().is_none() {
+        return Err(eyre!("no data folder for learning (is HOME set?)"));
+    }
     let theme = super::theme(a.theme.as_deref(), &config, config_dir.as_deref())?;
     let mut blind = !a.not_blind;
     loop {
@@ -230,7 +232,7 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
                     .iter()
                     .find(|t| t.name == trial.task)
                     .ok_or_else(|| eyre!("task {} is not loaded", trial.task))?;
-                let ending = run_trial(&a, &study, trial, task, &data_dir, &theme, blind)?;
+                let ending = run_trial(&a, &study, trial, task, &theme, blind)?;
                 if ending == runtime::Ending::Quit {
                     eprintln!(
                         "lams: study paused during trial {}; it runs again when the study resumes",
@@ -249,7 +251,6 @@ fn run_trial(
     study: &Study,
     trial: &ScheduledTrial,
     task: &Task,
-    data_dir: &std::path::Path,
     theme: &Theme,
     blind: bool,
 ) -> Result<runtime::Ending> {
@@ -261,14 +262,9 @@ fn run_trial(
         participant: trial.participant.clone(),
         llm: a.llm.clone(),
     };
-    let mut r = resolve(&common)?;
-    let learning_path =
-        Study::learning_path(data_dir, &trial.participant, &task.name, trial.method);
-    let mut notices = r.notices;
-    r.method_setup.learning = learning::load(&learning_path, &task.name).unwrap_or_else(|e| {
-        notices.push(e.to_string());
-        Default::default()
-    });
+    let r = resolve_with(&common, |data, task, method| {
+        Study::learning_path(data, &trial.participant, &task.name, method)
+    })?;
     let mut config = r.config;
     a.arm.apply(&mut config);
     let log = study.create_log(trial)?;
@@ -282,8 +278,8 @@ fn run_trial(
         theme: theme.clone(),
         method_setup: r.method_setup,
         llm: r.llm,
-        learning_path: Some(learning_path),
-        notices,
+        learning_path: r.learning_path,
+        notices: r.notices,
         session_log: Some(log),
         wait_start: true,
         blind,
