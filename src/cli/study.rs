@@ -201,7 +201,7 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
                 gripper: task.start_gripper,
                 homing: Homing::default(),
             });
-        let choice = runtime::study::choose(&mut screen, &theme, home)?;
+        let choice = runtime::study::choose(&mut screen, &theme, &config.keyboard, home)?;
         // The trial connects on its own.
         drop(real_arm);
         blind = screen.blind;

@@ -7,8 +7,10 @@ use super::TerminalGuard;
 use crate::arm::{ArmBackend, ArmCommand};
 use crate::core::homing::Homing;
 use crate::core::questionnaire::QuestionnaireRecord;
-use crate::core::{Pose, Time};
+use crate::core::{Direction, Pose, Time};
+use crate::store::config::Keyboard;
 use crate::study::runner::{Next, Study};
+use crate::tui::keyboard::KeyStick;
 use crate::tui::questionnaire::{Input, QuestionnaireForm, Step};
 use crate::tui::study_screen::{StudyChoice, StudyScreen};
 use crate::tui::theme::Theme;
@@ -33,33 +35,33 @@ pub struct HomeArm<'a> {
     pub homing: Homing,
 }
 
-/// A key held down as the terminal reports it: presses and repeats renew the hold, which ends
-/// when the repeats stop (or at a release, where the terminal reports releases).
-const FIRST_HOLD: Duration = Duration::from_millis(550);
-const REPEAT_HOLD: Duration = Duration::from_millis(150);
 const PERIOD: Duration = Duration::from_millis(20);
 
-/// The hold-to-run key for homing: held from a press until the repeats that should follow it
-/// stop (or a release), and the arm driven toward the start only while it is held.
-#[derive(Debug, Default)]
+/// The hold-to-run key for homing: held as the keyboard's stick keys are (from a press until
+/// the repeats that should follow it stop, or a release: `tui::keyboard::KeyStick`, with the
+/// config's `[keyboard]` timings), and the arm driven toward the start only while it is held.
+#[derive(Debug)]
 pub struct HomeKey {
-    held_until: Option<Time>,
+    held: KeyStick,
     moving: bool,
 }
 
 impl HomeKey {
+    pub fn new(keyboard: &Keyboard) -> HomeKey {
+        HomeKey {
+            held: KeyStick::new(keyboard),
+            moving: false,
+        }
+    }
+
     /// A press, repeat or release of the key at `now`.
     pub fn key(&mut self, kind: KeyEventKind, now: Time) {
-        self.held_until = match kind {
-            KeyEventKind::Release => None,
-            _ if self.held_until.is_some_and(|t| t > now) => Some(now + REPEAT_HOLD),
-            _ => Some(now + FIRST_HOLD),
-        };
+        self.held.key(Direction::Up, kind, now);
     }
 
     /// Lets go at once (Space, or leaving the screen).
     pub fn release(&mut self) {
-        self.held_until = None;
+        self.held.release_all();
     }
 
     /// One control period: polls the arm, sends the homing twist while the key is held and
@@ -76,7 +78,7 @@ impl HomeKey {
         let arrived = h
             .homing
             .arrived(&state.pose, state.gripper, &h.target, h.gripper);
-        if self.held_until.is_some_and(|t| t > now) && !arrived {
+        if !self.held.stick(now).is_neutral() && !arrived {
             let twist = h
                 .homing
                 .twist(&state.pose, state.gripper, &h.target, h.gripper);
@@ -104,12 +106,13 @@ impl HomeKey {
 pub fn choose(
     screen: &mut StudyScreen,
     theme: &Theme,
+    keyboard: &Keyboard,
     mut home: Option<HomeArm<'_>>,
 ) -> Result<Choice> {
     let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
     let _guard = TerminalGuard { enhanced: false };
     let t0 = Instant::now();
-    let mut key_h = HomeKey::default();
+    let mut key_h = HomeKey::new(keyboard);
     loop {
         if let Some(h) = home.as_mut() {
             screen.arm = key_h.step(h, t0.elapsed());
@@ -278,7 +281,7 @@ mod tests {
             gripper: 0.0,
             homing: Homing::default(),
         };
-        let mut k = HomeKey::default();
+        let mut k = HomeKey::new(&Keyboard::default());
         let at = |home: &mut HomeArm<'_>, t: u64| home.arm.poll(ms(t)).unwrap().pose;
         // Not held: nothing moves.
         for t in (0..400).step_by(20) {
@@ -298,7 +301,7 @@ mod tests {
             moved.distance_cm(&target) < away.distance_cm(&target) - 3.0,
             "{moved:?}"
         );
-        // The repeats stop: the hold ends within REPEAT_HOLD and the arm stays where it is.
+        // The repeats stop: the hold ends after the repeat hold and the arm stays where it is.
         for t in (2400..3000).step_by(20) {
             k.step(&mut home, ms(t));
         }
