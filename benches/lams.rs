@@ -46,7 +46,7 @@ fn grounding_and_prompt(c: &mut Criterion) {
     c.bench_function("grounding + prompt (water, 12 rules)", |b| {
         b.iter(|| {
             let state = GroundedState::new(black_box(&scene), black_box(&ee), 0.0, &g);
-            let text = state.text(&task.description, Style::Phrases);
+            let text = state.text(&task.description, Style::Phrases, &g);
             black_box(
                 prompts
                     .prediction(Style::Phrases, &g, &r, &[], &text)

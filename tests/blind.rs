@@ -124,7 +124,11 @@ fn learning_for(method: Method, task: &Task) -> Learning {
             );
             Learning {
                 examples: vec![Example {
-                    state: at_start.text(&task.description, Grounding::Phrases),
+                    state: at_start.text(
+                        &task.description,
+                        Grounding::Phrases,
+                        &GroundingConfig::default(),
+                    ),
                     grounded: Some(at_start),
                     corrections: vec![
                         (Direction::Up, Action::MoveUp),

@@ -419,7 +419,10 @@ async fn a_trial_is_logged_line_by_line_with_prompts_once() {
         method: Method::Lams,
     };
     let (folders, stem) = header.filing();
-    let log = SessionLog::create(dir.path(), folders, &stem, |t| header.start(t)).unwrap();
+    let log = SessionLog::create(dir.path(), folders, &stem, |t| {
+        header.start(t, &lams::session::record::LogSettings::default())
+    })
+    .unwrap();
     let path = log.path().to_path_buf();
     let task = Task::load("water-pouring", None).unwrap();
     let config = Config::default();

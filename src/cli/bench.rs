@@ -2,7 +2,6 @@
 //! virtual time.
 
 use super::{LlmPreset, llm_client, load_config};
-use crate::core::prompt::Prompts;
 use crate::core::task::Task;
 use crate::session::methods::{Method, MethodSetup};
 use clap::{Args, ValueEnum};
@@ -109,7 +108,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         }
     };
     std::fs::create_dir_all(&a.out)?;
-    let prompts = Prompts::load(config_dir.as_deref())?;
+    let prompts = super::prompts(&config, config_dir.as_deref())?;
     let opts = BenchOptions {
         tasks,
         methods: a.methods,

@@ -93,6 +93,10 @@ pub struct CommonArgs {
     /// Participant id: learned rules are kept per participant and task.
     #[arg(long, default_value = "default")]
     pub participant: String,
+    /// Settings profile under the config: `default` (lams' own), `paper` (the study system as
+    /// published), or a file in <config dir>/profiles/ (default: the config's `profile`).
+    #[arg(long, value_name = "NAME")]
+    pub profile: Option<String>,
     #[command(flatten)]
     pub llm: LlmArgs,
 }
@@ -240,7 +244,7 @@ pub fn resolve_with(
     args: &CommonArgs,
     learning_path: impl FnOnce(&Path, &Task, Method) -> PathBuf,
 ) -> Result<Resolved> {
-    let (config, config_dir) = load_config(args.config.as_deref())?;
+    let (config, config_dir) = load_config_with(args.config.as_deref(), args.profile.as_deref())?;
     let task_name = args.task.clone().unwrap_or_else(|| config.task.clone());
     let task = Task::load(&task_name, config_dir.as_deref())?;
     let layout = args.layout.unwrap_or(config.layout);
@@ -253,7 +257,7 @@ pub fn resolve_with(
         ));
     }
     let method = args.method.unwrap_or(config.method);
-    let prompts = Prompts::load(config_dir.as_deref())?;
+    let prompts = prompts(&config, config_dir.as_deref())?;
     let mut notices = Vec::new();
     let learning_path = config::data_dir().map(|d| learning_path(&d, &task, method));
     let learning = match &learning_path {
@@ -293,18 +297,32 @@ pub fn resolve_with(
 /// The config (from `path`, else the XDG config dir, else the defaults) and the folder it
 /// lives in, where tasks, themes and prompts may be overridden.
 pub fn load_config(path: Option<&Path>) -> Result<(Config, Option<PathBuf>)> {
-    let (config, found) = Config::load(path)?;
-    let dir = match &found {
-        Some(p) if path.is_some() => p.parent().map(Path::to_path_buf),
-        _ => config::config_dir(),
+    load_config_with(path, None)
+}
+
+/// [`load_config`] over the profile `profile` (`--profile`), else the file's, else `default`.
+pub fn load_config_with(
+    path: Option<&Path>,
+    profile: Option<&str>,
+) -> Result<(Config, Option<PathBuf>)> {
+    let dir = match path {
+        Some(p) => p.parent().map(Path::to_path_buf),
+        None => config::config_dir(),
     };
+    let (config, found) = Config::load_in(path, profile, dir.as_deref())?;
     tracing::info!(
-        "config: {}",
+        "config: {} (profile {})",
         found
             .as_deref()
-            .map_or("defaults".into(), |p| p.display().to_string())
+            .map_or("defaults".into(), |p| p.display().to_string()),
+        config.profile
     );
     Ok((config, dir))
+}
+
+/// The prompt templates `config` names, with the user's in `config_dir`.
+pub fn prompts(config: &Config, config_dir: Option<&Path>) -> Result<Prompts> {
+    Ok(Prompts::load(config_dir, &config.prompt_set)?)
 }
 
 /// Logs go to a file, never to the screen (the screen is the TUI).

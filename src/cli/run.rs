@@ -86,8 +86,10 @@ pub fn run(mut args: RunArgs) -> Result<()> {
     };
     let mut notices = r.notices;
     let (folders, stem) = header.filing();
-    let create =
-        |dir: &std::path::Path| SessionLog::create(dir, folders, &stem, |t| header.start(t));
+    let settings = config.log_settings();
+    let create = |dir: &std::path::Path| {
+        SessionLog::create(dir, folders, &stem, |t| header.start(t, &settings))
+    };
     let session_log = log_dir.and_then(|dir| match create(&dir) {
         Ok(log) => {
             tracing::info!("session log: {}", log.path().display());

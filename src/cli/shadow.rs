@@ -1,7 +1,6 @@
 //! `lams shadow`: replay logged trials' prediction points through other methods.
 
 use super::{LlmArgs, load_config};
-use crate::core::prompt::Prompts;
 use crate::session::methods::{Method, MethodSetup};
 use crate::session::record::read_header;
 use crate::study::bench::Server;
@@ -51,7 +50,7 @@ pub fn run(a: ShadowArgs) -> Result<()> {
         Box::new(NoLlm)
     };
     let setup = MethodSetup {
-        prompts: Prompts::load(config_dir.as_deref())?,
+        prompts: super::prompts(&config, config_dir.as_deref())?,
         lams: config.lams,
         ..MethodSetup::default()
     };

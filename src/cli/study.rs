@@ -1,7 +1,7 @@
 //! `lams study`: counterbalanced study plans, and a participant's whole study run from one
 //! command (`lams study run`).
 
-use super::{ArmArgs, CommonArgs, LlmArgs, load_config, resolve_with};
+use super::{ArmArgs, CommonArgs, LlmArgs, load_config_with, resolve_with};
 use crate::core::homing::Homing;
 use crate::core::task::Task;
 use crate::runtime::study::Choice;
@@ -89,6 +89,9 @@ pub struct StudyRunArgs {
     /// Config file (default: $XDG_CONFIG_HOME/lams/config.toml if it exists).
     #[arg(long, value_name = "PATH")]
     pub config: Option<PathBuf>,
+    /// Settings profile, as for run (`paper` runs the study system as published).
+    #[arg(long, value_name = "NAME")]
+    pub profile: Option<String>,
     #[command(flatten)]
     pub llm: LlmArgs,
 }
@@ -114,7 +117,7 @@ pub fn run(command: StudyCommand) -> Result<()> {
 
 /// `lams study run`: the loop of screens and trials, each step read back from the files.
 fn study_run(a: StudyRunArgs) -> Result<()> {
-    let (config, config_dir) = load_config(a.config.as_deref())?;
+    let (config, config_dir) = load_config_with(a.config.as_deref(), a.profile.as_deref())?;
     let rows: Vec<plan::PlanRow> = match &a.plan {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -163,7 +166,8 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
     let theme = super::theme(a.theme.as_deref(), &config, config_dir.as_deref())?;
     let mut blind = !a.not_blind;
     loop {
-        let study = Study::new(&a.participant, schedule.clone(), &log_dir);
+        let study = Study::new(&a.participant, schedule.clone(), &log_dir)
+            .with_settings(config.log_settings());
         let (status, next) = study.state();
         if let Next::Questionnaire { task, .. } = &next {
             let title = tasks
@@ -260,6 +264,7 @@ fn run_trial(
         layout: Some(trial.layout),
         method: Some(trial.method),
         participant: trial.participant.clone(),
+        profile: a.profile.clone(),
         llm: a.llm.clone(),
     };
     let r = resolve_with(&common, |data, task, method| {

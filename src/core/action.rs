@@ -100,6 +100,52 @@ const DOWN_GROUP: [Action; 4] = [
 const LEFT_GROUP: [Action; 3] = [Action::MoveLeft, Action::RollLeft, Action::YawLeft];
 const RIGHT_GROUP: [Action; 3] = [Action::MoveRight, Action::RollRight, Action::YawRight];
 
+/// Which rotation "Pitch up" names. The twist, the grounding's pitch phrase and the prompt's
+/// description of pitch all follow this one setting, so they cannot disagree.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+pub enum PitchConvention {
+    /// lams' reading: pitch up tips the gripper's tip towards its top (a negative rotation
+    /// about the tool's x axis).
+    #[default]
+    #[serde(rename = "tip-up")]
+    TipUp,
+    /// The published study's: pitch up is a positive rotation about the tool's x axis (Kortex
+    /// angular x), which increases theta_x as Kortex reports it; the tip turns towards the
+    /// gripper's bottom.
+    #[serde(rename = "theta-x")]
+    ThetaX,
+}
+
+impl PitchConvention {
+    /// The sign of the tool-x rotation that "Pitch up" commands.
+    pub fn pitch_up_sign(self) -> f64 {
+        match self {
+            PitchConvention::TipUp => -1.0,
+            PitchConvention::ThetaX => 1.0,
+        }
+    }
+
+    /// The setting's value as written in the config.
+    pub fn name(self) -> &'static str {
+        match self {
+            PitchConvention::TipUp => "tip-up",
+            PitchConvention::ThetaX => "theta-x",
+        }
+    }
+
+    /// How the prompt and the help describe Pitch up and Pitch down under this convention.
+    pub fn description(self) -> &'static str {
+        match self {
+            PitchConvention::TipUp => {
+                "Pitch up and Pitch down tip the gripper's tip towards its top or its bottom."
+            }
+            PitchConvention::ThetaX => {
+                "Pitch up and Pitch down turn the gripper about its own x axis: Pitch up increases theta_x and tips the gripper's tip towards its bottom, Pitch down decreases theta_x and tips it towards its top."
+            }
+        }
+    }
+}
+
 /// What an action does to the arm, as a unit command along one axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Motion {
@@ -187,6 +233,8 @@ impl Action {
         (b'A' + pos as u8) as char
     }
 
+    /// The motion under lams' default pitch convention ([`PitchConvention::TipUp`]); the arm
+    /// is driven through [`Action::motion_with`].
     pub fn motion(self) -> Motion {
         use Motion::*;
         match self {
@@ -228,6 +276,19 @@ impl Action {
             Action::RollRight => Angular { axis: 2, sign: 1.0 },
             Action::OpenGripper => Gripper { sign: 1.0 },
             Action::CloseGripper => Gripper { sign: -1.0 },
+        }
+    }
+
+    /// `motion`, with "Pitch up" as `pitch` names it.
+    pub fn motion_with(self, pitch: PitchConvention) -> Motion {
+        match (self, self.motion()) {
+            (Action::PitchUp | Action::PitchDown, Motion::Angular { axis, sign }) => {
+                Motion::Angular {
+                    axis,
+                    sign: sign * pitch.pitch_up_sign() * PitchConvention::TipUp.pitch_up_sign(),
+                }
+            }
+            (_, m) => m,
         }
     }
 

@@ -4,7 +4,7 @@
 //! `store::assets`) and handed in as text.
 
 use crate::core::action::{Action, Direction};
-use crate::core::grounding::{GroundingConfig, Style};
+use crate::core::grounding::{AngleRange, GroundingConfig, Style};
 pub use crate::core::learning::Example;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -12,8 +12,9 @@ use std::collections::BTreeMap;
 /// The extension of a template's file: `prompts/<name>.md`.
 pub const TEMPLATE_EXT: &str = "md";
 
-/// The templates, by name (the file name without `.md`).
-pub const TEMPLATES: [(&str, &str); 6] = [
+/// The templates of the default prompt set, by name (the file name without `.md`). Every
+/// prompt set has these names; one that leaves a template out uses this one.
+pub const TEMPLATES: [(&str, &str); 8] = [
     ("predict", include_str!("../../prompts/predict.md")),
     (
         "legend-phrases",
@@ -31,8 +32,56 @@ pub const TEMPLATES: [(&str, &str); 6] = [
         "examples-header",
         include_str!("../../prompts/examples-header.md"),
     ),
+    ("example", include_str!("../../prompts/example.md")),
+    ("state", include_str!("../../prompts/state.md")),
     ("rule-writer", include_str!("../../prompts/rule-writer.md")),
 ];
+
+/// The name of the prompt set in `prompts/`.
+pub const DEFAULT_SET: &str = "default";
+
+/// The built-in prompt sets besides the default: each a folder of templates under
+/// `profiles/<set>/`, replacing the default's of the same name.
+pub const BUILTIN_SETS: [(&str, &[(&str, &str)]); 1] = [(
+    "paper",
+    &[
+        ("predict", include_str!("../../profiles/paper/predict.md")),
+        (
+            "legend-phrases",
+            include_str!("../../profiles/paper/legend-phrases.md"),
+        ),
+        (
+            "legend-numbers",
+            include_str!("../../profiles/paper/legend-numbers.md"),
+        ),
+        (
+            "rules-header",
+            include_str!("../../profiles/paper/rules-header.md"),
+        ),
+        (
+            "examples-header",
+            include_str!("../../profiles/paper/examples-header.md"),
+        ),
+        ("example", include_str!("../../profiles/paper/example.md")),
+        ("state", include_str!("../../profiles/paper/state.md")),
+        (
+            "rule-writer",
+            include_str!("../../profiles/paper/rule-writer.md"),
+        ),
+    ],
+)];
+
+/// The built-in templates of prompt set `set` that differ from the default's, or `None` when
+/// no such set is built in.
+pub fn builtin_set(set: &str) -> Option<&'static [(&'static str, &'static str)]> {
+    if set == DEFAULT_SET {
+        return Some(&[]);
+    }
+    BUILTIN_SETS
+        .iter()
+        .find(|(name, _)| *name == set)
+        .map(|(_, t)| *t)
+}
 
 /// A chat prompt: the system part is the stable prefix (instructions, then rules), the user
 /// part the state, so servers' prompt caches can reuse the prefix.
@@ -79,6 +128,8 @@ pub enum PromptError {
     },
     #[error("prompt template {name}: a '{{{{' is not closed")]
     Unclosed { name: String },
+    #[error("unknown prompt set '{set}'; prompt sets: {known}")]
+    UnknownSet { set: String, known: String },
 }
 
 #[derive(Debug, Clone)]
@@ -112,20 +163,27 @@ impl Prompts {
     /// Renders every template with sample values, so a broken override is found early.
     pub fn check(&self) -> Result<(), PromptError> {
         let g = GroundingConfig::default();
+        let example = Example {
+            grounded: None,
+            state: "s".into(),
+            corrections: vec![],
+        };
         self.prediction(Style::Phrases, &g, &["a rule".into()], &[], "state")?;
         self.prediction(
             Style::Numbers,
             &g,
             &[],
-            &[Example {
-                grounded: None,
-                state: "s".into(),
-                corrections: vec![],
-            }],
+            std::slice::from_ref(&example),
             "state",
         )?;
-        self.rule_writing(&[], &[], 10)?;
+        self.rule_writing(&g, Some(&[]), std::slice::from_ref(&example), 10)?;
+        self.rule_writing(&g, None, &[example], 10)?;
         Ok(())
+    }
+
+    /// The text of template `name`, as this set has it.
+    pub fn template(&self, name: &str) -> Option<&str> {
+        self.templates.get(name).map(String::as_str)
     }
 
     fn fill(&self, name: &'static str, vars: &[(&str, &str)]) -> Result<String, PromptError> {
@@ -157,6 +215,7 @@ impl Prompts {
                 ("close_deg", &close_deg),
                 ("position_step_cm", &step_cm),
                 ("angle_step_deg", &step_deg),
+                ("angle_range", angle_range(grounding)),
             ],
         )?;
         let mut system = self.fill(
@@ -165,6 +224,8 @@ impl Prompts {
                 ("state_legend", legend.trim_end()),
                 ("groups", &groups_text()),
                 ("answer_example", &answer_example()),
+                ("answer_format", &answer_format()),
+                ("pitch", grounding.pitch.description()),
             ],
         )?;
         if !rules.is_empty() {
@@ -178,21 +239,30 @@ impl Prompts {
         }
         if !examples.is_empty() {
             system.push('\n');
-            system.push_str(
-                &self.fill("examples-header", &[("examples", &examples_text(examples))])?,
-            );
+            let text = self.examples_text(examples)?;
+            system.push_str(&self.fill("examples-header", &[("examples", &text)])?);
         }
+        let user = self.fill(
+            "state",
+            &[
+                ("state", state),
+                ("answer_format", &answer_format()),
+                ("answer_example", &answer_example()),
+            ],
+        )?;
         Ok(Prompt {
             system: system.trim_end().to_string() + "\n",
-            user: state.to_string(),
+            user,
         })
     }
 
-    /// The rule-writing prompt (`l_pre-rule`): the current rules and all examples, in the
-    /// order given (the caller shuffles).
+    /// The rule-writing prompt (`l_pre-rule`): the current rules (`None`: the writer is not
+    /// shown any, and its rules are added to the list) and the examples, in the order given
+    /// (the caller shuffles).
     pub fn rule_writing(
         &self,
-        rules: &[String],
+        grounding: &GroundingConfig,
+        rules: Option<&[String]>,
         examples: &[Example],
         max_rules: usize,
     ) -> Result<Prompt, PromptError> {
@@ -201,19 +271,51 @@ impl Prompts {
             &[
                 ("groups", &groups_text()),
                 ("max_rules", &max_rules.to_string()),
+                ("answer_format", &answer_format()),
+                ("angle_range", angle_range(grounding)),
+                ("pitch", grounding.pitch.description()),
             ],
         )?;
-        let mut user = String::from("Current rules:\n");
-        if rules.is_empty() {
-            user.push_str(crate::core::learning::NO_RULES_YET);
+        let mut user = String::new();
+        if let Some(rules) = rules {
+            user.push_str("Current rules:\n");
+            if rules.is_empty() {
+                user.push_str(crate::core::learning::NO_RULES_YET);
+                user.push('\n');
+            }
+            for (i, r) in rules.iter().enumerate() {
+                user.push_str(&format!("{}. {}\n", i + 1, r.trim()));
+            }
             user.push('\n');
         }
-        for (i, r) in rules.iter().enumerate() {
-            user.push_str(&format!("{}. {}\n", i + 1, r.trim()));
-        }
-        user.push_str("\nExamples:\n");
-        user.push_str(&examples_text(examples));
+        user.push_str("Examples:\n");
+        user.push_str(&self.examples_text(examples)?);
         Ok(Prompt { system, user })
+    }
+
+    /// The examples as the rule writer and Direct-Examples are shown them, each through the
+    /// `example` template, a blank line between two.
+    pub fn examples_text(&self, examples: &[Example]) -> Result<String, PromptError> {
+        let mut out = Vec::with_capacity(examples.len());
+        for (i, e) in examples.iter().enumerate() {
+            out.push(self.fill(
+                "example",
+                &[
+                    ("number", &(i + 1).to_string()),
+                    ("state", e.state.trim_end()),
+                    ("answer", &e.answer()),
+                ],
+            )?);
+        }
+        Ok(out.join("\n"))
+    }
+}
+
+/// The range the state writes the arm's angles in, in words.
+fn angle_range(grounding: &GroundingConfig) -> &'static str {
+    match grounding.angles {
+        AngleRange::Signed => "from -180 to 180",
+        AngleRange::Full => "from 0 to 360",
     }
 }
 
@@ -268,21 +370,21 @@ pub fn answer_example() -> String {
     format!("{{{}}}", parts.join(", "))
 }
 
-/// The examples as the rule writer and Direct-Examples are shown them.
-pub fn examples_text(examples: &[Example]) -> String {
-    examples
+/// The shape of an answer, for the prompts that state it: each group's letters and a stand-in
+/// for the action.
+pub fn answer_format() -> String {
+    let parts: Vec<String> = Direction::ALL
         .iter()
-        .enumerate()
-        .map(|(i, e)| {
+        .map(|d| {
+            let letters: Vec<String> = d.group().iter().map(|a| a.letter().to_string()).collect();
             format!(
-                "Example {}:\n{}\nCorrected: {}\n",
-                i + 1,
-                e.state.trim_end(),
-                e.answer()
+                "\"Group {n}\": \"{}: <the most likely action of group {n}>\"",
+                letters.join("/"),
+                n = d.group_number()
             )
         })
-        .collect::<Vec<_>>()
-        .join("\n")
+        .collect();
+    format!("{{{}}}", parts.join(", "))
 }
 
 /// Replaces each `{{name}}` with its value; any other placeholder is an error, which names the
@@ -317,6 +419,7 @@ fn fill(name: &str, template: &str, vars: &[(&str, &str)]) -> Result<String, Pro
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::core::action::PitchConvention;
 
     #[test]
     fn every_template_renders_without_leftover_placeholders() {
@@ -345,8 +448,13 @@ mod tests {
                 "Task: t\n",
             )
             .unwrap(),
-            p.rule_writing(&["Old rule.".into()], std::slice::from_ref(&ex), 12)
-                .unwrap(),
+            p.rule_writing(
+                &g,
+                Some(&["Old rule.".into()]),
+                std::slice::from_ref(&ex),
+                12,
+            )
+            .unwrap(),
         ] {
             for text in [&prompt.system, &prompt.user] {
                 assert!(!text.contains("{{") && !text.contains("}}"), "{text}");
@@ -382,7 +490,7 @@ mod tests {
             num.system
                 .contains("Corrected: {\"Group 1\": \"C: Pitch up\"}")
         );
-        let rw = p.rule_writing(&[], &[], 12).unwrap();
+        let rw = p.rule_writing(&g, Some(&[]), &[], 12).unwrap();
         assert!(rw.system.contains("at most 12 rules"));
         assert!(rw.user.contains("(none yet)"));
     }
@@ -434,6 +542,125 @@ mod tests {
         let p = Prompts::with_overrides([("nonsense", "{{x}}".into())]).unwrap();
         assert_eq!(p.templates.len(), TEMPLATES.len());
         assert!(!p.templates.contains_key("nonsense"));
+    }
+
+    /// The default set with a built-in set's templates over it.
+    fn set(name: &str) -> Prompts {
+        Prompts::with_overrides(
+            builtin_set(name)
+                .unwrap()
+                .iter()
+                .map(|(n, t)| (*n, t.to_string())),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn the_published_set_has_the_papers_sections_and_repeats_the_format_after_the_state() {
+        for (name, _) in BUILTIN_SETS {
+            set(name).check().unwrap();
+            for (template, _) in builtin_set(name).unwrap() {
+                assert!(
+                    TEMPLATES.iter().any(|(n, _)| n == template),
+                    "{name}/{template} is not a template's name"
+                );
+            }
+        }
+        let p = set("paper");
+        let g = GroundingConfig {
+            angles: AngleRange::Full,
+            ..GroundingConfig::default()
+        };
+        let pred = p
+            .prediction(Style::Phrases, &g, &["Rule one.".into()], &[], "STATE\n")
+            .unwrap();
+        let mut at = 0;
+        for section in [
+            "**Objective**",
+            "**Data Structures**",
+            "**Definition of Most Likely Actions**",
+            "**Output Requirements**",
+            "**Rules**",
+        ] {
+            let found = pred.system[at..]
+                .find(section)
+                .unwrap_or_else(|| panic!("{section} missing or out of order"));
+            at += found;
+        }
+        assert!(pred.system.contains("from 0 to 360"));
+        assert!(pred.system.contains(&answer_format()));
+        assert!(pred.system.contains("1. Rule one."));
+        // No phrase-to-action hints in the published legend.
+        assert!(!pred.system.contains("brings the gripper to it"));
+        let state_at = pred.user.find("STATE").unwrap();
+        let format_at = pred.user.rfind(&answer_format()).unwrap();
+        assert!(state_at < format_at, "the format follows the state");
+        // The default set keeps its hints and asks for the state alone.
+        let ours = Prompts::builtin()
+            .prediction(Style::Phrases, &g, &[], &[], "STATE\n")
+            .unwrap();
+        assert!(
+            ours.system
+                .contains("Move forward brings the gripper to it")
+        );
+        assert_eq!(ours.user, "STATE\n");
+        // Examples read "Most likely action(s)" in the published set.
+        let ex = Example {
+            grounded: None,
+            state: "S".into(),
+            corrections: vec![(Direction::Left, Action::YawLeft)],
+        };
+        assert_eq!(
+            p.examples_text(std::slice::from_ref(&ex)).unwrap(),
+            "Example 1:\nS\nMost likely action(s): {\"Group 3\": \"C: Yaw left\"}\n"
+        );
+        assert_eq!(
+            Prompts::builtin()
+                .examples_text(std::slice::from_ref(&ex))
+                .unwrap(),
+            "Example 1:\nS\nCorrected: {\"Group 3\": \"C: Yaw left\"}\n"
+        );
+    }
+
+    #[test]
+    fn the_appending_rule_writer_sees_the_examples_only() {
+        let g = GroundingConfig::default();
+        let ex = Example {
+            grounded: None,
+            state: "S".into(),
+            corrections: vec![(Direction::Up, Action::PitchUp)],
+        };
+        for p in [Prompts::builtin(), set("paper")] {
+            let revise = p
+                .rule_writing(&g, Some(&["Old.".into()]), std::slice::from_ref(&ex), 12)
+                .unwrap();
+            assert!(revise.user.starts_with("Current rules:\n1. Old.\n"));
+            let append = p
+                .rule_writing(&g, None, std::slice::from_ref(&ex), 12)
+                .unwrap();
+            assert!(
+                append.user.starts_with("Examples:\nExample 1:\nS\n"),
+                "{}",
+                append.user
+            );
+            assert!(!append.user.contains("Old.") && !append.user.contains("(none yet)"));
+        }
+        let paper = set("paper").rule_writing(&g, None, &[ex], 12).unwrap();
+        assert!(paper.system.contains("**Objective**"));
+        assert!(paper.system.contains("Group 1 (up): A: Move forward"));
+    }
+
+    #[test]
+    fn the_pitch_description_follows_the_convention() {
+        let p = Prompts::builtin();
+        for pitch in [PitchConvention::TipUp, PitchConvention::ThetaX] {
+            let g = GroundingConfig {
+                pitch,
+                ..GroundingConfig::default()
+            };
+            let pred = p.prediction(Style::Phrases, &g, &[], &[], "S").unwrap();
+            assert!(pred.system.contains(pitch.description()), "{pitch:?}");
+        }
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! From stick deflection to a robot velocity: deadzone, inversion, speeds, and the mode.
 
-use super::action::{Action, Direction, Mode, Motion};
+use super::action::{Action, Direction, Mode, Motion, PitchConvention};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -114,6 +114,10 @@ pub struct Speeds {
     pub roll: f64,
     /// `v_gr`, the gripper's speed command as a fraction of its full speed.
     pub gripper: f64,
+    /// Which rotation "Pitch up" commands: the config's one `pitch_up` setting, copied here
+    /// (and into the grounding) when the config is read, never set in `[speeds]`.
+    #[serde(skip)]
+    pub pitch: PitchConvention,
 }
 
 impl Default for Speeds {
@@ -123,6 +127,7 @@ impl Default for Speeds {
             rotation: 8.0,
             roll: 16.0,
             gripper: 1.0,
+            pitch: PitchConvention::default(),
         }
     }
 }
@@ -159,7 +164,7 @@ impl Twist {
     /// The command for one action at `magnitude` (0 to 1) of full speed.
     pub fn for_action(action: Action, magnitude: f64, speeds: &Speeds) -> Twist {
         let mut t = Twist::ZERO;
-        match action.motion() {
+        match action.motion_with(speeds.pitch) {
             Motion::Linear { axis, sign } => t.linear[axis] = sign * magnitude * speeds.translation,
             Motion::Angular { axis, sign } => {
                 let speed = if axis == 2 {

@@ -182,6 +182,33 @@ pub struct LogStart<M = Method> {
     /// When the log was created (RFC 3339, UTC).
     pub started: String,
     pub lams_version: String,
+    /// The settings profile and what differs from lams' defaults (logs from before profiles
+    /// read as `default` with nothing changed).
+    #[serde(flatten)]
+    pub settings: LogSettings,
+}
+
+/// The settings a trial ran under: the profile they stand on and every setting that differs
+/// from lams' defaults, by dotted key (`lams.grounding.format`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LogSettings {
+    #[serde(default = "default_profile")]
+    pub profile: String,
+    #[serde(default)]
+    pub settings: std::collections::BTreeMap<String, serde_json::Value>,
+}
+
+fn default_profile() -> String {
+    "default".into()
+}
+
+impl Default for LogSettings {
+    fn default() -> Self {
+        LogSettings {
+            profile: default_profile(),
+            settings: Default::default(),
+        }
+    }
 }
 
 impl LogHeader {
@@ -197,11 +224,13 @@ impl LogHeader {
         )
     }
 
-    /// The first line of this trial's log, started at `started` (RFC 3339) by this lams.
-    pub fn start(&self, started: String) -> LogStart {
+    /// The first line of this trial's log, started at `started` (RFC 3339) by this lams,
+    /// under `settings`.
+    pub fn start(&self, started: String, settings: &LogSettings) -> LogStart {
         LogStart {
             schema: SCHEMA,
             header: self.clone(),
+            settings: settings.clone(),
             started,
             lams_version: env!("CARGO_PKG_VERSION").to_string(),
         }
@@ -313,7 +342,7 @@ mod tests {
             trial: Some(2),
             method: Method::Lams,
         };
-        let start = header.start("2026-12-13T06:00:00Z".into());
+        let start = header.start("2026-12-13T06:00:00Z".into(), &LogSettings::default());
         let line = serde_json::to_string(&start).unwrap();
         assert!(
             line.starts_with(
@@ -321,7 +350,15 @@ mod tests {
             ),
             "{line}"
         );
+        assert!(
+            line.ends_with(r#","profile":"default","settings":{}}"#),
+            "{line}"
+        );
         assert_eq!(serde_json::from_str::<LogStart>(&line).unwrap(), start);
+        // A log from before profiles reads as the default profile with nothing changed.
+        let old = r#"{"event":"log-start","schema":1,"participant":"P03","task":"water-pouring","layout":1,"trial":2,"method":"lams","started":"2026-12-13T06:00:00Z","lams_version":"0.1.0"}"#;
+        let read: LogStart = serde_json::from_str(old).unwrap();
+        assert_eq!(read.settings, LogSettings::default());
         assert_eq!(
             header.filing(),
             (["P03", "water-pouring"], "lams-trial2".into())

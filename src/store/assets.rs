@@ -169,24 +169,65 @@ pub fn is_plain_name(name: &str) -> bool {
 }
 
 impl Prompts {
-    /// The built-in templates, each replaced by `<config_dir>/prompts/<name>.md` where that
-    /// file exists, and checked, so a broken override fails at start-up.
-    pub fn load(config_dir: Option<&Path>) -> Result<Prompts, PromptError> {
-        let mut overrides = Vec::new();
+    /// The templates of prompt set `set`: the default's, replaced by the set's own (built in,
+    /// or `<config_dir>/profiles/<set>/<name>.md`), then by `<config_dir>/prompts/<name>.md`
+    /// where that file exists; checked, so a broken one fails at start-up. A set that is
+    /// neither built in nor a folder there is an error.
+    pub fn load(config_dir: Option<&Path>, set: &str) -> Result<Prompts, PromptError> {
+        let read = |e: ReadError| PromptError::Read {
+            path: e.path.display().to_string(),
+            source: e.source,
+        };
+        let builtin_set = prompt::builtin_set(set);
+        let set_assets =
+            |dir: &Path| is_plain_name(set) && dir.join(PROFILES_KIND).join(set).is_dir();
+        let user_set = config_dir.filter(|d| set != prompt::DEFAULT_SET && set_assets(d));
+        if builtin_set.is_none() && user_set.is_none() {
+            let mut known: Vec<String> = std::iter::once(prompt::DEFAULT_SET)
+                .chain(prompt::BUILTIN_SETS.iter().map(|(n, _)| *n))
+                .map(str::to_string)
+                .collect();
+            if let Some(dir) = config_dir
+                && let Ok(entries) = std::fs::read_dir(dir.join(PROFILES_KIND))
+            {
+                let mut user: Vec<String> = entries
+                    .filter_map(|e| e.ok())
+                    .filter(|e| e.path().is_dir())
+                    .filter_map(|e| e.file_name().to_str().map(str::to_string))
+                    .collect();
+                user.sort();
+                known.extend(user);
+            }
+            return Err(PromptError::UnknownSet {
+                set: set.to_string(),
+                known: known.join(", "),
+            });
+        }
+        let mut overrides: Vec<(&'static str, String)> = builtin_set
+            .unwrap_or(&[])
+            .iter()
+            .map(|(n, t)| (*n, t.to_string()))
+            .collect();
         for name in PROMPTS.names() {
-            let found = PROMPTS
-                .find_file(name, config_dir)
-                .map_err(|e| PromptError::Read {
-                    path: e.path.display().to_string(),
-                    source: e.source,
-                })?;
-            if let Some(asset) = found {
+            if let Some(dir) = user_set {
+                let path = dir
+                    .join(PROFILES_KIND)
+                    .join(set)
+                    .join(format!("{name}.{}", PROMPTS.ext));
+                if let Some(asset) = read_if_present(&path, name).map_err(read)? {
+                    overrides.push((name, asset.text.into_owned()));
+                }
+            }
+            if let Some(asset) = PROMPTS.find_file(name, config_dir).map_err(read)? {
                 overrides.push((name, asset.text.into_owned()));
             }
         }
         Prompts::with_overrides(overrides)
     }
 }
+
+/// The folder of profiles (and their prompt sets) in the config dir.
+const PROFILES_KIND: &str = "profiles";
 
 #[cfg(test)]
 mod tests {
@@ -261,7 +302,7 @@ mod tests {
             "House rules:\n{{rules}}\n",
         )
         .unwrap();
-        let p = Prompts::load(Some(dir.path())).unwrap();
+        let p = Prompts::load(Some(dir.path()), "default").unwrap();
         let pred = p
             .prediction(
                 Style::Phrases,
@@ -277,14 +318,16 @@ mod tests {
             "Rules: {{rulez}}",
         )
         .unwrap();
-        let e = Prompts::load(Some(dir.path())).unwrap_err().to_string();
+        let e = Prompts::load(Some(dir.path()), "default")
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("rules-header.md") && e.contains("rulez") && e.contains("known here: rules"),
             "{e}"
         );
         std::fs::write(dir.path().join("prompts/rules-header.md"), "Rules: {{rules").unwrap();
         assert!(
-            Prompts::load(Some(dir.path()))
+            Prompts::load(Some(dir.path()), "default")
                 .unwrap_err()
                 .to_string()
                 .contains("not closed")

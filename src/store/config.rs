@@ -1,10 +1,12 @@
 //! lams' settings: one TOML file in the XDG config dir (or `--config PATH`), every field with a
 //! default, unknown keys rejected with the file and line named.
 
+use super::profile::{DEFAULT_PROFILE, Profile};
 use crate::arm::kortex::KortexConfig;
 use crate::arm::safety::SafetyConfig;
 use crate::arm::sim::SimConfig;
 use crate::core::LineCol;
+use crate::core::action::PitchConvention;
 use crate::core::{Speeds, StickResponse};
 use crate::llm::{LlmConfig, NoLlm};
 use crate::session::methods::lams::LamsConfig;
@@ -16,6 +18,16 @@ use std::time::Duration;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
+    /// The profile these settings stand on (`default`, `paper`, or a file in
+    /// `<config dir>/profiles/`): its settings come first, this file's over them.
+    pub profile: String,
+    /// The prompt templates: `default` (lams' own, `prompts/`), `paper`, or a folder
+    /// `<config dir>/profiles/<name>/`.
+    pub prompt_set: String,
+    /// Which rotation "Pitch up" names: `tip-up` (lams: the gripper's tip turns towards its
+    /// top) or `theta-x` (the published study: Kortex angular x positive). The twist, the
+    /// grounding's phrase and the prompt's description all follow it.
+    pub pitch_up: PitchConvention,
     /// Theme name: a built-in (default-dark, light, high-contrast) or a file in
     /// `<config dir>/themes/`.
     pub theme: String,
@@ -41,6 +53,9 @@ pub struct Config {
 impl Default for Config {
     fn default() -> Self {
         Config {
+            profile: DEFAULT_PROFILE.into(),
+            prompt_set: crate::core::prompt::DEFAULT_SET.into(),
+            pitch_up: PitchConvention::default(),
             theme: "default-dark".into(),
             task: "water-pouring".into(),
             layout: 0,
@@ -222,6 +237,21 @@ pub enum ConfigError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("unknown profile '{name}'; profiles: {known}")]
+    UnknownProfile { name: String, known: String },
+}
+
+impl ConfigError {
+    /// A TOML error in `text` (the file at `path`), named by its line and column.
+    pub fn parse(text: &str, path: &Path, e: toml::de::Error) -> ConfigError {
+        let at = LineCol::of(text, e.span().map_or(0, |s| s.start));
+        ConfigError::Parse {
+            path: path.into(),
+            line: at.line,
+            column: at.column,
+            message: e.message().to_string(),
+        }
+    }
 }
 
 /// The XDG directories lams uses.
@@ -244,38 +274,83 @@ pub fn state_dir() -> Option<PathBuf> {
 }
 
 impl Config {
+    /// The config in `text` (the file at `path`), over the profile it names among the
+    /// built-ins.
     pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|e| {
-            let at = LineCol::of(text, e.span().map_or(0, |s| s.start));
-            ConfigError::Parse {
-                path: path.into(),
-                line: at.line,
-                column: at.column,
-                message: e.message().to_string(),
-            }
-        })?;
-        config.validate().map_err(|message| ConfigError::Invalid {
+        Config::parse_in(text, path, None, None)
+    }
+
+    /// The config in `text` over its profile: `profile` if given (the command line), else
+    /// the one the file names, else `default`; user profiles are looked up in `config_dir`.
+    pub fn parse_in(
+        text: &str,
+        path: &Path,
+        profile: Option<&str>,
+        config_dir: Option<&Path>,
+    ) -> Result<Config, ConfigError> {
+        let parse_error = |e| ConfigError::parse(text, path, e);
+        // Read on its own first, so a wrong key or value is named with this file's line.
+        let alone: Config = toml::from_str(text).map_err(parse_error)?;
+        let table: toml::Table = toml::from_str(text).map_err(parse_error)?;
+        let name = profile
+            .map(str::to_string)
+            .unwrap_or_else(|| alone.profile.clone());
+        let profile = Profile::load(&name, config_dir)?;
+        Config::from_table(profile.with(table)).map_err(|message| ConfigError::Invalid {
             path: path.into(),
             message,
-        })?;
+        })
+    }
+
+    /// A config from a config file's keys (profile applied already), checked, with the one
+    /// pitch setting copied to where it acts.
+    pub fn from_table(table: toml::Table) -> Result<Config, String> {
+        let mut config: Config = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| e.message().to_string())?;
+        config.speeds.pitch = config.pitch_up;
+        config.lams.grounding.pitch = config.pitch_up;
+        config.validate()?;
         Ok(config)
     }
 
     /// Loads `explicit` (which must exist), else `<config dir>/config.toml` if present, else
     /// the defaults. Returns the config and the file it came from.
     pub fn load(explicit: Option<&Path>) -> Result<(Config, Option<PathBuf>), ConfigError> {
+        Config::load_in(explicit, None, config_dir().as_deref())
+    }
+
+    /// As [`Config::load`], over the profile `profile` names (else the file's, else
+    /// `default`), with user profiles in `config_dir`.
+    pub fn load_in(
+        explicit: Option<&Path>,
+        profile: Option<&str>,
+        config_dir: Option<&Path>,
+    ) -> Result<(Config, Option<PathBuf>), ConfigError> {
         let path = match explicit {
             Some(p) => p.to_path_buf(),
-            None => match config_dir().map(|d| d.join("config.toml")) {
+            None => match config_dir.map(|d| d.join("config.toml")) {
                 Some(p) if p.exists() => p,
-                _ => return Ok((Config::default(), None)),
+                _ => {
+                    let name = profile.unwrap_or(DEFAULT_PROFILE);
+                    let config = Profile::load(name, config_dir)?
+                        .config()
+                        .map_err(|message| ConfigError::Invalid {
+                            path: PathBuf::from(format!("profile {name}")),
+                            message,
+                        })?;
+                    return Ok((config, None));
+                }
             },
         };
         let text = std::fs::read_to_string(&path).map_err(|source| ConfigError::Read {
             path: path.clone(),
             source,
         })?;
-        Ok((Config::parse(&text, &path)?, Some(path)))
+        Ok((
+            Config::parse_in(&text, &path, profile, config_dir)?,
+            Some(path),
+        ))
     }
 
     fn validate(&self) -> Result<(), String> {

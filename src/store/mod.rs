@@ -4,6 +4,7 @@
 pub mod assets;
 pub mod config;
 pub mod learning;
+pub mod profile;
 pub mod questionnaire;
 pub mod session_log;
 pub mod task;

@@ -11,7 +11,7 @@ use crate::core::{Action, Stick};
 use crate::llm::LlmClient;
 use crate::report::{ReportOptions, ReportSummary};
 use crate::session::methods::{self, Method, MethodError, MethodSetup};
-use crate::session::record::LogHeader;
+use crate::session::record::{LogHeader, LogSettings};
 use crate::session::{Event, InputSource, LlmFailure, Setup};
 use crate::store::config::Config;
 use crate::store::session_log::SessionLog;
@@ -310,6 +310,7 @@ impl Simulator {
             .with_responder(Box::new(Shared(self.answers.clone())));
         let cfg = ParticipantConfig {
             seed: self.participant.seed ^ (p as u64 * 7919 + trial as u64),
+            pitch: self.config.speeds.pitch,
             ..self.participant
         };
         let mut sim = Participant::new(task.plan.clone(), method, cfg);
@@ -337,6 +338,7 @@ pub fn run(
     }
     let logs = opts.out.join("logs");
     let total = opts.participants * opts.tasks.len() * opts.methods.len() * opts.trials as usize;
+    let settings = opts.config.log_settings();
     let sim = Simulator::new(
         opts.llm,
         opts.config,
@@ -358,7 +360,14 @@ pub fn run(
                     if let Some(l) = done.learning() {
                         learning = l.clone();
                     }
-                    write_log(&logs, &pid, task, method, trial, layout, &done)?;
+                    let header = LogHeader {
+                        participant: pid.clone(),
+                        task: task.name.clone(),
+                        layout,
+                        trial: Some(trial),
+                        method,
+                    };
+                    write_log(&logs, &header, &settings, &done)?;
                     let rig = &done.rig;
                     outcomes.push(TrialOutcome {
                         participant: pid.clone(),
@@ -426,26 +435,17 @@ pub fn drive(
 
 fn write_log(
     dir: &Path,
-    pid: &str,
-    task: &Task,
-    method: Method,
-    trial: u32,
-    layout: usize,
+    header: &LogHeader,
+    settings: &LogSettings,
     done: &SimulatedTrial,
 ) -> Result<(), BenchError> {
     let err = |source| BenchError::Log {
         path: dir.to_path_buf(),
         source,
     };
-    let header = LogHeader {
-        participant: pid.into(),
-        task: task.name.clone(),
-        layout,
-        trial: Some(trial),
-        method,
-    };
     let (folders, stem) = header.filing();
-    let mut log = SessionLog::create(dir, folders, &stem, |t| header.start(t)).map_err(err)?;
+    let mut log =
+        SessionLog::create(dir, folders, &stem, |t| header.start(t, settings)).map_err(err)?;
     done.write(&mut log).map_err(err)
 }
 

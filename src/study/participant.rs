@@ -4,6 +4,7 @@
 //! modes as the method needs: with an automatic method it pauses for the prediction first and
 //! corrects with the D-pad only if the mode is still wrong; with Grouped Mapping it presses X.
 
+use crate::core::action::PitchConvention;
 use crate::core::grounding::{Axis, offsets};
 use crate::core::task::PlanStep;
 use crate::core::{Action, Direction, Mode, Pose, Stick, Time};
@@ -28,6 +29,10 @@ pub struct ParticipantConfig {
     pub seed: u64,
     /// The stick's deadzone (as configured), so that pushes clear it.
     pub deadzone: f64,
+    /// Which rotation "Pitch up" names (as configured), so the participant picks the action
+    /// that turns the way they want.
+    #[serde(skip)]
+    pub pitch: PitchConvention,
 }
 
 impl Default for ParticipantConfig {
@@ -39,6 +44,7 @@ impl Default for ParticipantConfig {
             noise: 0.0,
             seed: 1,
             deadzone: 0.1,
+            pitch: PitchConvention::default(),
         }
     }
 }
@@ -166,7 +172,7 @@ impl Participant {
                 (gripper > 0.03).then_some((Action::OpenGripper, 1.0))
             }
             Goal::Pose(target) => {
-                let e = offsets(ee, target);
+                let e = offsets(ee, target, self.cfg.pitch);
                 let left = |i: usize| {
                     let (done, unit) = if i < 3 {
                         (DONE_CM, 5.0)

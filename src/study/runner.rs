@@ -9,7 +9,9 @@
 use super::schedule::{LoggedTrial, ScheduledTrial, TrialStatus, next, progress};
 use crate::core::questionnaire::{Label, Questionnaire, labels};
 use crate::session::methods::Method;
-use crate::session::record::{LogHeader, LogMarks, TrialRepeated, TrialSkipped, read_header};
+use crate::session::record::{
+    LogHeader, LogMarks, LogSettings, TrialRepeated, TrialSkipped, read_header,
+};
 use crate::store::questionnaire::QuestionnaireLog;
 use crate::store::session_log::{SessionLog, now_rfc3339};
 use std::io::Write;
@@ -52,6 +54,8 @@ pub struct Study {
     pub participant: String,
     pub schedule: Vec<ScheduledTrial>,
     pub log_dir: PathBuf,
+    /// The settings the study runs under, written at the top of every log.
+    pub settings: LogSettings,
 }
 
 /// What the schedule needs of one log file, or `None` if it is not a session log.
@@ -100,7 +104,14 @@ impl Study {
             participant: participant.to_string(),
             schedule,
             log_dir: log_dir.to_path_buf(),
+            settings: LogSettings::default(),
         }
+    }
+
+    /// The study under `settings` (the profile and what it changes), for every log it starts.
+    pub fn with_settings(mut self, settings: LogSettings) -> Study {
+        self.settings = settings;
+        self
     }
 
     fn folder(&self) -> PathBuf {
@@ -257,11 +268,12 @@ impl Study {
     pub fn create_log(&self, trial: &ScheduledTrial) -> Result<SessionLog, StudyError> {
         let header = Study::header(trial);
         let (folders, stem) = header.filing();
-        SessionLog::create(&self.log_dir, folders, &stem, |t| header.start(t)).map_err(|source| {
-            StudyError::Write {
-                path: self.log_dir.clone(),
-                source,
-            }
+        SessionLog::create(&self.log_dir, folders, &stem, |t| {
+            header.start(t, &self.settings)
+        })
+        .map_err(|source| StudyError::Write {
+            path: self.log_dir.clone(),
+            source,
         })
     }
 

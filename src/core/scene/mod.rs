@@ -29,6 +29,9 @@ pub struct SceneObject {
     pub held: bool,
     /// Released in the air, so it fell; cleared when it is grasped again.
     pub dropped: bool,
+    /// Let go after being held (wherever it was put down); cleared when it is grasped again.
+    #[serde(default)]
+    pub released: bool,
     /// Height in cm of its grasp point when it stands in its place; a dropped object falls
     /// back to it.
     pub rest_z_cm: f64,
@@ -44,6 +47,7 @@ impl SceneObject {
             graspable,
             held: false,
             dropped: false,
+            released: false,
         }
     }
 }
@@ -183,6 +187,7 @@ impl Scene {
                 if let Some(grip) = self.grip.take() {
                     let object = &mut self.objects[grip.index];
                     object.held = false;
+                    object.released = true;
                     let dropped = object.pose.position_cm().z - object.rest_z_cm > REST_SLACK_CM;
                     if dropped {
                         // It falls straight down and lands upright as it was held.
@@ -222,6 +227,7 @@ impl Scene {
         let object = &mut self.objects[index];
         object.held = true;
         object.dropped = false;
+        object.released = false;
         self.grip = Some(Grip {
             index,
             offset: ee.0.inverse() * object.pose.0,
@@ -237,6 +243,7 @@ impl Scene {
         let grip = self.grip.take()?;
         let object = &mut self.objects[grip.index];
         object.held = false;
+        object.released = true;
         Some(SceneEvent::Released {
             object: object.name.clone(),
             dropped: false,

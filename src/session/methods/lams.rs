@@ -51,7 +51,9 @@ impl Variant {
 pub struct LamsConfig {
     pub grounding: GroundingConfig,
     pub selection: SelectionConfig,
-    /// The rule list R never grows beyond this.
+    /// How the rule writer's answer changes the rule list R.
+    pub rule_update: RuleUpdate,
+    /// The rule list R never grows beyond this (with `append`, the oldest rules give way).
     pub max_rules: usize,
     /// The rule writer sees at most this many of the latest examples.
     pub max_examples_for_rules: usize,
@@ -64,11 +66,25 @@ impl Default for LamsConfig {
         LamsConfig {
             grounding: GroundingConfig::default(),
             selection: SelectionConfig::default(),
+            rule_update: RuleUpdate::default(),
             max_rules: 12,
             max_examples_for_rules: 40,
             seed: 0x1a45,
         }
     }
+}
+
+/// How the rule writer's answer changes the rule list R.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RuleUpdate {
+    /// lams: the writer sees the current rules and the examples and returns the revised list,
+    /// which replaces R (bounded by `max_rules`).
+    #[default]
+    Revise,
+    /// The published system: the writer sees only the examples, and the rules it returns are
+    /// added to R.
+    Append,
 }
 
 /// Identical prompts are answered from here, without a call.
@@ -257,9 +273,13 @@ impl ModeSwitcher for Lams {
             .iter()
             .map(|i| self.learning.examples[start + *i].clone())
             .collect();
+        let current = match self.cfg.rule_update {
+            RuleUpdate::Revise => Some(self.learning.rules.as_slice()),
+            RuleUpdate::Append => None,
+        };
         match self
             .prompts
-            .rule_writing(&self.learning.rules, &shuffled, self.cfg.max_rules)
+            .rule_writing(&self.cfg.grounding, current, &shuffled, self.cfg.max_rules)
         {
             Ok(prompt) => Decision::WriteRules(prompt),
             Err(e) => {
@@ -271,11 +291,24 @@ impl ModeSwitcher for Lams {
 
     fn on_rules_written(&mut self, _cx: &Context, text: &str) -> Result<(), RulesError> {
         // What the writer was shown of the examples is never a rule, however it is echoed.
-        let given = crate::core::prompt::examples_text(&self.learning.examples);
-        let rules = parse_rules(text, self.cfg.max_rules, &given);
-        if rules.is_empty() {
+        let given = self
+            .prompts
+            .examples_text(&self.learning.examples)
+            .unwrap_or_default();
+        let written = parse_rules(text, self.cfg.max_rules, &given);
+        if written.is_empty() {
             return Err(RulesError::NoRules);
         }
+        let rules = match self.cfg.rule_update {
+            RuleUpdate::Revise => written,
+            RuleUpdate::Append => {
+                let mut all = self.learning.rules.clone();
+                all.extend(written);
+                let over = all.len().saturating_sub(self.cfg.max_rules);
+                all.drain(..over);
+                all
+            }
+        };
         if rules != self.learning.rules {
             self.learning.rules = rules;
             self.reshuffle();

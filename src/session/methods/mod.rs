@@ -66,7 +66,7 @@ pub fn ground(cx: &Context, cfg: &GroundingConfig, style: Style) -> (String, Gro
         (a.pose, a.gripper)
     });
     let grounded = GroundedState::new(cx.scene, &pose, gripper, cfg);
-    (grounded.text(&cx.task.description, style), grounded)
+    (grounded.text(&cx.task.description, style, cfg), grounded)
 }
 
 impl Correction {
