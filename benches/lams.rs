@@ -65,10 +65,14 @@ fn response_parsing(c: &mut Criterion) {
     }
 }
 
-/// Answers every mode request with the start mode, and the rule writer with the published
-/// code's behaviour: the rules so far plus one new one per example — lams must keep it bounded.
+/// Answers every mode request with the start mode, and the rule writer with a list that grows
+/// by one rule per call (the rules so far plus a new one): the worst case for a revising
+/// writer, which lams must keep bounded. With `batch`, it answers as a summarising writer that
+/// sees only the examples: `batch` new rules per call, as the published writer's whole answer,
+/// which the `paper` profile appends to the list.
 struct Growing {
     rules_written: usize,
+    batch: Option<usize>,
 }
 
 impl Responder for Growing {
@@ -80,7 +84,12 @@ impl Responder for Growing {
     }
     fn write_rules(&mut self, _prompt: &Prompt) -> (Duration, Result<String, LlmFailure>) {
         self.rules_written += 1;
-        let text: Vec<String> = rules(self.rules_written)
+        let all = rules(self.rules_written * self.batch.unwrap_or(1));
+        let given = match self.batch {
+            None => &all[..],
+            Some(k) => &all[all.len() - k..],
+        };
+        let text: Vec<String> = given
             .iter()
             .enumerate()
             .map(|(i, r)| format!("{}. {r}", i + 1))
@@ -89,18 +98,31 @@ impl Responder for Growing {
     }
 }
 
-/// The last prediction prompt after `n` corrections, made in virtual time.
-fn prompt_after(n: usize) -> Prompt {
-    let config = Config::default();
+/// The last prediction prompt after `n` corrections under `profile`, made in virtual time.
+fn prompt_after(n: usize, profile: &str) -> Prompt {
+    let config = lams::store::profile::Profile::load(profile, None)
+        .unwrap()
+        .config()
+        .unwrap();
     let task = Task::load("water-pouring", None).unwrap();
     let setup = Setup {
         trial: Some(1),
         ..Setup::new(task, 0, &config)
     };
-    let method = methods::method(Method::Lams, &MethodSetup::default()).unwrap();
+    let method_setup = MethodSetup {
+        prompts: Prompts::load(None, &config.prompt_set).unwrap(),
+        lams: config.lams,
+        ..MethodSetup::default()
+    };
+    let batch =
+        (config.lams.rule_update == lams::session::methods::lams::RuleUpdate::Append).then_some(3);
+    let method = methods::method(Method::Lams, &method_setup).unwrap();
     let mut rig = Lockstep::simulated(setup, method, &config)
         .unwrap()
-        .with_responder(Box::new(Growing { rules_written: 0 }));
+        .with_responder(Box::new(Growing {
+            rules_written: 0,
+            batch,
+        }));
     rig.send(Event::Start);
     let pad = InputSource::Gamepad;
     for i in 0..n {
@@ -121,25 +143,27 @@ fn prompt_after(n: usize) -> Prompt {
     rig.prompts
         .iter()
         .rev()
-        .find(|(_, p)| p.system.contains("Answer with one JSON object"))
+        .find(|(_, p)| !p.user.starts_with("Examples:") && !p.user.starts_with("Current rules:"))
         .unwrap()
         .1
         .clone()
 }
 
 fn prompt_size(c: &mut Criterion) {
-    let base = prompt_after(0).len();
-    for n in [0, 10, 50] {
-        let p = prompt_after(n);
-        eprintln!(
-            "prompt size after {n:>2} corrections: {} chars ({:.2}x the size at 0)",
-            p.len(),
-            p.len() as f64 / base as f64
-        );
+    for profile in ["default", "paper"] {
+        let base = prompt_after(0, profile).len();
+        for n in [0, 10, 50] {
+            let p = prompt_after(n, profile);
+            eprintln!(
+                "{profile}: prompt size after {n:>2} corrections: {} chars ({:.2}x the size at 0)",
+                p.len(),
+                p.len() as f64 / base as f64
+            );
+        }
     }
     c.bench_function(
         "50 corrections in virtual time (switching, learning, prompts)",
-        |b| b.iter(|| black_box(prompt_after(50).len())),
+        |b| b.iter(|| black_box(prompt_after(50, "default").len())),
     );
 }
 

@@ -146,6 +146,19 @@ fn help_overlay_80x24() {
 }
 
 #[test]
+fn the_help_says_what_pitch_up_does_under_the_configured_convention() {
+    use lams::core::action::PitchConvention;
+    let mut view = water_view();
+    view.help = true;
+    view.pitch = PitchConvention::ThetaX;
+    let screen = text(&draw(&view, &Theme::default(), 100, 30));
+    assert!(screen.contains("Pitch up turns +theta_x"), "{screen}");
+    view.pitch = PitchConvention::TipUp;
+    let screen = text(&draw(&view, &Theme::default(), 100, 30));
+    assert!(screen.contains("Pitch up tips the gripper's tip towards its top"));
+}
+
+#[test]
 fn help_overlay_40x12_uses_short_descriptions() {
     let mut view = water_view();
     view.help = true;

@@ -1,7 +1,7 @@
 //! `lams bench`: a simulated study, simulated participants running the real session in
 //! virtual time.
 
-use super::{LlmPreset, llm_client, load_config};
+use super::{LlmPreset, llm_client, load_config_with};
 use crate::core::task::Task;
 use crate::session::methods::{Method, MethodSetup};
 use clap::{Args, ValueEnum};
@@ -52,6 +52,11 @@ pub struct BenchArgs {
     pub noise: f64,
     #[arg(long, value_name = "PATH")]
     pub config: Option<PathBuf>,
+    /// Settings profiles to run, comma-separated (e.g. `default,paper`): the same
+    /// participants, seeds and LLM through each, into <out>/<profile>/, and a table of them
+    /// side by side (default: the config's profile, into <out>).
+    #[arg(long, value_delimiter = ',', value_name = "NAMES")]
+    pub profiles: Vec<String>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -63,8 +68,59 @@ pub enum BenchLlmKind {
 }
 
 pub fn run(a: BenchArgs) -> Result<()> {
+    if a.participants == 0 || a.trials == 0 || a.layouts.is_empty() || a.methods.is_empty() {
+        return Err(eyre!(
+            "a bench needs participants, trials, layouts and methods"
+        ));
+    }
+    if a.llm_url.is_some() && matches!(a.llm, BenchLlmKind::Local) {
+        return Err(eyre!(
+            "--llm local and --llm-url name two servers; give one"
+        ));
+    }
+    let mut seen = Vec::new();
+    for p in &a.profiles {
+        if seen.contains(&p) {
+            return Err(eyre!("--profiles names '{p}' twice"));
+        }
+        seen.push(p);
+    }
+    if a.profiles.len() <= 1 {
+        let summary = run_one(&a, a.profiles.first().map(String::as_str), &a.out)?;
+        print_summary(&summary, &a.out);
+        return Ok(());
+    }
+    let mut runs = Vec::new();
+    for name in &a.profiles {
+        let out = a.out.join(crate::store::path_component(name));
+        eprintln!("lams bench: profile {name}");
+        let summary = run_one(&a, Some(name), &out)?;
+        println!("# Profile {name}\n");
+        print_summary(&summary, &out);
+        println!();
+        runs.push((name.clone(), summary));
+    }
+    let tables: Vec<(&str, &crate::report::StudyTable)> = runs
+        .iter()
+        .map(|(n, s)| (n.as_str(), &s.report.table))
+        .collect();
+    let comparison = crate::report::render_comparison(&tables);
+    let path = a.out.join("profiles.md");
+    std::fs::write(&path, &comparison)
+        .map_err(|e| eyre!("cannot write {}: {e}", path.display()))?;
+    print!("{comparison}");
+    println!("the comparison is in {}", path.display());
+    Ok(())
+}
+
+/// One bench under `profile` (else the config's), into `out`.
+fn run_one(
+    a: &BenchArgs,
+    profile: Option<&str>,
+    out: &std::path::Path,
+) -> Result<crate::study::bench::BenchSummary> {
     use crate::study::bench::{BenchLlm, BenchOptions};
-    let (config, config_dir) = load_config(a.config.as_deref())?;
+    let (config, config_dir) = load_config_with(a.config.as_deref(), profile)?;
     let tasks: Vec<Task> = a
         .tasks
         .iter()
@@ -79,23 +135,12 @@ pub fn run(a: BenchArgs) -> Result<()> {
             ));
         }
     }
-    if a.participants == 0 || a.trials == 0 || a.layouts.is_empty() || a.methods.is_empty() {
-        return Err(eyre!(
-            "a bench needs participants, trials, layouts and methods"
-        ));
-    }
     let llm = match a.llm {
         BenchLlmKind::Oracle => BenchLlm::Oracle,
         BenchLlmKind::None => BenchLlm::None,
         BenchLlmKind::Server | BenchLlmKind::Local => {
             let uses = a.methods.iter().any(|m| m.uses_llm());
-            let local = matches!(a.llm, BenchLlmKind::Local);
-            if local && a.llm_url.is_some() {
-                return Err(eyre!(
-                    "--llm local and --llm-url name two servers; give one"
-                ));
-            }
-            let preset = local.then_some(LlmPreset::Local);
+            let preset = matches!(a.llm, BenchLlmKind::Local).then_some(LlmPreset::Local);
             match llm_client(&config, preset, a.llm_url.as_deref(), a.model.as_deref()) {
                 Ok(c) => BenchLlm::Server(Box::new(c)),
                 Err(why) if uses => {
@@ -107,15 +152,15 @@ pub fn run(a: BenchArgs) -> Result<()> {
             }
         }
     };
-    std::fs::create_dir_all(&a.out)?;
+    std::fs::create_dir_all(out)?;
     let prompts = super::prompts(&config, config_dir.as_deref())?;
     let opts = BenchOptions {
         tasks,
-        methods: a.methods,
+        methods: a.methods.clone(),
         participants: a.participants,
         trials: a.trials,
-        layouts: a.layouts,
-        out: a.out.clone(),
+        layouts: a.layouts.clone(),
+        out: out.to_path_buf(),
         participant: crate::study::participant::ParticipantConfig {
             seed: a.seed,
             noise: a.noise.clamp(0.0, 1.0),
@@ -131,7 +176,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         },
         limit: std::time::Duration::from_secs(900),
     };
-    let summary = crate::study::bench::run(opts, |done, total| {
+    crate::study::bench::run(opts, |done, total| {
         let width = 30;
         let filled = done * width / total.max(1);
         eprint!(
@@ -143,7 +188,10 @@ pub fn run(a: BenchArgs) -> Result<()> {
             eprintln!();
         }
     })
-    .map_err(|e| eyre!(e))?;
+    .map_err(|e| eyre!(e))
+}
+
+fn print_summary(summary: &crate::study::bench::BenchSummary, out: &std::path::Path) {
     print!("{}", crate::report::render_markdown(&summary.report.table));
     let simulated: f64 = summary.outcomes.iter().map(|o| o.seconds).sum();
     let done = summary.outcomes.iter().filter(|o| o.success).count();
@@ -170,7 +218,6 @@ pub fn run(a: BenchArgs) -> Result<()> {
     }
     println!(
         "logs, bench.json, the table and the figure are in {}",
-        a.out.display()
+        out.display()
     );
-    Ok(())
 }

@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod predict;
+pub mod profile;
 pub mod report;
 pub mod rules;
 pub mod run;
@@ -55,6 +56,9 @@ pub enum Command {
     /// Replay logged trials' prediction points through other methods and estimate their
     /// manual switches on the same data.
     Shadow(shadow::ShadowArgs),
+    /// Settings profiles (`default`, `paper`, yours) and what each changes.
+    #[command(subcommand)]
+    Profile(profile::ProfileCommand),
 }
 
 /// Parses the command line, sets up logging and runs the sub-command.
@@ -70,6 +74,7 @@ pub fn main() -> Result<()> {
         Some(Command::Shadow(a)) => shadow::run(a),
         Some(Command::Report(a)) => report::run(a),
         Some(Command::Study(c)) => study::run(c),
+        Some(Command::Profile(c)) => profile::run(c),
         None => run::run(cli.run),
     }
 }
@@ -305,10 +310,7 @@ pub fn load_config_with(
     path: Option<&Path>,
     profile: Option<&str>,
 ) -> Result<(Config, Option<PathBuf>)> {
-    let dir = match path {
-        Some(p) => p.parent().map(Path::to_path_buf),
-        None => config::config_dir(),
-    };
+    let dir = config_dir_for(path);
     let (config, found) = Config::load_in(path, profile, dir.as_deref())?;
     tracing::info!(
         "config: {} (profile {})",
@@ -318,6 +320,15 @@ pub fn load_config_with(
         config.profile
     );
     Ok((config, dir))
+}
+
+/// The folder where tasks, themes, prompts and profiles may be overridden: the config
+/// file's, else the XDG config dir.
+pub fn config_dir_for(path: Option<&Path>) -> Option<PathBuf> {
+    match path {
+        Some(p) => p.parent().map(Path::to_path_buf),
+        None => config::config_dir(),
+    }
 }
 
 /// The prompt templates `config` names, with the user's in `config_dir`.

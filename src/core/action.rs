@@ -133,7 +133,15 @@ impl PitchConvention {
         }
     }
 
-    /// How the prompt and the help describe Pitch up and Pitch down under this convention.
+    /// One line for the key help: what Pitch up does.
+    pub fn help(self) -> &'static str {
+        match self {
+            PitchConvention::TipUp => "Pitch up tips the gripper's tip towards its top",
+            PitchConvention::ThetaX => "Pitch up turns +theta_x: the tip towards its bottom",
+        }
+    }
+
+    /// How the prompt describes Pitch up and Pitch down under this convention.
     pub fn description(self) -> &'static str {
         match self {
             PitchConvention::TipUp => {

@@ -33,7 +33,9 @@ pub mod table;
 pub use figure::{Figure, layout_figure, render_png, render_svg};
 pub use log::{TrialId, TrialMetrics, TrialRecord, parse_log, read_log};
 pub use stats::{PairTest, Wilcoxon, erfc, holm, pairwise_tests, wilcoxon};
-pub use table::{StudyTable, Summary, render_csv, render_markdown, render_trials_csv};
+pub use table::{
+    StudyTable, Summary, render_comparison, render_csv, render_markdown, render_trials_csv,
+};
 
 use crate::core::questionnaire::Questionnaire;
 use crate::session::record::LogMarks;

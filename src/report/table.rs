@@ -221,6 +221,72 @@ pub fn render_markdown(table: &StudyTable) -> String {
     md
 }
 
+/// Markdown: the same study run under several settings (profiles), side by side: per task,
+/// a row per method and trial, a column per run with its manual switches (mean ± sd, n) and
+/// how many trials were not completed.
+pub fn render_comparison(runs: &[(&str, &StudyTable)]) -> String {
+    let mut md = String::from("## Manual switches by profile (mean ± sd, n; not completed)\n\n");
+    let mut tasks: Vec<&str> = Vec::new();
+    let mut methods: Vec<&str> = Vec::new();
+    for (_, t) in runs {
+        for task in t.tasks() {
+            if !tasks.contains(&task) {
+                tasks.push(task);
+            }
+        }
+        for m in t.methods() {
+            if !methods.contains(&m) {
+                methods.push(m);
+            }
+        }
+    }
+    methods.sort_by(|a, b| method_order(a, b));
+    for task in tasks {
+        let _ = write!(md, "| task | method | trial |");
+        for (name, _) in runs {
+            let _ = write!(md, " {} |", escape_md(name));
+        }
+        md.push_str("\n|---|---|---:|");
+        for _ in runs {
+            md.push_str("---:|");
+        }
+        md.push('\n');
+        let mut trials: Vec<u64> = runs.iter().flat_map(|(_, t)| t.trials(task)).collect();
+        trials.sort_unstable();
+        trials.dedup();
+        for method in &methods {
+            for trial in &trials {
+                let cells: Vec<Option<&StudyRow>> = runs
+                    .iter()
+                    .map(|(_, t)| t.row(task, method, *trial))
+                    .collect();
+                if cells.iter().all(Option::is_none) {
+                    continue;
+                }
+                let _ = write!(
+                    md,
+                    "| {} | {} | {trial} |",
+                    escape_md(task),
+                    escape_md(method)
+                );
+                for cell in cells {
+                    match cell {
+                        Some(r) => {
+                            let s = &r.manual_switches;
+                            let _ =
+                                write!(md, " {} ({}; {}) |", mean_sd(s, 2), s.n, r.not_completed);
+                        }
+                        None => md.push_str(" – |"),
+                    }
+                }
+                md.push('\n');
+            }
+        }
+        md.push('\n');
+    }
+    md
+}
+
 fn escape_md(text: &str) -> String {
     text.replace('|', "\\|")
 }

@@ -4,6 +4,7 @@
 //! sees, with nothing that tells the automatic methods apart.
 
 use super::{InputSource, Session};
+use crate::core::action::PitchConvention;
 use crate::core::{Direction, Initiator, Mode, Time};
 use std::time::Duration;
 
@@ -186,6 +187,8 @@ pub struct View {
     pub participant_message: Option<Notice>,
     /// The key-help overlay is open.
     pub help: bool,
+    /// Which rotation "Pitch up" names (the help says).
+    pub pitch: PitchConvention,
     /// The LLM predictor's state, for methods that have one.
     pub predictor: Option<PredictorView>,
     /// Faults the arm reports; Enter (the gamepad's Start) clears them.
@@ -265,6 +268,7 @@ impl Session {
             message: self.message.clone(),
             participant_message: self.participant_message.clone(),
             help: false,
+            pitch: self.setup.speeds.pitch,
             faults: self
                 .arm
                 .as_ref()

@@ -6,13 +6,14 @@ use ratatui::layout::{Margin, Rect};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Clear, Paragraph};
 
+use crate::core::action::PitchConvention;
 use crate::tui::keymap;
 use crate::tui::theme::Theme;
 
 /// The help over the whole screen: the keymap's rows for the teleoperation screen, with the
 /// gamepad's buttons in a column of their own and the long descriptions when they fit, else
 /// the short ones (and, narrower still, no gamepad column).
-pub(crate) fn render(theme: &Theme, frame: &mut Frame, area: Rect) {
+pub(crate) fn render(theme: &Theme, frame: &mut Frame, area: Rect, pitch: PitchConvention) {
     let area = area.intersection(frame.area());
     if area.width < 3 || area.height < 3 {
         return;
@@ -48,6 +49,10 @@ pub(crate) fn render(theme: &Theme, frame: &mut Frame, area: Rect) {
         }
         spans.push(Span::raw(if long { *full } else { *short }));
         lines.push(Line::from(spans));
+    }
+    // What Pitch up means under the configured convention, when it fits.
+    if fits(pitch.help().chars().count()) {
+        lines.push(Line::styled(pitch.help(), theme.muted()));
     }
     key_popup(theme, frame, area, lines, " Keys ", " ? or Esc closes ");
 }

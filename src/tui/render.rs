@@ -42,7 +42,7 @@ pub fn render(view: &View, theme: &Theme, frame: &mut Frame) {
         compact(view, theme, frame, area);
     }
     if view.help {
-        help::render(theme, frame, area);
+        help::render(theme, frame, area, view.pitch);
     }
 }
 

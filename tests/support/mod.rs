@@ -51,6 +51,7 @@ pub fn water_view() -> lams::session::view::View {
         message: Some(grasped.clone()),
         participant_message: Some(grasped),
         help: false,
+        pitch: Default::default(),
         predictor: None,
         faults: vec![],
         objects: vec![],

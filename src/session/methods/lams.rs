@@ -365,3 +365,84 @@ impl ModeSwitcher for Lams {
         std::mem::take(&mut self.dirty).then(|| self.learning.clone())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::ArmState;
+    use crate::core::task::Task;
+    use crate::core::{Action, Direction, Pose, Twist};
+    use crate::session::methods::Correction;
+    use std::time::Duration;
+
+    /// A correction made and the rules written for it, under `rule_update`: the rule-writing
+    /// prompt the method asked with and its rules afterwards.
+    fn correct_then_write(
+        lams: &mut Lams,
+        cx: &Context,
+        answer: &str,
+    ) -> crate::core::prompt::Prompt {
+        let mut after = *cx.mode;
+        after.set(Direction::Up, Some(Action::PitchUp));
+        let correction = Correction {
+            before: *cx.mode,
+            after,
+            changed: vec![(Direction::Up, Some(Action::PitchUp))],
+        };
+        let Decision::WriteRules(prompt) = lams.on_correction(cx, &correction) else {
+            panic!("a correction asks for rules");
+        };
+        lams.on_rules_written(cx, answer).unwrap();
+        prompt
+    }
+
+    #[test]
+    fn revising_replaces_the_list_and_appending_adds_to_it_without_showing_it() {
+        let task = Task::load("water-pouring", None).unwrap();
+        let scene = task.scene(0).unwrap();
+        let arm = ArmState {
+            time: Duration::ZERO,
+            pose: Pose::from_kinova([40.0, 35.0, 20.0, 180.0, 0.0, 90.0]),
+            gripper: 0.0,
+            twist: Twist::ZERO,
+            faults: vec![],
+        };
+        let none = [None; 4];
+        let mode = Mode::TRANSLATE;
+        let cx = Context {
+            now: Duration::ZERO,
+            task: &task,
+            scene: &scene,
+            arm: Some(&arm),
+            mode: &mode,
+            last_executed: &none,
+        };
+        for update in [RuleUpdate::Revise, RuleUpdate::Append] {
+            let cfg = LamsConfig {
+                rule_update: update,
+                max_rules: 3,
+                ..LamsConfig::default()
+            };
+            let mut lams = Lams::new(Variant::Lams, Prompts::builtin(), cfg, Learning::default());
+            let first = correct_then_write(&mut lams, &cx, "1. Rule A.\n2. Rule B.");
+            let second = correct_then_write(&mut lams, &cx, "1. Rule C.\n2. Rule D.");
+            let rules = lams.learning().rules.clone();
+            match update {
+                RuleUpdate::Revise => {
+                    assert!(first.user.starts_with("Current rules:\n(none yet)"));
+                    assert!(second.user.contains("1. Rule A.\n2. Rule B.\n"));
+                    assert_eq!(rules, ["Rule C.", "Rule D."]);
+                }
+                RuleUpdate::Append => {
+                    for p in [&first, &second] {
+                        assert!(p.user.starts_with("Examples:\n"), "{}", p.user);
+                        assert!(!p.user.contains("Rule A."));
+                    }
+                    assert!(second.user.contains("Example 2:"), "all examples");
+                    // Added to the list; the oldest gives way beyond max_rules.
+                    assert_eq!(rules, ["Rule B.", "Rule C.", "Rule D."]);
+                }
+            }
+        }
+    }
+}
