@@ -191,6 +191,7 @@ fn pause_to_mode(prefetch: bool) -> Duration {
             llm,
             learning_path: None,
             session_log: None,
+            shadows: vec![],
         })
         .unwrap();
         engine.feed(Event::Start);

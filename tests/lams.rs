@@ -78,6 +78,7 @@ fn engine(
         llm,
         learning_path,
         session_log: None,
+        shadows: vec![],
     })
     .unwrap();
     engine.feed(Event::Start);
@@ -437,6 +438,7 @@ async fn a_trial_is_logged_line_by_line_with_prompts_once() {
         llm: llm(server.base_url()),
         learning_path: None,
         session_log: Some(log),
+        shadows: vec![],
     })
     .unwrap();
     let mut rig = (e, a);

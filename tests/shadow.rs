@@ -7,8 +7,29 @@ use lams::core::{Action, Direction, Mode};
 use lams::session::LlmFailure;
 use lams::session::methods::{Method, MethodSetup};
 use lams::study::lockstep::Responder;
-use lams::study::shadow::replay;
+use lams::study::shadow::{Replay, ShadowTrial};
+use std::sync::LazyLock;
 use std::time::Duration;
+
+static SETUP: LazyLock<MethodSetup> = LazyLock::new(MethodSetup::default);
+
+/// A replay of logs through `methods`, using the logs' live records where they have them.
+fn replay(methods: &[Method]) -> Replay<'_> {
+    Replay {
+        methods,
+        setup: &SETUP,
+        config_dir: None,
+        offline_only: false,
+    }
+}
+
+/// Each method's count, and whether it came from live records.
+fn counts(t: &ShadowTrial) -> Vec<(Method, u32, bool)> {
+    t.estimates
+        .iter()
+        .map(|e| (e.method, e.corrections, e.live))
+        .collect()
+}
 
 /// Always predicts "Up: Pitch up" and counts rule-writer calls.
 struct PitchUp {
@@ -52,27 +73,25 @@ fn a_logged_trial_replays_to_the_counts_worked_out_by_hand() {
     let mut oracle = PitchUp { rules: 0 };
     let methods = [Method::Manual, Method::Lams, Method::StaticLlm];
     let mut carried = lams::study::shadow::Carried::new();
-    let t = replay(
-        std::path::Path::new("t.jsonl"),
-        LOG,
-        &methods,
-        &MethodSetup::default(),
-        None,
-        &mut oracle,
-        &mut carried,
-    )
-    .unwrap();
+    let t = replay(&methods)
+        .trial(
+            std::path::Path::new("t.jsonl"),
+            LOG,
+            &mut oracle,
+            &mut carried,
+        )
+        .unwrap();
     assert_eq!(t.real, 1);
     assert_eq!(t.method, "manual");
     // Manual: the one change the user made, at the push that used it.
     // LAMS: Pitch up at the start (the user moved forward: 1), Move forward after the
     // correction while the user moved up (2); then Pitch up again, Down untouched.
     assert_eq!(
-        t.estimates,
+        counts(&t),
         vec![
-            (Method::Manual, 1),
-            (Method::Lams, 2),
-            (Method::StaticLlm, 2)
+            (Method::Manual, 1, false),
+            (Method::Lams, 2, false),
+            (Method::StaticLlm, 2, false)
         ]
     );
     // LAMS learned from its corrections; static-llm does not write rules.
@@ -95,16 +114,14 @@ fn a_logged_trial_replays_to_the_counts_worked_out_by_hand() {
 fn a_file_that_is_not_a_log_is_refused() {
     let mut oracle = PitchUp { rules: 0 };
     let mut carried = lams::study::shadow::Carried::new();
-    let e = replay(
-        std::path::Path::new("x.jsonl"),
-        "{\"event\":\"notice\"}\n",
-        &[Method::Manual],
-        &MethodSetup::default(),
-        None,
-        &mut oracle,
-        &mut carried,
-    )
-    .unwrap_err()
-    .to_string();
+    let e = replay(&[Method::Manual])
+        .trial(
+            std::path::Path::new("x.jsonl"),
+            "{\"event\":\"notice\"}\n",
+            &mut oracle,
+            &mut carried,
+        )
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("not a session log"), "{e}");
 }

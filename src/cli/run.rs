@@ -1,14 +1,17 @@
 //! `lams run` (the default): the terminal UI on the simulated or a real arm.
 
 use super::{ArmArgs, CommonArgs, load_config, resolve};
+use crate::core::learning::Learning;
 use crate::core::task::Task;
+use crate::runtime::engine::ShadowOptions;
 use crate::runtime::{self, RunOptions};
+use crate::session::Method;
 use crate::session::record::LogHeader;
-use crate::store::config;
 use crate::store::session_log::SessionLog;
+use crate::store::{config, learning};
 use crate::tui::setup_form::SetupForm;
 use clap::Args;
-use color_eyre::eyre::{Result, WrapErr};
+use color_eyre::eyre::{Result, WrapErr, eyre};
 use std::path::PathBuf;
 
 #[derive(Args, Clone)]
@@ -32,6 +35,59 @@ pub struct RunArgs {
     /// Choose participant, task, layout, trial and method on screen first.
     #[arg(long)]
     pub setup: bool,
+    /// Methods to run beside the live one, comma-separated, as the paper's shadow mode did: at
+    /// each prediction point each decides on the same state (its LLM calls run beside the live
+    /// method's, never delaying them), and where the participant's next movement uses an action
+    /// its mode lacks, a correction is counted and logged for it and fed to its learning, kept
+    /// in its own file (<task>.<method>.json beside the live method's).
+    #[arg(long, value_enum, value_delimiter = ',', value_name = "METHODS")]
+    pub shadow: Vec<Method>,
+}
+
+/// The shadow methods of `--shadow` beside the live method `live`, each starting from the
+/// learning in its own file (`store::learning::method_path`). A file that cannot be read is
+/// told in `notices`, and that method starts from nothing; a method listed twice runs once.
+pub fn shadows(
+    methods: &[Method],
+    live: Method,
+    participant: &str,
+    task: &Task,
+    notices: &mut Vec<String>,
+) -> Result<Vec<ShadowOptions>> {
+    let mut chosen: Vec<Method> = Vec::new();
+    for &m in methods {
+        if m == live {
+            return Err(eyre!(
+                "--shadow {m}: {m} is the live method; shadow methods run beside it"
+            ));
+        }
+        if !chosen.contains(&m) {
+            chosen.push(m);
+        }
+    }
+    let data = config::data_dir();
+    Ok(chosen
+        .into_iter()
+        .map(|method| {
+            let learning_path = data
+                .as_deref()
+                .map(|d| learning::method_path(d, participant, &task.name, method));
+            let learning = learning_path
+                .as_deref()
+                .map_or_else(Learning::default, |p| {
+                    learning::load(p, &task.name).unwrap_or_else(|e| {
+                        tracing::error!("{e}");
+                        notices.push(format!("Shadow {method}: {e}"));
+                        Learning::default()
+                    })
+                });
+            ShadowOptions {
+                method,
+                learning,
+                learning_path,
+            }
+        })
+        .collect())
 }
 
 pub fn run(mut args: RunArgs) -> Result<()> {
@@ -85,6 +141,19 @@ pub fn run(mut args: RunArgs) -> Result<()> {
         method: r.method,
     };
     let mut notices = r.notices;
+    let shadows = shadows(
+        &args.shadow,
+        r.method,
+        &args.common.participant,
+        &r.task,
+        &mut notices,
+    )?;
+    if let Err(why) = &r.llm
+        && !r.method.uses_llm()
+        && shadows.iter().any(|s| s.method.uses_llm())
+    {
+        notices.push(format!("No LLM for the shadow methods: {why}"));
+    }
     let (folders, stem) = header.filing();
     let create =
         |dir: &std::path::Path| SessionLog::create(dir, folders, &stem, |t| header.start(t));
@@ -116,6 +185,7 @@ pub fn run(mut args: RunArgs) -> Result<()> {
         wait_start: args.wait,
         blind: false,
         end_with_trial: false,
+        shadows,
     })
     .wrap_err("lams stopped with an error (the arm was stopped)")?;
     Ok(())

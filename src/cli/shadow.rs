@@ -1,4 +1,6 @@
-//! `lams shadow`: replay logged trials' prediction points through other methods.
+//! `lams shadow`: other methods' manual switches on logged trials — from the trials' own live
+//! shadow records where they ran live (`lams run --shadow`), else replayed offline through the
+//! logged prediction points.
 
 use super::{LlmArgs, load_config};
 use crate::core::prompt::Prompts;
@@ -6,7 +8,7 @@ use crate::session::methods::{Method, MethodSetup};
 use crate::session::record::read_header;
 use crate::study::bench::Server;
 use crate::study::lockstep::{NoLlm, Responder};
-use crate::study::shadow::{Carried, render, replay};
+use crate::study::shadow::{Carried, Replay, live_methods, render};
 use clap::Args;
 use color_eyre::eyre::{Result, eyre};
 use std::path::PathBuf;
@@ -16,7 +18,9 @@ pub struct ShadowArgs {
     /// A folder of session logs (searched recursively) or one log.
     #[arg(value_name = "LOGS")]
     pub logs: PathBuf,
-    /// The methods to replay, comma-separated.
+    /// The methods to count, comma-separated. One a log ran live beside the participant's
+    /// (`lams run --shadow`) is counted from that log's records, with no LLM call; any other
+    /// is replayed offline through the logged prediction points.
     #[arg(
         long,
         value_enum,
@@ -24,6 +28,10 @@ pub struct ShadowArgs {
         default_value = "lams,static-llm,memory,manual"
     )]
     pub methods: Vec<Method>,
+    /// Replay every method offline, also where a log has its live records (the LLM is then
+    /// asked again, and may answer otherwise than it did in the study).
+    #[arg(long)]
+    pub replay: bool,
     #[command(flatten)]
     pub llm: LlmArgs,
     #[arg(long, value_name = "PATH")]
@@ -41,11 +49,36 @@ pub fn run(a: ShadowArgs) -> Result<()> {
         }
         files
     };
-    let mut llm: Box<dyn Responder> = if a.methods.iter().any(|m| m.uses_llm()) {
+    // A participant's trials in order, so what a method learns carries forward (a file that is
+    // not a log sorts first, and is skipped below with its reason); and which methods each log
+    // ran live, so the LLM is needed only for what must be replayed.
+    let mut files: Vec<_> = files
+        .into_iter()
+        .map(|f| {
+            let text = std::fs::read_to_string(&f).unwrap_or_default();
+            let order = text
+                .lines()
+                .next()
+                .and_then(|l| read_header::<String>(l).ok())
+                .map(|s| (s.header.participant, s.header.task, s.header.trial));
+            let live = if a.replay {
+                Vec::new()
+            } else {
+                live_methods(&text)
+            };
+            (order, f, live)
+        })
+        .collect();
+    files.sort_by(|x, y| x.0.cmp(&y.0));
+    let replays_llm = a
+        .methods
+        .iter()
+        .any(|m| m.uses_llm() && files.iter().any(|(_, _, live)| !live.contains(m)));
+    let mut llm: Box<dyn Responder> = if replays_llm {
         let client = a
             .llm
             .client(&config)
-            .map_err(|why| eyre!("no LLM for the LLM methods: {why}"))?;
+            .map_err(|why| eyre!("no LLM to replay the LLM methods: {why}"))?;
         Box::new(Server::new(client)?)
     } else {
         Box::new(NoLlm)
@@ -55,30 +88,17 @@ pub fn run(a: ShadowArgs) -> Result<()> {
         lams: config.lams,
         ..MethodSetup::default()
     };
+    let replay = Replay {
+        methods: &a.methods,
+        setup: &setup,
+        config_dir: config_dir.as_deref(),
+        offline_only: a.replay,
+    };
     let mut trials = Vec::new();
     let mut carried = Carried::new();
-    // A participant's trials in order, so what a method learns carries forward (a file that is
-    // not a log sorts first, and is skipped below with its reason).
-    let mut files = files;
-    files.sort_by_cached_key(|f| {
-        let first = std::fs::read_to_string(f)
-            .ok()
-            .and_then(|t| t.lines().next().map(str::to_string));
-        first
-            .and_then(|l| read_header::<String>(&l).ok())
-            .map(|s| (s.header.participant, s.header.task, s.header.trial))
-    });
-    for f in files {
+    for (_, f, _) in files {
         let text = std::fs::read_to_string(&f)?;
-        match replay(
-            &f,
-            &text,
-            &a.methods,
-            &setup,
-            config_dir.as_deref(),
-            llm.as_mut(),
-            &mut carried,
-        ) {
+        match replay.trial(&f, &text, llm.as_mut(), &mut carried) {
             Ok(t) => trials.push(t),
             Err(e) => eprintln!("lams: skipped {}: {e}", f.display()),
         }

@@ -91,6 +91,11 @@ pub struct StudyRunArgs {
     pub config: Option<PathBuf>,
     #[command(flatten)]
     pub llm: LlmArgs,
+    /// Methods to run beside each LAMS trial, comma-separated, as the paper's shadow mode did
+    /// (see `lams run --shadow`); none of the plan's methods, whose learning files they would
+    /// share.
+    #[arg(long, value_enum, value_delimiter = ',', value_name = "METHODS")]
+    pub shadow: Vec<Method>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -135,6 +140,20 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
             plan::plan(&a.methods, a.participants, a.trials)
         }
     };
+    if !a.shadow.is_empty() {
+        let planned = |m: Method| rows.iter().any(|r| r.order.contains(&m));
+        if !planned(Method::Lams) {
+            return Err(eyre!(
+                "--shadow: shadow methods run beside the LAMS trials, and this plan has none"
+            ));
+        }
+        if let Some(m) = a.shadow.iter().find(|m| planned(**m)) {
+            return Err(eyre!(
+                "--shadow {m}: {m} is one of the plan's methods; as a shadow it would share its \
+                 learning file"
+            ));
+        }
+    }
     let tasks: Vec<Task> = a
         .tasks
         .iter()
@@ -267,6 +286,19 @@ fn run_trial(
     })?;
     let mut config = r.config;
     a.arm.apply(&mut config);
+    let mut notices = r.notices;
+    // As in the paper: the shadow methods run beside LAMS.
+    let shadows = if trial.method == Method::Lams {
+        super::run::shadows(
+            &a.shadow,
+            trial.method,
+            &trial.participant,
+            &r.task,
+            &mut notices,
+        )?
+    } else {
+        Vec::new()
+    };
     let log = study.create_log(trial)?;
     tracing::info!("study trial {}: {}", trial.number, log.path().display());
     runtime::run(RunOptions {
@@ -279,11 +311,12 @@ fn run_trial(
         method_setup: r.method_setup,
         llm: r.llm,
         learning_path: r.learning_path,
-        notices: r.notices,
+        notices,
         session_log: Some(log),
         wait_start: true,
         blind,
         end_with_trial: true,
+        shadows,
     })
     .wrap_err("lams stopped with an error (the arm was stopped)")
 }

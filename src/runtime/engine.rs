@@ -1,10 +1,13 @@
 //! The part of the runtime that needs no terminal: the session, the arm, the LLM calls in
 //! flight and the saver, with the effects performed. The terminal loop drives it; tests drive
-//! it headless with real time and a real (mock) LLM server.
+//! it headless with real time and a real (mock) LLM server. Shadow methods (`--shadow`) have
+//! calls and savers of their own: their calls are sent after the live method's and run beside
+//! them, at most one mode and one rule request per method at a time.
 
 use crate::arm::{ArmBackend, StopOnDrop};
 use crate::core::learning::Learning;
 use crate::core::prompt::Prompt;
+use crate::core::selection::Prediction;
 use crate::core::task::{Task, TaskError};
 use crate::core::{Speeds, StickResponse};
 use crate::llm::predict::{predict, write_rules};
@@ -35,6 +38,16 @@ pub struct EngineOptions {
     pub learning_path: Option<PathBuf>,
     /// The trial's session log, if one is kept.
     pub session_log: Option<SessionLog>,
+    /// Methods run beside the live one, as the paper's shadow mode did (none: no shadows).
+    pub shadows: Vec<ShadowOptions>,
+}
+
+/// A shadow method: what it has learned before, and where its learning is saved (its own file,
+/// never the live method's).
+pub struct ShadowOptions {
+    pub method: Method,
+    pub learning: Learning,
+    pub learning_path: Option<PathBuf>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -45,22 +58,66 @@ pub enum EngineError {
     Task(#[from] TaskError),
 }
 
+/// Whose LLM calls a link makes: the live method's, or the shadow methods' (ids of their own).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Lane {
+    Live,
+    Shadow,
+}
+
+impl Lane {
+    /// The event answering a mode request on this lane.
+    fn predicted(self, id: RequestId, result: Result<Prediction, LlmFailure>) -> Event {
+        match self {
+            Lane::Live => Event::Predicted { id, result },
+            Lane::Shadow => Event::ShadowPredicted { id, result },
+        }
+    }
+
+    /// The event answering a rule request on this lane.
+    fn rules_written(self, id: RequestId, result: Result<String, LlmFailure>) -> Event {
+        match self {
+            Lane::Live => Event::RulesWritten { id, result },
+            Lane::Shadow => Event::ShadowRulesWritten { id, result },
+        }
+    }
+}
+
 /// The LLM calls in flight: each runs as its own task and answers through the channel, so the
 /// control loop never waits on one.
 pub(crate) struct LlmLink {
     client: std::result::Result<LlmClient, NoLlm>,
     calls: HashMap<RequestId, tokio::task::AbortHandle>,
     answers: UnboundedSender<Event>,
+    lane: Lane,
 }
 
 impl LlmLink {
+    fn new(
+        client: std::result::Result<LlmClient, NoLlm>,
+        answers: UnboundedSender<Event>,
+        lane: Lane,
+    ) -> LlmLink {
+        LlmLink {
+            client,
+            calls: HashMap::new(),
+            answers,
+            lane,
+        }
+    }
+
     fn start(
         &mut self,
         id: RequestId,
         call: impl std::future::Future<Output = Event> + Send + 'static,
     ) {
         let answers = self.answers.clone();
+        let shadow = self.lane == Lane::Shadow;
         let handle = tokio::spawn(async move {
+            if shadow {
+                // The live request of the same moment was spawned first: let it go first.
+                tokio::task::yield_now().await;
+            }
             let _ = answers.send(call.await);
         });
         self.calls.retain(|_, h| !h.is_finished());
@@ -68,33 +125,31 @@ impl LlmLink {
     }
 
     fn predict(&mut self, id: RequestId, prompt: Prompt) {
+        let lane = self.lane;
         match self.client.clone() {
             Ok(client) => self.start(id, async move {
                 let result = predict(&client, &prompt).await.map_err(LlmFailure::from);
-                Event::Predicted { id, result }
+                lane.predicted(id, result)
             }),
             Err(why) => {
-                let _ = self.answers.send(Event::Predicted {
-                    id,
-                    result: Err(LlmFailure::no_llm(why.to_string())),
-                });
+                let result = Err(LlmFailure::no_llm(why.to_string()));
+                let _ = self.answers.send(lane.predicted(id, result));
             }
         }
     }
 
     fn write_rules(&mut self, id: RequestId, prompt: Prompt) {
+        let lane = self.lane;
         match self.client.clone() {
             Ok(client) => self.start(id, async move {
                 let result = write_rules(&client, &prompt)
                     .await
                     .map_err(LlmFailure::from);
-                Event::RulesWritten { id, result }
+                lane.rules_written(id, result)
             }),
             Err(why) => {
-                let _ = self.answers.send(Event::RulesWritten {
-                    id,
-                    result: Err(LlmFailure::no_llm(why.to_string())),
-                });
+                let result = Err(LlmFailure::no_llm(why.to_string()));
+                let _ = self.answers.send(lane.rules_written(id, result));
             }
         }
     }
@@ -142,6 +197,9 @@ pub struct Engine {
     pub arm: StopOnDrop,
     llm: LlmLink,
     saver: Option<std::sync::mpsc::Sender<Learning>>,
+    /// The shadow methods' calls, and their savers (each its own file).
+    shadow_llm: LlmLink,
+    shadow_savers: HashMap<Method, std::sync::mpsc::Sender<Learning>>,
     session_log: Option<SessionLog>,
     /// Something visible changed since the last draw.
     pub dirty: bool,
@@ -165,17 +223,27 @@ impl Engine {
         };
         let switcher = crate::session::methods::method(o.method, &o.method_setup)?;
         let task_name = setup.task.name.clone();
-        let session = Session::new(setup, switcher)?;
+        let mut shadows = Vec::new();
+        let mut shadow_savers = HashMap::new();
+        for s in o.shadows {
+            let setup = MethodSetup {
+                learning: s.learning,
+                ..o.method_setup.clone()
+            };
+            shadows.push(crate::session::methods::method(s.method, &setup)?);
+            if let Some(path) = s.learning_path {
+                shadow_savers.insert(s.method, spawn_saver(path, task_name.clone()));
+            }
+        }
+        let session = Session::new(setup, switcher)?.with_shadows(shadows);
         let (answers, answers_rx) = tokio::sync::mpsc::unbounded_channel();
         let core = Engine {
             session,
             arm: StopOnDrop(o.arm),
-            llm: LlmLink {
-                client: o.llm,
-                calls: HashMap::new(),
-                answers,
-            },
+            shadow_llm: LlmLink::new(o.llm.clone(), answers.clone(), Lane::Shadow),
+            llm: LlmLink::new(o.llm, answers, Lane::Live),
             saver: o.learning_path.map(|p| spawn_saver(p, task_name)),
+            shadow_savers,
             session_log: o.session_log,
             dirty: true,
             quit: false,
@@ -242,18 +310,29 @@ impl Engine {
                     self.llm.write_rules(id, prompt)
                 }
                 Effect::Cancel(id) => self.llm.cancel(id),
-                Effect::SaveLearning(learning) => match &self.saver {
-                    Some(tx) => {
-                        if tx.send(learning).is_err() {
-                            tracing::error!("the saver thread is gone; learning not saved");
-                        }
-                    }
-                    None => tracing::info!("learning not saved: no data folder"),
-                },
+                Effect::ShadowPredict { id, prompt } => self.shadow_llm.predict(id, prompt),
+                Effect::ShadowWriteRules { id, prompt } => self.shadow_llm.write_rules(id, prompt),
+                Effect::ShadowCancel(id) => self.shadow_llm.cancel(id),
+                Effect::SaveLearning(learning) => save(self.saver.as_ref(), learning),
+                Effect::SaveShadowLearning { method, learning } => {
+                    save(self.shadow_savers.get(&method), learning)
+                }
                 Effect::Redraw => self.dirty = true,
                 Effect::Quit => self.quit = true,
             }
         }
+    }
+}
+
+/// Hands `learning` to its saver thread, if it has one.
+fn save(saver: Option<&std::sync::mpsc::Sender<Learning>>, learning: Learning) {
+    match saver {
+        Some(tx) => {
+            if tx.send(learning).is_err() {
+                tracing::error!("the saver thread is gone; learning not saved");
+            }
+        }
+        None => tracing::info!("learning not saved: no data folder"),
     }
 }
 

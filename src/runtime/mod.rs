@@ -57,6 +57,8 @@ pub struct RunOptions {
     pub blind: bool,
     /// Return as soon as the trial ends (a study's trial), instead of at quit.
     pub end_with_trial: bool,
+    /// Methods run beside the live one (`--shadow`), each with its own learning.
+    pub shadows: Vec<engine::ShadowOptions>,
 }
 
 /// How a run ended.
@@ -130,6 +132,7 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<Ending>
         llm: opts.llm,
         learning_path: opts.learning_path,
         session_log: opts.session_log,
+        shadows: opts.shadows,
     })
     .wrap_err("cannot start the session")?;
     let mut app = App::new(&config.keyboard).with_blind(opts.blind);

@@ -131,6 +131,8 @@ impl Session {
             }
             other => self.apply(other, fx),
         }
+        // The shadow methods after the live one, whose request goes first.
+        self.shadows_trigger(&trigger, apply_at, fx);
     }
 
     pub(super) fn request(

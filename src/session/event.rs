@@ -2,6 +2,7 @@
 //! answers, the experimenter), effects (arm commands, LLM requests, saving, the record), and
 //! the errors events carry.
 
+use super::methods::Method;
 use super::record::LogRecord;
 use crate::arm::{ArmCommand, ArmError, ArmState};
 use crate::core::learning::Learning;
@@ -68,6 +69,16 @@ pub enum Event {
         id: RequestId,
         result: Result<String, LlmFailure>,
     },
+    /// The answer to `Effect::ShadowPredict` (a shadow method's mode request).
+    ShadowPredicted {
+        id: RequestId,
+        result: Result<Prediction, LlmFailure>,
+    },
+    /// The answer to `Effect::ShadowWriteRules`.
+    ShadowRulesWritten {
+        id: RequestId,
+        result: Result<String, LlmFailure>,
+    },
     Quit,
 }
 
@@ -88,6 +99,25 @@ pub enum Effect {
     Cancel(RequestId),
     /// Save what the method learned (rules and examples) for this participant and task.
     SaveLearning(Learning),
+    /// Ask the LLM for a shadow method's mode (`lams run --shadow`); answer with
+    /// `Event::ShadowPredicted`. Shadow requests have ids of their own, and must never delay
+    /// or hold up the live method's: they are sent after them and run beside them.
+    ShadowPredict {
+        id: RequestId,
+        prompt: Prompt,
+    },
+    /// Ask the LLM to rewrite a shadow method's rules; answer with `Event::ShadowRulesWritten`.
+    ShadowWriteRules {
+        id: RequestId,
+        prompt: Prompt,
+    },
+    /// The answer to this shadow request is no longer wanted.
+    ShadowCancel(RequestId),
+    /// Save what a shadow method learned, in that method's own file (never the live method's).
+    SaveShadowLearning {
+        method: Method,
+        learning: Learning,
+    },
     Log(LogRecord),
     Redraw,
     Quit,

@@ -5,7 +5,8 @@
 //! This file has the session's state, the dispatch of events (`handle`) and the accessors; the
 //! rest is spread by concern: `motion` (stick to twist and every way motion ends), `switching`
 //! (the D-pad, X and the manual-switch count), `asking` (triggers, LLM requests and answers,
-//! learning), `view` (the view model). `event` and `record` are the types in and out.
+//! learning), `shadow` (other methods run beside the live one, and how their corrections are
+//! counted), `view` (the view model). `event` and `record` are the types in and out.
 
 /// The method's view of the session, borrowing fields one by one so the method itself can be
 /// borrowed mutably beside it. (Defined before the modules below, which use it.)
@@ -28,6 +29,7 @@ pub mod methods;
 mod motion;
 pub mod record;
 pub mod settings;
+pub mod shadow;
 mod switching;
 pub mod view;
 
@@ -94,6 +96,9 @@ pub struct Session {
     ended: bool,
     /// How many of the method's examples the log has seen.
     examples_logged: Option<usize>,
+    /// The shadow methods beside the live one (none unless asked for).
+    shadows: Vec<shadow::LiveShadow>,
+    next_shadow_request: RequestId,
 }
 
 fn ms(t: Time) -> u64 {
@@ -139,6 +144,8 @@ impl Session {
             last_stick_log: None,
             ended: false,
             examples_logged: None,
+            shadows: Vec::new(),
+            next_shadow_request: 1,
         })
     }
 
@@ -202,6 +209,10 @@ impl Session {
             Event::Notice(message) => self.notice(NoticeKind::Experimenter, &message, &mut fx),
             Event::Predicted { id, result } => self.on_predicted(id, result, &mut fx),
             Event::RulesWritten { id, result } => self.on_rules_written(id, result, &mut fx),
+            Event::ShadowPredicted { id, result } => self.on_shadow_predicted(id, result, &mut fx),
+            Event::ShadowRulesWritten { id, result } => {
+                self.on_shadow_rules_written(id, result, &mut fx)
+            }
             Event::Experimenter(command) => self.experimenter(command, &mut fx),
             Event::Quit => {
                 self.stop_for_quit(&mut fx);
@@ -228,6 +239,7 @@ impl Session {
             method: self.switcher.method(),
             mode,
         }));
+        self.shadows_start(fx);
         self.trigger(Trigger::TaskStart, fx);
         fx.push(Effect::Redraw);
     }
@@ -239,6 +251,7 @@ impl Session {
         self.drive(fx, true);
         self.rest_triggers(fx);
         self.apply_due(fx);
+        self.shadows_apply_due(fx);
         if had_highlight || self.highlighted() {
             fx.push(Effect::Redraw);
         }

@@ -172,6 +172,7 @@ impl Session {
             self.last_refusal = None;
             // Moving leaves the state a request was about.
             self.drop_pending_mode(fx);
+            self.shadows_leave_state(fx);
             self.commit_corrections(fx);
             self.moving = true;
             self.neutral_since = None;
@@ -195,6 +196,9 @@ impl Session {
                 x: effective.x,
                 y: effective.y,
             }));
+            // The shadow methods' corrections are counted on the stick as the log has it, so
+            // a replay of the log (`lams shadow`) counts as the live run did.
+            self.shadows_moved(effective, fx);
         }
         if on_tick || !was_moving || changed {
             self.send_twist(fx);

@@ -129,6 +129,37 @@ pub enum LogRecord {
         success: bool,
         reason: EndReason,
     },
+    /// A shadow method (`lams run --shadow`) runs beside the live one in this trial, from this
+    /// mode. One per shadow method, after `trial-start`; `lams shadow` takes a method named
+    /// here as run live, and counts its corrections from its `shadow-correction` records.
+    ShadowStart {
+        at_ms: u64,
+        method: Method,
+        mode: Mode,
+    },
+    /// A shadow method's decision at a prediction point of the live method, once it is applied
+    /// or dropped (one per point at which the method decided or asked).
+    ShadowPrediction {
+        at_ms: u64,
+        method: Method,
+        /// The mode it chose, its mode from here on; none when it was not applied.
+        mode: Option<Mode>,
+        /// How long its LLM call took; none for a decision made without a call (or no answer).
+        latency_ms: Option<u64>,
+        /// Why it was not applied: the call failed, the participant moved before it was
+        /// applied ("late: …"), or the next prediction point came first ("superseded: …").
+        error: Option<String>,
+    },
+    /// The participant's movement used actions a shadow method's mode lacked: corrections
+    /// counted for that method and fed to its learning. `directions` and `actions` pair up.
+    ShadowCorrection {
+        at_ms: u64,
+        method: Method,
+        directions: Vec<Direction>,
+        actions: Vec<Action>,
+        /// The method's corrections so far in this trial.
+        total: u32,
+    },
 }
 
 /// An object as a `state` record holds it.

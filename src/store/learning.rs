@@ -3,6 +3,7 @@
 //! new one, never half of one.
 
 use crate::core::learning::Learning;
+use crate::session::Method;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -54,6 +55,14 @@ pub fn path(data_dir: &Path, participant: &str, task: &str) -> PathBuf {
         .join("learning")
         .join(super::path_component(participant))
         .join(format!("{}.json", super::path_component(task)))
+}
+
+/// Where a participant's learning for a task is kept for one method apart from the file of
+/// [`path`]: `<data dir>/learning/<participant>/<task>.<method>.json`. A study's methods other
+/// than LAMS keep theirs here, and so does every shadow method (`--shadow`), so nothing a
+/// shadow method learns reaches the live method's file.
+pub fn method_path(data_dir: &Path, participant: &str, task: &str, method: Method) -> PathBuf {
+    path(data_dir, participant, &format!("{task}.{method}"))
 }
 
 /// Loads the learning saved at `path`; nothing saved yet is an empty one. A file that does not
@@ -196,6 +205,16 @@ mod tests {
                 .contains("\"rules\": [")
         );
         assert!(e.to_string().contains("not a valid rule file"), "{e}");
+    }
+
+    #[test]
+    fn a_method_of_its_own_keeps_its_learning_beside_the_tasks_file() {
+        let p = method_path(Path::new("/data"), "P03", "water-pouring", Method::NumState);
+        assert_eq!(
+            p,
+            Path::new("/data/learning/P03/water-pouring.num-state.json")
+        );
+        assert_ne!(p, path(Path::new("/data"), "P03", "water-pouring"));
     }
 
     #[test]

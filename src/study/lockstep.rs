@@ -10,7 +10,7 @@ use crate::core::prompt::Prompt;
 use crate::core::selection::Prediction;
 use crate::core::task::TaskError;
 use crate::core::{Stick, Time};
-use crate::session::methods::ModeSwitcher;
+use crate::session::methods::{Method, ModeSwitcher};
 use crate::session::{
     Effect, Event, InputSource, LlmFailure, LogRecord, RequestId, Session, Setup,
 };
@@ -54,12 +54,15 @@ pub struct Lockstep {
     pub logs: Vec<LogRecord>,
     pub quit: bool,
     responder: Box<dyn Responder>,
-    /// Answers on their way, due at their time.
-    in_flight: Vec<(Time, RequestId, Event)>,
+    /// Answers on their way, due at their time: the live method's (false) or a shadow
+    /// method's (true; their ids are their own).
+    in_flight: Vec<(Time, bool, RequestId, Event)>,
     /// Every prompt sent, with its request id.
     pub prompts: Vec<(RequestId, Prompt)>,
     /// Every learning state the session asked to save.
     pub saved: Vec<Learning>,
+    /// Every learning state of a shadow method the session asked to save.
+    pub saved_shadow: Vec<(Method, Learning)>,
 }
 
 impl Lockstep {
@@ -82,6 +85,7 @@ impl Lockstep {
             in_flight: Vec::new(),
             prompts: Vec::new(),
             saved: Vec::new(),
+            saved_shadow: Vec::new(),
         }
     }
 
@@ -135,17 +139,31 @@ impl Lockstep {
                 Effect::Predict { id, prompt } => {
                     let (delay, result) = self.responder.predict(&prompt);
                     self.prompts.push((id, prompt));
-                    self.in_flight
-                        .push((self.now + delay, id, Event::Predicted { id, result }));
+                    let answer = Event::Predicted { id, result };
+                    self.in_flight.push((self.now + delay, false, id, answer));
                 }
                 Effect::WriteRules { id, prompt } => {
                     let (delay, result) = self.responder.write_rules(&prompt);
                     self.prompts.push((id, prompt));
-                    self.in_flight
-                        .push((self.now + delay, id, Event::RulesWritten { id, result }));
+                    let answer = Event::RulesWritten { id, result };
+                    self.in_flight.push((self.now + delay, false, id, answer));
                 }
-                Effect::Cancel(id) => self.in_flight.retain(|(_, i, _)| *i != id),
+                Effect::ShadowPredict { id, prompt } => {
+                    let (delay, result) = self.responder.predict(&prompt);
+                    let answer = Event::ShadowPredicted { id, result };
+                    self.in_flight.push((self.now + delay, true, id, answer));
+                }
+                Effect::ShadowWriteRules { id, prompt } => {
+                    let (delay, result) = self.responder.write_rules(&prompt);
+                    let answer = Event::ShadowRulesWritten { id, result };
+                    self.in_flight.push((self.now + delay, true, id, answer));
+                }
+                Effect::Cancel(id) => self.in_flight.retain(|(_, s, i, _)| *s || *i != id),
+                Effect::ShadowCancel(id) => self.in_flight.retain(|(_, s, i, _)| !*s || *i != id),
                 Effect::SaveLearning(learning) => self.saved.push(learning),
+                Effect::SaveShadowLearning { method, learning } => {
+                    self.saved_shadow.push((method, learning))
+                }
                 Effect::Log(record) => self.logs.push(record),
                 Effect::Redraw => {}
                 Effect::Quit => self.quit = true,
@@ -191,18 +209,19 @@ impl Lockstep {
         done(&self.session)
     }
 
-    /// Delivers the answers that are due, oldest first.
+    /// Delivers the answers that are due, oldest first, the live method's before the shadow
+    /// methods'.
     fn deliver_due(&mut self) {
         loop {
             let due = self
                 .in_flight
                 .iter()
                 .enumerate()
-                .filter(|(_, (t, _, _))| *t <= self.now)
-                .min_by_key(|(_, (t, id, _))| (*t, *id))
+                .filter(|(_, (t, _, _, _))| *t <= self.now)
+                .min_by_key(|(_, (t, shadow, id, _))| (*t, *shadow, *id))
                 .map(|(i, _)| i);
             let Some(i) = due else { break };
-            let (_, _, event) = self.in_flight.remove(i);
+            let (_, _, _, event) = self.in_flight.remove(i);
             self.send(event);
         }
     }

@@ -305,7 +305,7 @@ impl Study {
         if method == Method::Lams {
             crate::store::learning::path(data_dir, participant, task)
         } else {
-            crate::store::learning::path(data_dir, participant, &format!("{task}.{method}"))
+            crate::store::learning::method_path(data_dir, participant, task, method)
         }
     }
 }
