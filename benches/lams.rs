@@ -10,9 +10,10 @@
 
 #[path = "../tests/support/mock_llm.rs"]
 mod mock_llm;
+#[path = "../tests/support/engine.rs"]
+mod engine_options;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use lams::arm::sim::{SimArm, SimConfig};
 use lams::core::grounding::{GroundedState, GroundingConfig, Style};
 use lams::core::prompt::{Prompt, Prompts};
 use lams::core::selection::Prediction;
@@ -168,10 +169,9 @@ fn pause_to_mode(prefetch: bool) -> Duration {
             )
         })
         .await;
+        // The study's timing (a 1.5 s pause), not the tests' shorter one.
         let mut config = Config::default();
         config.control.prefetch = prefetch;
-        let task = Task::load("water-pouring", None).unwrap();
-        let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
         let llm = LlmClient::new(LlmConfig {
             base_url: server.base_url(),
             model: "bench".into(),
@@ -179,19 +179,9 @@ fn pause_to_mode(prefetch: bool) -> Duration {
         })
         .map_err(lams::llm::NoLlm::settings);
         let (mut engine, mut answers) = Engine::new(EngineOptions {
-            task,
-            layout: 0,
             trial: None,
-            method: Method::Lams,
-            method_setup: MethodSetup::default(),
             control: config.control,
-            stick: config.stick,
-            speeds: config.speeds,
-            arm: Box::new(arm),
-            llm,
-            learning_path: None,
-            session_log: None,
-            shadows: vec![],
+            ..engine_options::options(Method::Lams, llm)
         })
         .unwrap();
         engine.feed(Event::Start);

@@ -11,19 +11,20 @@ use lams::core::{Action, Direction, Initiator, Mode, Stick};
 use lams::llm::{LlmClient, LlmConfig};
 use lams::runtime::engine::{Engine, EngineOptions};
 use lams::runtime::headless;
+use lams::session::Event;
 use lams::session::methods::{Method, MethodSetup};
-use lams::session::{Event, InputSource};
 use lams::store::config::Config;
 use lams::store::learning;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
+use support::engine::push;
 use support::mock_llm::{
-    MockServer, Reply, fixture, is_mode_request, messages, mode_answer, ok, status, text_answer,
+    MockServer, Reply, TRANSLATE_ANSWER, fixture, is_mode_request, messages, mode_answer, ok,
+    status, text_answer,
 };
 
-const PAD: InputSource = InputSource::Gamepad;
 const RATE: f64 = 50.0;
 
 fn ms(v: u64) -> Duration {
@@ -52,33 +53,17 @@ fn engine(
     llm: Result<LlmClient, lams::llm::NoLlm>,
     learning_path: Option<PathBuf>,
 ) -> (Engine, Answers) {
-    let task = Task::load("water-pouring", None).unwrap();
-    let mut config = Config::default();
-    // A shorter pause keeps the tests short; the logic is the same at 1.5 s.
-    config.control.pause_ms = 500;
-    config.control.prefetch_settle_ms = 100;
     let learning = learning_path
         .as_deref()
-        .map(|p| learning::load(p, &task.name).unwrap())
+        .map(|p| learning::load(p, "water-pouring").unwrap())
         .unwrap_or_default();
-    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
     let (mut engine, answers) = Engine::new(EngineOptions {
-        task,
-        layout: 0,
-        trial: Some(1),
-        method,
         method_setup: MethodSetup {
             learning,
             ..MethodSetup::default()
         },
-        control: config.control,
-        stick: config.stick,
-        speeds: config.speeds,
-        arm: Box::new(arm),
-        llm,
         learning_path,
-        session_log: None,
-        shadows: vec![],
+        ..support::engine::options(method, llm)
     })
     .unwrap();
     engine.feed(Event::Start);
@@ -93,26 +78,6 @@ async fn run(
 ) -> headless::Report {
     headless::run(engine, answers, script, total, RATE, probe).await
 }
-
-/// Push the stick up for `hold`, starting at `at`, with readings every 20 ms as a gamepad
-/// sends them; then neutral readings until `until`.
-fn push(at: u64, hold: u64, until: u64, stick: Stick) -> Vec<(Duration, Event)> {
-    let mut v = Vec::new();
-    let mut t = at;
-    while t < until {
-        let s = if t < at + hold { stick } else { Stick::NEUTRAL };
-        v.push((ms(t), Event::Stick(PAD, s)));
-        t += 20;
-    }
-    v
-}
-
-const TRANSLATE_ANSWER: [(char, &[(char, f64)]); 4] = [
-    ('A', &[('A', 1.0)]),
-    ('A', &[('A', 1.0)]),
-    ('A', &[('A', 1.0)]),
-    ('A', &[('A', 1.0)]),
-];
 
 #[tokio::test]
 async fn a_pause_asks_the_llm_and_its_answer_sets_the_mode_with_the_second_choice() {
@@ -408,20 +373,9 @@ async fn the_emergency_stop_works_while_an_llm_request_hangs() {
 
 #[tokio::test]
 async fn a_trial_is_logged_line_by_line_with_prompts_once() {
-    use lams::session::record::LogHeader;
-    use lams::store::session_log::SessionLog;
     let server = MockServer::answering(|_| ok(mode_answer(TRANSLATE_ANSWER))).await;
     let dir = tempfile::tempdir().unwrap();
-    let header = LogHeader {
-        participant: "P01".into(),
-        task: "water-pouring".into(),
-        layout: 0,
-        trial: Some(1),
-        method: Method::Lams,
-    };
-    let (folders, stem) = header.filing();
-    let log = SessionLog::create(dir.path(), folders, &stem, |t| header.start(t)).unwrap();
-    let path = log.path().to_path_buf();
+    let (log, path) = support::engine::session_log(dir.path());
     let task = Task::load("water-pouring", None).unwrap();
     let config = Config::default();
     let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);

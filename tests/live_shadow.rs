@@ -7,7 +7,7 @@
 
 mod support;
 
-use lams::arm::sim::{SimArm, SimConfig};
+use lams::arm::sim::SimArm;
 use lams::core::prompt::Prompt;
 use lams::core::selection::Prediction;
 use lams::core::task::Task;
@@ -16,18 +16,20 @@ use lams::llm::{LlmClient, LlmConfig};
 use lams::runtime::engine::{Engine, EngineOptions, ShadowOptions};
 use lams::runtime::headless;
 use lams::session::methods::{self, Method, MethodSetup};
-use lams::session::record::{LogHeader, LogRecord};
+use lams::session::record::LogRecord;
 use lams::session::{Event, InputSource, LlmFailure, Session, Setup};
 use lams::store::config::Config;
 use lams::store::learning;
-use lams::store::session_log::SessionLog;
 use lams::study::lockstep::{Lockstep, Responder};
 use lams::study::shadow::{Carried, Replay};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use support::mock_llm::{MockServer, Reply, Seen, is_mode_request, messages, mode_answer, ok};
+use support::engine::push;
+use support::mock_llm::{
+    MockServer, Reply, Seen, TRANSLATE_ANSWER, is_mode_request, messages, mode_answer, ok,
+};
 
 const PAD: InputSource = InputSource::Gamepad;
 
@@ -234,13 +236,7 @@ fn shadow_methods_count_their_own_corrections_and_leave_the_live_trial_as_it_was
 
 /// `records` as a session log's text, after its first line.
 fn log_text(records: &[LogRecord]) -> String {
-    let header = LogHeader {
-        participant: "P01".into(),
-        task: "water-pouring".into(),
-        layout: 0,
-        trial: Some(1),
-        method: Method::Lams,
-    };
+    let header = support::engine::header();
     let mut text = serde_json::to_string(&header.start("2026-12-13T06:00:00Z".into())).unwrap();
     for r in records {
         text.push('\n');
@@ -279,27 +275,20 @@ fn a_live_shadow_log_counts_from_its_records_and_replays_offline_to_the_same_cou
             .collect();
         (estimates, calls.load(Ordering::SeqCst))
     };
+    let expected = |live| {
+        vec![
+            (Method::NumState, 2, live),
+            (Method::TopAction, 0, live),
+            (Method::Manual, 0, false),
+        ]
+    };
     // From the records: no call at all (Manual, not run live, is replayed: it asks nothing).
     let (live, calls) = count(false);
-    assert_eq!(
-        live,
-        vec![
-            (Method::NumState, 2, true),
-            (Method::TopAction, 0, true),
-            (Method::Manual, 0, false)
-        ]
-    );
+    assert_eq!(live, expected(true));
     assert_eq!(calls, 0);
     // Replayed offline with the same answers, the counts are the live ones: one logic.
     let (replayed, calls) = count(true);
-    assert_eq!(
-        replayed,
-        vec![
-            (Method::NumState, 2, false),
-            (Method::TopAction, 0, false),
-            (Method::Manual, 0, false)
-        ]
-    );
+    assert_eq!(replayed, expected(false));
     assert!(calls > 0);
 }
 
@@ -324,32 +313,8 @@ fn engine(
     timeout: Duration,
     dir: &Path,
 ) -> (Engine, tokio::sync::mpsc::UnboundedReceiver<Event>, PathBuf) {
-    let task = water();
-    let mut config = Config::default();
-    config.control.pause_ms = 500;
-    config.control.prefetch_settle_ms = 100;
-    let header = LogHeader {
-        participant: "P01".into(),
-        task: task.name.clone(),
-        layout: 0,
-        trial: Some(1),
-        method: Method::Lams,
-    };
-    let (folders, stem) = header.filing();
-    let log = SessionLog::create(dir, folders, &stem, |t| header.start(t)).unwrap();
-    let path = log.path().to_path_buf();
-    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
+    let (log, path) = support::engine::session_log(dir);
     let (mut engine, answers) = Engine::new(EngineOptions {
-        task,
-        layout: 0,
-        trial: Some(1),
-        method: Method::Lams,
-        method_setup: MethodSetup::default(),
-        control: config.control,
-        stick: config.stick,
-        speeds: config.speeds,
-        arm: Box::new(arm),
-        llm: llm(url, timeout),
         learning_path: Some(dir.join("lams.json")),
         session_log: Some(log),
         shadows: vec![ShadowOptions {
@@ -357,30 +322,24 @@ fn engine(
             learning: Default::default(),
             learning_path: Some(dir.join("num-state.json")),
         }],
+        ..support::engine::options(Method::Lams, llm(url, timeout))
     })
     .unwrap();
     engine.feed(Event::Start);
     (engine, answers, path)
 }
 
-/// Pushes `stick` from `at` for `hold`, readings every 20 ms, then neutral until `until`.
-fn push(at: u64, hold: u64, until: u64, stick: Stick) -> Vec<(Duration, Event)> {
-    (at..until)
-        .step_by(20)
-        .map(|t| {
-            let s = if t < at + hold { stick } else { Stick::NEUTRAL };
-            (ms(t), Event::Stick(PAD, s))
-        })
-        .collect()
-}
-
-/// Forward at 300 ms, again at 1700 ms (after the pause's answers), quit at 3000 ms (after the
-/// second pause's).
-fn forward_twice() -> Vec<(Duration, Event)> {
+/// Runs the engine in real time, forward at 300 ms, again at 1700 ms (after the pause's
+/// answers), quitting at 3000 ms (after the second pause's); `probe` sees it after every tick.
+async fn forward_twice(
+    engine: &mut Engine,
+    answers: &mut tokio::sync::mpsc::UnboundedReceiver<Event>,
+    probe: impl FnMut(Duration, &Engine),
+) -> headless::Report {
     let mut script = push(300, 400, 1700, Stick::new(0.0, 1.0));
     script.extend(push(1700, 300, 3000, Stick::new(0.0, 1.0)));
     script.push((ms(3000), Event::Quit));
-    script
+    headless::run(engine, answers, script, ms(3200), 50.0, probe).await
 }
 
 fn records(path: &Path) -> Vec<LogRecord> {
@@ -397,13 +356,6 @@ fn numeric_request(seen: &Seen) -> bool {
     numeric(&system, &user)
 }
 
-const TRANSLATE: [(char, &[(char, f64)]); 4] = [
-    ('A', &[('A', 1.0)]),
-    ('A', &[('A', 1.0)]),
-    ('A', &[('A', 1.0)]),
-    ('A', &[('A', 1.0)]),
-];
-
 #[tokio::test]
 async fn a_live_shadow_method_asks_the_server_beside_the_live_one_and_learns_into_its_own_file() {
     let server = MockServer::answering(|seen| {
@@ -418,22 +370,14 @@ async fn a_live_shadow_method_asks_the_server_beside_the_live_one_and_learns_int
                 ('A', &[('A', 1.0)]),
             ])
         } else {
-            mode_answer(TRANSLATE)
+            mode_answer(TRANSLATE_ANSWER)
         };
         Reply::Delay(ms(60), Box::new(ok(body)))
     })
     .await;
     let dir = tempfile::tempdir().unwrap();
     let (mut engine, mut answers, log) = engine(server.base_url(), ms(2000), dir.path());
-    let report = headless::run(
-        &mut engine,
-        &mut answers,
-        forward_twice(),
-        ms(3200),
-        50.0,
-        |_, _| {},
-    )
-    .await;
+    let report = forward_twice(&mut engine, &mut answers, |_, _| {}).await;
     // The live method: its mode and count as if alone.
     assert_eq!(engine.session.mode(), Mode::TRANSLATE);
     assert_eq!(engine.session.switches(), 0);
@@ -488,7 +432,7 @@ async fn a_shadow_call_that_hangs_never_delays_the_live_prediction() {
         if numeric_request(seen) {
             // Num-State's calls hang far beyond the trial.
             calls.fetch_add(1, Ordering::SeqCst);
-            Reply::Delay(ms(30_000), Box::new(ok(mode_answer(TRANSLATE))))
+            Reply::Delay(ms(30_000), Box::new(ok(mode_answer(TRANSLATE_ANSWER))))
         } else {
             // LAMS: Up is B, Move up.
             Reply::Delay(
@@ -507,18 +451,11 @@ async fn a_shadow_call_that_hangs_never_delays_the_live_prediction() {
     let (mut engine, mut answers, log) = engine(server.base_url(), ms(20_000), dir.path());
     let switched = Arc::new(Mutex::new(None));
     let s = switched.clone();
-    let report = headless::run(
-        &mut engine,
-        &mut answers,
-        forward_twice(),
-        ms(3200),
-        50.0,
-        move |t, e| {
-            if e.session.mode().get(Direction::Up) == Some(Action::MoveUp) {
-                s.lock().unwrap().get_or_insert(t);
-            }
-        },
-    )
+    let report = forward_twice(&mut engine, &mut answers, move |t, e| {
+        if e.session.mode().get(Direction::Up) == Some(Action::MoveUp) {
+            s.lock().unwrap().get_or_insert(t);
+        }
+    })
     .await;
     // The live answer came in its own time, the shadow call still out.
     let at = switched
@@ -572,7 +509,7 @@ async fn shadow_cmd(home: &Path, args: Vec<String>) -> (i32, String, String) {
 
 #[tokio::test]
 async fn lams_shadow_reads_live_records_without_any_request_reaching_the_server() {
-    let server = MockServer::answering(|_| ok(mode_answer(TRANSLATE))).await;
+    let server = MockServer::answering(|_| ok(mode_answer(TRANSLATE_ANSWER))).await;
     let home = tempfile::tempdir().unwrap();
     let rig = lockstep_trial(&[Method::NumState]);
     let file = home.path().join("lams-trial1.jsonl");
@@ -602,57 +539,36 @@ async fn lams_shadow_reads_live_records_without_any_request_reaching_the_server(
     assert!(!server.seen().is_empty());
 }
 
+/// `lams ARGS` (split at spaces) with a private home: it must fail; what it said on stderr.
+async fn refused(args: &str) -> String {
+    let home = tempfile::tempdir().unwrap();
+    let mut c = support::lams(home.path());
+    c.args(args.split(' '));
+    let out = tokio::task::spawn_blocking(move || c.output().unwrap())
+        .await
+        .unwrap();
+    assert!(!out.status.success(), "{args:?}");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
 #[tokio::test]
 async fn a_shadow_method_must_not_be_the_live_one_nor_share_a_study_methods_file() {
-    let home = tempfile::tempdir().unwrap();
-    let run = |args: &'static [&'static str]| {
-        let mut c = support::lams(home.path());
-        c.args(args);
-        tokio::task::spawn_blocking(move || c.output().unwrap())
-    };
-    let out = run(&[
-        "run",
-        "--method",
-        "num-state",
-        "--shadow",
-        "top-action,num-state",
-    ])
-    .await
-    .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
-    assert!(
-        err.contains("--shadow num-state: num-state is the live method"),
-        "{err}"
-    );
-    let out = run(&[
-        "study",
-        "run",
-        "--participant",
-        "P01",
-        "--shadow",
-        "static-llm",
-    ])
-    .await
-    .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
-    assert!(
-        err.contains("static-llm is one of the plan's methods"),
-        "{err}"
-    );
-    let out = run(&[
-        "study",
-        "run",
-        "--participant",
-        "P01",
-        "--methods",
-        "static-llm,grouped",
-        "--shadow",
-        "num-state",
-    ])
-    .await
-    .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("beside the LAMS trials"), "{err}");
+    const STUDY: &str = "study run --participant P01";
+    for (args, said) in [
+        (
+            "run --method num-state --shadow top-action,num-state".to_string(),
+            "--shadow num-state: num-state is the live method",
+        ),
+        (
+            format!("{STUDY} --shadow static-llm"),
+            "static-llm is one of the plan's methods",
+        ),
+        (
+            format!("{STUDY} --methods static-llm,grouped --shadow num-state"),
+            "beside the LAMS trials",
+        ),
+    ] {
+        let err = refused(&args).await;
+        assert!(err.contains(said), "{args}: {err}");
+    }
 }

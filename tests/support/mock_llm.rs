@@ -238,6 +238,14 @@ async fn answer(stream: &mut TcpStream, mut reply: Reply) -> std::io::Result<()>
     stream.shutdown().await
 }
 
+/// The letters of the start mapping (A in every group), each certain: for [`mode_answer`].
+pub const TRANSLATE_ANSWER: [(char, &[(char, f64)]); 4] = [
+    ('A', &[('A', 1.0)]),
+    ('A', &[('A', 1.0)]),
+    ('A', &[('A', 1.0)]),
+    ('A', &[('A', 1.0)]),
+];
+
 /// An OpenAI-shaped chat completion answering with `letters` (one per group, in
 /// `Direction::ALL` order), where each group's letter token carries `alternatives` as its
 /// top log-probabilities (letter, probability). Token boundaries fall as real tokenizers put

@@ -1,5 +1,6 @@
 //! Test support shared by the integration test files.
 
+pub mod engine;
 pub mod mock_llm;
 
 /// `lams` with a private home, so no user config, rules or logs are read or written, and no
