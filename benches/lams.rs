@@ -8,10 +8,10 @@
 //!
 //! Run: `cargo bench --bench lams`.
 
-#[path = "../tests/support/mock_llm.rs"]
-mod mock_llm;
 #[path = "../tests/support/engine.rs"]
 mod engine_options;
+#[path = "../tests/support/mock_llm.rs"]
+mod mock_llm;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use lams::core::grounding::{GroundedState, GroundingConfig, Style};

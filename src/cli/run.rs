@@ -39,7 +39,7 @@ pub struct RunArgs {
     /// each prediction point each decides on the same state (its LLM calls run beside the live
     /// method's, never delaying them), and where the participant's next movement uses an action
     /// its mode lacks, a correction is counted and logged for it and fed to its learning, kept
-    /// in its own file (<task>.<method>.json beside the live method's).
+    /// in its own file (<task>_<method>.json beside the live method's).
     #[arg(long, value_enum, value_delimiter = ',', value_name = "METHODS")]
     pub shadow: Vec<Method>,
 }
@@ -64,6 +64,13 @@ pub fn shadows(
         if !chosen.contains(&m) {
             chosen.push(m);
         }
+    }
+    if !chosen.is_empty() {
+        let names: Vec<&str> = chosen.iter().map(|m| m.name()).collect();
+        notices.push(format!(
+            "Shadow methods beside this trial: {} (their counts go to the session log)",
+            names.join(", ")
+        ));
     }
     let data = config::data_dir();
     Ok(chosen

@@ -58,7 +58,7 @@ pub fn path(data_dir: &Path, participant: &str, task: &str) -> PathBuf {
 }
 
 /// Where a participant's learning for a task is kept for one method apart from the file of
-/// [`path`]: `<data dir>/learning/<participant>/<task>.<method>.json`. A study's methods other
+/// [`path`]: `<data dir>/learning/<participant>/<task>_<method>.json`. A study's methods other
 /// than LAMS keep theirs here, and so does every shadow method (`--shadow`), so nothing a
 /// shadow method learns reaches the live method's file.
 pub fn method_path(data_dir: &Path, participant: &str, task: &str, method: Method) -> PathBuf {
@@ -212,7 +212,7 @@ mod tests {
         let p = method_path(Path::new("/data"), "P03", "water-pouring", Method::NumState);
         assert_eq!(
             p,
-            Path::new("/data/learning/P03/water-pouring.num-state.json")
+            Path::new("/data/learning/P03/water-pouring_num-state.json")
         );
         assert_ne!(p, path(Path::new("/data"), "P03", "water-pouring"));
     }
