@@ -99,7 +99,17 @@ pub fn run(a: ShadowArgs) -> Result<()> {
     for (_, f, _) in files {
         let text = std::fs::read_to_string(&f)?;
         match replay.trial(&f, &text, llm.as_mut(), &mut carried) {
-            Ok(t) => trials.push(t),
+            Ok(t) => {
+                if t.unreadable > 0 {
+                    eprintln!(
+                        "lams: {}: {} shadow record(s) could not be read (a torn line, or a \
+                         method this lams does not know); its live counts may be short by them",
+                        f.display(),
+                        t.unreadable
+                    );
+                }
+                trials.push(t)
+            }
             Err(e) => eprintln!("lams: skipped {}: {e}", f.display()),
         }
     }

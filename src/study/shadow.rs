@@ -14,7 +14,7 @@ use crate::core::scene::{Scene, SceneObject};
 use crate::core::task::{Task, TaskError};
 use crate::core::{Mode, Pose, Twist};
 use crate::session::methods::{Method, MethodError, MethodSetup, Trigger, method};
-use crate::session::record::{HeaderError, LogRecord, read_header};
+use crate::session::record::{HeaderError, LogHeader, LogRecord, read_header};
 use crate::session::shadow::{Call, Moment, Shadow, used};
 use crate::study::lockstep::Responder;
 use std::collections::HashMap;
@@ -38,6 +38,9 @@ pub struct ShadowTrial {
     pub method: String,
     pub real: u64,
     pub estimates: Vec<Estimate>,
+    /// Shadow records that could not be read (a torn line, or a method this lams does not
+    /// know): the live counts may be short by these.
+    pub unreadable: usize,
 }
 
 /// Why a log cannot be replayed.
@@ -124,9 +127,15 @@ impl Replay<'_> {
                 source,
             })?
             .header;
-        // Records this lams does not know (prompts, or a newer log's) are passed over.
+        // Records this lams does not know (prompts, or a newer log's) are passed over; shadow
+        // records among them are counted, as the live counts may be short by them.
+        let mut unreadable = 0;
         let records: Vec<LogRecord> = lines
-            .filter_map(|l| serde_json::from_str::<LogRecord>(l).ok())
+            .filter_map(|l| {
+                let record = serde_json::from_str::<LogRecord>(l).ok();
+                unreadable += usize::from(record.is_none() && l.contains("\"event\":\"shadow-"));
+                record
+            })
             .collect();
         let live = if self.offline_only {
             Vec::new()
@@ -174,13 +183,14 @@ impl Replay<'_> {
             method: header.method.clone(),
             real,
             estimates,
+            unreadable,
         })
     }
 
     /// Replays `records` through `methods` offline; returns each method's corrections.
     fn replay(
         &self,
-        header: &crate::session::record::LogHeader<String>,
+        header: &LogHeader<String>,
         records: &[LogRecord],
         methods: &[Method],
         llm: &mut dyn Responder,
@@ -367,6 +377,7 @@ mod tests {
             method: "lams".into(),
             real: 4,
             estimates,
+            unreadable: 0,
         };
         let table = render(&[
             trial(
@@ -400,6 +411,39 @@ mod tests {
              | c.jsonl | lams | 4 | 0 | 0 | replayed |\n\
              | mean of 3 | | 4.00 | 2.67 | 1.00 | |\n"
         );
+    }
+
+    #[test]
+    fn a_live_count_is_its_correction_records_and_a_torn_one_is_told() {
+        let text = concat!(
+            r#"{"event":"log-start","schema":1,"participant":"P01","task":"water-pouring","layout":0,"trial":1,"method":"lams","started":"x","lams_version":"0.1.0"}"#,
+            "\n",
+            r#"{"event":"shadow-start","at_ms":0,"method":"num-state","mode":["move-forward","move-backward","move-left","move-right"]}"#,
+            "\n",
+            r#"{"event":"shadow-correction","at_ms":5,"method":"num-state","directions":["up"],"actions":["move-up"],"total":1}"#,
+            "\n",
+            r#"{"event":"shadow-correction","at_ms":9,"method":"num-st"#,
+            "\n",
+            r#"{"event":"trial-end","at_ms":11,"switches":3,"success":true,"reason":"experimenter"}"#,
+        );
+        let setup = MethodSetup::default();
+        let replay = Replay {
+            methods: &[Method::NumState],
+            setup: &setup,
+            config_dir: None,
+            offline_only: false,
+        };
+        let t = replay
+            .trial(
+                Path::new("t.jsonl"),
+                text,
+                &mut crate::study::lockstep::NoLlm,
+                &mut Carried::new(),
+            )
+            .unwrap();
+        assert_eq!(t.real, 3);
+        assert_eq!(t.estimates, vec![estimate(Method::NumState, 1, true)]);
+        assert_eq!(t.unreadable, 1);
     }
 
     #[test]
