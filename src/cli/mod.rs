@@ -53,8 +53,8 @@ pub enum Command {
     Rules(rules::RulesArgs),
     /// A simulated study: simulated participants run the real session in virtual time.
     Bench(bench::BenchArgs),
-    /// Replay logged trials' prediction points through other methods and estimate their
-    /// manual switches on the same data.
+    /// Shadow methods' manual switches on logged trials: counted from the live shadow records
+    /// of `run --shadow`, else replayed through the logged prediction points.
     Shadow(shadow::ShadowArgs),
     /// Settings profiles (`default`, `paper`, yours) and what each changes.
     #[command(subcommand)]
