@@ -24,6 +24,7 @@ fn bench(methods: &[Method], llm: BenchLlm, out: &std::path::Path, seed: u64) ->
             seed,
             ..ParticipantConfig::default()
         },
+        population: None,
         llm,
         config: Config::default(),
         setup: MethodSetup::default(),

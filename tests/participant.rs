@@ -137,3 +137,118 @@ fn a_plan_naming_an_unknown_object_is_a_clear_error() {
         "{e}"
     );
 }
+
+/// The README's figures: `lams bench --llm oracle --participants 10 --methods
+/// grouped,heuristic,manual` (seed 1, the default population). Pinned, so they stay
+/// reproducible; a change to the participant model or the population must update both.
+#[test]
+fn the_default_population_gives_the_readmes_figures() {
+    use lams::study::bench::{BenchLlm, BenchOptions, run};
+    use lams::study::population::Population;
+    let out = tempfile::tempdir().unwrap();
+    let config = Config::default();
+    let opts = BenchOptions {
+        tasks: vec![
+            Task::load("water-pouring", None).unwrap(),
+            Task::load("book-storage", None).unwrap(),
+        ],
+        methods: vec![Method::Grouped, Method::Heuristic, Method::Manual],
+        participants: 10,
+        trials: 3,
+        layouts: vec![0, 1, 2],
+        out: out.path().to_path_buf(),
+        participant: ParticipantConfig {
+            seed: 1,
+            deadzone: config.stick.deadzone,
+            ..ParticipantConfig::default()
+        },
+        population: Some(Population::load("default", None).unwrap()),
+        llm: BenchLlm::Oracle,
+        config,
+        setup: MethodSetup::default(),
+        limit: Duration::from_secs(900),
+    };
+    let summary = run(opts, |_, _| {}).unwrap();
+    let table = &summary.report.table;
+    let mean = |task: &str, method: &str, trial: u64| {
+        let s = table.row(task, method, trial).unwrap().manual_switches;
+        (s.mean * 100.0).round() / 100.0
+    };
+    // Grouped Mapping, the one thing the population was fitted to (trial 3: 13.3 and 9.1
+    // published): within 20 %.
+    assert_eq!(mean("water-pouring", "grouped", 3), 13.4);
+    assert_eq!(mean("book-storage", "grouped", 3), 9.0);
+    for (task, published) in [("water-pouring", 13.3), ("book-storage", 9.1)] {
+        let m = mean(task, "grouped", 3);
+        assert!(
+            (m / published - 1.0).abs() <= 0.2,
+            "{task}: {m} against {published}"
+        );
+    }
+    // Reported beside the paper's, not fitted: Heuristic (7.8 and 7.0 published) and Manual.
+    assert_eq!(mean("water-pouring", "heuristic", 3), 7.6);
+    assert_eq!(mean("book-storage", "heuristic", 3), 7.8);
+    assert_eq!(mean("water-pouring", "manual", 3), 14.2);
+    assert_eq!(mean("book-storage", "manual", 3), 13.0);
+    // People differ: every baseline cell has a spread.
+    for r in &table.rows {
+        assert!(
+            r.manual_switches.sd.is_some_and(|sd| sd > 0.0),
+            "{} {} trial {}: no spread",
+            r.task,
+            r.method,
+            r.trial
+        );
+    }
+}
+
+#[test]
+fn familiarity_slips_and_batching_act_as_their_names_say() {
+    // Strict batching needs fewer X presses than none, on the same plan and seed.
+    let person = |batching: f64| ParticipantConfig {
+        batching,
+        seed: 5,
+        ..ParticipantConfig::default()
+    };
+    let none = trial_with("water-pouring", 0, Method::Grouped, person(0.0));
+    let strict = trial_with("water-pouring", 0, Method::Grouped, person(1.0));
+    assert!(none.0 && strict.0);
+    assert!(
+        strict.1 < none.1,
+        "batching {} vs none {}",
+        strict.1,
+        none.1
+    );
+    // A person who often presses X once too often goes round the cycle again.
+    let slipping = ParticipantConfig {
+        slip: 0.3,
+        ..person(1.0)
+    };
+    let slipped = trial_with("water-pouring", 0, Method::Grouped, slipping);
+    assert!(
+        slipped.0 && slipped.1 > strict.1 + 3,
+        "{} vs {}",
+        slipped.1,
+        strict.1
+    );
+    // Full familiarity by trial 3 takes the slips away again.
+    let familiar = ParticipantConfig {
+        familiarity: 1.0,
+        trial: 3,
+        ..slipping
+    };
+    assert_eq!(
+        trial_with("water-pouring", 0, Method::Grouped, familiar).1,
+        strict.1
+    );
+    // Overshooting motions still finish the task.
+    let overshooting = ParticipantConfig {
+        overshoot: 1.0,
+        overshoot_cm: 4.0,
+        ..person(0.5)
+    };
+    for method in [Method::Manual, Method::Grouped, Method::Heuristic] {
+        let (ok, _, secs) = trial_with("book-storage", 1, method, overshooting);
+        assert!(ok, "{method}: not done after {secs:.0} s");
+    }
+}

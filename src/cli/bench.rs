@@ -47,9 +47,15 @@ pub struct BenchArgs {
     /// Seed of the simulated participants' variation.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Variation of the participants' stick deflection (0 to 1).
-    #[arg(long, default_value_t = 0.2)]
-    pub noise: f64,
+    /// Variation of the participants' stick deflection (0 to 1), for everyone (default: as
+    /// the population draws it).
+    #[arg(long)]
+    pub noise: Option<f64>,
+    /// The simulated participants: a population (`default`, fitted to Grouped Mapping's
+    /// published trial-3 means; `careful`, identical careful people), a name in
+    /// <config dir>/populations/, or a population file's path.
+    #[arg(long, value_name = "NAME|FILE", default_value = "default")]
+    pub population: String,
     #[arg(long, value_name = "PATH")]
     pub config: Option<PathBuf>,
     /// Settings profiles to run, comma-separated (e.g. `default,paper`): the same
@@ -152,6 +158,21 @@ fn run_one(
             }
         }
     };
+    let mut population =
+        crate::study::population::Population::load(&a.population, config_dir.as_deref())?;
+    if let Some(noise) = a.noise {
+        let noise = noise.clamp(0.0, 1.0);
+        population.noise = crate::study::population::Normal {
+            mean: noise,
+            sd: 0.0,
+            min: noise,
+            max: noise,
+        };
+    }
+    eprintln!(
+        "lams bench: participants drawn from population {} ({})",
+        a.population, population.description
+    );
     std::fs::create_dir_all(out)?;
     let prompts = super::prompts(&config, config_dir.as_deref())?;
     let opts = BenchOptions {
@@ -163,10 +184,10 @@ fn run_one(
         out: out.to_path_buf(),
         participant: crate::study::participant::ParticipantConfig {
             seed: a.seed,
-            noise: a.noise.clamp(0.0, 1.0),
             deadzone: config.stick.deadzone,
             ..Default::default()
         },
+        population: Some(population),
         llm,
         config: config.clone(),
         setup: MethodSetup {
@@ -193,6 +214,14 @@ fn run_one(
 
 fn print_summary(summary: &crate::study::bench::BenchSummary, out: &std::path::Path) {
     print!("{}", crate::report::render_markdown(&summary.report.table));
+    let published = crate::report::render_published(&summary.report.table);
+    if !published.is_empty() {
+        print!("{published}");
+        let path = out.join("published.md");
+        if let Err(e) = std::fs::write(&path, &published) {
+            eprintln!("lams: cannot write {}: {e}", path.display());
+        }
+    }
     let simulated: f64 = summary.outcomes.iter().map(|o| o.seconds).sum();
     let done = summary.outcomes.iter().filter(|o| o.success).count();
     let cpu = summary.cpu.as_secs_f64().max(1e-9);

@@ -34,7 +34,8 @@ pub use figure::{Figure, layout_figure, render_png, render_svg};
 pub use log::{TrialId, TrialMetrics, TrialRecord, parse_log, read_log};
 pub use stats::{PairTest, Wilcoxon, erfc, holm, pairwise_tests, wilcoxon};
 pub use table::{
-    StudyTable, Summary, render_comparison, render_csv, render_markdown, render_trials_csv,
+    PUBLISHED, StudyTable, Summary, render_comparison, render_csv, render_markdown,
+    render_published, render_trials_csv,
 };
 
 use crate::core::questionnaire::Questionnaire;

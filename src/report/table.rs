@@ -287,6 +287,60 @@ pub fn render_comparison(runs: &[(&str, &StudyTable)]) -> String {
     md
 }
 
+/// The published study's mean manual switches (10 participants; trial-3 values other than
+/// LAMS' read from the paper's figure): task, method, trial, mean.
+pub const PUBLISHED: [(&str, &str, u64, f64); 12] = [
+    ("water-pouring", "lams", 1, 7.5),
+    ("water-pouring", "lams", 3, 3.9),
+    ("water-pouring", "static-llm", 1, 8.6),
+    ("water-pouring", "static-llm", 3, 7.1),
+    ("water-pouring", "heuristic", 3, 7.8),
+    ("water-pouring", "grouped", 3, 13.3),
+    ("book-storage", "lams", 1, 6.3),
+    ("book-storage", "lams", 3, 3.3),
+    ("book-storage", "static-llm", 1, 9.1),
+    ("book-storage", "static-llm", 3, 8.3),
+    ("book-storage", "heuristic", 3, 7.0),
+    ("book-storage", "grouped", 3, 9.1),
+];
+
+/// Markdown: the table's manual switches beside the published study's, where the paper gives
+/// them, with their ratio; methods the paper does not report (Manual) are listed with their
+/// simulated value alone. Empty when the table has none of these rows.
+pub fn render_published(table: &StudyTable) -> String {
+    let mut rows = String::new();
+    for (task, method, trial, published) in PUBLISHED {
+        if let Some(r) = table.row(task, method, trial) {
+            let s = &r.manual_switches;
+            let _ = writeln!(
+                rows,
+                "| {task} | {method} | {trial} | {} ({}) | {} | {:.2} |",
+                mean_sd(s, 2),
+                s.n,
+                fixed(published, 1),
+                s.mean / published
+            );
+        }
+    }
+    for r in table.rows.iter().filter(|r| r.method == "manual") {
+        let s = &r.manual_switches;
+        let _ = writeln!(
+            rows,
+            "| {} | manual | {} | {} ({}) | – | – |",
+            escape_md(&r.task),
+            r.trial,
+            mean_sd(s, 2),
+            s.n
+        );
+    }
+    if rows.is_empty() {
+        return String::new();
+    }
+    format!(
+        "## Beside the published study (mean manual switches)\n\n| task | method | trial | here (mean ± sd, n) | published | ratio |\n|---|---|---:|---:|---:|---:|\n{rows}\n"
+    )
+}
+
 fn escape_md(text: &str) -> String {
     text.replace('|', "\\|")
 }

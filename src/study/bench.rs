@@ -18,6 +18,7 @@ use crate::store::session_log::SessionLog;
 use crate::study::lockstep::{Lockstep, Responder};
 use crate::study::participant::{Act, Participant, ParticipantConfig};
 use crate::study::plan::participant_id;
+use crate::study::population::Population;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -42,7 +43,10 @@ pub struct BenchOptions {
     /// Layouts by trial (trial t uses `layouts[(t - 1) % len]`).
     pub layouts: Vec<usize>,
     pub out: PathBuf,
+    /// What every participant shares (seed, deadzone), and, without a population, everything.
     pub participant: ParticipantConfig,
+    /// Each participant's parameters drawn from this, if given.
+    pub population: Option<Population>,
     pub llm: BenchLlm,
     pub config: Config,
     pub setup: MethodSetup,
@@ -229,6 +233,8 @@ pub struct Simulator {
     pub config: Config,
     pub setup: MethodSetup,
     pub participant: ParticipantConfig,
+    /// Each participant's parameters drawn from this, if given.
+    pub population: Option<Population>,
     /// Longest a trial may run, in virtual time.
     pub limit: Duration,
 }
@@ -282,7 +288,28 @@ impl Simulator {
             config,
             setup,
             participant,
+            population: None,
             limit,
+        }
+    }
+
+    /// Participants drawn from `population` (each their own person), not all alike.
+    pub fn with_population(mut self, population: Option<Population>) -> Simulator {
+        self.population = population;
+        self
+    }
+
+    /// Participant `p`'s parameters (0-based) in `trial`.
+    pub fn person(&self, p: usize, trial: u32) -> ParticipantConfig {
+        let person = match &self.population {
+            Some(pop) => pop.person(p, self.participant.seed, &self.participant),
+            None => self.participant,
+        };
+        ParticipantConfig {
+            seed: self.participant.seed ^ (p as u64 * 7919 + trial as u64),
+            pitch: self.config.speeds.pitch,
+            trial,
+            ..person
         }
     }
 
@@ -308,12 +335,7 @@ impl Simulator {
         s.trial = Some(trial);
         let mut rig = Lockstep::simulated(s, switcher, &self.config)?
             .with_responder(Box::new(Shared(self.answers.clone())));
-        let cfg = ParticipantConfig {
-            seed: self.participant.seed ^ (p as u64 * 7919 + trial as u64),
-            pitch: self.config.speeds.pitch,
-            ..self.participant
-        };
-        let mut sim = Participant::new(task.plan.clone(), method, cfg);
+        let mut sim = Participant::new(task.plan.clone(), method, self.person(p, trial));
         drive(&mut rig, &mut sim, &self.wanted, self.limit);
         rig.send(Event::Experimenter(crate::session::Command::EndTrial));
         Ok(SimulatedTrial { rig })
@@ -345,7 +367,8 @@ pub fn run(
         opts.setup,
         opts.participant,
         opts.limit,
-    );
+    )
+    .with_population(opts.population);
     let mut outcomes = Vec::new();
     let cpu = Instant::now();
     for p in 0..opts.participants {

@@ -5,6 +5,7 @@ pub mod bench;
 pub mod lockstep;
 pub mod participant;
 pub mod plan;
+pub mod population;
 pub mod runner;
 pub mod schedule;
 pub mod shadow;

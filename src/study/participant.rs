@@ -1,8 +1,16 @@
-//! A simulated participant: follows the task's plan of sub-goals the way a careful person
-//! would — one motion at a time, the one that most reduces what is left (positions in 5 cm
-//! units, angles in 15° units), finishing a motion before starting another — and switches
-//! modes as the method needs: with an automatic method it pauses for the prediction first and
-//! corrects with the D-pad only if the mode is still wrong; with Grouped Mapping it presses X.
+//! A simulated participant: follows the task's plan of sub-goals, one motion at a time, and
+//! switches modes as the method needs: with an automatic method it pauses for the prediction
+//! first and corrects with the D-pad only if the mode is still wrong (after its patience);
+//! with Grouped Mapping it presses X.
+//!
+//! People differ, and this one has their strategies as parameters ([`ParticipantConfig`],
+//! drawn per person from a population, `study::population`): how strictly they use up what
+//! the current mode offers before switching (`batching`), the residual error they leave
+//! uncorrected, whether they do translations before rotations, their reaction, patience and
+//! pressing speed, their slips (a wrong D-pad press, an X pressed once too often, a motion
+//! that overshoots and needs one back), the plan's variants they take, and a familiarity that
+//! grows over a task's trials: fewer slips, quicker reactions, stricter batching. Each choice
+//! is drawn from a generator seeded per participant and trial, so runs repeat exactly.
 
 use crate::core::action::PitchConvention;
 use crate::core::grounding::{Axis, offsets};
@@ -13,11 +21,11 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
 
-/// How the participant behaves.
+/// How the participant behaves: one person's parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ParticipantConfig {
-    /// Time to react after a step is done or the mode changed, ms.
+    /// Time to react after a step is done or the mode changed, ms (in trial 1).
     pub reaction_ms: u64,
     /// How long to wait at rest for an automatic method's switch before correcting by hand, ms
     /// (the method asks after 1.5 s of rest).
@@ -33,9 +41,34 @@ pub struct ParticipantConfig {
     /// that turns the way they want.
     #[serde(skip)]
     pub pitch: PitchConvention,
+    /// The trial of the task this is (1 for the first): familiarity grows with it.
+    pub trial: u32,
+    /// How strictly the person uses up what the current mode offers before switching (0: the
+    /// motion that most reduces what is left, whatever mode it needs; 1: always a motion the
+    /// mode has, while one is needed), in trial 1.
+    pub batching: f64,
+    /// Residual position error left uncorrected, cm.
+    pub tolerance_cm: f64,
+    /// Residual orientation error left uncorrected, degrees (per axis).
+    pub tolerance_deg: f64,
+    /// The person does the translations of a goal before its rotations (else the largest
+    /// first).
+    pub translations_first: bool,
+    /// Chance that a press is a slip, in trial 1: a wrong D-pad direction, or X once too often.
+    pub slip: f64,
+    /// Chance that a motion overshoots its target (and needs a motion back).
+    pub overshoot: f64,
+    /// How far an overshoot goes past the target, cm (degrees: three times this).
+    pub overshoot_cm: f64,
+    /// How much each trial of the task brings the person towards perfect familiarity (0: none;
+    /// 1: all at once): slips and reaction time shrink by this share per trial, batching
+    /// grows by it.
+    pub familiarity: f64,
 }
 
 impl Default for ParticipantConfig {
+    /// A careful person with no slips: the motion that most reduces what is left, one at a
+    /// time, corrected to within 0.5 cm and 1.5°.
     fn default() -> Self {
         ParticipantConfig {
             reaction_ms: 300,
@@ -45,7 +78,39 @@ impl Default for ParticipantConfig {
             seed: 1,
             deadzone: 0.1,
             pitch: PitchConvention::default(),
+            trial: 1,
+            batching: 0.0,
+            tolerance_cm: 0.5,
+            tolerance_deg: 1.5,
+            translations_first: false,
+            slip: 0.0,
+            overshoot: 0.0,
+            overshoot_cm: 2.0,
+            familiarity: 0.0,
         }
+    }
+}
+
+impl ParticipantConfig {
+    /// How far familiarity has come in this trial: 0 in trial 1, towards 1 after.
+    fn familiar(&self) -> f64 {
+        1.0 - (1.0 - self.familiarity.clamp(0.0, 1.0)).powi(self.trial.max(1) as i32 - 1)
+    }
+
+    /// Batching in this trial.
+    fn batching_now(&self) -> f64 {
+        let b = self.batching.clamp(0.0, 1.0);
+        b + (1.0 - b) * self.familiar()
+    }
+
+    /// Slips in this trial.
+    fn slip_now(&self) -> f64 {
+        self.slip.clamp(0.0, 1.0) * (1.0 - self.familiar())
+    }
+
+    /// Reaction time in this trial, ms: down to half with full familiarity.
+    fn reaction_now(&self) -> u64 {
+        (self.reaction_ms as f64 * (1.0 - 0.5 * self.familiar())).round() as u64
     }
 }
 
@@ -65,9 +130,39 @@ enum Goal {
     Gripper { close: bool },
 }
 
-/// Within this the pose is reached: cm and degrees.
-const DONE_CM: f64 = 0.5;
-const DONE_DEG: f64 = 1.5;
+/// The largest residual errors a person may leave: well inside the grasp tolerance (5 cm per
+/// axis, 15° in all), so a reach still grasps.
+const MAX_TOLERANCE_CM: f64 = 2.0;
+const MAX_TOLERANCE_DEG: f64 = 6.0;
+
+/// splitmix64's finaliser: neighbouring seeds (participant and trial numbers) start the
+/// generator far apart, so their first draws do not agree.
+fn mix(seed: u64) -> u64 {
+    let mut z = seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// `mode` maps some direction to `action`.
+fn has(mode: &Mode, action: Action) -> bool {
+    Direction::ALL.iter().any(|d| mode.get(*d) == Some(action))
+}
+
+/// The motion in hand: its axis (`Axis::ALL` index), its direction, and, if it overshoots,
+/// how far past the target it goes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Motion {
+    axis: usize,
+    sign: f64,
+    overshoot: Option<f64>,
+    /// When an overshooting motion passed its target: it goes on past it for at most
+    /// [`OVERSHOOT_MAX`] (a limit of the workspace may stop the arm before).
+    passed: Option<Time>,
+}
+
+/// The longest an overshoot goes on past the target.
+const OVERSHOOT_MAX: Duration = Duration::from_millis(1500);
 
 pub struct Participant {
     plan: Vec<PlanStep>,
@@ -76,11 +171,13 @@ pub struct Participant {
     cfg: ParticipantConfig,
     automatic: bool,
     grouped: bool,
-    /// The axis being worked on (hysteresis), `Axis::ALL` index.
-    axis: Option<usize>,
+    /// The motion in hand.
+    motion: Option<Motion>,
     wanted: Option<Action>,
     waiting_since: Option<Time>,
     last_press: Option<Time>,
+    /// X is to be pressed once more by mistake (a slip with Grouped Mapping).
+    extra_press: bool,
     resume_at: Time,
     last_mode: Option<Mode>,
     rng: u64,
@@ -88,22 +185,53 @@ pub struct Participant {
 
 impl Participant {
     /// `method` decides how modes get switched: Manual with the D-pad, Grouped with X, any
-    /// other automatically (pause, then correct).
+    /// other automatically (pause, then correct). The plan's variants are chosen here, once
+    /// for the trial.
     pub fn new(plan: Vec<PlanStep>, method: Method, cfg: ParticipantConfig) -> Participant {
-        Participant {
-            plan,
+        let mut p = Participant {
+            plan: Vec::new(),
             step: 0,
             goal: None,
             cfg,
             automatic: !matches!(method, Method::Manual | Method::Grouped),
             grouped: method == Method::Grouped,
-            axis: None,
+            motion: None,
             wanted: None,
             waiting_since: None,
             last_press: None,
+            extra_press: false,
             resume_at: Duration::ZERO,
             last_mode: None,
-            rng: cfg.seed ^ 0x5851_f42d_4c95_7f2d,
+            rng: mix(cfg.seed).max(1),
+        };
+        p.plan = plan
+            .into_iter()
+            .filter_map(|step| p.choose_variant(step))
+            .collect();
+        p
+    }
+
+    /// The step as this person does it in this trial, or `None` when they leave it out.
+    fn choose_variant(&mut self, step: PlanStep) -> Option<PlanStep> {
+        match step {
+            PlanStep::Move {
+                by_cm,
+                or_cm,
+                chance,
+            } => {
+                if self.random() >= chance {
+                    return None;
+                }
+                let options = 1 + or_cm.len();
+                let pick = ((self.random() * options as f64) as usize).min(options - 1);
+                let by_cm = if pick == 0 { by_cm } else { or_cm[pick - 1] };
+                Some(PlanStep::Move {
+                    by_cm,
+                    or_cm: Vec::new(),
+                    chance: 1.0,
+                })
+            }
+            other => Some(other),
         }
     }
 
@@ -114,6 +242,11 @@ impl Participant {
 
     pub fn done(&self) -> bool {
         self.step >= self.plan.len()
+    }
+
+    /// The plan as this person does it in this trial (variants chosen).
+    pub fn plan(&self) -> &[PlanStep] {
+        &self.plan
     }
 
     fn random(&mut self) -> f64 {
@@ -139,7 +272,7 @@ impl Participant {
                 };
                 Goal::Pose(Pose(Isometry3::from_parts(Translation3::from(p), r)))
             }
-            PlanStep::Move { by_cm } => {
+            PlanStep::Move { by_cm, .. } => {
                 let p = ee.position() + Vector3::from(*by_cm) / 100.0;
                 Goal::Pose(Pose(Isometry3::from_parts(
                     Translation3::from(p),
@@ -162,8 +295,15 @@ impl Participant {
     }
 
     /// The action that gets on with the goal, and how hard to push (0 to 1), or `None` when
-    /// the goal is reached.
-    fn next_action(&mut self, goal: &Goal, ee: &Pose, gripper: f64) -> Option<(Action, f64)> {
+    /// the goal is reached (to within the person's tolerance).
+    fn next_action(
+        &mut self,
+        now: Time,
+        goal: &Goal,
+        ee: &Pose,
+        gripper: f64,
+        mode: &Mode,
+    ) -> Option<(Action, f64)> {
         match goal {
             Goal::Gripper { close: true } => {
                 (gripper < 0.97).then_some((Action::CloseGripper, 1.0))
@@ -173,11 +313,13 @@ impl Participant {
             }
             Goal::Pose(target) => {
                 let e = offsets(ee, target, self.cfg.pitch);
+                let tol_cm = self.cfg.tolerance_cm.clamp(0.2, MAX_TOLERANCE_CM);
+                let tol_deg = self.cfg.tolerance_deg.clamp(0.5, MAX_TOLERANCE_DEG);
                 let left = |i: usize| {
                     let (done, unit) = if i < 3 {
-                        (DONE_CM, 5.0)
+                        (tol_cm, 5.0)
                     } else {
-                        (DONE_DEG, 15.0)
+                        (tol_deg, 15.0)
                     };
                     if e[i].abs() <= done {
                         0.0
@@ -185,25 +327,89 @@ impl Participant {
                         e[i].abs() / unit
                     }
                 };
-                let axis = match self.axis {
-                    // Finish the motion in hand before starting another.
-                    Some(i) if left(i) > 0.0 => i,
-                    _ => (0..6)
-                        .filter(|i| left(*i) > 0.0)
-                        .max_by(|a, b| left(*a).total_cmp(&left(*b)))?,
+                let action_for = |i: usize, sign: f64| {
+                    let (pos, neg) = Axis::ALL[i].actions();
+                    if sign > 0.0 { pos } else { neg }
                 };
-                self.axis = Some(axis);
-                let (pos, neg) = Axis::ALL[axis].actions();
-                let action = if e[axis] > 0.0 { pos } else { neg };
-                // Slow down near the target, as people do.
-                let near = if axis < 3 {
-                    e[axis].abs() / 3.0
-                } else {
-                    e[axis].abs() / 8.0
+                // The motion in hand goes on until its target (or, overshooting, past it).
+                if let Some(m) = self.motion.as_mut()
+                    && m.overshoot.is_some()
+                    && m.passed.is_none()
+                    && m.sign * e[m.axis] <= 0.0
+                {
+                    m.passed = Some(now);
+                }
+                if let Some(m) = self.motion {
+                    let going = match (m.overshoot, m.passed) {
+                        (Some(_), Some(t)) if now.saturating_sub(t) >= OVERSHOOT_MAX => false,
+                        (Some(past), _) => m.sign * e[m.axis] > -past,
+                        (None, _) => left(m.axis) > 0.0 && m.sign * e[m.axis] > 0.0,
+                    };
+                    let available = has(mode, action_for(m.axis, m.sign));
+                    // A mode without it: a batching person looks for another motion first.
+                    if going && (available || self.cfg.batching_now() == 0.0) {
+                        return Some(self.push(m, e[m.axis]));
+                    }
+                    if !going {
+                        self.motion = None;
+                    }
+                }
+                let mut candidates: Vec<usize> = (0..6).filter(|i| left(*i) > 0.0).collect();
+                if candidates.is_empty() {
+                    self.motion = None;
+                    return None;
+                }
+                let in_mode: Vec<usize> = candidates
+                    .iter()
+                    .copied()
+                    .filter(|i| has(mode, action_for(*i, e[*i])))
+                    .collect();
+                if let Some(m) = self.motion
+                    && candidates.contains(&m.axis)
+                    && in_mode.is_empty()
+                {
+                    // Nothing else here either: keep wanting the motion in hand.
+                    return Some(self.push(m, e[m.axis]));
+                }
+                if !in_mode.is_empty() && self.random() < self.cfg.batching_now() {
+                    candidates = in_mode;
+                }
+                if self.cfg.translations_first && candidates.iter().any(|i| *i < 3) {
+                    candidates.retain(|i| *i < 3);
+                }
+                let axis = candidates
+                    .into_iter()
+                    .max_by(|a, b| left(*a).total_cmp(&left(*b)))?;
+                // An overshoot goes past by at most a third of the motion's length, so a
+                // motion back (which may overshoot too) is shorter each time.
+                let overshoot = (self.random() < self.cfg.overshoot).then(|| {
+                    let past = self.cfg.overshoot_cm.max(0.0);
+                    let past = if axis < 3 { past } else { 3.0 * past };
+                    past.min(e[axis].abs() / 3.0)
+                });
+                let m = Motion {
+                    axis,
+                    sign: e[axis].signum(),
+                    overshoot,
+                    passed: None,
                 };
-                Some((action, near.clamp(0.15, 1.0)))
+                self.motion = Some(m);
+                Some(self.push(m, e[axis]))
             }
         }
+    }
+
+    /// The action of motion `m` and how hard to push with `error` left on its axis: slower
+    /// near the target, as people do (an overshoot keeps some speed past it).
+    fn push(&self, m: Motion, error: f64) -> (Action, f64) {
+        let (pos, neg) = Axis::ALL[m.axis].actions();
+        let action = if m.sign > 0.0 { pos } else { neg };
+        let scale = if m.axis < 3 { 3.0 } else { 8.0 };
+        let near = match m.overshoot {
+            Some(past) => (m.sign * error + past) / scale,
+            None => error.abs() / scale,
+        };
+        (action, near.clamp(0.15, 1.0))
     }
 
     fn stick(&mut self, d: Direction, magnitude: f64) -> Stick {
@@ -229,9 +435,18 @@ impl Participant {
             if self.last_mode.is_some() {
                 self.resume_at = self
                     .resume_at
-                    .max(now + Duration::from_millis(self.cfg.reaction_ms));
+                    .max(now + Duration::from_millis(self.cfg.reaction_now()));
             }
             self.last_mode = Some(mode);
+        }
+        if self.extra_press {
+            let gap = Duration::from_millis(self.cfg.press_gap_ms);
+            if self.last_press.is_some_and(|t| now.saturating_sub(t) < gap) {
+                return Act::Stick(Stick::NEUTRAL);
+            }
+            self.extra_press = false;
+            self.last_press = Some(now);
+            return Act::CycleGroup;
         }
         loop {
             let Some(step) = self.plan.get(self.step).cloned() else {
@@ -241,12 +456,12 @@ impl Participant {
             let goal = *self
                 .goal
                 .get_or_insert_with(|| Participant::goal_for(&step, session, &arm.pose));
-            match self.next_action(&goal, &arm.pose, arm.gripper) {
+            match self.next_action(now, &goal, &arm.pose, arm.gripper, &mode) {
                 None => {
                     self.step += 1;
                     self.goal = None;
-                    self.axis = None;
-                    self.resume_at = now + Duration::from_millis(self.cfg.reaction_ms);
+                    self.motion = None;
+                    self.resume_at = now + Duration::from_millis(self.cfg.reaction_now());
                 }
                 Some((action, magnitude)) => {
                     self.wanted = Some(action);
@@ -279,8 +494,15 @@ impl Participant {
             return Act::Stick(Stick::NEUTRAL);
         }
         self.last_press = Some(now);
+        let slip = self.random() < self.cfg.slip_now();
         if self.grouped {
+            // A slip presses X once too often: round the cycle again.
+            self.extra_press = slip;
             Act::CycleGroup
+        } else if slip {
+            // A neighbouring button by mistake.
+            let wrong = Direction::ALL[(action.direction() as usize + 1) % 4];
+            Act::DPad(wrong)
         } else {
             Act::DPad(action.direction())
         }

@@ -347,7 +347,23 @@ impl Check<'_> {
             }
             let numbers: Vec<f64> = match &step {
                 PlanStep::Reach { offset_cm, .. } => offset_cm.to_vec(),
-                PlanStep::Move { by_cm } => by_cm.to_vec(),
+                PlanStep::Move {
+                    by_cm,
+                    or_cm,
+                    chance,
+                } => {
+                    if !(0.0..=1.0).contains(chance) {
+                        return Err(self.error(
+                            span,
+                            format!("plan step {index}: chance = {chance} must be from 0 to 1"),
+                        ));
+                    }
+                    by_cm
+                        .iter()
+                        .chain(or_cm.iter().flatten())
+                        .copied()
+                        .collect()
+                }
                 PlanStep::Turn {
                     pitch_deg,
                     yaw_deg,

@@ -57,9 +57,15 @@ pub enum PlanStep {
         #[serde(default)]
         keep_orientation: bool,
     },
-    /// Move by `by_cm` (base frame) from where the step starts.
+    /// Move by `by_cm` (base frame) from where the step starts. People differ: `or_cm` lists
+    /// other ways of doing it (a person takes one of the ways, each as likely, per trial),
+    /// and `chance` is how likely a person is to make this move at all (1: always).
     Move {
         by_cm: [f64; 3],
+        #[serde(default)]
+        or_cm: Vec<[f64; 3]>,
+        #[serde(default = "always")]
+        chance: f64,
     },
     /// Turn about the gripper's own axes from where the step starts, in degrees: positive
     /// pitch is up, positive yaw left, positive roll left.
@@ -73,6 +79,10 @@ pub enum PlanStep {
     },
     Close,
     Open,
+}
+
+fn always() -> f64 {
+    1.0
 }
 
 /// One step of the task for the heuristic baseline: the mode it needs and the kinematic event
