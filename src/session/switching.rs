@@ -4,7 +4,7 @@
 
 use super::methods::Correction;
 use super::record::LogRecord;
-use super::view::{Highlight, NoticeKind};
+use super::view::{Highlight, NoticeKind, UnusedControl};
 use super::{Effect, Session, ms};
 use crate::core::{Direction, Initiator, Mode};
 
@@ -12,9 +12,7 @@ impl Session {
     pub(super) fn dpad(&mut self, d: Direction, fx: &mut Vec<Effect>) {
         if !self.switcher.uses_dpad() {
             self.notice(
-                NoticeKind::Control {
-                    participant: "The D-pad is not used: press X to change mode",
-                },
+                NoticeKind::Control(UnusedControl::DPad),
                 &format!(
                     "The D-pad is not used with {}: press X to change mode",
                     self.switcher.method()
@@ -55,9 +53,7 @@ impl Session {
     pub(super) fn cycle(&mut self, fx: &mut Vec<Effect>) {
         let Some(next) = self.switcher.on_cycle(&self.mode) else {
             self.notice(
-                NoticeKind::Control {
-                    participant: "X is not used here: the D-pad changes a direction",
-                },
+                NoticeKind::Control(UnusedControl::CycleGroup),
                 &format!(
                     "X changes modes only in Grouped Mapping (method: {})",
                     self.switcher.method()

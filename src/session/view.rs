@@ -1,18 +1,21 @@
 //! The view model: the immutable snapshot of everything the screen shows. The session builds
-//! it (`Session::view`) and the runtime adds what only it knows (the help overlay); rendering
-//! only reads it. [`View::for_participant`] makes the blind view from it: what the participant
-//! sees, with nothing that tells the automatic methods apart.
+//! it (`Session::view`) and the runtime adds what only it knows (the help overlay, the log's
+//! name, the study's progress); rendering only reads it, on the participant's terminal and on
+//! the experimenter's consoles, which receive it over a socket (hence serde).
+//! [`View::for_participant`] makes the blind view from it: what the participant sees, with
+//! nothing that tells the automatic methods apart.
 
 use super::{InputSource, Session};
 use crate::core::action::PitchConvention;
 use crate::core::{Direction, Initiator, Mode, Time};
+use serde::{Deserialize, Serialize};
 use std::time::Duration;
 
 /// How long a changed direction stays highlighted.
 pub const HIGHLIGHT: Duration = Duration::from_secs(1);
 
 /// A direction whose mapping changed recently, and who changed it.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Highlight {
     pub by: ChangedBy,
     /// When the change happened; the highlight fades out 1 s later.
@@ -30,7 +33,7 @@ impl Highlight {
 }
 
 /// Who changed a direction's mapping, as far as a screen tells.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ChangedBy {
     /// The experimenter's view names who it was.
     Initiator(Initiator),
@@ -58,7 +61,7 @@ impl ChangedBy {
 
 /// A message for the status line, and what it is about: its kind decides whether the
 /// participant's screen shows it.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Notice {
     pub kind: NoticeKind,
     /// What the experimenter reads, and the session log keeps.
@@ -66,7 +69,7 @@ pub struct Notice {
 }
 
 /// What a notice is about. The session sets it where it makes the notice.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum NoticeKind {
     /// The arm and the input devices: stops, the e-stop, devices connected or lost, a lost
     /// link, faults, refusals. Every screen shows it.
@@ -75,13 +78,34 @@ pub enum NoticeKind {
     /// ended, the layout reset. Every screen shows it.
     Task,
     /// A control the method does not use (X outside Grouped Mapping, the D-pad in it); the
-    /// text names the method, so the participant reads `participant` instead, which does not.
-    Control { participant: &'static str },
+    /// text names the method, so the participant reads [`UnusedControl::participant_text`]
+    /// instead, which does not.
+    Control(UnusedControl),
     /// The method at work: its predictions, its rules, the LLM. The experimenter's screen only.
     Method,
     /// For the experimenter: answers to their keys, and what the session is told from outside
     /// it (files, the session log, the LLM's set-up). The experimenter's screen only.
     Experimenter,
+}
+
+/// A control the running method does not use, as a notice tells the participant of it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum UnusedControl {
+    /// The D-pad, under Grouped Mapping.
+    DPad,
+    /// X, outside Grouped Mapping.
+    CycleGroup,
+}
+
+impl UnusedControl {
+    /// What the participant reads: what to use instead, without the method's name.
+    pub fn participant_text(self) -> &'static str {
+        match self {
+            UnusedControl::DPad => "The D-pad is not used: press X to change mode",
+            UnusedControl::CycleGroup => "X is not used here: the D-pad changes a direction",
+        }
+    }
 }
 
 impl Notice {
@@ -97,14 +121,14 @@ impl Notice {
     pub fn for_participant(&self) -> Option<Notice> {
         match self.kind {
             NoticeKind::Safety | NoticeKind::Task => Some(self.clone()),
-            NoticeKind::Control { participant } => Some(Notice::new(self.kind, participant)),
+            NoticeKind::Control(unused) => Some(Notice::new(self.kind, unused.participant_text())),
             NoticeKind::Method | NoticeKind::Experimenter => None,
         }
     }
 }
 
 /// Who a view is for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Audience {
     /// Everything, as the session has it.
     Experimenter,
@@ -117,7 +141,7 @@ pub enum Audience {
 /// panel.
 pub const HIDDEN: &str = "hidden";
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum LinkStatus {
     Connected,
     Connecting,
@@ -125,7 +149,7 @@ pub enum LinkStatus {
 }
 
 /// Why the arm is not moving, when it is not.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum MotionState {
     /// Moving on a fresh stick command.
     Moving,
@@ -139,7 +163,7 @@ pub enum MotionState {
     EStop,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct View {
     pub audience: Audience,
     /// The session clock, for fading highlights.
@@ -198,10 +222,15 @@ pub struct View {
     /// The gripper's pointing direction seen from above (x forward, y left; zero when it
     /// points straight down).
     pub heading: [f64; 2],
+    /// The trial's session log, for the experimenter (the runtime adds it; its name says the
+    /// method).
+    pub log: Option<String>,
+    /// Where the study stands, e.g. "P03 · trial 7 of 24" (the runtime adds it in a study).
+    pub study: Option<String>,
 }
 
 /// An object as the sketch shows it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ObjectView {
     pub name: String,
     /// Position in cm, base frame.
@@ -211,7 +240,7 @@ pub struct ObjectView {
 }
 
 /// What the screen shows of the LLM predictor.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct PredictorView {
     /// A mode request is out since then.
     pub querying_since: Option<Time>,
@@ -292,6 +321,8 @@ impl Session {
                 let z = pose.tool_axis(2);
                 [z.x, z.y]
             },
+            log: None,
+            study: None,
             predictor: self.switcher.prefetches_or_asks().then(|| PredictorView {
                 endpoint: self.setup.predictor.clone(),
                 ..self.predictor.clone()
@@ -304,9 +335,10 @@ impl View {
     /// The blind view: what the participant's screen shows, with nothing that tells the
     /// automatic methods (LAMS, Static LLM, Heuristic, memory) apart. The method's name, the
     /// rule panel (rules, the heuristic's plan, memory's corrections) and the LLM predictor's
-    /// state are left out; every automatic change is highlighted alike; the status line keeps
-    /// the last notice the participant may read. Everything about the arm's safety and the
-    /// task stays. Grouped Mapping stays recognisable by its X button, as it must.
+    /// state are left out, and so are the log's name (it says the method) and the study's
+    /// progress; every automatic change is highlighted alike; the status line keeps the last
+    /// notice the participant may read. Everything about the arm's safety and the task stays.
+    /// Grouped Mapping stays recognisable by its X button, as it must.
     pub fn for_participant(&self) -> View {
         View {
             audience: Audience::Participant,
@@ -320,6 +352,8 @@ impl View {
             rules: Vec::new(),
             message: self.participant_message.clone(),
             predictor: None,
+            log: None,
+            study: None,
             ..self.clone()
         }
     }
@@ -404,12 +438,13 @@ mod tests {
         for kind in [NoticeKind::Method, NoticeKind::Experimenter] {
             assert_eq!(notice(kind).for_participant(), None);
         }
-        let control = NoticeKind::Control {
-            participant: "The D-pad is not used",
-        };
+        let control = NoticeKind::Control(UnusedControl::DPad);
         assert_eq!(
             notice(control).for_participant(),
-            Some(Notice::new(control, "The D-pad is not used"))
+            Some(Notice::new(
+                control,
+                "The D-pad is not used: press X to change mode"
+            ))
         );
     }
 

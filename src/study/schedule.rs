@@ -12,11 +12,11 @@
 
 use super::plan::PlanRow;
 use crate::session::methods::Method;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 /// One trial of the schedule.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ScheduledTrial {
     /// 1-based position in the participant's whole schedule.
     pub number: usize,
@@ -128,7 +128,7 @@ impl LoggedTrial {
 }
 
 /// Where a scheduled trial stands.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub enum TrialStatus {
     Pending,
     /// Its log has a `trial-end`.

@@ -3,6 +3,10 @@
 //! session's view with the app's overlays ([`App::draw`]). The runtime owns the terminal, the
 //! streams, the signals and the engine, and only passes keys in and events on; tests drive the
 //! app on a `TestBackend` with no terminal at all.
+//!
+//! The same app runs on both screens of a session: the participant's terminal, which owns the
+//! session ([`App::new`]), and each experimenter's console ([`App::console`]), whose
+//! [`SessionFacts`] are the latest snapshot the session sent it.
 
 use crossterm::event::{KeyEvent, KeyEventKind};
 use ratatui::Frame;
@@ -57,20 +61,23 @@ pub struct Reaction {
     pub events: Vec<Event>,
     /// The app's own state changed (an overlay opened or closed, the editor moved): draw again.
     pub redraw: bool,
+    /// On a console: `b` asks the participant's screen to turn its blind view on or off (the
+    /// console's own view stays the full one).
+    pub toggle_participant_blind: bool,
 }
 
 impl Reaction {
     fn event(event: Event) -> Reaction {
         Reaction {
             events: vec![event],
-            redraw: false,
+            ..Reaction::default()
         }
     }
 
     fn redraw() -> Reaction {
         Reaction {
-            events: Vec::new(),
             redraw: true,
+            ..Reaction::default()
         }
     }
 }
@@ -85,9 +92,15 @@ pub struct App {
     blind: bool,
     /// The rule editor, when open.
     editor: Option<RuleEditor>,
-    /// The rules the editor was last given, to see when the rule writer revised them.
+    /// The rules the editor holds: as last given, or as last edited in it.
     editor_rules: Vec<String>,
+    /// The session's rules as the app last read them, to see when they change (the rule writer
+    /// revised them); until then, the editor keeps its own edits, which a console's session
+    /// takes in a moment later.
+    session_rules: Vec<String>,
     keys: KeyStick,
+    /// An experimenter's console, not the participant's terminal.
+    console: bool,
 }
 
 impl App {
@@ -97,7 +110,20 @@ impl App {
             blind: false,
             editor: None,
             editor_rules: Vec::new(),
+            session_rules: Vec::new(),
             keys: KeyStick::new(keyboard),
+            console: false,
+        }
+    }
+
+    /// The app of an experimenter's console (`lams attach`): its keys never push the stick nor
+    /// press the D-pad or X (those are the participant's input devices), its own view is always
+    /// the full one, and `b` asks for the participant's screen to turn blind on or off
+    /// ([`Reaction::toggle_participant_blind`]).
+    pub fn console(keyboard: &Keyboard) -> App {
+        App {
+            console: true,
+            ..App::new(keyboard)
         }
     }
 
@@ -115,6 +141,11 @@ impl App {
     /// The screen is the participant's, blind to the method ([`View::for_participant`]).
     pub fn blind(&self) -> bool {
         self.blind
+    }
+
+    /// Turns the blind view on or off (a console asked for it).
+    pub fn set_blind(&mut self, blind: bool) {
+        self.blind = blind;
     }
 
     /// The rule editor, when open.
@@ -146,6 +177,10 @@ impl App {
             return Reaction::default();
         };
         match command {
+            // A console has no stick and no D-pad: those are the participant's.
+            KeyCommand::Push(_) | KeyCommand::DPad(_) | KeyCommand::CycleGroup if self.console => {
+                Reaction::default()
+            }
             // Presses, repeats and releases all count for the stick (the help binds none).
             KeyCommand::Push(d) => {
                 self.keys.key(d, key.kind, now);
@@ -186,10 +221,15 @@ impl App {
                 Some(rules) => {
                     self.keys.release_all();
                     self.editor = Some(RuleEditor::new(rules.clone(), session.examples()));
-                    self.editor_rules = rules;
+                    self.editor_rules = rules.clone();
+                    self.session_rules = rules;
                     Reaction::redraw()
                 }
                 None => Reaction::event(Event::Notice(NO_RULES_TO_EDIT.to_owned())),
+            },
+            KeyCommand::ToggleBlind if self.console => Reaction {
+                toggle_participant_blind: true,
+                ..Reaction::default()
             },
             KeyCommand::ToggleBlind => {
                 self.blind = !self.blind;
@@ -222,6 +262,7 @@ impl App {
                 Reaction {
                     events: vec![Event::Experimenter(Command::SetRules(rules))],
                     redraw: true,
+                    ..Reaction::default()
                 }
             }
             EditorOutcome::Close => {
@@ -236,9 +277,12 @@ impl App {
     pub fn draw(&mut self, session: &impl SessionFacts, theme: &Theme, frame: &mut Frame) {
         if let Some(editor) = self.editor.as_mut() {
             let rules = session.editable_rules().unwrap_or_default();
-            if rules != self.editor_rules {
-                editor.update(rules.clone(), session.examples());
-                self.editor_rules = rules;
+            if rules != self.session_rules {
+                if rules != self.editor_rules {
+                    editor.update(rules.clone(), session.examples());
+                    self.editor_rules = rules.clone();
+                }
+                self.session_rules = rules;
             }
         }
         let view = session.view();

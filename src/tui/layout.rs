@@ -51,6 +51,17 @@ pub(crate) fn ellipsize(text: &str, room: usize) -> String {
     out
 }
 
+/// `text` cut from the front to `room` characters, starting with "…" when cut (a path's end
+/// says the most).
+pub(crate) fn ellipsize_start(text: &str, room: usize) -> String {
+    let len = text.chars().count();
+    if len <= room {
+        return text.to_owned();
+    }
+    let kept: String = text.chars().skip(len - room.saturating_sub(1)).collect();
+    if room > 0 { format!("…{kept}") } else { kept }
+}
+
 /// `percent` of `cells`, without the overflow `cells * percent` has on a huge terminal.
 pub(crate) fn share(cells: u16, percent: u32) -> u16 {
     u16::try_from(u32::from(cells) * percent / 100).unwrap_or(u16::MAX)
@@ -86,6 +97,8 @@ mod tests {
         assert_eq!(ellipsize("Move up", 7), "Move up");
         assert_eq!(ellipsize("Move up", 5), "Move…");
         assert_eq!(ellipsize("Move up", 1), "…");
+        assert_eq!(ellipsize_start("/a/b/trial1.jsonl", 8), "…1.jsonl");
+        assert_eq!(ellipsize_start("/a/b", 8), "/a/b");
         assert_eq!(ellipsize("Move up", 0), "");
     }
 

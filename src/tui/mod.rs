@@ -1,4 +1,6 @@
 //! The terminal UI: the app's state and keys, pure rendering of the session's view, themes.
+//! Both screens of a session draw with it: the participant's terminal and the experimenter's
+//! consoles.
 
 pub mod app;
 mod help;
@@ -14,5 +16,5 @@ pub mod setup_form;
 pub mod study_screen;
 pub mod theme;
 
-pub use render::{FULL_SIZE, MIN_SIZE, render};
+pub use render::{FULL_SIZE, MIN_SIZE, render, render_waiting};
 pub use theme::{Palette, Theme, ThemeError};

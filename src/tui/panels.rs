@@ -10,7 +10,7 @@ use ratatui::widgets::{Block, Paragraph};
 
 use crate::core::Initiator;
 use crate::session::view::{Audience, ChangedBy, HIDDEN, View};
-use crate::tui::layout::{ellipsize, take_top, wrap};
+use crate::tui::layout::{ellipsize, ellipsize_start, take_top, wrap};
 use crate::tui::theme::Theme;
 
 pub(super) fn render_counter(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
@@ -203,7 +203,17 @@ pub(super) fn render_rules(view: &View, theme: &Theme, frame: &mut Frame, area: 
     } else {
         format!(" Rules ({}) ", view.rules.len())
     };
-    let block = panel(&title, theme);
+    let mut block = panel(&title, theme);
+    if let Some(log) = &view.log {
+        let room = usize::from(area.width.saturating_sub(10));
+        block = block.title_bottom(
+            Line::styled(
+                format!(" log {} ", ellipsize_start(log, room)),
+                theme.muted(),
+            )
+            .right_aligned(),
+        );
+    }
     let inner = block.inner(area);
     frame.render_widget(block, area);
     if view.audience == Audience::Participant {

@@ -154,6 +154,22 @@ fn compact(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
     render_message(view, theme, frame, message_row);
 }
 
+/// A screen with nothing on it but `text`, centred: what a console shows while the session
+/// has no trial or study screen to show (the participant answers the questionnaire, the
+/// session is starting).
+pub fn render_waiting(text: &str, theme: &Theme, frame: &mut Frame) {
+    let area = frame.area();
+    frame.buffer_mut().set_style(area, theme.base());
+    let mut body = area;
+    take_top(&mut body, area.height.saturating_sub(1) / 2);
+    frame.render_widget(
+        Paragraph::new(Line::styled(text, theme.muted()))
+            .alignment(Alignment::Center)
+            .wrap(Wrap { trim: true }),
+        body,
+    );
+}
+
 fn render_message(view: &View, theme: &Theme, frame: &mut Frame, row: Rect) {
     if let Some(message) = &view.message {
         frame.render_widget(
@@ -203,7 +219,7 @@ fn render_header(view: &View, theme: &Theme, frame: &mut Frame, row: Rect) {
     let trial = view
         .trial
         .map_or_else(|| "no trial".to_owned(), |t| format!("trial {t}"));
-    let left = Line::from(vec![
+    let mut left = Line::from(vec![
         Span::styled(" lams", theme.muted()),
         sep(),
         Span::styled(view.task.as_str(), theme.accent()),
@@ -218,6 +234,10 @@ fn render_header(view: &View, theme: &Theme, frame: &mut Frame, row: Rect) {
             Style::new().add_modifier(Modifier::BOLD),
         ),
     ]);
+    if let Some(study) = &view.study {
+        left.push_span(sep());
+        left.push_span(Span::raw(study.as_str()));
+    }
     let hint = Line::styled(
         format!("{} help  {} quit ", help_key(), quit_key()),
         theme.muted(),

@@ -1,7 +1,8 @@
 //! The experimenter's screen between the trials of a study: who and what comes next, how far
 //! the participant is, what happened to the trials before, and the keys to start the next
 //! trial, repeat the last one, skip the next one with a reason, bring the arm back to the start
-//! pose, or pause the study. The method is shown only when the screen is not blind.
+//! pose, or pause the study. The method is shown only when the screen is not blind. The
+//! experimenter's consoles show the same screen, sent to them as it is (hence serde).
 
 use crate::session::methods::Method;
 use crate::study::schedule::{ScheduledTrial, TrialStatus};
@@ -11,6 +12,7 @@ use ratatui::Frame;
 use ratatui::layout::Rect;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, BorderType, Clear, Paragraph};
+use serde::{Deserialize, Serialize};
 
 /// What the experimenter chose.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -29,15 +31,16 @@ pub enum StudyChoice {
 }
 
 /// Longest skip reason kept.
-const MAX_REASON: usize = 200;
+pub const MAX_REASON: usize = 200;
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StudyScreen {
     schedule: Vec<ScheduledTrial>,
     status: Vec<TrialStatus>,
     /// Whether the method names are hidden (the participant can see this screen).
     pub blind: bool,
-    /// Typing a skip reason.
+    /// Typing a skip reason (on this screen only: a console types its own).
+    #[serde(skip)]
     reason: Option<String>,
     /// A line about the arm (e.g. "at the start pose", "2.4 cm from the start").
     pub arm: String,
@@ -52,6 +55,13 @@ impl StudyScreen {
             reason: None,
             arm: String::new(),
         }
+    }
+
+    /// Takes in the study screen as the session shows it (its trials, their progress, blind,
+    /// the arm's line), keeping the skip reason being typed here: how a console follows it.
+    pub fn follow(&mut self, shown: StudyScreen) {
+        let reason = self.reason.take();
+        *self = StudyScreen { reason, ..shown };
     }
 
     /// The trial that runs on Start.

@@ -57,6 +57,8 @@ pub fn water_view() -> lams::session::view::View {
         faults: vec![],
         objects: vec![],
         heading: [0.0, 0.0],
+        log: None,
+        study: None,
     }
 }
 
