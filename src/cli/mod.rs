@@ -1,6 +1,7 @@
 //! The command line: one module per sub-command with its clap arguments, and what the
 //! sub-commands share (settings, the task, the method, the LLM client).
 
+pub mod attach;
 pub mod bench;
 pub mod predict;
 pub mod profile;
@@ -13,6 +14,8 @@ pub mod study;
 use crate::core::prompt::Prompts;
 use crate::core::task::Task;
 use crate::llm::{LlmClient, NoLlm};
+use crate::runtime::attach::place::DEFAULT_NAME;
+use crate::runtime::attach::{Place, Server};
 use crate::session::methods::{Method, MethodSetup};
 use crate::store::config::{self, Config};
 use crate::store::learning;
@@ -59,6 +62,10 @@ pub enum Command {
     /// Settings profiles (`default`, `paper`, yours) and what each changes.
     #[command(subcommand)]
     Profile(profile::ProfileCommand),
+    /// The experimenter's console on the session running on this machine (`lams run` or
+    /// `lams study run`, as this user), e.g. over SSH: the full view, the rule editor and the
+    /// experimenter's keys, while the participant's screen stays as it is.
+    Attach(attach::AttachArgs),
 }
 
 /// Parses the command line, sets up logging and runs the sub-command.
@@ -75,6 +82,7 @@ pub fn main() -> Result<()> {
         Some(Command::Report(a)) => report::run(a),
         Some(Command::Study(c)) => study::run(c),
         Some(Command::Profile(c)) => profile::run(c),
+        Some(Command::Attach(a)) => attach::run(a),
         None => run::run(cli.run),
     }
 }
@@ -153,6 +161,70 @@ pub enum ArmKind {
     Sim,
     /// A real Kinova Gen3 over the Kortex protocol.
     Kortex,
+}
+
+/// The experimenter's consoles (`lams attach`): what run and study run share.
+#[derive(Args, Clone)]
+pub struct ConsoleArgs {
+    /// The session's name, for `lams attach --socket NAME`: one session runs per name (its
+    /// socket is $XDG_RUNTIME_DIR/lams/NAME.sock, only yours).
+    #[arg(long, value_name = "NAME", default_value = DEFAULT_NAME)]
+    pub socket: String,
+    /// No experimenter consoles: make no socket.
+    #[arg(long)]
+    pub no_attach: bool,
+}
+
+impl Default for ConsoleArgs {
+    fn default() -> ConsoleArgs {
+        ConsoleArgs {
+            socket: DEFAULT_NAME.into(),
+            no_attach: false,
+        }
+    }
+}
+
+/// The consoles' server of a run, and what the experimenter is told of it.
+pub struct Consoles {
+    pub server: Option<Server>,
+    /// Where consoles attach, for the status line.
+    pub notices: Vec<String>,
+}
+
+impl ConsoleArgs {
+    /// The consoles' server, started (none with --no-attach); refused, with the reason, when
+    /// the socket's place is not private or a session of the name runs. Where consoles attach
+    /// is told on the status line, and on stderr when it is not under $XDG_RUNTIME_DIR.
+    pub fn start(&self) -> Result<Consoles> {
+        if self.no_attach {
+            return Ok(Consoles {
+                server: None,
+                notices: Vec::new(),
+            });
+        }
+        let place = Place::for_session(&self.socket)?;
+        let socket = place.socket();
+        if let Some(why) = &place.fallback {
+            eprintln!(
+                "lams: {why}; consoles attach through {} (private to you)",
+                socket.display()
+            );
+        }
+        let server = Server::start(place)
+            .map_err(|e| eyre!("no socket for the experimenter's consoles: {e}"))?;
+        let name = if self.socket == DEFAULT_NAME {
+            String::new()
+        } else {
+            format!(" --socket {}", self.socket)
+        };
+        Ok(Consoles {
+            server: Some(server),
+            notices: vec![format!(
+                "Consoles: `lams attach{name}` on this machine ({})",
+                socket.display()
+            )],
+        })
+    }
 }
 
 impl ArmArgs {

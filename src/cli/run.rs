@@ -1,6 +1,7 @@
-//! `lams run` (the default): the terminal UI on the simulated or a real arm.
+//! `lams run` (the default): the terminal UI on the simulated or a real arm, with the
+//! experimenter's consoles (`lams attach`) beside it, or headless with the consoles only.
 
-use super::{ArmArgs, CommonArgs, load_config, resolve};
+use super::{ArmArgs, CommonArgs, ConsoleArgs, load_config, resolve};
 use crate::core::learning::Learning;
 use crate::core::task::Task;
 use crate::runtime::engine::ShadowOptions;
@@ -42,6 +43,13 @@ pub struct RunArgs {
     /// in its own file (<task>_<method>.json beside the live method's).
     #[arg(long, value_enum, value_delimiter = ',', value_name = "METHODS")]
     pub shadow: Vec<Method>,
+    #[command(flatten)]
+    pub consoles: ConsoleArgs,
+    /// No terminal: the participant drives with the gamepad, and the experimenter's consoles
+    /// (`lams attach`) are the only screens (for a lab that shows the participant's display
+    /// some other way). Ctrl-C, SIGTERM or SIGHUP end it.
+    #[arg(long, conflicts_with_all = ["no_attach", "setup"])]
+    pub headless: bool,
 }
 
 /// The shadow methods of `--shadow` beside the live method `live`, each starting from the
@@ -98,6 +106,8 @@ pub fn shadows(
 }
 
 pub fn run(mut args: RunArgs) -> Result<()> {
+    // Refused before anything else when the socket's place is not private or in use.
+    let mut consoles = args.consoles.start()?;
     if args.setup {
         let (config, config_dir) = load_config(args.common.config.as_deref())?;
         let tasks: Vec<(String, usize)> = Task::builtin_names()
@@ -147,7 +157,8 @@ pub fn run(mut args: RunArgs) -> Result<()> {
         trial: args.trial,
         method: r.method,
     };
-    let mut notices = r.notices;
+    let mut notices = consoles.notices.clone();
+    notices.extend(r.notices);
     let shadows = shadows(
         &args.shadow,
         r.method,
@@ -179,23 +190,28 @@ pub fn run(mut args: RunArgs) -> Result<()> {
             None
         }
     });
-    runtime::run(RunOptions {
-        config,
-        task: r.task,
-        layout: r.layout,
-        trial: args.trial,
-        method: r.method,
-        theme,
-        method_setup: r.method_setup,
-        llm: r.llm,
-        learning_path: r.learning_path,
-        notices,
-        session_log,
-        wait_start: args.wait,
-        blind: false,
-        end_with_trial: false,
-        shadows,
-    })
+    runtime::run(
+        RunOptions {
+            config,
+            task: r.task,
+            layout: r.layout,
+            trial: args.trial,
+            method: r.method,
+            theme,
+            method_setup: r.method_setup,
+            llm: r.llm,
+            learning_path: r.learning_path,
+            notices,
+            session_log,
+            wait_start: args.wait,
+            blind: false,
+            end_with_trial: false,
+            shadows,
+            headless: args.headless,
+            study: None,
+        },
+        consoles.server.as_mut(),
+    )
     .wrap_err("lams stopped with an error (the arm was stopped)")?;
     Ok(())
 }

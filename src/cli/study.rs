@@ -1,7 +1,7 @@
 //! `lams study`: counterbalanced study plans, and a participant's whole study run from one
 //! command (`lams study run`).
 
-use super::{ArmArgs, CommonArgs, LlmArgs, load_config_with, resolve_with};
+use super::{ArmArgs, CommonArgs, ConsoleArgs, Consoles, LlmArgs, load_config_with, resolve_with};
 use crate::core::homing::Homing;
 use crate::core::task::Task;
 use crate::runtime::study::Choice;
@@ -99,6 +99,8 @@ pub struct StudyRunArgs {
     /// share.
     #[arg(long, value_enum, value_delimiter = ',', value_name = "METHODS")]
     pub shadow: Vec<Method>,
+    #[command(flatten)]
+    pub consoles: ConsoleArgs,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -122,6 +124,8 @@ pub fn run(command: StudyCommand) -> Result<()> {
 
 /// `lams study run`: the loop of screens and trials, each step read back from the files.
 fn study_run(a: StudyRunArgs) -> Result<()> {
+    // The consoles stay attached across the study's trials and screens.
+    let mut consoles = a.consoles.start()?;
     let (config, config_dir) = load_config_with(a.config.as_deref(), a.profile.as_deref())?;
     let rows: Vec<plan::PlanRow> = match &a.plan {
         Some(path) => {
@@ -193,7 +197,13 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
                 .iter()
                 .find(|t| &t.name == task)
                 .map_or(task.clone(), |t| t.title.clone());
-            if !runtime::study::questionnaire(&study, &next, &title, &theme)? {
+            if !runtime::study::questionnaire(
+                &study,
+                &next,
+                &title,
+                &theme,
+                consoles.server.as_mut(),
+            )? {
                 return Ok(());
             }
             continue;
@@ -224,7 +234,13 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
                 gripper: task.start_gripper,
                 homing: Homing::default(),
             });
-        let choice = runtime::study::choose(&mut screen, &theme, &config.keyboard, home)?;
+        let choice = runtime::study::choose(
+            &mut screen,
+            &theme,
+            &config.keyboard,
+            home,
+            consoles.server.as_mut(),
+        )?;
         // The trial connects on its own.
         drop(real_arm);
         blind = screen.blind;
@@ -255,7 +271,7 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
                     .iter()
                     .find(|t| t.name == trial.task)
                     .ok_or_else(|| eyre!("task {} is not loaded", trial.task))?;
-                let ending = run_trial(&a, &study, trial, task, &theme, blind)?;
+                let ending = run_trial(&a, &study, trial, task, &theme, blind, &mut consoles)?;
                 if ending == runtime::Ending::Quit {
                     eprintln!(
                         "lams: study paused during trial {}; it runs again when the study resumes",
@@ -276,6 +292,7 @@ fn run_trial(
     task: &Task,
     theme: &Theme,
     blind: bool,
+    consoles: &mut Consoles,
 ) -> Result<runtime::Ending> {
     let common = CommonArgs {
         config: a.config.clone(),
@@ -292,6 +309,7 @@ fn run_trial(
     let mut config = r.config;
     a.arm.apply(&mut config);
     let mut notices = r.notices;
+    notices.extend_from_slice(&consoles.notices);
     // As in the paper: the shadow methods run beside LAMS.
     let shadows = if trial.method == Method::Lams {
         super::run::shadows(
@@ -306,23 +324,33 @@ fn run_trial(
     };
     let log = study.create_log(trial)?;
     tracing::info!("study trial {}: {}", trial.number, log.path().display());
-    runtime::run(RunOptions {
-        config,
-        task: r.task,
-        layout: trial.layout,
-        trial: Some(trial.trial),
-        method: trial.method,
-        theme: theme.clone(),
-        method_setup: r.method_setup,
-        llm: r.llm,
-        learning_path: r.learning_path,
-        notices,
-        session_log: Some(log),
-        wait_start: true,
-        blind,
-        end_with_trial: true,
-        shadows,
-    })
+    runtime::run(
+        RunOptions {
+            config,
+            task: r.task,
+            layout: trial.layout,
+            trial: Some(trial.trial),
+            method: trial.method,
+            theme: theme.clone(),
+            method_setup: r.method_setup,
+            llm: r.llm,
+            learning_path: r.learning_path,
+            notices,
+            session_log: Some(log),
+            wait_start: true,
+            blind,
+            end_with_trial: true,
+            shadows,
+            headless: false,
+            study: Some(format!(
+                "{} · trial {} of {}",
+                trial.participant,
+                trial.number,
+                study.schedule.len()
+            )),
+        },
+        consoles.server.as_mut(),
+    )
     .wrap_err("lams stopped with an error (the arm was stopped)")
 }
 

@@ -1,7 +1,10 @@
 //! The engine without a terminal, in real time: the control loop ticks at its rate, scripted
 //! events arrive at their moments, and LLM answers come back from a real server. Tests use it
-//! to show the loop keeps its rate while requests are out.
+//! to show the loop keeps its rate while requests are out, and ([`run_with_screens`]) to run a
+//! session with experimenter consoles attached over a real socket.
 
+use super::FRAME;
+use super::attach::Screens;
 use super::engine::Engine;
 use crate::session::Event;
 use std::time::{Duration, Instant};
@@ -20,10 +23,41 @@ pub struct Report {
 pub async fn run(
     engine: &mut Engine,
     answers: &mut UnboundedReceiver<Event>,
-    mut script: Vec<(Duration, Event)>,
+    script: Vec<(Duration, Event)>,
     duration: Duration,
     rate_hz: f64,
     mut probe: impl FnMut(Duration, &Engine),
+) -> Report {
+    let mut screens = Screens {
+        participant: crate::tui::app::App::new(&Default::default()),
+        log: None,
+        study: None,
+        server: None,
+    };
+    let probe = move |now: Duration, engine: &Engine, _: &Screens<'_>| probe(now, engine);
+    run_with_screens(
+        engine,
+        answers,
+        &mut screens,
+        script,
+        duration,
+        rate_hz,
+        probe,
+    )
+    .await
+}
+
+/// [`run`] with both screens: the consoles of `screens.server` are sent the session at the
+/// frame rate as the terminal would draw it, and their commands are taken as the terminal's
+/// loop takes them; `probe` also sees the screens (the participant's app).
+pub async fn run_with_screens(
+    engine: &mut Engine,
+    answers: &mut UnboundedReceiver<Event>,
+    screens: &mut Screens<'_>,
+    mut script: Vec<(Duration, Event)>,
+    duration: Duration,
+    rate_hz: f64,
+    mut probe: impl FnMut(Duration, &Engine, &Screens<'_>),
 ) -> Report {
     script.sort_by_key(|(t, _)| *t);
     let mut script = script.into_iter().peekable();
@@ -33,6 +67,7 @@ pub async fn run(
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut report = Report::default();
     let mut last_tick: Option<Instant> = None;
+    let mut last_frame: Option<Instant> = None;
     engine.feed(Event::Tick(t0.elapsed()));
     while t0.elapsed() < duration && !engine.quit {
         tokio::select! {
@@ -48,9 +83,18 @@ pub async fn run(
                 }
                 last_tick = Some(Instant::now());
                 report.ticks += 1;
-                probe(now, engine);
+                if screens.server.is_some()
+                    && engine.dirty
+                    && last_frame.is_none_or(|f| f.elapsed() >= FRAME)
+                {
+                    screens.publish(&engine.session);
+                    engine.dirty = false;
+                    last_frame = Some(Instant::now());
+                }
+                probe(now, engine, screens);
             }
             Some(answer) = answers.recv() => engine.feed(answer),
+            message = screens.next() => screens.take(engine, message),
         }
     }
     report

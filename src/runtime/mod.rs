@@ -1,10 +1,13 @@
 //! The only place with tokio tasks and devices: owns the terminal, the input streams, the
 //! signals and the engine; passes key presses to the app (`tui::app`) and gamepad input, arm
 //! state, signals and the clock to the session as events; draws the app when the screen
-//! changed.
+//! changed, and sends the same moments to the experimenter's consoles (`attach`), whose
+//! commands it checks and feeds to the session. Headless, there is no terminal: only the
+//! gamepad and the consoles.
 //! Every way out — quit, Ctrl-C, SIGTERM, SIGHUP, an error, a panic — stops the arm first and
 //! restores the terminal.
 
+pub mod attach;
 pub mod engine;
 #[cfg(feature = "gamepad")]
 pub mod gamepad;
@@ -30,7 +33,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tokio::signal::unix::{SignalKind, signal};
 
-/// Frames are drawn at most this often (SSH links are slow).
+/// Frames are drawn (and sent to consoles) at most this often (SSH links are slow).
 const FRAME: Duration = Duration::from_millis(33);
 
 /// What `lams run` was asked to do.
@@ -59,6 +62,10 @@ pub struct RunOptions {
     pub end_with_trial: bool,
     /// Methods run beside the live one (`--shadow`), each with its own learning.
     pub shadows: Vec<engine::ShadowOptions>,
+    /// No terminal: the participant's input is the gamepad, and the consoles are the screens.
+    pub headless: bool,
+    /// Where the study stands, for the experimenter's screens (in a study).
+    pub study: Option<String>,
 }
 
 /// How a run ended.
@@ -86,12 +93,13 @@ pub fn connect_arm(config: &Config, task: &Task) -> Result<Safe<Box<dyn ArmBacke
     Ok(Safe::new(backend, config.safety)?)
 }
 
-pub fn run(opts: RunOptions) -> Result<Ending> {
+/// Runs the trial on this terminal (or headless), with the consoles of `attach`, if any.
+pub fn run(opts: RunOptions, attach: Option<&mut attach::Server>) -> Result<Ending> {
     let arm = connect_arm(&opts.config, &opts.task)?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    rt.block_on(run_async(opts, Box::new(arm)))
+    rt.block_on(run_async(opts, Box::new(arm), attach))
 }
 
 /// Restores the terminal when dropped, also during a panic's unwinding.
@@ -115,10 +123,62 @@ fn restore_terminal(enhanced: bool) {
     ratatui::restore();
 }
 
-async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<Ending> {
+/// The participant's terminal: the screen and its key stream.
+struct Terminal {
+    screen: ratatui::DefaultTerminal,
+    events: EventStream,
+    _guard: TerminalGuard,
+}
+
+impl Terminal {
+    /// Takes the terminal, with key release events where it reports them; restores it when
+    /// dropped and on a panic.
+    fn take() -> Result<Terminal> {
+        let screen = ratatui::try_init().wrap_err("cannot set up the terminal")?;
+        let enhanced = matches!(
+            crossterm::terminal::supports_keyboard_enhancement(),
+            Ok(true)
+        ) && crossterm::execute!(
+            std::io::stdout(),
+            crossterm::event::PushKeyboardEnhancementFlags(
+                KeyboardEnhancementFlags::REPORT_EVENT_TYPES
+            )
+        )
+        .is_ok();
+        let previous_hook = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            restore_terminal(enhanced);
+            previous_hook(info);
+        }));
+        tracing::info!("terminal ready; key release events: {enhanced}");
+        Ok(Terminal {
+            screen,
+            events: EventStream::new(),
+            _guard: TerminalGuard { enhanced },
+        })
+    }
+}
+
+/// The next terminal event; never, headless.
+async fn next_term_event(terminal: &mut Option<Terminal>) -> Option<std::io::Result<TermEvent>> {
+    match terminal {
+        Some(t) => t.events.next().await,
+        None => std::future::pending().await,
+    }
+}
+
+async fn run_async(
+    opts: RunOptions,
+    arm: Box<dyn ArmBackend>,
+    server: Option<&mut attach::Server>,
+) -> Result<Ending> {
     let t0 = Instant::now();
     let now = move || t0.elapsed();
     let config = opts.config;
+    let log_name = opts
+        .session_log
+        .as_ref()
+        .map(|l| l.path().display().to_string());
     let (mut engine, mut answers_rx) = Engine::new(EngineOptions {
         task: opts.task,
         layout: opts.layout,
@@ -135,32 +195,23 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<Ending>
         shadows: opts.shadows,
     })
     .wrap_err("cannot start the session")?;
-    let mut app = App::new(&config.keyboard).with_blind(opts.blind);
+    let mut screens = attach::Screens {
+        participant: App::new(&config.keyboard).with_blind(opts.blind),
+        log: log_name,
+        study: opts.study,
+        server,
+    };
 
     let mut sigterm = signal(SignalKind::terminate())?;
     let mut sighup = signal(SignalKind::hangup())?;
     let mut sigint = signal(SignalKind::interrupt())?;
 
-    let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
-    let enhanced = matches!(
-        crossterm::terminal::supports_keyboard_enhancement(),
-        Ok(true)
-    ) && crossterm::execute!(
-        std::io::stdout(),
-        crossterm::event::PushKeyboardEnhancementFlags(
-            KeyboardEnhancementFlags::REPORT_EVENT_TYPES
-        )
-    )
-    .is_ok();
-    let _guard = TerminalGuard { enhanced };
-    let previous_hook = std::panic::take_hook();
-    std::panic::set_hook(Box::new(move |info| {
-        restore_terminal(enhanced);
-        previous_hook(info);
-    }));
-    tracing::info!("terminal ready; key release events: {enhanced}");
+    let mut terminal = if opts.headless {
+        None
+    } else {
+        Some(Terminal::take()?)
+    };
 
-    let mut events = EventStream::new();
     #[cfg_attr(not(feature = "gamepad"), allow(unused_mut))]
     let (pad_tx, mut pad_rx) = tokio::sync::mpsc::unbounded_channel();
     #[cfg(feature = "gamepad")]
@@ -172,17 +223,21 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<Ending>
     let mut pad_open = cfg!(feature = "gamepad");
 
     engine.feed(Event::Tick(now()));
-    engine.feed(Event::InputConnected(
-        InputSource::Keyboard,
-        "keyboard".into(),
-    ));
-    if opts.wait_start {
-        engine.feed(Event::Notice("Waiting: press t to start the trial".into()));
-    } else {
+    if terminal.is_some() {
+        engine.feed(Event::InputConnected(
+            InputSource::Keyboard,
+            "keyboard".into(),
+        ));
+    }
+    if !opts.wait_start {
         engine.feed(Event::Start);
     }
     for n in opts.notices {
         engine.feed(Event::Notice(n));
+    }
+    // After the notices, so that it is the line the experimenter reads.
+    if opts.wait_start {
+        engine.feed(Event::Notice("Waiting: press t to start the trial".into()));
     }
 
     let period = Duration::from_secs_f64(1.0 / config.control.rate_hz);
@@ -196,24 +251,29 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<Ending>
             _ = tick.tick() => {
                 let t = now();
                 engine.poll_arm(t);
-                engine.feed(Event::Stick(InputSource::Keyboard, app.stick(t)));
+                if terminal.is_some() {
+                    let stick = screens.participant.stick(t);
+                    engine.feed(Event::Stick(InputSource::Keyboard, stick));
+                }
                 engine.feed(Event::Tick(t));
                 if engine.dirty && last_draw.is_none_or(|d| d.elapsed() >= FRAME) {
-                    terminal.draw(|f| app.draw(&engine.session, &opts.theme, f))?;
+                    draw(&mut terminal, &mut screens, &engine, &opts.theme)?;
                     engine.dirty = false;
                     last_draw = Some(Instant::now());
                 }
             }
-            ev = events.next() => match ev {
+            message = screens.next() => screens.take(&mut engine, message),
+            ev = next_term_event(&mut terminal) => match ev {
                 Some(Ok(TermEvent::Key(key))) => {
-                    let reaction = app.key(key, now(), &engine.session);
+                    let (app, facts) = screens.participant(&engine.session);
+                    let reaction = app.key(key, now(), &facts);
                     for event in reaction.events {
                         engine.feed(event);
                     }
                     engine.dirty |= reaction.redraw;
                 }
                 Some(Ok(TermEvent::Resize(..))) => engine.dirty = true,
-                Some(Ok(TermEvent::FocusLost)) => app.focus_lost(),
+                Some(Ok(TermEvent::FocusLost)) => screens.participant.focus_lost(),
                 Some(Ok(_)) => {}
                 Some(Err(e)) => {
                     tracing::error!("terminal input failed: {e}");
@@ -231,6 +291,8 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<Ending>
             _ = sigint.recv() => { tracing::info!("SIGINT"); engine.feed(Event::Quit) }
         }
     }
+    // The consoles see how the trial ended.
+    screens.publish(&engine.session);
     if engine.quit {
         tracing::info!("quit");
         Ok(Ending::Quit)
@@ -238,6 +300,21 @@ async fn run_async(opts: RunOptions, arm: Box<dyn ArmBackend>) -> Result<Ending>
         tracing::info!("the trial ended");
         Ok(Ending::TrialEnded)
     }
+}
+
+/// One frame: the participant's terminal (if any) and the consoles.
+fn draw(
+    terminal: &mut Option<Terminal>,
+    screens: &mut attach::Screens<'_>,
+    engine: &Engine,
+    theme: &Theme,
+) -> Result<()> {
+    if let Some(t) = terminal.as_mut() {
+        let (app, facts) = screens.participant(&engine.session);
+        t.screen.draw(|f| app.draw(&facts, theme, f))?;
+    }
+    screens.publish(&engine.session);
+    Ok(())
 }
 
 #[cfg(feature = "gamepad")]

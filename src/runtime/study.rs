@@ -2,8 +2,11 @@
 //! progress, start / repeat / skip / pause), the hold-to-run key that brings a real arm back
 //! to the start pose, and the preference questionnaire. Trials themselves run through
 //! `runtime::run`; what comes next is always read back from the files (`study::runner`).
+//! The experimenter's consoles see the study screen too and may choose on it (start, repeat,
+//! skip, blind, the e-stop); while the participant answers the questionnaire they are told so.
 
 use super::TerminalGuard;
+use super::attach::{Arrival, ConsoleCommand, Screen, Server, StudyStep};
 use crate::arm::{ArmBackend, ArmCommand};
 use crate::core::homing::Homing;
 use crate::core::questionnaire::QuestionnaireRecord;
@@ -101,21 +104,74 @@ impl HomeKey {
     }
 }
 
-/// Shows the study screen until the experimenter chooses; holding `h` drives `home` toward
-/// the start pose meanwhile (only while held, under the arm's safety layer).
+/// Stops a homing arm at once.
+fn stop_home(home: &mut Option<HomeArm<'_>>) {
+    if let Some(h) = home.as_mut() {
+        let _ = h.arm.send(&ArmCommand::Stop);
+    }
+}
+
+/// The choice a console made on the study screen, if the screen allows it now: a trial to
+/// start, a trial to repeat, a reason to skip with.
+fn console_choice(screen: &StudyScreen, step: StudyStep) -> Option<Choice> {
+    match step {
+        StudyStep::Start => screen.next().map(|_| Choice::Start),
+        StudyStep::RepeatLast => screen.last_settled().map(|_| Choice::RepeatLast),
+        StudyStep::Skip(reason) => {
+            let reason = reason.trim();
+            let fits = !reason.is_empty()
+                && reason.chars().count() <= crate::tui::study_screen::MAX_REASON
+                && !reason.chars().any(char::is_control);
+            (fits && screen.next().is_some()).then(|| Choice::Skip(reason.to_string()))
+        }
+    }
+}
+
+/// Shows the study screen until the experimenter chooses, here or on a console of `server`;
+/// holding `h` here drives `home` toward the start pose meanwhile (only while held, under the
+/// arm's safety layer).
 pub fn choose(
     screen: &mut StudyScreen,
     theme: &Theme,
     keyboard: &Keyboard,
     mut home: Option<HomeArm<'_>>,
+    mut server: Option<&mut Server>,
 ) -> Result<Choice> {
     let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
     let _guard = TerminalGuard { enhanced: false };
     let t0 = Instant::now();
     let mut key_h = HomeKey::new(keyboard);
+    let mut shown: Option<StudyScreen> = None;
     loop {
         if let Some(h) = home.as_mut() {
             screen.arm = key_h.step(h, t0.elapsed());
+        }
+        if let Some(server) = server.as_deref_mut() {
+            while let Some(message) = server.try_recv() {
+                let Arrival::Command(command) = message.arrival else {
+                    continue;
+                };
+                match command {
+                    ConsoleCommand::EStop => {
+                        key_h.release();
+                        stop_home(&mut home);
+                    }
+                    ConsoleCommand::ToggleBlind => screen.blind = !screen.blind,
+                    ConsoleCommand::Study(step) => {
+                        if let Some(choice) = console_choice(screen, step) {
+                            stop_home(&mut home);
+                            server.publish(Screen::Waiting("Starting…".into()));
+                            return Ok(choice);
+                        }
+                    }
+                    // A trial's commands wait for a trial.
+                    _ => {}
+                }
+            }
+            if shown.as_ref() != Some(screen) {
+                server.publish(Screen::Study(Box::new(screen.clone())));
+                shown = Some(screen.clone());
+            }
         }
         terminal.draw(|f| screen.render(theme, f))?;
         if !crossterm::event::poll(PERIOD)? {
@@ -132,11 +188,6 @@ pub fn choose(
         if key.kind != KeyEventKind::Press {
             continue;
         }
-        let stop_home = |home: &mut Option<HomeArm<'_>>| {
-            if let Some(h) = home.as_mut() {
-                let _ = h.arm.send(&ArmCommand::Stop);
-            }
-        };
         // Space stops a homing arm at once, as everywhere in lams (but in a typed reason).
         if key.code == KeyCode::Char(' ') && !screen.typing() {
             key_h.release();
@@ -155,10 +206,23 @@ pub fn choose(
     }
 }
 
+/// Lets the consoles' commands go: there is no trial to take them.
+fn drain(server: &mut Option<&mut Server>) {
+    if let Some(server) = server.as_deref_mut() {
+        while server.try_recv().is_some() {}
+    }
+}
+
 /// Asks the questionnaire of `task`, writing each answer as it is given. Returns false when the
 /// experimenter broke off (Ctrl-C): the answers so far are kept, and it is asked again next
 /// time.
-pub fn questionnaire(study: &Study, next: &Next, task_title: &str, theme: &Theme) -> Result<bool> {
+pub fn questionnaire(
+    study: &Study,
+    next: &Next,
+    task_title: &str,
+    theme: &Theme,
+    mut server: Option<&mut Server>,
+) -> Result<bool> {
     let Next::Questionnaire { task, labels } = next else {
         return Ok(true);
     };
@@ -174,7 +238,13 @@ pub fn questionnaire(study: &Study, next: &Next, task_title: &str, theme: &Theme
     let _pad = spawn_pad(pad_tx);
     #[cfg(not(feature = "gamepad"))]
     drop(pad_tx);
+    if let Some(server) = server.as_deref() {
+        server.publish(Screen::Waiting(format!(
+            "The participant is answering the questionnaire on {task_title}"
+        )));
+    }
     loop {
+        drain(&mut server);
         terminal.draw(|f| {
             f.render_widget(ratatui::widgets::Block::new().style(theme.base()), f.area());
             form.render(theme, f, f.area())
