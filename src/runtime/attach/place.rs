@@ -171,10 +171,15 @@ impl Place {
         Ok(places)
     }
 
-    /// Where `lams run` makes the socket named `name`.
+    /// Where `lams run` makes the socket named `name`: the first candidate whose path a Unix
+    /// socket holds (a deep home folder may not).
     pub fn for_session(name: &str) -> Result<Place, PlaceError> {
         let mut places = Place::candidates(name)?;
-        Ok(places.remove(0))
+        let fits = places
+            .iter()
+            .position(|p| p.socket().as_os_str().len() <= MAX_SOCKET_PATH)
+            .unwrap_or(0);
+        Ok(places.swap_remove(fits))
     }
 
     /// Where the running session named `name` is: the first place with its socket.
