@@ -186,3 +186,39 @@ async fn predict_with_llm_local_names_the_local_server_and_how_to_start_it() {
         "{json}"
     );
 }
+
+#[tokio::test]
+async fn predict_asks_the_llm_by_default_and_refuses_a_method_that_asks_none() {
+    let server = MockServer::start(vec![ok(mode_answer([
+        ('B', &[('B', 1.0)]),
+        ('B', &[('B', 1.0)]),
+        ('C', &[('C', 1.0)]),
+        ('C', &[('C', 1.0)]),
+    ]))])
+    .await;
+    let home = tempfile::tempdir().unwrap();
+    // No --method: the config's own (manual) is for sessions; predict asks the LLM.
+    let mut c = lams(home.path());
+    c.args(["predict", "--task", "water-pouring", "--layout", "0"])
+        .args(["--llm-url", &server.base_url(), "--model", "test-model"]);
+    let (code, json, stderr) = output(c).await;
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(server.seen().len(), 1, "the LLM was asked");
+    assert!(json["latency_ms"].is_u64(), "{json}");
+    assert_eq!(json["mode"]["up"], "move up");
+    // A method that asks no LLM is refused, saying which do.
+    for method in ["manual", "grouped", "memory", "heuristic"] {
+        let mut c = lams(home.path());
+        c.args(["predict", "--method", method])
+            .args(["--llm-url", &server.base_url()]);
+        let (code, json, stderr) = output(c).await;
+        assert_ne!(code, 0, "{method}: {json}");
+        assert_eq!(json, Value::Null, "nothing on stdout");
+        assert!(
+            stderr.contains(&format!("--method {method} asks no LLM"))
+                && stderr.contains("lams, static-llm"),
+            "{stderr}"
+        );
+    }
+    assert_eq!(server.seen().len(), 1, "no more requests");
+}

@@ -45,7 +45,8 @@ pub struct Cli {
 pub enum Command {
     /// Drive the arm in the terminal UI (the default).
     Run(run::RunArgs),
-    /// One mode prediction for a stated situation, printed as JSON on stdout.
+    /// One mode prediction for a stated situation, printed as JSON on stdout (method `lams`
+    /// unless --method names another that asks an LLM).
     Predict(predict::PredictArgs),
     /// Plan a study.
     #[command(subcommand)]

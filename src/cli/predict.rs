@@ -199,7 +199,27 @@ pub fn parse_pose(s: &str) -> Result<[f64; 6], String> {
     Ok(arr)
 }
 
-pub fn run(args: PredictArgs) -> color_eyre::eyre::Result<()> {
+/// The method `lams predict` runs without `--method`: the config's method is for sessions, and
+/// a method that asks no LLM would print its start mode as if it were an answer.
+pub const DEFAULT_METHOD: Method = Method::Lams;
+
+pub fn run(mut args: PredictArgs) -> color_eyre::eyre::Result<()> {
+    let method = args.common.method.unwrap_or(DEFAULT_METHOD);
+    if !method.uses_llm() {
+        let asking: Vec<&str> = Method::ALL
+            .iter()
+            .filter(|m| m.uses_llm())
+            .map(|m| m.name())
+            .collect();
+        return Err(eyre!(
+            "--method {} asks no LLM, so there is nothing to predict; use one that does: {} \
+             (default: {})",
+            method.name(),
+            asking.join(", "),
+            DEFAULT_METHOD.name()
+        ));
+    }
+    args.common.method = Some(method);
     let r = resolve(&args.common)?;
     for n in &r.notices {
         eprintln!("lams: {n}");
