@@ -1,5 +1,6 @@
-//! The `lams` binary: everything is in the library's `cli` module.
+//! The `lams` binary: everything is in the library's `cli` module; how it ends (a user error's
+//! one line, its exit code) is `cli::edge`.
 
-fn main() -> color_eyre::eyre::Result<()> {
-    lams::cli::main()
+fn main() -> std::process::ExitCode {
+    lams::cli::edge::exit(lams::cli::main())
 }

@@ -222,3 +222,46 @@ async fn predict_asks_the_llm_by_default_and_refuses_a_method_that_asks_none() {
     }
     assert_eq!(server.seen().len(), 1, "no more requests");
 }
+
+#[tokio::test]
+async fn a_user_error_is_one_plain_line_on_stderr() {
+    let home = tempfile::tempdir().unwrap();
+    let cases: [(&[&str], &str); 2] = [
+        (&["predict", "--task", "no-such-task"], "no-such-task"),
+        (
+            &["predict", "--task", "book-storage", "--layout", "99"],
+            "--layout 99 is out of range",
+        ),
+    ];
+    for (args, says) in cases {
+        let mut c = lams(home.path());
+        // Even when asked for colour by the terminal type, a pipe gets none.
+        c.env("TERM", "xterm-256color").args(args);
+        let (code, _, stderr) = output(c).await;
+        assert_eq!(code, 1, "{stderr}");
+        let first = stderr.lines().next().unwrap_or_default();
+        assert!(first.starts_with("lams: error: "), "{stderr}");
+        assert!(first.contains(says), "{stderr}");
+        assert_eq!(stderr.matches("lams: error:").count(), 1, "{stderr}");
+        assert!(
+            stderr
+                .lines()
+                .skip(1)
+                .all(|l| l.starts_with("  caused by: ")),
+            "{stderr}"
+        );
+        assert!(!stderr.contains('\x1b'), "no ANSI escape: {stderr:?}");
+        assert!(
+            !stderr.contains("Backtrace") && !stderr.contains("Location:"),
+            "{stderr}"
+        );
+    }
+    // LAMS_LOG=debug keeps the full report.
+    let mut c = lams(home.path());
+    c.env("LAMS_LOG", "debug")
+        .args(["predict", "--task", "no-such-task"]);
+    let (code, _, stderr) = output(c).await;
+    assert_ne!(code, 0);
+    assert!(!stderr.starts_with("lams: error:"), "{stderr}");
+    assert!(stderr.contains("no-such-task"), "{stderr}");
+}

@@ -3,6 +3,7 @@
 
 pub mod attach;
 pub mod bench;
+pub mod edge;
 pub mod predict;
 pub mod profile;
 pub mod report;

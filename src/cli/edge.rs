@@ -1,0 +1,54 @@
+//! The binary's edge: how lams ends. A user error is one plain line on stderr
+//! (`lams: error: …`, its causes after it), a closed stdout ends lams quietly; color-eyre's full
+//! report is kept for panics and for `LAMS_LOG=debug`.
+
+use color_eyre::eyre::Report;
+use std::io::{IsTerminal, Write};
+use std::process::ExitCode;
+
+/// The exit code of a user error (`lams` keeps 1 for every error it reports; clap's own usage
+/// errors exit with 2).
+pub const ERROR_EXIT: u8 = 1;
+
+/// Ends the program with `result`: 0, or the error on stderr and [`ERROR_EXIT`].
+pub fn exit(result: color_eyre::eyre::Result<()>) -> ExitCode {
+    let Err(report) = result else {
+        return ExitCode::SUCCESS;
+    };
+    let stderr = std::io::stderr();
+    let mut err = stderr.lock();
+    if full_report() {
+        let _ = writeln!(err, "{report:?}");
+    } else {
+        let colour = stderr_colour();
+        let _ = err.write_all(error_lines(&report, colour).as_bytes());
+    }
+    ExitCode::from(ERROR_EXIT)
+}
+
+/// `LAMS_LOG=debug` (or trace, or any filter naming them) asks for color-eyre's full report.
+fn full_report() -> bool {
+    std::env::var("LAMS_LOG").is_ok_and(|v| {
+        let v = v.to_ascii_lowercase();
+        v.contains("debug") || v.contains("trace")
+    })
+}
+
+/// Colour only on a terminal, and never with `NO_COLOR` set (https://no-color.org).
+fn stderr_colour() -> bool {
+    std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty())
+}
+
+/// `lams: error: …` and a `  caused by: …` line for each cause.
+pub fn error_lines(report: &Report, colour: bool) -> String {
+    let (on, off) = if colour {
+        ("\x1b[1;31m", "\x1b[0m")
+    } else {
+        ("", "")
+    };
+    let mut s = format!("lams: {on}error:{off} {report}\n");
+    for cause in report.chain().skip(1) {
+        s.push_str(&format!("  caused by: {cause}\n"));
+    }
+    s
+}
