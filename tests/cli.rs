@@ -265,3 +265,58 @@ async fn a_user_error_is_one_plain_line_on_stderr() {
     assert!(!stderr.starts_with("lams: error:"), "{stderr}");
     assert!(stderr.contains("no-such-task"), "{stderr}");
 }
+
+/// `lams bench … | head -1`: the reader goes away and lams ends quietly.
+fn bench_into_a_closed_pipe(read_a_line: bool) -> (std::process::ExitStatus, String) {
+    use std::io::{BufRead, Read};
+    let home = tempfile::tempdir().unwrap();
+    let out = home.path().join("bench");
+    let mut c = lams(home.path());
+    c.args([
+        "bench",
+        "--llm",
+        "oracle",
+        "--participants",
+        "1",
+        "--trials",
+        "1",
+    ])
+    .args(["--methods", "grouped", "--tasks", "book-storage", "--out"])
+    .arg(&out)
+    .stdout(std::process::Stdio::piped())
+    .stderr(std::process::Stdio::piped());
+    let mut child = c.spawn().unwrap();
+    let stdout = child.stdout.take().unwrap();
+    if read_a_line {
+        let mut line = String::new();
+        std::io::BufReader::new(stdout)
+            .read_line(&mut line)
+            .unwrap();
+        assert!(!line.is_empty());
+    } else {
+        drop(stdout);
+    }
+    let mut stderr = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut stderr)
+        .unwrap();
+    (child.wait().unwrap(), stderr)
+}
+
+#[test]
+fn a_closed_stdout_ends_lams_quietly() {
+    for read_a_line in [false, true] {
+        let (status, stderr) = bench_into_a_closed_pipe(read_a_line);
+        assert_eq!(status.code(), Some(0), "{stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert!(!stderr.contains("error"), "{stderr}");
+        // Not a terminal: no progress bar redrawn with \r.
+        assert!(
+            !stderr.contains('\r') && !stderr.contains("[#"),
+            "{stderr:?}"
+        );
+    }
+}

@@ -6,6 +6,7 @@ use crate::core::task::Task;
 use crate::session::methods::{Method, MethodSetup};
 use clap::{Args, ValueEnum};
 use color_eyre::eyre::{Result, eyre};
+use std::io::IsTerminal;
 use std::path::PathBuf;
 
 #[derive(Args, Clone)]
@@ -101,9 +102,9 @@ pub fn run(a: BenchArgs) -> Result<()> {
         let out = a.out.join(crate::store::path_component(name));
         eprintln!("lams bench: profile {name}");
         let summary = run_one(&a, Some(name), &out)?;
-        println!("# Profile {name}\n");
+        outln!("# Profile {name}\n");
         print_summary(&summary, &out);
-        println!();
+        outln!();
         runs.push((name.clone(), summary));
     }
     let tables: Vec<(&str, &crate::report::StudyTable)> = runs
@@ -114,8 +115,8 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let path = a.out.join("profiles.md");
     std::fs::write(&path, &comparison)
         .map_err(|e| eyre!("cannot write {}: {e}", path.display()))?;
-    print!("{comparison}");
-    println!("the comparison is in {}", path.display());
+    out!("{comparison}");
+    outln!("the comparison is in {}", path.display());
     Ok(())
 }
 
@@ -197,7 +198,12 @@ fn run_one(
         },
         limit: std::time::Duration::from_secs(900),
     };
+    // The bar redraws itself with \r: only a terminal shows that as a bar.
+    let bar = std::io::stderr().is_terminal();
     crate::study::bench::run(opts, |done, total| {
+        if !bar {
+            return;
+        }
         let width = 30;
         let filled = done * width / total.max(1);
         eprint!(
@@ -213,10 +219,10 @@ fn run_one(
 }
 
 fn print_summary(summary: &crate::study::bench::BenchSummary, out: &std::path::Path) {
-    print!("{}", crate::report::render_markdown(&summary.report.table));
+    out!("{}", crate::report::render_markdown(&summary.report.table));
     let published = crate::report::render_published(&summary.report.table);
     if !published.is_empty() {
-        print!("{published}");
+        out!("{published}");
         let path = out.join("published.md");
         if let Err(e) = std::fs::write(&path, &published) {
             eprintln!("lams: cannot write {}: {e}", path.display());
@@ -226,26 +232,26 @@ fn print_summary(summary: &crate::study::bench::BenchSummary, out: &std::path::P
     let done = summary.outcomes.iter().filter(|o| o.success).count();
     let cpu = summary.cpu.as_secs_f64().max(1e-9);
     match &summary.latencies {
-        None => println!(
+        None => outln!(
             "\n{} trials ({done} completed), {simulated:.0} s simulated in {cpu:.2} s on one core: {:.0} trials per CPU-second, {:.0}x real time",
             summary.outcomes.len(),
             summary.outcomes.len() as f64 / cpu,
             simulated / cpu
         ),
         Some(l) => {
-            println!(
+            outln!(
                 "\n{} trials ({done} completed), {simulated:.0} s simulated in {cpu:.0} s, waiting for the server included",
                 summary.outcomes.len(),
             );
             use crate::study::bench::Latencies;
-            println!(
+            outln!(
                 "server: {}; {}",
                 Latencies::describe(&l.predictions, "predictions"),
                 Latencies::describe(&l.rule_writes, "rule writes")
             );
         }
     }
-    println!(
+    outln!(
         "logs, bench.json, the table and the figure are in {}",
         out.display()
     );

@@ -52,3 +52,40 @@ pub fn error_lines(report: &Report, colour: bool) -> String {
     }
     s
 }
+
+/// The sub-commands' stdout: a closed pipe (the reader is gone, as with `lams bench | head -1`)
+/// ends lams quietly with status 0, as standard tools do; any other failure to write is a
+/// user's error line and status [`ERROR_EXIT`], never a panic.
+pub struct Stdout;
+
+impl Stdout {
+    fn ended(e: &std::io::Error) -> ! {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        let _ = writeln!(
+            std::io::stderr(),
+            "lams: error: cannot write to stdout: {e}"
+        );
+        std::process::exit(ERROR_EXIT.into());
+    }
+}
+
+impl Write for Stdout {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        std::io::stdout().write(buf).or_else(|e| Stdout::ended(&e))
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        std::io::stdout().flush().or_else(|e| Stdout::ended(&e))
+    }
+}
+
+/// What `print!` does, through [`Stdout`], flushed so that a closed pipe is seen here and not
+/// at exit.
+pub fn print(args: std::fmt::Arguments) {
+    let mut out = Stdout;
+    // Stdout's errors end the program, so these cannot fail.
+    let _ = out.write_fmt(args);
+    let _ = out.flush();
+}

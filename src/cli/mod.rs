@@ -1,6 +1,23 @@
 //! The command line: one module per sub-command with its clap arguments, and what the
 //! sub-commands share (settings, the task, the method, the LLM client).
 
+/// `print!` for the sub-commands' output: a closed stdout ends lams quietly ([`edge::Stdout`]).
+macro_rules! out {
+    ($($arg:tt)*) => {
+        $crate::cli::edge::print(format_args!($($arg)*))
+    };
+}
+
+/// `println!` through [`edge::Stdout`].
+macro_rules! outln {
+    () => {
+        $crate::cli::edge::print(format_args!("\n"))
+    };
+    ($($arg:tt)*) => {
+        $crate::cli::edge::print(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
 pub mod attach;
 pub mod bench;
 pub mod edge;

@@ -248,6 +248,6 @@ pub fn run(mut args: PredictArgs) -> color_eyre::eyre::Result<()> {
             },
         ))
         .map_err(|e| eyre!(e))?;
-    println!("{}", serde_json::to_string_pretty(&answer)?);
+    outln!("{}", serde_json::to_string_pretty(&answer)?);
     Ok(())
 }

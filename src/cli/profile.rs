@@ -35,8 +35,8 @@ pub fn run(command: ProfileCommand) -> Result<()> {
             let dir = config_dir_for(config.as_deref());
             for name in Profile::names(dir.as_deref()) {
                 match Profile::load(&name, dir.as_deref()) {
-                    Ok(p) => println!("{name}: {}", p.description),
-                    Err(e) => println!("{name}: cannot be used: {e}"),
+                    Ok(p) => outln!("{name}: {}", p.description),
+                    Err(e) => outln!("{name}: cannot be used: {e}"),
                 }
             }
             Ok(())
@@ -63,11 +63,11 @@ pub fn run(command: ProfileCommand) -> Result<()> {
                 .filter(|n| theirs.template(n) != ours.template(n))
                 .map(|n| n.to_string())
                 .collect();
-            print!("{}", show(&profile, &replaced));
+            out!("{}", show(&profile, &replaced));
             if prompts {
                 for n in names {
-                    println!("\n--- {n}.md (prompt set {set}) ---");
-                    print!("{}", theirs.template(n).unwrap_or_default());
+                    outln!("\n--- {n}.md (prompt set {set}) ---");
+                    out!("{}", theirs.template(n).unwrap_or_default());
                 }
             }
             Ok(())

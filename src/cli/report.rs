@@ -51,6 +51,6 @@ impl ReportArgs {
 pub fn run(a: ReportArgs) -> color_eyre::eyre::Result<()> {
     let summary = crate::report::report(&a.logs, &a.out, &a.options())
         .map_err(|e| color_eyre::eyre::eyre!(e))?;
-    print!("{summary}");
+    out!("{summary}");
     Ok(())
 }

@@ -314,7 +314,7 @@ pub fn command(mut a: RulesArgs) -> color_eyre::eyre::Result<()> {
     }
     let data =
         crate::store::config::data_dir().ok_or_else(|| eyre!("no data folder (is HOME set?)"))?;
-    let mut out = std::io::stdout();
+    let mut out = super::edge::Stdout;
     run(&a, &data, &mut out).map_err(|e| eyre!(e))?;
     Ok(())
 }

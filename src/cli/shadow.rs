@@ -112,6 +112,6 @@ pub fn run(a: ShadowArgs) -> Result<()> {
             Err(e) => eprintln!("lams: skipped {}: {e}", f.display()),
         }
     }
-    print!("{}", render(&trials));
+    out!("{}", render(&trials));
     Ok(())
 }

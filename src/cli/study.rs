@@ -368,9 +368,9 @@ fn study_plan(
     let rows = plan::plan(methods, participants, trials);
     let square = plan::balanced_latin_square(methods.len()).len();
     match format {
-        PlanFormat::Table => print!("{}", plan::plan_table(&rows, methods.len())),
-        PlanFormat::Csv => print!("{}", plan::plan_csv(&rows)),
-        PlanFormat::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
+        PlanFormat::Table => out!("{}", plan::plan_table(&rows, methods.len())),
+        PlanFormat::Csv => out!("{}", plan::plan_csv(&rows)),
+        PlanFormat::Json => outln!("{}", serde_json::to_string_pretty(&rows)?),
     }
     if !participants.is_multiple_of(square) {
         eprintln!(
