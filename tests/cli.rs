@@ -320,3 +320,34 @@ fn a_closed_stdout_ends_lams_quietly() {
         );
     }
 }
+
+#[tokio::test]
+async fn completions_and_the_man_page_name_the_sub_commands() {
+    let home = tempfile::tempdir().unwrap();
+    let mut runs: Vec<(&str, Vec<&str>)> = ["bash", "zsh", "fish"]
+        .into_iter()
+        .map(|s| (s, vec!["completions", s]))
+        .collect();
+    runs.push(("man", vec!["man"]));
+    for (what, args) in runs {
+        let mut c = lams(home.path());
+        c.args(&args);
+        let out = tokio::task::spawn_blocking(move || c.output().unwrap())
+            .await
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{what}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(!stdout.trim().is_empty(), "{what}");
+        for sub in ["predict", "bench", "attach"] {
+            assert!(stdout.contains(sub), "{what} names {sub}");
+        }
+    }
+    let mut c = lams(home.path());
+    c.args(["man"]);
+    let out = c.output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).contains(".TH lams"));
+}

@@ -20,7 +20,9 @@ macro_rules! outln {
 
 pub mod attach;
 pub mod bench;
+pub mod completions;
 pub mod edge;
+pub mod man;
 pub mod predict;
 pub mod profile;
 pub mod report;
@@ -85,6 +87,10 @@ pub enum Command {
     /// `lams study run`, as this user), e.g. over SSH: the full view, the rule editor and the
     /// experimenter's keys, while the participant's screen stays as it is.
     Attach(attach::AttachArgs),
+    /// The shell completion script for bash, zsh or fish (or elvish, powershell), on stdout.
+    Completions(completions::CompletionsArgs),
+    /// The manual page (roff), on stdout: `lams man > ~/.local/share/man/man1/lams.1`.
+    Man,
 }
 
 /// Parses the command line, sets up logging and runs the sub-command.
@@ -102,6 +108,8 @@ pub fn main() -> Result<()> {
         Some(Command::Study(c)) => study::run(c),
         Some(Command::Profile(c)) => profile::run(c),
         Some(Command::Attach(a)) => attach::run(a),
+        Some(Command::Completions(a)) => completions::run(a),
+        Some(Command::Man) => man::run(),
         None => run::run(cli.run),
     }
 }
