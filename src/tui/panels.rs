@@ -109,7 +109,7 @@ pub(super) fn render_arm(view: &View, theme: &Theme, frame: &mut Frame, area: Re
 }
 
 /// The table seen from above, for the experimenter: forward is up, left is left; objects by
-/// their initials, the gripper as a cross with a stroke the way it points.
+/// their labels ([`object_labels`], named on the bottom line), the gripper as a cross with a stroke the way it points.
 pub(super) fn render_sketch(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
     use ratatui::widgets::canvas::{Canvas, Line as CanvasLine};
     let finite = |v: f64| {
@@ -135,8 +135,22 @@ pub(super) fn render_sketch(view: &View, theme: &Theme, frame: &mut Frame, area:
     let (y0, y1) = ys.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
     let held = theme.highlight(Initiator::Manual.into());
     let pointer = theme.accent().fg.unwrap_or_default();
+    let names: Vec<&str> = view.objects.iter().map(|o| o.name.as_str()).collect();
+    let labels = object_labels(&names);
+    let key: Vec<String> = labels
+        .iter()
+        .zip(&names)
+        .map(|(l, n)| format!("{l} {n}"))
+        .collect();
+    let mut block = panel(" Top view ", theme);
+    if !key.is_empty() {
+        block = block.title_bottom(Line::styled(
+            format!(" {} ", key.join(" · ")),
+            theme.muted(),
+        ));
+    }
     let canvas = Canvas::default()
-        .block(panel(" Top view ", theme))
+        .block(block)
         // Screen x is the base frame's -y (left is left), screen y its x (forward is up).
         .x_bounds([-(y1 + 5.0), -(y0 - 5.0)])
         .y_bounds([x0 - 5.0, x1 + 5.0])
@@ -150,18 +164,51 @@ pub(super) fn render_sketch(view: &View, theme: &Theme, frame: &mut Frame, area:
                 color: pointer,
             });
             ctx.print(-ey, ex, Line::styled("+", theme.accent()));
-            for o in &view.objects {
+            for (o, label) in view.objects.iter().zip(labels.iter()) {
                 let style = if o.held { held } else { theme.base() };
-                let initials: String = o
-                    .name
-                    .split_whitespace()
-                    .filter_map(|w| w.chars().next())
-                    .collect::<String>()
-                    .to_uppercase();
-                ctx.print(-finite(o.y), finite(o.x), Line::styled(initials, style));
+                ctx.print(
+                    -finite(o.y),
+                    finite(o.x),
+                    Line::styled(label.clone(), style),
+                );
             }
         });
     frame.render_widget(canvas, area);
+}
+
+/// The top view's label of each of `names`: its initials ("bottle cap" is `BC`), and where two
+/// share them ("bottle", "bowl") as many letters of the first word as tell them apart (`BOT`,
+/// `BOW`), so that no two objects of a task look alike; a number ends a tie no letters break.
+pub fn object_labels(names: &[&str]) -> Vec<String> {
+    let words = |n: &str| -> Vec<String> { n.split_whitespace().map(str::to_uppercase).collect() };
+    let label = |n: &str, k: usize| -> String {
+        let w = words(n);
+        let mut s: String = w
+            .first()
+            .map_or(String::new(), |f| f.chars().take(k).collect());
+        s.extend(w.iter().skip(1).filter_map(|w| w.chars().next()));
+        s
+    };
+    let mut labels: Vec<String> = names.iter().map(|n| label(n, 1)).collect();
+    for i in 0..names.len() {
+        let longest = words(names[i]).first().map_or(0, |f| f.chars().count());
+        let mut k = 1;
+        while k < longest
+            && (0..names.len())
+                .any(|j| j != i && names[j] != names[i] && label(names[j], k) == labels[i])
+        {
+            k += 1;
+            labels[i] = label(names[i], k);
+        }
+    }
+    // Identical names, or one a prefix of the other: number the repeats.
+    for i in 0..labels.len() {
+        let repeats = (0..i).filter(|&j| labels[j] == labels[i]).count();
+        if repeats > 0 {
+            labels[i] = format!("{}{}", labels[i], repeats + 1);
+        }
+    }
+    labels
 }
 
 pub(super) fn render_legend(view: &View, theme: &Theme, frame: &mut Frame, area: Rect) {
@@ -275,4 +322,19 @@ fn panel<'a>(title: &str, theme: &Theme) -> Block<'a> {
     Block::bordered()
         .border_style(theme.border())
         .title(Line::styled(title.to_owned(), theme.accent()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::object_labels;
+
+    #[test]
+    fn objects_that_share_initials_get_labels_of_their_own() {
+        assert_eq!(
+            object_labels(&["bottle", "bowl", "bottle cap", "glass"]),
+            ["BOT", "BOW", "BC", "G"]
+        );
+        assert_eq!(object_labels(&["cup", "cap", "plate"]), ["CU", "CA", "P"]);
+        assert_eq!(object_labels(&["book", "book"]), ["B", "B2"]);
+    }
 }
