@@ -523,3 +523,27 @@ fn the_experimenter_marks_a_missed_grasp_and_release_resets_the_layout_and_ends_
         }
     )));
 }
+
+#[test]
+fn the_predictors_clock_counts_up_while_the_llm_is_asked() {
+    let lams = methods::method(Method::Lams, &methods::MethodSetup::default()).unwrap();
+    let setup = setup("water-pouring", 0);
+    let config = Config::default();
+    let mut sim = SimArm::new(config.sim, setup.task.start, setup.task.start_gripper);
+    let mut s = Session::new(setup, lams).unwrap();
+    s.handle(Event::Arm(sim.poll(Duration::ZERO).unwrap()));
+    s.handle(Event::Start);
+    let asked = |s: &Session| s.view().predictor.and_then(|p| p.querying_since);
+    let since = asked(&s).expect("the task start asks the LLM");
+    // The server never answers: every tick of a new tenth of a second redraws, so the
+    // status line's "LLM asking … s" advances with the view's clock.
+    let mut redraws = 0;
+    for t in (20..=2000).step_by(20) {
+        let fx = s.handle(Event::Tick(since + ms(t)));
+        redraws += fx.iter().filter(|e| matches!(e, Effect::Redraw)).count();
+        let v = s.view();
+        assert_eq!(v.now, since + ms(t));
+        assert_eq!(v.predictor.and_then(|p| p.querying_since), Some(since));
+    }
+    assert_eq!(redraws, 20, "one redraw per tenth of a second over 2 s");
+}

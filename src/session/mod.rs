@@ -246,15 +246,25 @@ impl Session {
 
     fn tick(&mut self, t: Time, fx: &mut Vec<Effect>) {
         let had_highlight = self.highlighted();
+        let asking_shown = self.asking_shown();
         self.now = self.now.max(t);
         self.watch(fx);
         self.drive(fx, true);
         self.rest_triggers(fx);
         self.apply_due(fx);
         self.shadows_apply_due(fx);
-        if had_highlight || self.highlighted() {
+        if had_highlight || self.highlighted() || self.asking_shown() != asking_shown {
             fx.push(Effect::Redraw);
         }
+    }
+
+    /// How long the predictor has been asking, in the tenths of a second the status line
+    /// shows (`LLM asking 1.3 s`): while it waits, each new tenth is a redraw, so the clock
+    /// counts up live.
+    fn asking_shown(&self) -> Option<u128> {
+        self.predictor
+            .querying_since
+            .map(|since| self.now.saturating_sub(since).as_millis() / 100)
     }
 
     /// Whether a direction is highlighted now (a highlight fading out needs a redraw).
