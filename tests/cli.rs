@@ -186,3 +186,168 @@ async fn predict_with_llm_local_names_the_local_server_and_how_to_start_it() {
         "{json}"
     );
 }
+
+#[tokio::test]
+async fn predict_asks_the_llm_by_default_and_refuses_a_method_that_asks_none() {
+    let server = MockServer::start(vec![ok(mode_answer([
+        ('B', &[('B', 1.0)]),
+        ('B', &[('B', 1.0)]),
+        ('C', &[('C', 1.0)]),
+        ('C', &[('C', 1.0)]),
+    ]))])
+    .await;
+    let home = tempfile::tempdir().unwrap();
+    // No --method: the config's own (manual) is for sessions; predict asks the LLM.
+    let mut c = lams(home.path());
+    c.args(["predict", "--task", "water-pouring", "--layout", "0"])
+        .args(["--llm-url", &server.base_url(), "--model", "test-model"]);
+    let (code, json, stderr) = output(c).await;
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(server.seen().len(), 1, "the LLM was asked");
+    assert!(json["latency_ms"].is_u64(), "{json}");
+    assert_eq!(json["mode"]["up"], "move up");
+    // A method that asks no LLM is refused, saying which do.
+    for method in ["manual", "grouped", "memory", "heuristic"] {
+        let mut c = lams(home.path());
+        c.args(["predict", "--method", method])
+            .args(["--llm-url", &server.base_url()]);
+        let (code, json, stderr) = output(c).await;
+        assert_ne!(code, 0, "{method}: {json}");
+        assert_eq!(json, Value::Null, "nothing on stdout");
+        assert!(
+            stderr.contains(&format!("--method {method} asks no LLM"))
+                && stderr.contains("lams, static-llm"),
+            "{stderr}"
+        );
+    }
+    assert_eq!(server.seen().len(), 1, "no more requests");
+}
+
+#[tokio::test]
+async fn a_user_error_is_one_plain_line_on_stderr() {
+    let home = tempfile::tempdir().unwrap();
+    let cases: [(&[&str], &str); 2] = [
+        (&["predict", "--task", "no-such-task"], "no-such-task"),
+        (
+            &["predict", "--task", "book-storage", "--layout", "99"],
+            "--layout 99 is out of range",
+        ),
+    ];
+    for (args, says) in cases {
+        let mut c = lams(home.path());
+        // Even when asked for colour by the terminal type, a pipe gets none.
+        c.env("TERM", "xterm-256color").args(args);
+        let (code, _, stderr) = output(c).await;
+        assert_eq!(code, 1, "{stderr}");
+        let first = stderr.lines().next().unwrap_or_default();
+        assert!(first.starts_with("lams: error: "), "{stderr}");
+        assert!(first.contains(says), "{stderr}");
+        assert_eq!(stderr.matches("lams: error:").count(), 1, "{stderr}");
+        assert!(
+            stderr
+                .lines()
+                .skip(1)
+                .all(|l| l.starts_with("  caused by: ")),
+            "{stderr}"
+        );
+        assert!(!stderr.contains('\x1b'), "no ANSI escape: {stderr:?}");
+        assert!(
+            !stderr.contains("Backtrace") && !stderr.contains("Location:"),
+            "{stderr}"
+        );
+    }
+    // LAMS_LOG=debug keeps the full report.
+    let mut c = lams(home.path());
+    c.env("LAMS_LOG", "debug")
+        .args(["predict", "--task", "no-such-task"]);
+    let (code, _, stderr) = output(c).await;
+    assert_ne!(code, 0);
+    assert!(!stderr.starts_with("lams: error:"), "{stderr}");
+    assert!(stderr.contains("no-such-task"), "{stderr}");
+}
+
+/// `lams bench … | head -1`: the reader goes away and lams ends quietly.
+fn bench_into_a_closed_pipe(read_a_line: bool) -> (std::process::ExitStatus, String) {
+    use std::io::{BufRead, Read};
+    let home = tempfile::tempdir().unwrap();
+    let out = home.path().join("bench");
+    let mut c = lams(home.path());
+    c.args([
+        "bench",
+        "--llm",
+        "oracle",
+        "--participants",
+        "1",
+        "--trials",
+        "1",
+    ])
+    .args(["--methods", "grouped", "--tasks", "book-storage", "--out"])
+    .arg(&out)
+    .stdout(std::process::Stdio::piped())
+    .stderr(std::process::Stdio::piped());
+    let mut child = c.spawn().unwrap();
+    let stdout = child.stdout.take().unwrap();
+    if read_a_line {
+        let mut line = String::new();
+        std::io::BufReader::new(stdout)
+            .read_line(&mut line)
+            .unwrap();
+        assert!(!line.is_empty());
+    } else {
+        drop(stdout);
+    }
+    let mut stderr = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut stderr)
+        .unwrap();
+    (child.wait().unwrap(), stderr)
+}
+
+#[test]
+fn a_closed_stdout_ends_lams_quietly() {
+    for read_a_line in [false, true] {
+        let (status, stderr) = bench_into_a_closed_pipe(read_a_line);
+        assert_eq!(status.code(), Some(0), "{stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert!(!stderr.contains("error"), "{stderr}");
+        // Not a terminal: no progress bar redrawn with \r.
+        assert!(
+            !stderr.contains('\r') && !stderr.contains("[#"),
+            "{stderr:?}"
+        );
+    }
+}
+
+#[tokio::test]
+async fn completions_and_the_man_page_name_the_sub_commands() {
+    let home = tempfile::tempdir().unwrap();
+    let mut runs: Vec<(&str, Vec<&str>)> = ["bash", "zsh", "fish"]
+        .into_iter()
+        .map(|s| (s, vec!["completions", s]))
+        .collect();
+    runs.push(("man", vec!["man"]));
+    for (what, args) in runs {
+        let mut c = lams(home.path());
+        c.args(&args);
+        let out = tokio::task::spawn_blocking(move || c.output().unwrap())
+            .await
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{what}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(!stdout.trim().is_empty(), "{what}");
+        for sub in ["predict", "bench", "attach"] {
+            assert!(stdout.contains(sub), "{what} names {sub}");
+        }
+    }
+    let mut c = lams(home.path());
+    c.args(["man"]);
+    let out = c.output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).contains(".TH lams"));
+}

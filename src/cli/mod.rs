@@ -1,8 +1,28 @@
 //! The command line: one module per sub-command with its clap arguments, and what the
 //! sub-commands share (settings, the task, the method, the LLM client).
 
+/// `print!` for the sub-commands' output: a closed stdout ends lams quietly ([`edge::Stdout`]).
+macro_rules! out {
+    ($($arg:tt)*) => {
+        $crate::cli::edge::print(format_args!($($arg)*))
+    };
+}
+
+/// `println!` through [`edge::Stdout`].
+macro_rules! outln {
+    () => {
+        $crate::cli::edge::print(format_args!("\n"))
+    };
+    ($($arg:tt)*) => {
+        $crate::cli::edge::print(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
 pub mod attach;
 pub mod bench;
+pub mod completions;
+pub mod edge;
+pub mod man;
 pub mod predict;
 pub mod profile;
 pub mod report;
@@ -45,7 +65,8 @@ pub struct Cli {
 pub enum Command {
     /// Drive the arm in the terminal UI (the default).
     Run(run::RunArgs),
-    /// One mode prediction for a stated situation, printed as JSON on stdout.
+    /// One mode prediction for a stated situation, printed as JSON on stdout (method `lams`
+    /// unless --method names another that asks an LLM).
     Predict(predict::PredictArgs),
     /// Plan a study.
     #[command(subcommand)]
@@ -66,6 +87,10 @@ pub enum Command {
     /// `lams study run`, as this user), e.g. over SSH: the full view, the rule editor and the
     /// experimenter's keys, while the participant's screen stays as it is.
     Attach(attach::AttachArgs),
+    /// The shell completion script for bash, zsh or fish (or elvish, powershell), on stdout.
+    Completions(completions::CompletionsArgs),
+    /// The manual page (roff), on stdout: `lams man > ~/.local/share/man/man1/lams.1`.
+    Man,
 }
 
 /// Parses the command line, sets up logging and runs the sub-command.
@@ -83,6 +108,8 @@ pub fn main() -> Result<()> {
         Some(Command::Study(c)) => study::run(c),
         Some(Command::Profile(c)) => profile::run(c),
         Some(Command::Attach(a)) => attach::run(a),
+        Some(Command::Completions(a)) => completions::run(a),
+        Some(Command::Man) => man::run(),
         None => run::run(cli.run),
     }
 }
