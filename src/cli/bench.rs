@@ -6,7 +6,6 @@ use crate::core::task::Task;
 use crate::session::methods::{Method, MethodSetup};
 use clap::{Args, ValueEnum};
 use color_eyre::eyre::{Result, eyre};
-use std::io::IsTerminal;
 use std::path::PathBuf;
 
 #[derive(Args, Clone)]
@@ -198,24 +197,17 @@ fn run_one(
         },
         limit: std::time::Duration::from_secs(900),
     };
-    // The bar redraws itself with \r: only a terminal shows that as a bar.
-    let bar = std::io::stderr().is_terminal();
-    crate::study::bench::run(opts, |done, total| {
-        if !bar {
-            return;
-        }
-        let width = 30;
-        let filled = done * width / total.max(1);
-        eprint!(
-            "\r[{}{}] {done}/{total} trials",
-            "#".repeat(filled),
-            " ".repeat(width - filled)
-        );
-        if done == total {
-            eprintln!();
-        }
-    })
-    .map_err(|e| eyre!(e))
+    // indicatif draws only when stderr is a terminal: logs and captured output stay clean.
+    let bar = indicatif::ProgressBar::new(0).with_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} trials, {elapsed} elapsed")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let result = crate::study::bench::run(opts, |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    result.map_err(|e| eyre!(e))
 }
 
 fn print_summary(summary: &crate::study::bench::BenchSummary, out: &std::path::Path) {
