@@ -224,22 +224,20 @@ pub fn render_markdown(table: &StudyTable) -> String {
 /// Markdown: the same study run under several settings (profiles), side by side: per task,
 /// a row per method and trial, a column per run with its manual switches (mean ± sd, n) and
 /// how many trials were not completed.
-pub fn render_comparison(runs: &[(&str, &StudyTable)]) -> String {
+pub fn render_comparison<'a>(runs: &[(&str, &'a StudyTable)]) -> String {
     let mut md = String::from("## Manual switches by profile (mean ± sd, n; not completed)\n\n");
-    let mut tasks: Vec<&str> = Vec::new();
-    let mut methods: Vec<&str> = Vec::new();
-    for (_, t) in runs {
-        for task in t.tasks() {
-            if !tasks.contains(&task) {
-                tasks.push(task);
+    // Each name once, in the order the runs first name it.
+    let union = |names: &dyn Fn(&'a StudyTable) -> Vec<&'a str>| {
+        let mut all: Vec<&str> = Vec::new();
+        for name in runs.iter().flat_map(|(_, t)| names(t)) {
+            if !all.contains(&name) {
+                all.push(name);
             }
         }
-        for m in t.methods() {
-            if !methods.contains(&m) {
-                methods.push(m);
-            }
-        }
-    }
+        all
+    };
+    let tasks = union(&|t| t.tasks());
+    let mut methods = union(&|t| t.methods());
     methods.sort_by(|a, b| method_order(a, b));
     for task in tasks {
         let _ = write!(md, "| task | method | trial |");

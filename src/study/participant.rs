@@ -135,15 +135,6 @@ enum Goal {
 const MAX_TOLERANCE_CM: f64 = 2.0;
 const MAX_TOLERANCE_DEG: f64 = 6.0;
 
-/// splitmix64's finaliser: neighbouring seeds (participant and trial numbers) start the
-/// generator far apart, so their first draws do not agree.
-fn mix(seed: u64) -> u64 {
-    let mut z = seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
 /// `mode` maps some direction to `action`.
 fn has(mode: &Mode, action: Action) -> bool {
     Direction::ALL.iter().any(|d| mode.get(*d) == Some(action))
@@ -202,7 +193,9 @@ impl Participant {
             extra_press: false,
             resume_at: Duration::ZERO,
             last_mode: None,
-            rng: mix(cfg.seed).max(1),
+            // splitmix64 first, so neighbouring seeds (participant and trial numbers) start
+            // the generator far apart and their first draws do not agree.
+            rng: crate::core::splitmix64(&mut { cfg.seed }).max(1),
         };
         p.plan = plan
             .into_iter()

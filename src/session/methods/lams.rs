@@ -134,13 +134,9 @@ impl Lams {
         &self.learning
     }
 
-    /// splitmix64: a small, seeded generator for the shuffles.
+    /// The seeded generator of the shuffles.
     fn next_u64(&mut self) -> u64 {
-        self.rng = self.rng.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.rng;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
+        crate::core::splitmix64(&mut self.rng)
     }
 
     fn shuffled(&mut self, n: usize) -> Vec<usize> {
