@@ -159,8 +159,9 @@ running_pid() {
   [ -n "$pid" ] && kill -0 "$pid" 2>/dev/null && echo "$pid"
 }
 
-# One slot, so consecutive prompts share its cache; a context large enough for the rule
-# writer's prompt with 40 examples.
+# Two slots, one for lams' predictions and one for its rule writes ([llm] llama_slots), each
+# keeping its own prompt cache; 6144 tokens each, enough for the rule writer's prompt with 40
+# examples.
 server_args=(--model "$model" --alias "$MODEL_ALIAS" --host "$host" --port "$port"
   --ctx-size 12288 --parallel 2 --threads "$threads" --no-webui)
 

@@ -278,19 +278,24 @@ async fn without_an_llm_lams_runs_and_manual_switching_works() {
     );
 }
 
+/// A server that answers predictions with the start mode and every rule write with `rule`.
+async fn rule_server(rule: &'static str) -> MockServer {
+    MockServer::answering(move |seen| {
+        if is_mode_request(seen) {
+            ok(mode_answer(TRANSLATE_ANSWER))
+        } else {
+            ok(text_answer(&format!("Here are the rules:\n1. {rule}\n")))
+        }
+    })
+    .await
+}
+
 #[tokio::test]
 async fn a_correction_becomes_a_rule_in_the_next_prompt_and_survives_a_restart() {
     let dir = tempfile::tempdir().unwrap();
     let path = learning::path(dir.path(), "P07", "water-pouring");
     const RULE: &str = "Use Move up for the up direction while the gripper is above the cap.";
-    let server = MockServer::answering(|seen| {
-        if is_mode_request(seen) {
-            ok(mode_answer(TRANSLATE_ANSWER))
-        } else {
-            ok(text_answer(&format!("Here are the rules:\n1. {RULE}\n")))
-        }
-    })
-    .await;
+    let server = rule_server(RULE).await;
     let mut rig = engine(Method::Lams, llm(server.base_url()), Some(path.clone()));
     // The user corrects Up to Move up with the D-pad, then moves, then pauses.
     let mut script = vec![(ms(300), Event::DPad(Direction::Up))];
@@ -331,6 +336,85 @@ async fn a_correction_becomes_a_rule_in_the_next_prompt_and_survives_a_restart()
     );
     let (e2, _) = engine(Method::Lams, llm(server.base_url()), Some(path.clone()));
     assert_eq!(e2.session.view().rules, vec![RULE.to_string()]);
+}
+
+#[tokio::test]
+async fn new_rules_are_sent_to_the_predictions_slot_before_the_next_prediction_asks() {
+    const RULE: &str = "Use Move up for the up direction while the gripper is above the cap.";
+    let server = rule_server(RULE).await;
+    let client = LlmClient::new(LlmConfig {
+        warm_cache: true,
+        llama_slots: true,
+        ..llm(server.base_url()).unwrap().config().clone()
+    })
+    .map_err(lams::llm::NoLlm::settings);
+    let mut rig = engine(Method::Lams, client, None);
+    // A correction (its rules come back at once), then a movement and a pause.
+    let mut script = vec![(ms(300), Event::DPad(Direction::Up))];
+    script.extend(push(900, 200, 2600, Stick::new(0.0, 1.0)));
+    run(&mut rig, script, ms(2600), |_, _| {}).await;
+    let seen = server.seen();
+    let slot = |s: &support::mock_llm::Seen| s.json()["id_slot"].as_u64();
+    let max_tokens = |s: &support::mock_llm::Seen| s.json()["max_tokens"].as_u64();
+    let rules_at = seen
+        .iter()
+        .position(|s| !is_mode_request(s) && max_tokens(s) != Some(1))
+        .expect("a rule-writer request");
+    assert_eq!(slot(&seen[rules_at]), Some(1));
+    let warming = |s: &support::mock_llm::Seen| !is_mode_request(s) && max_tokens(s) == Some(1);
+    let warms: Vec<usize> = (0..seen.len())
+        .filter(|i| warming(&seen[*i]) && messages(&seen[*i]).1.is_empty())
+        .collect();
+    // One warming of the new prefix, after the rule write, for the predictions' slot, with
+    // the new rule in its system part and no state (one state was asked before: no lines of
+    // it are known to stay).
+    assert_eq!(warms.len(), 1, "{seen:#?}");
+    let warm = &seen[warms[0]];
+    assert!(warms[0] > rules_at);
+    assert_eq!(slot(warm), Some(0));
+    let body = warm.json();
+    assert!(body.get("logprobs").is_none() && body.get("response_format").is_none());
+    let (system, user) = messages(warm);
+    assert!(system.contains(&format!("1. {RULE}")), "{system}");
+    assert_eq!(user, "");
+    // The pause's prediction comes after it, in the same slot, with the same system part,
+    // and sends nothing again.
+    let next = seen[warms[0]..]
+        .iter()
+        .find(|s| is_mode_request(s))
+        .expect("a prediction after the warming");
+    assert_eq!(slot(next), Some(0));
+    assert_eq!(messages(next).0, system);
+    assert!(!messages(next).1.is_empty());
+    // The stop sent the state's whole prompt ahead of it, in the same slot.
+    let state = seen[warms[0]..]
+        .iter()
+        .find(|s| warming(s) && !messages(s).1.is_empty())
+        .expect("the stop's warming");
+    assert_eq!(slot(state), Some(0));
+    assert!(state.at <= next.at);
+    assert_eq!(messages(state).0, system);
+    assert!(
+        messages(state).1.contains("Robot arm:"),
+        "{:?}",
+        messages(state)
+    );
+}
+
+#[tokio::test]
+async fn without_warm_cache_nothing_but_predictions_and_rule_writes_is_sent() {
+    let server = rule_server("Use Move up for the up direction.").await;
+    let mut rig = engine(Method::Lams, llm(server.base_url()), None);
+    let mut script = vec![(ms(300), Event::DPad(Direction::Up))];
+    script.extend(push(900, 200, 2600, Stick::new(0.0, 1.0)));
+    run(&mut rig, script, ms(2600), |_, _| {}).await;
+    let seen = server.seen();
+    assert!(seen.iter().any(|s| !is_mode_request(s)));
+    assert!(
+        seen.iter()
+            .all(|s| s.json()["max_tokens"].as_u64() != Some(1)),
+        "{seen:#?}"
+    );
 }
 
 #[tokio::test]

@@ -140,6 +140,47 @@ async fn llama_slots_pin_predictions_and_rule_writes_and_letters_shorten_the_sch
 }
 
 #[tokio::test]
+async fn a_warming_asks_one_token_in_the_predictions_slot_and_only_when_set() {
+    use lams::core::prompt::Prompt;
+    use lams::llm::predict::warm;
+    let server = MockServer::start(vec![ok(fixture("llamacpp_schema.json"))]).await;
+    let prefix = Prompt {
+        system: "You help a person who drives a robot arm.\n1. A rule.\n".into(),
+        user: String::new(),
+    };
+    let off = LlmClient::new(LlmConfig {
+        json_schema: true,
+        llama_slots: true,
+        api_key: None,
+        ..config(server.base_url())
+    })
+    .unwrap();
+    assert!(warm(&off, &prefix).await.unwrap().is_none());
+    assert!(server.seen().is_empty(), "nothing sent without warm_cache");
+    let on = LlmClient::new(LlmConfig {
+        warm_cache: true,
+        ..off.config().clone()
+    })
+    .unwrap();
+    let answer = warm(&on, &prefix).await.unwrap().expect("sent");
+    assert!(answer.usage.is_some());
+    let seen = server.seen();
+    assert_eq!(seen.len(), 1);
+    let body = seen[0].json();
+    assert_eq!(
+        body["id_slot"], 0,
+        "the predictions' slot, whose cache it fills"
+    );
+    assert_eq!(body["max_tokens"], 1);
+    assert_eq!(body["messages"][0]["role"], "system");
+    assert_eq!(body["messages"][0]["content"], prefix.system.as_str());
+    assert_eq!(body["messages"][1]["content"], "");
+    for field in ["logprobs", "top_logprobs", "response_format"] {
+        assert!(body.get(field).is_none(), "{field}: the answer is not read");
+    }
+}
+
+#[tokio::test]
 async fn a_slow_server_times_out_without_retrying() {
     let server = MockServer::start(vec![Reply::Delay(
         Duration::from_secs(3),

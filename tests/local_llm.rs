@@ -114,6 +114,11 @@ fn local(test: &str) -> Option<Local> {
 
 /// The prompt LAMS sends at the start of a water-pouring trial, with the arm at `pose`.
 fn prompt_at(pose: Option<[f64; 6]>) -> Prompt {
+    prompt_learned(&[], pose)
+}
+
+/// [`prompt_at`] for a method that has learned `rules`.
+fn prompt_learned(rules: &[&str], pose: Option<[f64; 6]>) -> Prompt {
     let situation = Situation {
         task: Task::load("water-pouring", None).unwrap(),
         layout: 0,
@@ -128,7 +133,13 @@ fn prompt_at(pose: Option<[f64; 6]>) -> Prompt {
     rt.block_on(lams::cli::predict::predict(
         &situation,
         Method::Lams,
-        &MethodSetup::default(),
+        &MethodSetup {
+            learning: lams::core::learning::Learning {
+                rules: rules.iter().map(|r| r.to_string()).collect(),
+                examples: Vec::new(),
+            },
+            ..MethodSetup::default()
+        },
         &Err(lams::llm::NoLlm::settings("only the prompt is wanted")),
         |p| seen = Some(p.clone()),
     ))
@@ -252,6 +263,67 @@ fn the_prompt_prefix_stays_the_same_so_the_servers_prompt_cache_hits() {
     assert!(
         cached * 2 > prompt_tokens,
         "only {cached} of {prompt_tokens} prompt tokens were cached"
+    );
+}
+
+#[test]
+fn warming_the_new_rules_leaves_the_next_prediction_only_the_state_to_process() {
+    let Some(local) =
+        local("warming_the_new_rules_leaves_the_next_prediction_only_the_state_to_process")
+    else {
+        return;
+    };
+    let old = prompt_learned(&["Use Move down for the up direction."], None);
+    let new = prompt_learned(
+        &[
+            "Use Move up for the up direction while the gripper is above the cup.",
+            "Use Open gripper for the down direction once the bottle is over the cup.",
+        ],
+        Some([30.0, 45.0, 30.0, 180.0, 0.0, 90.0]),
+    );
+    assert_ne!(old.system, new.system, "new rules, a new prefix");
+    // Slot 0, as lams asks it (a one-slot server has only that one).
+    let client = LlmClient::new(LlmConfig {
+        warm_cache: true,
+        llama_slots: true,
+        ..local.config(true)
+    })
+    .unwrap();
+    let cached = |c: &Completion| c.usage.and_then(|u| u.cached_tokens).unwrap_or(0);
+    // Cold: the old rules in the cache, then a prediction with the new ones.
+    local.complete(&client, &old);
+    let cold = local.complete(&client, &new);
+    // Warmed: the old rules in the cache again, then the new prefix alone, then the prediction.
+    local.complete(&client, &old);
+    let warmed = local
+        .rt
+        .block_on(lams::llm::predict::warm(&client, &new.prefix()))
+        .unwrap_or_else(|e| panic!("the local server failed a warming: {e}"))
+        .expect("sent with warm_cache");
+    let warm_tokens = warmed.usage.map(|u| u.prompt_tokens).unwrap_or(0);
+    let after = local.complete(&client, &new);
+    let total = after.usage.map(|u| u.prompt_tokens).unwrap_or(0);
+    eprintln!(
+        "new rules: {total} prompt tokens; without warming {} from the cache in {:?}; \
+         the warming ({warm_tokens} prompt tokens) took {:?}; then {} from the cache in {:?}",
+        cached(&cold),
+        cold.latency,
+        warmed.latency,
+        cached(&after),
+        after.latency,
+    );
+    // All of the warmed prefix but the chat template's last few tokens came from the cache,
+    // far more than without the warming.
+    assert!(
+        cached(&after) + 8 >= warm_tokens,
+        "{} of the warmed {warm_tokens} were cached",
+        cached(&after)
+    );
+    assert!(
+        cached(&after) > cached(&cold) + 20,
+        "{} vs {}",
+        cached(&after),
+        cached(&cold)
     );
 }
 

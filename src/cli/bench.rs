@@ -353,9 +353,10 @@ fn print_summary(summary: &crate::study::bench::BenchSummary, out: &std::path::P
             );
             use crate::study::bench::Latencies;
             outln!(
-                "server: {}; {}",
+                "server: {}; {}; {}",
                 Latencies::describe(&l.predictions, "predictions"),
-                Latencies::describe(&l.rule_writes, "rule writes")
+                Latencies::describe(&l.rule_writes, "rule writes"),
+                Latencies::describe(&l.warms, "cache warmings")
             );
         }
     }

@@ -102,6 +102,14 @@ impl Prompt {
         h
     }
 
+    /// The stable part alone: the system part, with an empty user part.
+    pub fn prefix(&self) -> Prompt {
+        Prompt {
+            system: self.system.clone(),
+            user: String::new(),
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.system.len() + self.user.len()
     }

@@ -156,6 +156,23 @@ impl LlmClient {
         body
     }
 
+    /// The body of a cache-warming request: a prediction's messages, one token, no
+    /// log-probabilities and no schema, in the predictions' slot (with `llama_slots`), so that
+    /// the server keeps the prompt in the cache the next prediction is served from.
+    pub fn warm_body(&self, messages: &[Message]) -> Value {
+        let mut body = json!({
+            "model": self.config.model,
+            "messages": messages,
+            "temperature": self.config.temperature,
+            "max_tokens": 1,
+            "stream": false,
+        });
+        if self.config.llama_slots {
+            body["id_slot"] = json!(PREDICTION_SLOT);
+        }
+        body
+    }
+
     /// Asks for the next mode: the answer with its token log-probabilities. Dropping the
     /// future cancels the call (and any wait between retries).
     pub async fn complete(&self, messages: &[Message]) -> Result<Completion, LlmError> {

@@ -100,6 +100,10 @@ pub struct LlmConfig {
     /// Only for a llama-server started with at least two slots (`--parallel 2`, as
     /// `scripts/local-llm.sh` does); other servers may refuse the field.
     pub llama_slots: bool,
+    /// Send prediction prompts ahead of time (new rules; the state the arm is coming to rest
+    /// in), a request for one token, so that the next prediction finds them in the server's
+    /// prompt cache (see [`super::predict::warm`]).
+    pub warm_cache: bool,
     /// The schema's form of a group's value (with `json_schema`).
     pub answer_form: super::schema::AnswerForm,
 }
@@ -122,6 +126,7 @@ impl Default for LlmConfig {
             max_body_bytes: 4 * 1024 * 1024,
             json_schema: false,
             llama_slots: false,
+            warm_cache: false,
             answer_form: super::schema::AnswerForm::Full,
         }
     }

@@ -10,7 +10,7 @@ use crate::core::prompt::Prompt;
 use crate::core::selection::Prediction;
 use crate::core::task::{Task, TaskError};
 use crate::core::{Speeds, StickResponse};
-use crate::llm::predict::{predict, write_rules};
+use crate::llm::predict::{predict, warm, write_rules};
 use crate::llm::{LlmClient, NoLlm};
 use crate::session::LogRecord;
 use crate::session::methods::{Method, MethodError, MethodSetup};
@@ -88,6 +88,8 @@ impl Lane {
 pub(crate) struct LlmLink {
     client: std::result::Result<LlmClient, NoLlm>,
     calls: HashMap<RequestId, tokio::task::AbortHandle>,
+    /// The cache-warming call in flight: a newer prefix replaces it.
+    warming: Option<tokio::task::AbortHandle>,
     answers: UnboundedSender<Event>,
     lane: Lane,
 }
@@ -101,6 +103,7 @@ impl LlmLink {
         LlmLink {
             client,
             calls: HashMap::new(),
+            warming: None,
             answers,
             lane,
         }
@@ -152,6 +155,36 @@ impl LlmLink {
                 let _ = self.answers.send(lane.rules_written(id, result));
             }
         }
+    }
+
+    /// Sends the prompt prefix for the server to cache, if the client is set to; nothing
+    /// waits for the answer. Only the newest prefix is worth the server's time, so it
+    /// replaces a warming call still out.
+    fn warm(&mut self, prefix: Prompt) {
+        let Ok(client) = &self.client else { return };
+        if !client.config().warm_cache || self.lane == Lane::Shadow {
+            return;
+        }
+        if let Some(old) = self.warming.take() {
+            old.abort();
+        }
+        let client = client.clone();
+        let handle = tokio::spawn(async move {
+            match warm(&client, &prefix).await {
+                Ok(Some(c)) => {
+                    let usage = c.usage.unwrap_or_default();
+                    tracing::debug!(
+                        "prompt cache warmed: {} prompt tokens ({} from the cache) in {} ms",
+                        usage.prompt_tokens,
+                        usage.cached_tokens.unwrap_or(0),
+                        c.latency.as_millis()
+                    );
+                }
+                Ok(None) => {}
+                Err(e) => tracing::warn!("warming the prompt cache failed: {e}"),
+            }
+        });
+        self.warming = Some(handle.abort_handle());
     }
 
     fn cancel(&mut self, id: RequestId) {
@@ -316,6 +349,7 @@ impl Engine {
                     self.llm.write_rules(id, prompt)
                 }
                 Effect::Cancel(id) => self.llm.cancel(id),
+                Effect::Warm(prefix) => self.llm.warm(prefix),
                 Effect::ShadowPredict { id, prompt } => self.shadow_llm.predict(id, prompt),
                 Effect::ShadowWriteRules { id, prompt } => self.shadow_llm.write_rules(id, prompt),
                 Effect::ShadowCancel(id) => self.shadow_llm.cancel(id),

@@ -131,8 +131,7 @@ impl Session {
         match decision {
             Decision::Keep => {}
             Decision::Ask(prompt) => {
-                let id = self.request(RequestKind::Mode, &prompt, fx);
-                fx.push(Effect::Predict { id, prompt });
+                let id = self.ask(prompt, fx);
                 self.pending_mode = Some(PendingMode {
                     id: Some(id),
                     apply_at,
@@ -179,6 +178,43 @@ impl Session {
             prompt_chars: prompt.len(),
         }));
         id
+    }
+
+    /// Sends a mode request. The server caches its prompt, whose system part
+    /// [`warm_prefix`](Self::warm_prefix) then need not send again.
+    fn ask(&mut self, prompt: Prompt, fx: &mut Vec<Effect>) -> RequestId {
+        let id = self.request(RequestKind::Mode, &prompt, fx);
+        self.warmed = Some(prompt.prefix().hash());
+        fx.push(Effect::Predict { id, prompt });
+        id
+    }
+
+    /// The stable part of the method's prompt (instructions and rules) changed since the
+    /// server last saw it: send it ahead of the next prediction, which then finds it in the
+    /// server's prompt cache (whether it is sent is the LLM link's setting).
+    fn warm_prefix(&mut self, fx: &mut Vec<Effect>) {
+        let Some(prefix) = self.switcher.prompt_prefix() else {
+            return;
+        };
+        // The system part is what new learning changes; the state's lines come along.
+        let hash = prefix.prefix().hash();
+        if self.warmed != Some(hash) {
+            self.warmed = Some(hash);
+            fx.push(Effect::Warm(prefix));
+        }
+    }
+
+    /// The arm is coming to rest: have the server cache the prompt of the state it is in, so
+    /// that the pause's request, asked after the settle or at the mark, mostly finds its
+    /// prompt processed (whether it is sent is the LLM link's setting).
+    pub(super) fn warm_state(&mut self, fx: &mut Vec<Effect>) {
+        if !self.started {
+            return;
+        }
+        if let Some(prompt) = self.switcher.prompt_now(&context!(self)) {
+            self.warmed = Some(prompt.prefix().hash());
+            fx.push(Effect::Warm(prompt));
+        }
     }
 
     /// The state the request was about is gone (the user moved, adjusted by hand, or a new
@@ -405,6 +441,7 @@ impl Session {
                 examples: learning.examples.len(),
             }));
             fx.push(Effect::SaveLearning(learning));
+            self.warm_prefix(fx);
         }
     }
 
@@ -422,8 +459,7 @@ impl Session {
             Decision::Ask(prompt) => {
                 // Asked outside a trigger (after a correction, say): applied when it comes.
                 self.drop_pending_mode(fx);
-                let id = self.request(RequestKind::Mode, &prompt, fx);
-                fx.push(Effect::Predict { id, prompt });
+                let id = self.ask(prompt, fx);
                 self.pending_mode = Some(PendingMode {
                     id: Some(id),
                     apply_at: self.now,

@@ -97,6 +97,11 @@ pub enum Effect {
     },
     /// The answer to this request is no longer wanted.
     Cancel(RequestId),
+    /// Have the LLM server cache this prompt in the predictions' slot now, so that the next
+    /// prediction finds most of its prompt processed: the prompt's stable part when new
+    /// learning changed it, or the whole prompt of the state the arm is coming to rest in. No
+    /// answer comes back; a failure costs nothing but the next prediction's time.
+    Warm(Prompt),
     /// Save what the method learned (rules and examples) for this participant and task.
     SaveLearning(Learning),
     /// Ask the LLM for a shadow method's mode (`lams run --shadow`); answer with

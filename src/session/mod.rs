@@ -109,6 +109,9 @@ pub struct Session {
     ended: bool,
     /// How many of the method's examples the log has seen.
     examples_logged: Option<usize>,
+    /// The hash of the prompt prefix the server was last sent (by a prediction or
+    /// [`Effect::Warm`]): a new prefix is sent ahead of the next prediction.
+    warmed: Option<u64>,
     /// The shadow methods beside the live one (none unless asked for).
     shadows: Vec<shadow::LiveShadow>,
     next_shadow_request: RequestId,
@@ -160,6 +163,7 @@ impl Session {
             last_stick_log: None,
             ended: false,
             examples_logged: None,
+            warmed: None,
             shadows: Vec::new(),
             next_shadow_request: 1,
         })

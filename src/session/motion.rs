@@ -231,6 +231,7 @@ impl Session {
         }
         if was_moving && reason == StopReason::Neutral {
             self.neutral_since = Some(self.now);
+            self.warm_state(fx);
         }
         self.motion = match reason {
             StopReason::Neutral | StopReason::Quit | StopReason::ArmLost | StopReason::Refused => {

@@ -126,6 +126,11 @@ pub struct LlmSettings {
     /// (`id_slot` 0 and 1; the server needs `--parallel 2`, as `scripts/local-llm.sh` starts
     /// it). Ignored for other servers.
     pub llama_slots: bool,
+    /// With `--llm local`: when the rules change, and when the arm comes to rest, send the
+    /// prompt as far as it is known (the new rules; the state it stops in) to the predictions'
+    /// slot at once, a one-token request, so the pause's prediction finds it processed.
+    /// Ignored for other servers.
+    pub warm_cache: bool,
     /// With the JSON schema: each group's value as `"full"` (`"C: Pitch up"`, as published) or
     /// `"letters"` (`"C"`: 11 answer tokens fewer, so a local model answers sooner).
     pub answer_form: crate::llm::schema::AnswerForm,
@@ -145,6 +150,7 @@ impl Default for LlmSettings {
             key_file: String::new(),
             json_schema: d.json_schema,
             llama_slots: true,
+            warm_cache: true,
             answer_form: crate::llm::schema::AnswerForm::Letters,
             top_logprobs: d.top_logprobs,
             connect_timeout_ms: d.connect_timeout.as_millis() as u64,
@@ -213,6 +219,7 @@ impl LlmSettings {
         let mut cfg = self.tune(cfg);
         cfg.json_schema = true;
         cfg.llama_slots = self.llama_slots;
+        cfg.warm_cache = self.warm_cache;
         Ok(cfg)
     }
 

@@ -201,6 +201,8 @@ pub struct BenchSummary {
 pub struct Latencies {
     pub predictions: Vec<Duration>,
     pub rule_writes: Vec<Duration>,
+    /// The cache-warming calls (`[llm] warm_cache`).
+    pub warms: Vec<Duration>,
 }
 
 impl Latencies {
@@ -283,6 +285,22 @@ impl Responder for Server {
         self.latencies.rule_writes.push(took);
         (took, r)
     }
+
+    fn warm(&mut self, prefix: &Prompt) -> Duration {
+        let start = Instant::now();
+        match self
+            .rt
+            .block_on(crate::llm::predict::warm(&self.client, prefix))
+        {
+            // Not sent: the slot was never busy.
+            Ok(None) => Duration::ZERO,
+            Ok(Some(_)) | Err(_) => {
+                let took = start.elapsed();
+                self.latencies.warms.push(took);
+                took
+            }
+        }
+    }
 }
 
 struct Answers {
@@ -309,6 +327,12 @@ impl Responder for Shared {
             .unwrap_or_else(|e| e.into_inner())
             .write_rules(prompt)
     }
+    fn warm(&mut self, prefix: &Prompt) -> Duration {
+        self.0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .warm(prefix)
+    }
 }
 
 impl Responder for Answers {
@@ -331,6 +355,13 @@ impl Responder for Answers {
                 Duration::ZERO,
                 Err(LlmFailure::no_llm("no LLM in this bench")),
             ),
+        }
+    }
+
+    fn warm(&mut self, prefix: &Prompt) -> Duration {
+        match self.server.as_mut() {
+            Some(s) if !self.oracle && self.mock.is_none() => s.warm(prefix),
+            _ => Duration::ZERO,
         }
     }
 

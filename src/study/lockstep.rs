@@ -24,6 +24,12 @@ pub trait Responder {
     fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, LlmFailure>);
     /// The rule writer's answer, and how long it takes to come.
     fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, LlmFailure>);
+    /// Has the server cache a prompt prefix ([`Effect::Warm`]); returns how long the
+    /// predictions' slot is busy with it (a prediction asked meanwhile waits). Nothing by
+    /// default.
+    fn warm(&mut self, _prefix: &Prompt) -> Duration {
+        Duration::ZERO
+    }
 }
 
 /// No LLM: every request fails at once.
@@ -57,6 +63,9 @@ pub struct Lockstep {
     /// Answers on their way, due at their time: the live method's (false) or a shadow
     /// method's (true; their ids are their own).
     in_flight: Vec<(Time, bool, RequestId, Event)>,
+    /// Until when the predictions' slot is busy warming the cache ([`Responder::warm`]): a
+    /// prediction asked before then starts then, as a server serving the slot in order does.
+    warm_until: Time,
     /// Every prompt sent, with its request id.
     pub prompts: Vec<(RequestId, Prompt)>,
     /// Every learning state the session asked to save.
@@ -83,6 +92,7 @@ impl Lockstep {
             quit: false,
             responder: Box::new(NoLlm),
             in_flight: Vec::new(),
+            warm_until: Duration::ZERO,
             prompts: Vec::new(),
             saved: Vec::new(),
             saved_shadow: Vec::new(),
@@ -147,7 +157,12 @@ impl Lockstep {
                     let (delay, result) = self.responder.predict(&prompt);
                     self.prompts.push((id, prompt));
                     let answer = Event::Predicted { id, result };
-                    self.in_flight.push((self.now + delay, false, id, answer));
+                    let start = self.now.max(self.warm_until);
+                    self.in_flight.push((start + delay, false, id, answer));
+                }
+                Effect::Warm(prefix) => {
+                    let busy = self.responder.warm(&prefix);
+                    self.warm_until = self.now.max(self.warm_until) + busy;
                 }
                 Effect::WriteRules { id, prompt } => {
                     let (delay, result) = self.responder.write_rules(&prompt);

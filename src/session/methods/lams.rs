@@ -102,6 +102,9 @@ pub struct Lams {
     rng: u64,
     /// The state of the last prediction: corrections become examples with it.
     last_state: Option<(String, GroundedState)>,
+    /// The lines the last two states began with alike (the task, say): what the next state
+    /// most likely begins with too, and so worth having in the server's cache.
+    stable_state: String,
     /// The hash of the prompt whose answer is awaited.
     asked: Option<u64>,
     cache: HashMap<u64, Prediction>,
@@ -118,6 +121,7 @@ impl Lams {
             learning,
             order: Vec::new(),
             last_state: None,
+            stable_state: String::new(),
             asked: None,
             cache: HashMap::new(),
             dirty: false,
@@ -177,6 +181,20 @@ impl Lams {
             .collect()
     }
 
+    /// The prediction prompt for a state's text, with the rules (or examples) as they stand.
+    fn prompt_for(
+        &self,
+        state: &str,
+    ) -> Result<crate::core::prompt::Prompt, crate::core::prompt::PromptError> {
+        self.prompts.prediction(
+            self.variant.style(),
+            &self.cfg.grounding,
+            &self.prompt_rules(),
+            &self.prompt_examples(),
+            state,
+        )
+    }
+
     fn state(&self, cx: &Context) -> (String, GroundedState) {
         ground(cx, &self.cfg.grounding, self.variant.style())
     }
@@ -197,6 +215,16 @@ impl Lams {
     }
 }
 
+/// The longest run of whole lines that `a` and `b` both begin with.
+fn common_lines<'a>(a: &'a str, b: &str) -> &'a str {
+    let same = a.bytes().zip(b.bytes()).take_while(|(x, y)| x == y).count();
+    // A newline is a character of its own: cutting after one never splits a character.
+    match a.as_bytes()[..same].iter().rposition(|c| *c == b'\n') {
+        Some(end) => &a[..=end],
+        None => "",
+    }
+}
+
 impl ModeSwitcher for Lams {
     fn method(&self) -> Method {
         self.variant.into()
@@ -208,13 +236,7 @@ impl ModeSwitcher for Lams {
 
     fn on_trigger(&mut self, cx: &Context, _trigger: &Trigger) -> Decision {
         let (text, grounded) = self.state(cx);
-        let prompt = match self.prompts.prediction(
-            self.variant.style(),
-            &self.cfg.grounding,
-            &self.prompt_rules(),
-            &self.prompt_examples(),
-            &text,
-        ) {
+        let prompt = match self.prompt_for(&text) {
             Ok(p) => p,
             // Templates are checked at start-up; should one still fail, keep the mode.
             Err(e) => {
@@ -222,6 +244,9 @@ impl ModeSwitcher for Lams {
                 return Decision::Keep;
             }
         };
+        if let Some((previous, _)) = &self.last_state {
+            self.stable_state = common_lines(previous, &text).to_string();
+        }
         self.last_state = Some((text, grounded));
         let hash = prompt.hash();
         if let Some(cached) = self.cache.get(&hash) {
@@ -317,6 +342,25 @@ impl ModeSwitcher for Lams {
         true
     }
 
+    fn prompt_now(&self, cx: &Context) -> Option<crate::core::prompt::Prompt> {
+        let (text, _) = self.state(cx);
+        let prompt = self.prompt_for(&text).ok()?;
+        // A state answered before is answered from the cache, with no call to prepare.
+        (!self.cache.contains_key(&prompt.hash())).then_some(prompt)
+    }
+
+    fn prompt_prefix(&self) -> Option<crate::core::prompt::Prompt> {
+        let mut prompt = self.prompt_for(&self.stable_state).ok()?;
+        // Only as far as the state's stable lines: what follows them is not known yet.
+        let stable = prompt
+            .user
+            .find(&self.stable_state)
+            .filter(|_| !self.stable_state.is_empty())
+            .map_or(0, |at| at + self.stable_state.len());
+        prompt.user.truncate(stable);
+        Some(prompt)
+    }
+
     fn panel_lines(&self) -> Vec<String> {
         if self.variant == Variant::DirectExamples {
             return self
@@ -390,6 +434,19 @@ mod tests {
         };
         lams.on_rules_written(cx, answer).unwrap();
         prompt
+    }
+
+    #[test]
+    fn the_stable_state_is_the_whole_lines_two_states_share() {
+        assert_eq!(
+            common_lines("Task: pour.\nArm: 40\n", "Task: pour.\nArm: 41\n"),
+            "Task: pour.\n"
+        );
+        assert_eq!(common_lines("same\n", "same\n"), "same\n");
+        assert_eq!(common_lines("Task: a", "Task: b"), "");
+        assert_eq!(common_lines("", "x\n"), "");
+        // Characters that differ only in their last byte are never split.
+        assert_eq!(common_lines("x\né\n", "x\nè\n"), "x\n");
     }
 
     #[test]

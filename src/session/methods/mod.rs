@@ -156,6 +156,18 @@ pub trait ModeSwitcher: Send {
     fn prefetches_or_asks(&self) -> bool {
         self.prefetches()
     }
+    /// The prediction prompt as far as it will stay as it is: the system part (instructions,
+    /// rules) and the lines the state is expected to begin with, for the server to cache
+    /// before the next prediction; `None` for a method that asks no LLM.
+    fn prompt_prefix(&self) -> Option<Prompt> {
+        None
+    }
+    /// The prediction prompt for the state as it is now, for the server to cache while the
+    /// arm comes to rest (the pause's request, asked a moment later, then mostly finds it
+    /// there); `None` for a method that asks no LLM, or that would not ask for this state.
+    fn prompt_now(&self, _cx: &Context) -> Option<Prompt> {
+        None
+    }
     /// The rule panel's lines: the rules the method has learned, in prompt order, or what it
     /// shows there instead (the heuristic's plan, memory's remembered corrections). Not rules
     /// to edit: those are `stored_rules`.
