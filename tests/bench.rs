@@ -1,6 +1,8 @@
 //! `lams bench`: simulated studies in virtual time are repeatable, write logs the report
 //! reads, and show learning where the method learns.
 
+mod support;
+
 use lams::core::task::Task;
 use lams::session::methods::{Method, MethodSetup};
 use lams::store::config::Config;
@@ -231,4 +233,81 @@ fn the_waiting_table_pools_the_waits_per_method() {
             .unwrap()
             .starts_with("| early-on | water-pouring | lams | 6 |")
     );
+}
+
+/// One LAMS trial of water pouring with a 300 ms pause, against a server that takes 300 ms for
+/// every answer: later than the mark, counted in virtual time or not.
+fn slow_server_trial(llm: BenchLlm, out: &std::path::Path) -> TrialOutcome {
+    let mut config = Config::default();
+    config.control.pause_ms = 300;
+    config.control.prefetch_settle_ms = 100;
+    config.control.early_switch = false;
+    let opts = BenchOptions {
+        tasks: vec![Task::load("water-pouring", None).unwrap()],
+        methods: vec![Method::Lams],
+        participants: 1,
+        trials: 1,
+        layouts: vec![0],
+        out: out.to_path_buf(),
+        participant: ParticipantConfig {
+            seed: 3,
+            ..ParticipantConfig::default()
+        },
+        population: None,
+        llm,
+        config,
+        setup: MethodSetup::default(),
+        limit: Duration::from_secs(300),
+    };
+    let mut outcomes = run(opts, |_, _| {}).unwrap().outcomes;
+    assert_eq!(outcomes.len(), 1);
+    outcomes.remove(0)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_instant_server_counts_no_time_for_the_servers_real_answers() {
+    use support::mock_llm::{
+        MockServer, Reply, TRANSLATE_ANSWER, is_mode_request, mode_answer, ok, text_answer,
+    };
+    let server = MockServer::answering(|seen| {
+        let answer = if is_mode_request(seen) {
+            ok(mode_answer(TRANSLATE_ANSWER))
+        } else {
+            ok(text_answer("1. Use Move up for the up direction."))
+        };
+        Reply::Delay(Duration::from_millis(300), Box::new(answer))
+    })
+    .await;
+    let client = || {
+        Box::new(
+            lams::llm::LlmClient::new(lams::llm::LlmConfig {
+                base_url: server.base_url(),
+                model: "test-model".into(),
+                ..lams::llm::LlmConfig::default()
+            })
+            .unwrap(),
+        )
+    };
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (timed, instant) = (client(), client());
+    let (pa, pb) = (a.path().to_path_buf(), b.path().to_path_buf());
+    let timed =
+        tokio::task::spawn_blocking(move || slow_server_trial(BenchLlm::Server(timed), &pa))
+            .await
+            .unwrap();
+    let instant = tokio::task::spawn_blocking(move || {
+        slow_server_trial(BenchLlm::InstantServer(instant), &pb)
+    })
+    .await
+    .unwrap();
+    // Asked 100 ms after the stop, answered 300 ms later: past the mark at 300 ms, every time.
+    assert!(timed.pause_marks > 0, "{timed:?}");
+    assert_eq!(timed.pause_marks_ready, 0, "{timed:?}");
+    // The same server's answers, counting no time: in at every mark.
+    assert!(instant.pause_marks > 0, "{instant:?}");
+    assert_eq!(
+        instant.pause_marks_ready, instant.pause_marks,
+        "{instant:?}"
+    );
+    assert!(server.seen().iter().any(is_mode_request));
 }

@@ -65,6 +65,10 @@ pub struct BenchArgs {
     /// The imperfect mock: how long each answer takes, in virtual time.
     #[arg(long, default_value_t = 0, value_name = "MS")]
     pub mock_latency_ms: u64,
+    /// With a server (--llm local or server): its answers are real, but count no time on the
+    /// virtual clock, as if the server answered at once: what the method could do with them.
+    #[arg(long)]
+    pub instant_server: bool,
     /// `[control] early_switch` for this bench: on, off, or both (each profile run twice, into
     /// <out>/early-off/ and <out>/early-on/, with a waiting table of the two); default: as
     /// the config says.
@@ -232,6 +236,11 @@ fn run_one(
             ));
         }
     }
+    if a.instant_server && !matches!(a.llm, BenchLlmKind::Server | BenchLlmKind::Local) {
+        return Err(eyre!(
+            "--instant-server is for a server's answers (--llm local or --llm server)"
+        ));
+    }
     let llm = match a.llm {
         BenchLlmKind::Oracle => BenchLlm::Oracle,
         BenchLlmKind::Mock => {
@@ -253,6 +262,7 @@ fn run_one(
             let uses = a.methods.iter().any(|m| m.uses_llm());
             let preset = matches!(a.llm, BenchLlmKind::Local).then_some(LlmPreset::Local);
             match llm_client(&config, preset, a.llm_url.as_deref(), a.model.as_deref()) {
+                Ok(c) if a.instant_server => BenchLlm::InstantServer(Box::new(c)),
                 Ok(c) => BenchLlm::Server(Box::new(c)),
                 Err(why) if uses => {
                     return Err(eyre!(

@@ -28,6 +28,10 @@ pub enum BenchLlm {
     /// A server (real numbers): each call is made and waited for; the virtual clock counts
     /// the latency the call really took.
     Server(Box<LlmClient>),
+    /// A server whose answers are real but count no time on the virtual clock: what the
+    /// method would do with the same answers from an instant server (its ceiling, as far as
+    /// waiting for the LLM goes).
+    InstantServer(Box<LlmClient>),
     /// An instant mock that always answers the mode the participant needs (for speed and for
     /// checking the counting).
     Oracle,
@@ -246,6 +250,8 @@ pub enum BenchError {
 pub struct Server {
     client: LlmClient,
     rt: tokio::runtime::Runtime,
+    /// Count no time for its answers on the virtual clock ([`BenchLlm::InstantServer`]).
+    instant: bool,
     /// Every call made, answered or not, used or superseded.
     pub latencies: Latencies,
 }
@@ -258,8 +264,16 @@ impl Server {
         Ok(Server {
             client,
             rt,
+            instant: false,
             latencies: Latencies::default(),
         })
+    }
+}
+
+impl Server {
+    /// The virtual time a call that took `took` counts.
+    fn clock(&self, took: Duration) -> Duration {
+        if self.instant { Duration::ZERO } else { took }
     }
 }
 
@@ -272,7 +286,7 @@ impl Responder for Server {
             .map_err(LlmFailure::from);
         let took = start.elapsed();
         self.latencies.predictions.push(took);
-        (took, r)
+        (self.clock(took), r)
     }
 
     fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, LlmFailure>) {
@@ -283,7 +297,7 @@ impl Responder for Server {
             .map_err(LlmFailure::from);
         let took = start.elapsed();
         self.latencies.rule_writes.push(took);
-        (took, r)
+        (self.clock(took), r)
     }
 
     fn warm(&mut self, prefix: &Prompt) -> Duration {
@@ -297,7 +311,7 @@ impl Responder for Server {
             Ok(Some(_)) | Err(_) => {
                 let took = start.elapsed();
                 self.latencies.warms.push(took);
-                took
+                self.clock(took)
             }
         }
     }
@@ -431,14 +445,16 @@ impl Simulator {
         limit: Duration,
     ) -> Simulator {
         let (client, oracle, mock) = match llm {
-            BenchLlm::Server(c) => (Some(*c), false, None),
+            BenchLlm::Server(c) => (Some((*c, false)), false, None),
+            BenchLlm::InstantServer(c) => (Some((*c, true)), false, None),
             BenchLlm::Oracle => (None, true, None),
             BenchLlm::Mock(m) => (None, false, Some((m, m.seed))),
             BenchLlm::None => (None, false, None),
         };
         let wanted: Arc<Mutex<Option<Action>>> = Arc::default();
         let answers = Arc::new(Mutex::new(Answers {
-            server: client.and_then(|c| Server::new(c).ok()),
+            server: client
+                .and_then(|(c, instant)| Server::new(c).ok().map(|s| Server { instant, ..s })),
             oracle,
             mock,
             wanted: wanted.clone(),
