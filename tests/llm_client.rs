@@ -181,6 +181,36 @@ async fn a_warming_asks_one_token_in_the_predictions_slot_and_only_when_set() {
 }
 
 #[tokio::test]
+async fn a_failed_warming_is_not_retried() {
+    use lams::core::prompt::Prompt;
+    let server = MockServer::start(vec![
+        status(503, "loading model"),
+        ok(fixture("llamacpp_schema.json")),
+    ])
+    .await;
+    let client = LlmClient::new(LlmConfig {
+        warm_cache: true,
+        api_key: None,
+        ..config(server.base_url())
+    })
+    .unwrap();
+    assert!(client.config().max_retries > 0, "predictions would retry");
+    let prefix = Prompt {
+        system: "You help a person who drives a robot arm.\n".into(),
+        user: String::new(),
+    };
+    let e = lams::llm::predict::warm(&client, &prefix)
+        .await
+        .unwrap_err();
+    assert!(matches!(e, LlmError::Status { .. }), "{e:?}");
+    assert_eq!(
+        server.seen().len(),
+        1,
+        "one attempt: it costs nothing to miss"
+    );
+}
+
+#[tokio::test]
 async fn a_slow_server_times_out_without_retrying() {
     let server = MockServer::start(vec![Reply::Delay(
         Duration::from_secs(3),

@@ -190,6 +190,15 @@ impl LlmClient {
 
     /// Posts a request body, retrying as configured.
     pub async fn send(&self, body: &Value) -> Result<Completion, LlmError> {
+        self.send_retrying(body, self.config.max_retries).await
+    }
+
+    /// Posts a request body once: for a request whose failure costs nothing (a warming).
+    pub async fn send_once(&self, body: &Value) -> Result<Completion, LlmError> {
+        self.send_retrying(body, 0).await
+    }
+
+    async fn send_retrying(&self, body: &Value, max_retries: u32) -> Result<Completion, LlmError> {
         let body = serde_json::to_vec(body).map_err(|e| LlmError::Client {
             reason: format!("cannot encode the request: {e}"),
         })?;
@@ -209,7 +218,7 @@ impl LlmClient {
                 Retry::No => return Err(with_attempts(failure.error, attempts)),
                 Retry::Yes(hint) => hint,
             };
-            if attempts > self.config.max_retries {
+            if attempts > max_retries {
                 return Err(with_attempts(failure.error, attempts));
             }
             let wait = match hint {

@@ -61,13 +61,14 @@ pub async fn write_rules(client: &LlmClient, prompt: &Prompt) -> Result<String, 
 /// Has the server process `prefix` (a prediction prompt's stable part, with whatever user
 /// part) into the cache the predictions are served from, answering one token that nobody
 /// reads. Without [`LlmConfig::warm_cache`](super::LlmConfig::warm_cache) nothing is sent.
-/// Returns the server's answer (for its prompt and cache counts), `None` when not sent.
+/// One attempt only: a failed warming costs nothing but the next prediction's time. Returns
+/// the server's answer (for its prompt and cache counts), `None` when not sent.
 pub async fn warm(client: &LlmClient, prefix: &Prompt) -> Result<Option<Completion>, LlmError> {
     if !client.config().warm_cache {
         return Ok(None);
     }
     client
-        .send(&client.warm_body(&messages(prefix)))
+        .send_once(&client.warm_body(&messages(prefix)))
         .await
         .map(Some)
 }

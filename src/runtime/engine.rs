@@ -181,7 +181,8 @@ impl LlmLink {
                     );
                 }
                 Ok(None) => {}
-                Err(e) => tracing::warn!("warming the prompt cache failed: {e}"),
+                // The prediction that follows meets the same server and says what is wrong.
+                Err(e) => tracing::debug!("warming the prompt cache failed: {e}"),
             }
         });
         self.warming = Some(handle.abort_handle());
