@@ -5,10 +5,9 @@
 
 use lams::core::prompt::Prompt;
 use lams::core::selection::Prediction;
-use lams::core::task::Task;
 use lams::core::{Action, Direction, Initiator, Mode, Stick};
-use lams::session::methods::{self, Method, MethodSetup};
-use lams::session::{Event, InputSource, LlmFailure, LogRecord, Setup};
+use lams::session::methods::Method;
+use lams::session::{Event, InputSource, LlmFailure, LogRecord};
 use lams::store::config::Config;
 use lams::study::lockstep::{Lockstep, Responder};
 use std::time::Duration;
@@ -65,22 +64,8 @@ fn config(early: bool) -> Config {
 
 /// LAMS on water pouring with `method`, answered by `answer`; started, its start mode in.
 fn rig_with(config: &Config, method: Method, answer: Prediction) -> Lockstep {
-    let task = Task::load("water-pouring", None).unwrap();
-    let method = methods::method(
-        method,
-        &MethodSetup {
-            subtasks: task.subtasks.clone(),
-            ..MethodSetup::default()
-        },
-    )
-    .unwrap();
-    let setup = Setup {
-        trial: Some(1),
-        ..Setup::new(task, 0, config)
-    };
-    let mut rig = Lockstep::simulated(setup, method, config)
-        .unwrap()
-        .with_responder(Box::new(Scripted { answer, calls: 0 }));
+    let responder = Box::new(Scripted { answer, calls: 0 });
+    let mut rig = common::water_pouring(config, method, responder);
     rig.send(Event::Start);
     rig.advance(ms(LATENCY + 100));
     assert_eq!(rig.session.mode(), Mode::TRANSLATE);

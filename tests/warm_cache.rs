@@ -7,10 +7,9 @@
 
 use lams::core::prompt::Prompt;
 use lams::core::selection::Prediction;
-use lams::core::task::Task;
 use lams::core::{Direction, Mode, Stick};
-use lams::session::methods::{self, Method, MethodSetup};
-use lams::session::{Event, InputSource, LlmFailure, LogRecord, RequestKind, Setup};
+use lams::session::methods::Method;
+use lams::session::{Event, InputSource, LlmFailure, LogRecord, RequestKind};
 use lams::store::config::Config;
 use lams::study::lockstep::{Lockstep, Responder};
 use std::sync::{Arc, Mutex};
@@ -90,29 +89,14 @@ fn rig_with(
     state_busy: Duration,
     vary: bool,
 ) -> (Lockstep, Arc<Mutex<Vec<Call>>>) {
-    let config = Config::default();
-    let task = Task::load("water-pouring", None).unwrap();
-    let switcher = methods::method(
-        method,
-        &MethodSetup {
-            subtasks: task.subtasks.clone(),
-            ..MethodSetup::default()
-        },
-    )
-    .unwrap();
-    let setup = Setup {
-        trial: Some(1),
-        ..Setup::new(task, 0, &config)
-    };
     let calls = Arc::new(Mutex::new(Vec::new()));
-    let mut rig = Lockstep::simulated(setup, switcher, &config)
-        .unwrap()
-        .with_responder(Box::new(Scripted {
-            calls: calls.clone(),
-            warm_busy,
-            state_busy,
-            vary,
-        }));
+    let responder = Box::new(Scripted {
+        calls: calls.clone(),
+        warm_busy,
+        state_busy,
+        vary,
+    });
+    let mut rig = common::water_pouring(&Config::default(), method, responder);
     rig.send(Event::Start);
     rig.advance(ms(LATENCY + 100));
     (rig, calls)

@@ -170,6 +170,18 @@ pub fn run(a: BenchArgs) -> Result<()> {
         }
         seen.push(p);
     }
+    if a.instant_server && !matches!(a.llm, BenchLlmKind::Server | BenchLlmKind::Local) {
+        return Err(eyre!(
+            "--instant-server is for a server's answers (--llm local or --llm server)"
+        ));
+    }
+    if matches!(a.llm, BenchLlmKind::Mock)
+        && !((0.0..=1.0).contains(&a.mock_wrong) && (0.0..=1.0).contains(&a.mock_min_confidence))
+    {
+        return Err(eyre!(
+            "--mock-wrong and --mock-min-confidence are probabilities, 0 to 1"
+        ));
+    }
     let variants = variants(&a);
     if variants.len() == 1 {
         let v = &variants[0];
@@ -236,27 +248,14 @@ fn run_one(
             ));
         }
     }
-    if a.instant_server && !matches!(a.llm, BenchLlmKind::Server | BenchLlmKind::Local) {
-        return Err(eyre!(
-            "--instant-server is for a server's answers (--llm local or --llm server)"
-        ));
-    }
     let llm = match a.llm {
         BenchLlmKind::Oracle => BenchLlm::Oracle,
-        BenchLlmKind::Mock => {
-            if !(0.0..=1.0).contains(&a.mock_wrong) || !(0.0..=1.0).contains(&a.mock_min_confidence)
-            {
-                return Err(eyre!(
-                    "--mock-wrong and --mock-min-confidence are probabilities, 0 to 1"
-                ));
-            }
-            BenchLlm::Mock(Mock {
-                wrong: a.mock_wrong,
-                min_confidence: a.mock_min_confidence,
-                latency: std::time::Duration::from_millis(a.mock_latency_ms),
-                seed: a.seed,
-            })
-        }
+        BenchLlmKind::Mock => BenchLlm::Mock(Mock {
+            wrong: a.mock_wrong,
+            min_confidence: a.mock_min_confidence,
+            latency: std::time::Duration::from_millis(a.mock_latency_ms),
+            seed: a.seed,
+        }),
         BenchLlmKind::None => BenchLlm::None,
         BenchLlmKind::Server | BenchLlmKind::Local => {
             let uses = a.methods.iter().any(|m| m.uses_llm());

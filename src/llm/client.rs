@@ -143,6 +143,18 @@ impl LlmClient {
 
     /// The body of a plain request (rule writing): no log-probabilities, no schema.
     pub fn plain_body(&self, messages: &[Message], max_tokens: u32) -> Value {
+        self.text_body(messages, max_tokens, RULES_SLOT)
+    }
+
+    /// The body of a cache-warming request: a prediction's messages, one token, no
+    /// log-probabilities and no schema, in the predictions' slot (with `llama_slots`), so that
+    /// the server keeps the prompt in the cache the next prediction is served from.
+    pub fn warm_body(&self, messages: &[Message]) -> Value {
+        self.text_body(messages, 1, PREDICTION_SLOT)
+    }
+
+    /// A request for text alone, in llama-server slot `slot` with `llama_slots`.
+    fn text_body(&self, messages: &[Message], max_tokens: u32, slot: u32) -> Value {
         let mut body = json!({
             "model": self.config.model,
             "messages": messages,
@@ -151,24 +163,7 @@ impl LlmClient {
             "stream": false,
         });
         if self.config.llama_slots {
-            body["id_slot"] = json!(RULES_SLOT);
-        }
-        body
-    }
-
-    /// The body of a cache-warming request: a prediction's messages, one token, no
-    /// log-probabilities and no schema, in the predictions' slot (with `llama_slots`), so that
-    /// the server keeps the prompt in the cache the next prediction is served from.
-    pub fn warm_body(&self, messages: &[Message]) -> Value {
-        let mut body = json!({
-            "model": self.config.model,
-            "messages": messages,
-            "temperature": self.config.temperature,
-            "max_tokens": 1,
-            "stream": false,
-        });
-        if self.config.llama_slots {
-            body["id_slot"] = json!(PREDICTION_SLOT);
+            body["id_slot"] = json!(slot);
         }
         body
     }

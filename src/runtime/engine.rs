@@ -162,7 +162,7 @@ impl LlmLink {
     /// replaces a warming call still out.
     fn warm(&mut self, prefix: Prompt) {
         let Ok(client) = &self.client else { return };
-        if !client.config().warm_cache || self.lane == Lane::Shadow {
+        if !client.config().warm_cache {
             return;
         }
         if let Some(old) = self.warming.take() {

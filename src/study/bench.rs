@@ -268,9 +268,7 @@ impl Server {
             latencies: Latencies::default(),
         })
     }
-}
 
-impl Server {
     /// The virtual time a call that took `took` counts.
     fn clock(&self, took: Duration) -> Duration {
         if self.instant { Duration::ZERO } else { took }
@@ -317,11 +315,18 @@ impl Responder for Server {
     }
 }
 
-struct Answers {
-    server: Option<Server>,
-    oracle: bool,
+/// Where the bench's answers come from: exactly one of these.
+enum Source {
+    Server(Box<Server>),
+    /// The oracle: the needed action, certain, at once.
+    Oracle,
     /// The imperfect mock and its generator's state.
-    mock: Option<(Mock, u64)>,
+    Mock(Mock, u64),
+    None,
+}
+
+struct Answers {
+    source: Source,
     wanted: Arc<Mutex<Option<Action>>>,
 }
 
@@ -349,49 +354,48 @@ impl Responder for Shared {
     }
 }
 
+fn no_llm<T>() -> (Duration, Result<T, LlmFailure>) {
+    (
+        Duration::ZERO,
+        Err(LlmFailure::no_llm("no LLM in this bench")),
+    )
+}
+
 impl Responder for Answers {
     fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, LlmFailure>) {
-        if self.oracle {
-            let mut p = Prediction::default();
-            if let Some(a) = *self.wanted.lock().unwrap_or_else(|e| e.into_inner()) {
-                p.set_certain(a);
+        let wanted = || *self.wanted.lock().unwrap_or_else(|e| e.into_inner());
+        match &mut self.source {
+            Source::Oracle => {
+                let mut p = Prediction::default();
+                if let Some(a) = wanted() {
+                    p.set_certain(a);
+                }
+                (Duration::ZERO, Ok(p))
             }
-            return (Duration::ZERO, Ok(p));
-        }
-        if let Some((mock, state)) = self.mock.as_mut() {
-            let wanted = *self.wanted.lock().unwrap_or_else(|e| e.into_inner());
-            let p = wanted.map_or_else(Prediction::default, |a| mock.answer(a, state));
-            return (mock.latency, Ok(p));
-        }
-        match self.server.as_mut() {
-            Some(s) => s.predict(prompt),
-            None => (
-                Duration::ZERO,
-                Err(LlmFailure::no_llm("no LLM in this bench")),
-            ),
+            Source::Mock(mock, state) => {
+                let p = wanted().map_or_else(Prediction::default, |a| mock.answer(a, state));
+                (mock.latency, Ok(p))
+            }
+            Source::Server(s) => s.predict(prompt),
+            Source::None => no_llm(),
         }
     }
 
     fn warm(&mut self, prefix: &Prompt) -> Duration {
-        match self.server.as_mut() {
-            Some(s) if !self.oracle && self.mock.is_none() => s.warm(prefix),
+        match &mut self.source {
+            Source::Server(s) => s.warm(prefix),
             _ => Duration::ZERO,
         }
     }
 
     fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, LlmFailure>) {
-        if self.oracle || self.mock.is_some() {
-            return (
+        match &mut self.source {
+            Source::Oracle | Source::Mock(..) => (
                 Duration::ZERO,
                 Err(LlmFailure::no_llm("the bench's mock writes no rules")),
-            );
-        }
-        match self.server.as_mut() {
-            Some(s) => s.write_rules(prompt),
-            None => (
-                Duration::ZERO,
-                Err(LlmFailure::no_llm("no LLM in this bench")),
             ),
+            Source::Server(s) => s.write_rules(prompt),
+            Source::None => no_llm(),
         }
     }
 }
@@ -444,19 +448,21 @@ impl Simulator {
         participant: ParticipantConfig,
         limit: Duration,
     ) -> Simulator {
-        let (client, oracle, mock) = match llm {
-            BenchLlm::Server(c) => (Some((*c, false)), false, None),
-            BenchLlm::InstantServer(c) => (Some((*c, true)), false, None),
-            BenchLlm::Oracle => (None, true, None),
-            BenchLlm::Mock(m) => (None, false, Some((m, m.seed))),
-            BenchLlm::None => (None, false, None),
+        let server = |c: LlmClient, instant: bool| {
+            Server::new(c).map_or(Source::None, |s| {
+                Source::Server(Box::new(Server { instant, ..s }))
+            })
+        };
+        let source = match llm {
+            BenchLlm::Server(c) => server(*c, false),
+            BenchLlm::InstantServer(c) => server(*c, true),
+            BenchLlm::Oracle => Source::Oracle,
+            BenchLlm::Mock(m) => Source::Mock(m, m.seed),
+            BenchLlm::None => Source::None,
         };
         let wanted: Arc<Mutex<Option<Action>>> = Arc::default();
         let answers = Arc::new(Mutex::new(Answers {
-            server: client
-                .and_then(|(c, instant)| Server::new(c).ok().map(|s| Server { instant, ..s })),
-            oracle,
-            mock,
+            source,
             wanted: wanted.clone(),
         }));
         Simulator {
@@ -523,8 +529,15 @@ impl Simulator {
 
     /// With a server: how long its calls took.
     pub fn latencies(&self) -> Option<Latencies> {
-        let answers = self.answers.lock().unwrap_or_else(|e| e.into_inner());
-        answers.server.as_ref().map(|s| s.latencies.clone())
+        match &self
+            .answers
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .source
+        {
+            Source::Server(s) => Some(s.latencies.clone()),
+            _ => None,
+        }
     }
 }
 
@@ -645,12 +658,8 @@ pub fn render_waiting(runs: &[(&str, &[TrialOutcome])]) -> String {
             let n = rows.len() as f64;
             let sum = |f: fn(&TrialOutcome) -> f64| rows.iter().map(|o| f(o)).sum::<f64>();
             let manual: Vec<f64> = rows.iter().map(|o| f64::from(o.switches)).collect();
-            let mean = manual.iter().sum::<f64>() / n;
-            let sd = if manual.len() > 1 {
-                (manual.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-            } else {
-                0.0
-            };
+            let (mean, sd) = crate::report::table::Summary::of(&manual)
+                .map_or((0.0, 0.0), |s| (s.mean, s.sd.unwrap_or(0.0)));
             let needed = sum(|o| f64::from(o.needed_switches));
             let automatic = sum(|o| f64::from(o.automatic_switches));
             let per = |total: f64, count: f64| {

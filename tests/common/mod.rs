@@ -27,3 +27,29 @@ pub fn last_neutral_stop(logs: &[lams::session::LogRecord]) -> std::time::Durati
         })
         .expect("a stop")
 }
+
+/// `method` on water pouring, layout 0, trial 1, on the simulated arm, its LLM answered by
+/// `responder`; not started yet.
+pub fn water_pouring(
+    config: &lams::store::config::Config,
+    method: lams::session::methods::Method,
+    responder: Box<dyn lams::study::lockstep::Responder>,
+) -> lams::study::lockstep::Lockstep {
+    use lams::session::methods::{self, MethodSetup};
+    let task = lams::core::task::Task::load("water-pouring", None).unwrap();
+    let switcher = methods::method(
+        method,
+        &MethodSetup {
+            subtasks: task.subtasks.clone(),
+            ..MethodSetup::default()
+        },
+    )
+    .unwrap();
+    let setup = lams::session::Setup {
+        trial: Some(1),
+        ..lams::session::Setup::new(task, 0, config)
+    };
+    lams::study::lockstep::Lockstep::simulated(setup, switcher, config)
+        .unwrap()
+        .with_responder(responder)
+}
