@@ -5,9 +5,9 @@ mod support;
 
 use lams::core::task::Task;
 use lams::session::methods::{Method, MethodSetup};
+use lams::sim::bench::{BenchLlm, BenchOptions, TrialOutcome, run};
+use lams::sim::participant::ParticipantConfig;
 use lams::store::config::Config;
-use lams::study::bench::{BenchLlm, BenchOptions, TrialOutcome, run};
-use lams::study::participant::ParticipantConfig;
 use std::time::Duration;
 
 fn bench(methods: &[Method], llm: BenchLlm, out: &std::path::Path, seed: u64) -> Vec<TrialOutcome> {
@@ -154,7 +154,7 @@ fn with_the_d_pad_only_every_needed_switch_is_made_by_hand() {
 #[test]
 fn the_imperfect_mock_is_wrong_as_often_as_asked_and_sure_or_unsure_either_way() {
     use lams::core::{Action, Direction};
-    use lams::study::bench::Mock;
+    use lams::sim::bench::Mock;
     let mock = Mock {
         wrong: 0.3,
         min_confidence: 0.4,
@@ -218,14 +218,14 @@ fn the_waiting_table_pools_the_waits_per_method() {
         t.early_switches = 2;
         t.early_corrected = 1;
     }
-    let table = lams::study::bench::render_waiting(&[("", &o)]);
+    let table = lams::sim::bench::render_waiting(&[("", &o)]);
     let row = table.lines().nth(2).unwrap();
     assert_eq!(
         row,
         "| water-pouring | lams | 6 | 0.5 ± 0.5 | 4.0 | 75 % | 1.50 | 1.00 | 2.0 (1.0) |"
     );
     assert!(!table.contains("| run "));
-    let two = lams::study::bench::render_waiting(&[("early-off", &o), ("early-on", &o)]);
+    let two = lams::sim::bench::render_waiting(&[("early-off", &o), ("early-on", &o)]);
     assert_eq!(two.lines().count(), 4);
     assert!(
         two.lines()

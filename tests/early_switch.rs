@@ -8,8 +8,8 @@ use lams::core::selection::Prediction;
 use lams::core::{Action, Direction, Initiator, Mode, Stick};
 use lams::session::methods::Method;
 use lams::session::{Event, InputSource, LlmFailure, LogRecord};
+use lams::sim::lockstep::{Lockstep, Responder};
 use lams::store::config::Config;
-use lams::study::lockstep::{Lockstep, Responder};
 use std::time::Duration;
 
 mod common;

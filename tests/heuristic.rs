@@ -6,8 +6,8 @@ use lams::core::task::Task;
 use lams::core::{Action, Direction, Initiator, Mode, Stick};
 use lams::session::methods::{self, Context, Decision, Method, MethodSetup, ModeSwitcher, Trigger};
 use lams::session::{Command, Effect, Event, InputSource, LogRecord, Session, Setup};
+use lams::sim::lockstep::Lockstep;
 use lams::store::config::Config;
-use lams::study::lockstep::Lockstep;
 use std::time::Duration;
 
 fn heuristic(task: &Task) -> Box<dyn ModeSwitcher> {

@@ -20,8 +20,8 @@ use lams::core::{Direction, Stick, Twist};
 use lams::session::{
     Event as SessionEvent, InputSource, LogRecord, Method, Session, Setup, methods,
 };
+use lams::sim::lockstep::Lockstep;
 use lams::store::config::Config;
-use lams::study::lockstep::Lockstep;
 use nalgebra::Vector3;
 use std::io::{BufRead, Read, Write};
 use std::time::{Duration, Instant};

@@ -5,8 +5,8 @@
 use std::path::Path;
 
 /// Top to bottom.
-const LAYERS: [&str; 10] = [
-    "cli", "runtime", "tui", "study", "report", "store", "session", "llm", "arm", "core",
+const LAYERS: [&str; 11] = [
+    "cli", "runtime", "tui", "sim", "study", "report", "store", "session", "llm", "arm", "core",
 ];
 
 fn rust_files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {

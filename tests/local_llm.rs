@@ -19,8 +19,8 @@ use lams::llm::predict::{messages, to_prediction};
 use lams::llm::{Completion, LlmClient, LlmConfig, read_letters};
 use lams::session::methods::{self, Method, MethodSetup};
 use lams::session::{Event, InputSource, LogRecord, RequestKind, Setup};
+use lams::sim::lockstep::Lockstep;
 use lams::store::config::{Config, ENV_LOCAL_LLM_PORT, LlmSettings};
-use lams::study::lockstep::Lockstep;
 use std::io::Write;
 use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
@@ -347,7 +347,7 @@ fn a_correction_goes_through_the_real_rule_writer_into_the_next_prompt() {
     };
     let method = methods::method(Method::Lams, &MethodSetup::default()).unwrap();
     // The real server, answering as in the bench.
-    let server = lams::study::bench::Server::new(local.client(true)).unwrap();
+    let server = lams::sim::bench::Server::new(local.client(true)).unwrap();
     let mut rig = Lockstep::simulated(setup, method, &config)
         .unwrap()
         .with_responder(Box::new(server));

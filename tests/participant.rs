@@ -8,9 +8,9 @@ use lams::core::selection::Prediction;
 use lams::core::task::Task;
 use lams::session::methods::{self, Method, MethodSetup};
 use lams::session::{LlmFailure, Setup};
+use lams::sim::lockstep::{Lockstep, Responder};
+use lams::sim::participant::{Participant, ParticipantConfig};
 use lams::store::config::Config;
-use lams::study::lockstep::{Lockstep, Responder};
-use lams::study::participant::{Participant, ParticipantConfig};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -64,7 +64,7 @@ fn trial_with(
         wanted: wanted.clone(),
     }));
     let mut p = Participant::new(plan, method, cfg);
-    lams::study::bench::drive(&mut rig, &mut p, &wanted, Duration::from_secs(600));
+    lams::sim::bench::drive(&mut rig, &mut p, &wanted, Duration::from_secs(600));
     (
         rig.session.success(),
         rig.session.switches(),
@@ -143,8 +143,8 @@ fn a_plan_naming_an_unknown_object_is_a_clear_error() {
 /// reproducible; a change to the participant model or the population must update both.
 #[test]
 fn the_default_population_gives_the_readmes_figures() {
-    use lams::study::bench::{BenchLlm, BenchOptions, run};
-    use lams::study::population::Population;
+    use lams::sim::bench::{BenchLlm, BenchOptions, run};
+    use lams::sim::population::Population;
     let out = tempfile::tempdir().unwrap();
     let config = Config::default();
     let opts = BenchOptions {

@@ -8,8 +8,8 @@ use lams::core::task::Task;
 use lams::core::{Action, Direction, Initiator, Mode, Stick};
 use lams::session::methods::{self, Method, MethodSetup};
 use lams::session::{Event, InputSource, LlmFailure, LogRecord, Setup};
+use lams::sim::lockstep::{Lockstep, Responder};
 use lams::store::config::Config;
-use lams::study::lockstep::{Lockstep, Responder};
 use std::time::Duration;
 
 mod common;

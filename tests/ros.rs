@@ -23,8 +23,8 @@ use lams::runtime::engine::{Engine, EngineOptions};
 use lams::session::{
     Event as SessionEvent, InputSource, LogRecord, Method, Session, Setup, methods,
 };
+use lams::sim::lockstep::Lockstep;
 use lams::store::config::Config;
-use lams::study::lockstep::Lockstep;
 use nalgebra::Vector3;
 use serde_json::json;
 use std::time::{Duration, Instant, SystemTime};

@@ -336,8 +336,8 @@ fn no_motion_before_the_arm_has_reported_its_pose() {
 fn a_whole_session_runs_through_the_layer() {
     use lams::core::task::Task;
     use lams::session::{Event, InputSource, Method, Session, Setup, methods};
+    use lams::sim::lockstep::Lockstep;
     use lams::store::config::Config;
-    use lams::study::lockstep::Lockstep;
 
     let config = Config::default();
     let task = Task::load("water-pouring", None).unwrap();

@@ -8,8 +8,8 @@ use lams::core::{Action, Direction, Initiator, Mode, Stick, Time, Twist};
 use lams::session::methods::{self, Context, Decision, Method, ModeSwitcher, Trigger};
 use lams::session::view::MotionState;
 use lams::session::{Effect, Event, InputSource, LogRecord, Session, Setup, StopReason};
+use lams::sim::lockstep::Lockstep;
 use lams::store::config::Config;
-use lams::study::lockstep::Lockstep;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 

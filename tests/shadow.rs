@@ -6,8 +6,8 @@ use lams::core::selection::Prediction;
 use lams::core::{Action, Direction, Mode};
 use lams::session::LlmFailure;
 use lams::session::methods::{Method, MethodSetup};
-use lams::study::lockstep::Responder;
-use lams::study::shadow::{Replay, ShadowTrial};
+use lams::sim::lockstep::Responder;
+use lams::sim::shadow::{Replay, ShadowTrial};
 use std::sync::LazyLock;
 use std::time::Duration;
 
@@ -72,7 +72,7 @@ const LOG: &str = r#"{"event":"log-start","schema":1,"participant":"P01","task":
 fn a_logged_trial_replays_to_the_counts_worked_out_by_hand() {
     let mut oracle = PitchUp { rules: 0 };
     let methods = [Method::Manual, Method::Lams, Method::StaticLlm];
-    let mut carried = lams::study::shadow::Carried::new();
+    let mut carried = lams::sim::shadow::Carried::new();
     let t = replay(&methods)
         .trial(
             std::path::Path::new("t.jsonl"),
@@ -113,7 +113,7 @@ fn a_logged_trial_replays_to_the_counts_worked_out_by_hand() {
 #[test]
 fn a_file_that_is_not_a_log_is_refused() {
     let mut oracle = PitchUp { rules: 0 };
-    let mut carried = lams::study::shadow::Carried::new();
+    let mut carried = lams::sim::shadow::Carried::new();
     let e = replay(&[Method::Manual])
         .trial(
             std::path::Path::new("x.jsonl"),

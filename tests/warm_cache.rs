@@ -10,8 +10,8 @@ use lams::core::selection::Prediction;
 use lams::core::{Direction, Mode, Stick};
 use lams::session::methods::Method;
 use lams::session::{Event, InputSource, LlmFailure, LogRecord, RequestKind};
+use lams::sim::lockstep::{Lockstep, Responder};
 use lams::store::config::Config;
-use lams::study::lockstep::{Lockstep, Responder};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 

@@ -212,13 +212,13 @@ pub fn run(a: BenchArgs) -> Result<()> {
             .collect();
         write("profiles.md", &crate::report::render_comparison(&tables))?;
     }
-    let outcomes: Vec<(&str, &[crate::study::bench::TrialOutcome])> = runs
+    let outcomes: Vec<(&str, &[crate::sim::bench::TrialOutcome])> = runs
         .iter()
         .map(|(n, s)| (n.as_str(), s.outcomes.as_slice()))
         .collect();
     write(
         "waiting-compared.md",
-        &crate::study::bench::render_waiting(&outcomes),
+        &crate::sim::bench::render_waiting(&outcomes),
     )?;
     Ok(())
 }
@@ -228,8 +228,8 @@ fn run_one(
     a: &BenchArgs,
     v: &Variant,
     out: &std::path::Path,
-) -> Result<crate::study::bench::BenchSummary> {
-    use crate::study::bench::{BenchLlm, BenchOptions, Mock};
+) -> Result<crate::sim::bench::BenchSummary> {
+    use crate::sim::bench::{BenchLlm, BenchOptions, Mock};
     let (mut config, config_dir) = load_config_with(a.config.as_deref(), v.profile.as_deref())?;
     if let Some(early) = v.early {
         config.control.early_switch = early;
@@ -273,10 +273,10 @@ fn run_one(
         }
     };
     let mut population =
-        crate::study::population::Population::load(&a.population, config_dir.as_deref())?;
+        crate::sim::population::Population::load(&a.population, config_dir.as_deref())?;
     if let Some(noise) = a.noise {
         let noise = noise.clamp(0.0, 1.0);
-        population.noise = crate::study::population::Normal {
+        population.noise = crate::sim::population::Normal {
             mean: noise,
             sd: 0.0,
             min: noise,
@@ -296,7 +296,7 @@ fn run_one(
         trials: a.trials,
         layouts: a.layouts.clone(),
         out: out.to_path_buf(),
-        participant: crate::study::participant::ParticipantConfig {
+        participant: crate::sim::participant::ParticipantConfig {
             seed: a.seed,
             deadzone: config.stick.deadzone,
             ..Default::default()
@@ -316,7 +316,7 @@ fn run_one(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} trials, {elapsed} elapsed")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let result = crate::study::bench::run(opts, |done, total| {
+    let result = crate::sim::bench::run(opts, |done, total| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     });
@@ -324,7 +324,7 @@ fn run_one(
     result.map_err(|e| eyre!(e))
 }
 
-fn print_summary(summary: &crate::study::bench::BenchSummary, out: &std::path::Path) {
+fn print_summary(summary: &crate::sim::bench::BenchSummary, out: &std::path::Path) {
     out!("{}", crate::report::render_markdown(&summary.report.table));
     let published = crate::report::render_published(&summary.report.table);
     if !published.is_empty() {
@@ -334,17 +334,14 @@ fn print_summary(summary: &crate::study::bench::BenchSummary, out: &std::path::P
             eprintln!("lams: cannot write {}: {e}", path.display());
         }
     }
-    let waiting = crate::study::bench::render_waiting(&[("", &summary.outcomes)]);
+    let waiting = crate::sim::bench::render_waiting(&[("", &summary.outcomes)]);
     outln!("\nWaiting for switches (the simulated participant's needed switches):\n");
     out!("{waiting}");
     let path = out.join("waiting.md");
     if let Err(e) = std::fs::write(&path, &waiting) {
         eprintln!("lams: cannot write {}: {e}", path.display());
     }
-    outln!(
-        "\n{}",
-        crate::study::bench::describe_marks(&summary.outcomes)
-    );
+    outln!("\n{}", crate::sim::bench::describe_marks(&summary.outcomes));
     let simulated: f64 = summary.outcomes.iter().map(|o| o.seconds).sum();
     let done = summary.outcomes.iter().filter(|o| o.success).count();
     let cpu = summary.cpu.as_secs_f64().max(1e-9);
@@ -360,7 +357,7 @@ fn print_summary(summary: &crate::study::bench::BenchSummary, out: &std::path::P
                 "\n{} trials ({done} completed), {simulated:.0} s simulated in {cpu:.0} s, waiting for the server included",
                 summary.outcomes.len(),
             );
-            use crate::study::bench::Latencies;
+            use crate::sim::bench::Latencies;
             outln!(
                 "server: {}; {}; {}",
                 Latencies::describe(&l.predictions, "predictions"),

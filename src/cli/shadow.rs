@@ -5,9 +5,9 @@
 use super::{LlmArgs, load_config};
 use crate::session::methods::{Method, MethodSetup};
 use crate::session::record::read_header;
-use crate::study::bench::Server;
-use crate::study::lockstep::{NoLlm, Responder};
-use crate::study::shadow::{Carried, Replay, live_methods, render};
+use crate::sim::bench::Server;
+use crate::sim::lockstep::{NoLlm, Responder};
+use crate::sim::shadow::{Carried, Replay, live_methods, render};
 use clap::Args;
 use color_eyre::eyre::{Result, eyre};
 use std::path::PathBuf;

@@ -7,7 +7,7 @@
 //! [`Shadow`] is that logic — one method's mode, what the participant last executed with it,
 //! its count, and how a correction is derived from a movement ([`used`], [`Shadow::on_movement`])
 //! — shared by the live session (`lams run --shadow`, the rest of this file) and the offline
-//! replay of logs (`study::shadow`). Live, a shadow method asks the LLM through effects of its
+//! replay of logs (`sim::shadow`). Live, a shadow method asks the LLM through effects of its
 //! own (`Effect::ShadowPredict`, `Effect::ShadowWriteRules`), which come after the live
 //! method's and never change what the live method does, shows or logs: shadow methods write
 //! only their own records (`shadow-start`, `shadow-prediction`, `shadow-correction`).

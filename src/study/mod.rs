@@ -1,11 +1,7 @@
-//! The offline study tooling, with no tokio: the one synchronous executor (`lockstep`), the
-//! simulated participant, the simulated study (`bench`), shadow mode, and study plans.
+//! The real study, with no tokio: its plan (who does which method on which task and layout,
+//! in which order), the schedule of one participant's trials and their progress as the logs
+//! tell it, and the runner that says what comes next and acts on the study's files.
 
-pub mod bench;
-pub mod lockstep;
-pub mod participant;
 pub mod plan;
-pub mod population;
 pub mod runner;
 pub mod schedule;
-pub mod shadow;

@@ -33,8 +33,8 @@ pub fn last_neutral_stop(logs: &[lams::session::LogRecord]) -> std::time::Durati
 pub fn water_pouring(
     config: &lams::store::config::Config,
     method: lams::session::methods::Method,
-    responder: Box<dyn lams::study::lockstep::Responder>,
-) -> lams::study::lockstep::Lockstep {
+    responder: Box<dyn lams::sim::lockstep::Responder>,
+) -> lams::sim::lockstep::Lockstep {
     use lams::session::methods::{self, MethodSetup};
     let task = lams::core::task::Task::load("water-pouring", None).unwrap();
     let switcher = methods::method(
@@ -49,7 +49,7 @@ pub fn water_pouring(
         trial: Some(1),
         ..lams::session::Setup::new(task, 0, config)
     };
-    lams::study::lockstep::Lockstep::simulated(setup, switcher, config)
+    lams::sim::lockstep::Lockstep::simulated(setup, switcher, config)
         .unwrap()
         .with_responder(responder)
 }

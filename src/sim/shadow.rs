@@ -16,7 +16,7 @@ use crate::core::{Mode, Pose, Twist};
 use crate::session::methods::{Method, MethodError, MethodSetup, Trigger, method};
 use crate::session::record::{HeaderError, LogHeader, LogRecord, read_header};
 use crate::session::shadow::{Call, Moment, Shadow, used};
-use crate::study::lockstep::Responder;
+use crate::sim::lockstep::Responder;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -437,7 +437,7 @@ mod tests {
             .trial(
                 Path::new("t.jsonl"),
                 text,
-                &mut crate::study::lockstep::NoLlm,
+                &mut crate::sim::lockstep::NoLlm,
                 &mut Carried::new(),
             )
             .unwrap();

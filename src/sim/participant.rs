@@ -4,7 +4,7 @@
 //! with Grouped Mapping it presses X.
 //!
 //! People differ, and this one has their strategies as parameters ([`ParticipantConfig`],
-//! drawn per person from a population, `study::population`): how strictly they use up what
+//! drawn per person from a population, `sim::population`): how strictly they use up what
 //! the current mode offers before switching (`batching`), the residual error they leave
 //! uncorrected, whether they do translations before rotations, their reaction, patience and
 //! pressing speed, their slips (a wrong D-pad press, an X pressed once too often, a motion
