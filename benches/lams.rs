@@ -141,7 +141,8 @@ fn prompt_after(n: usize, profile: &str) -> Prompt {
     rig.hold(pad, Stick::new(0.0, -0.5), Duration::from_millis(200));
     rig.hold(pad, Stick::NEUTRAL, Duration::from_millis(2000));
     assert_eq!(rig.session.switches() as usize, n);
-    rig.prompts
+    rig.io
+        .prompts
         .iter()
         .rev()
         .find(|(_, p)| !p.user.starts_with("Examples:") && !p.user.starts_with("Current rules:"))

@@ -80,12 +80,13 @@ fn rig(early: bool, answer: Prediction) -> Lockstep {
 fn drive_left(rig: &mut Lockstep) -> Duration {
     rig.hold(PAD, Stick::new(-1.0, 0.0), ms(500));
     rig.hold(PAD, Stick::NEUTRAL, ms(20));
-    common::last_neutral_stop(&rig.logs)
+    common::last_neutral_stop(&rig.io.logs)
 }
 
 /// Every automatic change of `d` after `after`: when, by whom, early or not.
 fn changes(rig: &Lockstep, d: Direction, after: Duration) -> Vec<(Duration, Initiator, bool)> {
-    rig.logs
+    rig.io
+        .logs
         .iter()
         .filter_map(|r| match r {
             LogRecord::ModeChange {
@@ -208,7 +209,7 @@ fn pushing_a_just_switched_direction_uses_the_new_action_and_a_correction_after_
     rig.send(Event::DPad(Direction::Up));
     rig.hold(PAD, Stick::new(0.0, 1.0), ms(200));
     assert_eq!(rig.session.switches(), 1);
-    assert!(rig.logs.iter().any(|r| matches!(r,
+    assert!(rig.io.logs.iter().any(|r| matches!(r,
         LogRecord::ManualSwitches { directions, .. } if directions == &[Direction::Up])));
 }
 
@@ -224,7 +225,7 @@ fn methods_that_decide_at_once_are_unaffected() {
             rig.send(Event::CycleGroup);
             rig.hold(PAD, Stick::new(0.0, 1.0), ms(300));
             rig.hold(PAD, Stick::NEUTRAL, ms(2000));
-            rig.logs
+            rig.io.logs
         };
         assert_eq!(run(true), run(false), "{method}");
     }

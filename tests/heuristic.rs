@@ -178,7 +178,7 @@ fn grasping_the_cap_on_the_simulated_arm_switches_to_the_lifting_mode() {
         rig.session.mode().get(Direction::Down),
         Some(Action::MoveDown)
     );
-    assert!(rig.logs.iter().any(|r| matches!(
+    assert!(rig.io.logs.iter().any(|r| matches!(
         r,
         LogRecord::ModeChange {
             initiator: Initiator::Heuristic,

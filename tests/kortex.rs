@@ -452,7 +452,7 @@ fn recovers_after(cut: impl FnOnce(&FakeKortex)) -> String {
         paced(&mut rig, push, ms(20));
     }
     assert_eq!(fake.state().sessions(), vec![1, 2], "reconnected");
-    let notice = rig.logs.iter().find_map(|l| match l {
+    let notice = rig.io.logs.iter().find_map(|l| match l {
         LogRecord::Notice { message, .. } if message.starts_with("Arm link lost") => {
             Some(message.clone())
         }
@@ -788,7 +788,8 @@ fn odd_frames_mid_trial_are_skipped_and_the_trial_goes_on() {
         fake.state().events
     );
     assert!(
-        !rig.logs
+        !rig.io
+            .logs
             .iter()
             .any(|l| matches!(l, LogRecord::Notice { message, .. } if message.contains("link"))),
     );
@@ -865,6 +866,7 @@ fn a_trial_on_the_arm_starts_from_its_measured_pose_and_warns_when_it_is_far() {
         assert!((got - want).abs() < 1e-3, "{:?}", at_start.to_kinova());
     }
     let notices: Vec<&str> = rig
+        .io
         .logs
         .iter()
         .filter_map(|l| match l {

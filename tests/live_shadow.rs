@@ -175,23 +175,25 @@ fn shadow_methods_count_their_own_corrections_and_leave_the_live_trial_as_it_was
     let shadowed = lockstep_trial(&[Method::NumState, Method::TopAction]);
     // The live method's trial, record for record, with or without shadows beside it.
     let live: Vec<&LogRecord> = shadowed
+        .io
         .logs
         .iter()
         .filter(|r| !is_shadow_record(r))
         .collect();
-    assert_eq!(live, alone.logs.iter().collect::<Vec<_>>());
-    assert!(!alone.logs.iter().any(is_shadow_record));
+    assert_eq!(live, alone.io.logs.iter().collect::<Vec<_>>());
+    assert!(!alone.io.logs.iter().any(is_shadow_record));
     assert_eq!(
-        shadowed.prompts, alone.prompts,
+        shadowed.io.prompts, alone.io.prompts,
         "the live method's requests"
     );
-    assert_eq!(shadowed.saved, alone.saved);
+    assert_eq!(shadowed.io.saved, alone.io.saved);
     assert_eq!(shadowed.session.switches(), 0);
     assert_eq!(shadowed.session.mode(), Mode::TRANSLATE);
 
     // Each shadow method starts, then predicts at every prediction point: the task start and
     // the pause after each movement.
     let starts: Vec<Method> = shadowed
+        .io
         .logs
         .iter()
         .filter_map(|r| match r {
@@ -203,7 +205,7 @@ fn shadow_methods_count_their_own_corrections_and_leave_the_live_trial_as_it_was
         })
         .collect();
     assert_eq!(starts, vec![Method::NumState, Method::TopAction]);
-    let num = predictions(&shadowed.logs, Method::NumState);
+    let num = predictions(&shadowed.io.logs, Method::NumState);
     assert_eq!(num.len(), 4, "{num:?}");
     for (mode, latency, error) in &num {
         assert_eq!(
@@ -215,10 +217,10 @@ fn shadow_methods_count_their_own_corrections_and_leave_the_live_trial_as_it_was
     // pause put Pitch up back); left was the same in both. Top-Action agreed throughout.
     let up = (vec![Direction::Up], vec![Action::MoveForward]);
     assert_eq!(
-        corrections(&shadowed.logs, Method::NumState),
+        corrections(&shadowed.io.logs, Method::NumState),
         vec![(up.0.clone(), up.1.clone(), 1), (up.0, up.1, 2)]
     );
-    assert_eq!(corrections(&shadowed.logs, Method::TopAction), vec![]);
+    assert_eq!(corrections(&shadowed.io.logs, Method::TopAction), vec![]);
     let counts: Vec<(Method, u32)> = shadowed
         .session
         .shadows()
@@ -227,11 +229,11 @@ fn shadow_methods_count_their_own_corrections_and_leave_the_live_trial_as_it_was
     assert_eq!(counts, vec![(Method::NumState, 2), (Method::TopAction, 0)]);
     // Num-State learned from both, and its rule writer's answer became its rules; it was saved
     // as its own, never as the live method's.
-    let (method, learning) = shadowed.saved_shadow.last().unwrap();
+    let (method, learning) = shadowed.io.saved_shadow.last().unwrap();
     assert_eq!(*method, Method::NumState);
     assert_eq!(learning.examples.len(), 2);
     assert_eq!(learning.rules, vec![RULE[3..].to_string()]);
-    assert!(shadowed.saved.is_empty());
+    assert!(shadowed.io.saved.is_empty());
 }
 
 /// `records` as a session log's text, after its first line.
@@ -253,7 +255,7 @@ fn log_text(records: &[LogRecord]) -> String {
 #[test]
 fn a_live_shadow_log_counts_from_its_records_and_replays_offline_to_the_same_counts() {
     let rig = lockstep_trial(&[Method::NumState, Method::TopAction]);
-    let text = log_text(&rig.logs);
+    let text = log_text(&rig.io.logs);
     let setup = MethodSetup::default();
     let methods = [Method::NumState, Method::TopAction, Method::Manual];
     let count = |offline_only: bool| {
@@ -517,7 +519,7 @@ async fn lams_shadow_reads_live_records_without_any_request_reaching_the_server(
     let home = tempfile::tempdir().unwrap();
     let rig = lockstep_trial(&[Method::NumState]);
     let file = home.path().join("lams-trial1.jsonl");
-    std::fs::write(&file, log_text(&rig.logs)).unwrap();
+    std::fs::write(&file, log_text(&rig.io.logs)).unwrap();
     let args = |methods: &str, more: &[&str]| {
         let mut v: Vec<String> = [file.to_str().unwrap(), "--methods", methods]
             .into_iter()

@@ -360,6 +360,7 @@ fn a_correction_goes_through_the_real_rule_writer_into_the_next_prompt() {
     rig.hold(PAD, Stick::NEUTRAL, ms(60_000));
     assert_eq!(rig.session.switches(), 1);
     let replies: Vec<&String> = rig
+        .io
         .logs
         .iter()
         .filter_map(|r| match r {
@@ -377,6 +378,7 @@ fn a_correction_goes_through_the_real_rule_writer_into_the_next_prompt() {
     assert!(!rules.is_empty(), "no rule in the reply {:?}", replies[0]);
     assert!(rules.len() <= 12, "{rules:?}");
     let rules_request = rig
+        .io
         .logs
         .iter()
         .position(|r| {
@@ -390,6 +392,7 @@ fn a_correction_goes_through_the_real_rule_writer_into_the_next_prompt() {
         })
         .expect("a rule-writer request in the log");
     let (_, writer_prompt) = rig
+        .io
         .prompts
         .iter()
         .find(|(_, p)| p.user.starts_with("Current rules:"))
@@ -412,7 +415,7 @@ fn a_correction_goes_through_the_real_rule_writer_into_the_next_prompt() {
     // Move again and pause: the next prediction carries the rules, in order.
     rig.hold(PAD, Stick::new(-1.0, 0.0), ms(600));
     rig.hold(PAD, Stick::NEUTRAL, ms(5000));
-    let asked_after = rig.logs[rules_request..]
+    let asked_after = rig.io.logs[rules_request..]
         .iter()
         .filter(|r| {
             matches!(
@@ -426,6 +429,7 @@ fn a_correction_goes_through_the_real_rule_writer_into_the_next_prompt() {
         .count();
     assert!(asked_after >= 1, "a prediction after the rules came");
     let (_, last) = rig
+        .io
         .prompts
         .iter()
         .rev()

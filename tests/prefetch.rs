@@ -80,11 +80,11 @@ fn move_and_release(rig: &mut Lockstep) -> Duration {
 }
 
 fn stop_time(rig: &Lockstep) -> Duration {
-    common::last_neutral_stop(&rig.logs)
+    common::last_neutral_stop(&rig.io.logs)
 }
 
 fn up_switched_at(rig: &Lockstep) -> Option<Duration> {
-    rig.logs.iter().find_map(|r| match r {
+    rig.io.logs.iter().find_map(|r| match r {
         LogRecord::ModeChange {
             at_ms,
             directions,
@@ -96,7 +96,8 @@ fn up_switched_at(rig: &Lockstep) -> Option<Duration> {
 }
 
 fn mode_requests(rig: &Lockstep) -> Vec<Duration> {
-    rig.logs
+    rig.io
+        .logs
         .iter()
         .filter_map(|r| match r {
             LogRecord::LlmRequest {
@@ -214,7 +215,7 @@ fn an_identical_prompt_is_served_from_the_cache() {
     rig.hold(PAD, Stick::new(0.2, 0.0), ms(60));
     rig.hold(PAD, Stick::NEUTRAL, ms(2000));
     if mode_requests(&rig).len() != before {
-        let p: Vec<_> = rig.prompts.iter().map(|(_, p)| p.user.clone()).collect();
+        let p: Vec<_> = rig.io.prompts.iter().map(|(_, p)| p.user.clone()).collect();
         panic!("asked again: {p:#?}");
     }
     // The cached answer (the start mode) stands.
@@ -234,12 +235,12 @@ fn rules_edited_by_the_experimenter_are_in_the_next_prompt_and_saved() {
         vec!["Pitch up before grasping the bottle.".to_string()]
     );
     assert_eq!(
-        rig.saved.last().unwrap().rules,
+        rig.io.saved.last().unwrap().rules,
         vec!["Pitch up before grasping the bottle.".to_string()]
     );
     move_and_release(&mut rig);
     rig.hold(PAD, Stick::NEUTRAL, ms(1000));
-    let (_, last) = rig.prompts.last().unwrap();
+    let (_, last) = rig.io.prompts.last().unwrap();
     assert!(
         last.system
             .contains("1. Pitch up before grasping the bottle."),
@@ -320,7 +321,8 @@ fn close_on_the_cap(rig: &mut Lockstep) {
 }
 
 fn triggers(rig: &Lockstep) -> Vec<lams::session::Trigger> {
-    rig.logs
+    rig.io
+        .logs
         .iter()
         .filter_map(|r| match r {
             LogRecord::Trigger { trigger, .. } => Some(trigger.clone()),
@@ -373,7 +375,8 @@ fn early_switching_leaves_the_grasps_answer_as_it_was() {
     config.control.early_switch = true;
     let rig = the_second_choice_at_a_grasp_stands(&config);
     assert!(
-        !rig.logs
+        !rig.io
+            .logs
             .iter()
             .any(|r| matches!(r, LogRecord::ModeChange { early: true, .. }))
     );
@@ -389,6 +392,7 @@ fn the_second_choice_at_a_grasp_stands(config: &Config) -> Lockstep {
         Some(Action::MoveDown)
     );
     let down_changes: Vec<Initiator> = rig
+        .io
         .logs
         .iter()
         .filter_map(|r| match r {

@@ -517,7 +517,8 @@ fn a_closed_connection_is_reported_reconnected_and_the_arm_waits_for_new_input()
         paced(&mut rig, push, ms(20));
     }
     assert!(
-        rig.logs
+        rig.io
+            .logs
             .iter()
             .any(|l| matches!(l, LogRecord::Notice { message, .. }
             if message.starts_with("Arm link lost"))),

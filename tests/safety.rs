@@ -361,7 +361,8 @@ fn a_whole_session_runs_through_the_layer() {
     rig.hold(InputSource::Gamepad, Stick::NEUTRAL, ms(200));
     let p = rig.session.arm_state().unwrap().pose.position_cm();
     assert!(
-        rig.logs
+        rig.io
+            .logs
             .iter()
             .all(|l| !format!("{l:?}").contains("refused"))
     );

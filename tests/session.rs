@@ -135,7 +135,8 @@ fn x_does_nothing_in_manual() {
 }
 
 fn stop_times(rig: &Lockstep) -> Vec<Time> {
-    rig.commands
+    rig.io
+        .commands
         .iter()
         .filter(|(_, c)| *c == ArmCommand::Stop)
         .map(|(t, _)| *t)
@@ -161,12 +162,13 @@ fn the_watchdog_stops_the_arm_100_ms_after_the_last_command() {
     );
     // The zero twist comes first, in the same instant.
     let i = rig
+        .io
         .commands
         .iter()
         .rposition(|(_, c)| *c == ArmCommand::Stop)
         .unwrap();
     assert_eq!(
-        rig.commands[i - 1],
+        rig.io.commands[i - 1],
         (stop, ArmCommand::Move(lams::core::Twist::ZERO))
     );
     assert_eq!(rig.session.motion(), MotionState::Watchdog);
@@ -272,7 +274,7 @@ fn a_refused_motion_in_virtual_time_stops_the_arm_as_the_engine_does() {
         "{received:?}"
     );
     assert!(!rig.session.is_moving());
-    assert!(rig.logs.iter().any(|r| matches!(
+    assert!(rig.io.logs.iter().any(|r| matches!(
         r,
         LogRecord::Stop {
             reason: StopReason::Refused,
@@ -281,7 +283,8 @@ fn a_refused_motion_in_virtual_time_stops_the_arm_as_the_engine_does() {
     )));
     // Told once, though the stick stays pushed; the stick must come back before it moves again.
     let told = |rig: &Lockstep| {
-        rig.logs
+        rig.io
+            .logs
             .iter()
             .filter(
                 |r| matches!(r, LogRecord::Notice { message, .. } if message.contains("refused")),
@@ -301,7 +304,8 @@ fn the_emergency_stop_latches_until_released_and_the_stick_is_let_go() {
     rig.send(Event::EStop);
     assert_eq!(rig.session.motion(), MotionState::EStop);
     assert!(
-        rig.commands
+        rig.io
+            .commands
             .iter()
             .any(|(_, c)| *c == ArmCommand::EmergencyStop)
     );
@@ -323,8 +327,8 @@ fn quit_stops_the_arm() {
     let mut rig = manual();
     rig.hold(PAD, up(), ms(200));
     rig.send(Event::Quit);
-    assert!(rig.quit);
-    assert_eq!(rig.commands.last().map(|c| c.1), Some(ArmCommand::Stop));
+    assert!(rig.io.quit);
+    assert_eq!(rig.io.commands.last().map(|c| c.1), Some(ArmCommand::Stop));
 }
 
 #[test]
@@ -462,7 +466,8 @@ fn scripted_manual_driving_grasps_the_bottle_cap_in_layout_0() {
     assert_eq!(held.as_deref(), Some("bottle cap"));
     assert_eq!(rig.session.view().held.as_deref(), Some("bottle cap"));
     assert!(
-        rig.logs
+        rig.io
+            .logs
             .iter()
             .any(|r| matches!(r, LogRecord::Grasp { object, .. } if object == "bottle cap"))
     );
@@ -486,7 +491,8 @@ fn the_experimenter_marks_a_missed_grasp_and_release_resets_the_layout_and_ends_
     let held = rig.session.scene().held().map(|o| o.name.clone());
     assert!(held.is_some());
     assert!(
-        rig.logs
+        rig.io
+            .logs
             .iter()
             .any(|r| matches!(r, LogRecord::Grasp { .. }))
     );
@@ -515,7 +521,7 @@ fn the_experimenter_marks_a_missed_grasp_and_release_resets_the_layout_and_ends_
     }
     rig.send(Event::Experimenter(Command::EndTrial));
     assert!(rig.session.ended());
-    assert!(rig.logs.iter().any(|r| matches!(
+    assert!(rig.io.logs.iter().any(|r| matches!(
         r,
         LogRecord::TrialEnd {
             reason: lams::session::EndReason::Experimenter,
@@ -590,12 +596,13 @@ fn the_trial_starts_with_the_arms_first_reading_and_says_when_it_is_far_from_the
     let mut rig = Lockstep::new(session, Box::new(arm), config.control.rate_hz);
     rig.send(Event::Start);
     let started = |rig: &Lockstep| {
-        rig.logs
+        rig.io
+            .logs
             .iter()
             .any(|l| matches!(l, LogRecord::TrialStart { .. }))
     };
     assert!(!started(&rig), "no trial before the arm's first reading");
-    assert!(rig.prompts.is_empty(), "and no prompt");
+    assert!(rig.io.prompts.is_empty(), "and no prompt");
     assert!(
         rig.session
             .view()
@@ -604,11 +611,11 @@ fn the_trial_starts_with_the_arms_first_reading_and_says_when_it_is_far_from_the
             .is_some_and(|m| m.text.starts_with("Waiting for the arm"))
     );
     rig.advance(ms(60));
-    assert!(!started(&rig) && rig.prompts.is_empty());
+    assert!(!started(&rig) && rig.io.prompts.is_empty());
     // The sixth poll brings the pose: the trial starts with it, and asks about it.
     rig.advance(ms(100));
     assert!(started(&rig));
-    let first_state = rig.logs.iter().find_map(|l| match l {
+    let first_state = rig.io.logs.iter().find_map(|l| match l {
         LogRecord::State { pose, .. } => Some(*pose),
         _ => None,
     });
@@ -616,7 +623,7 @@ fn the_trial_starts_with_the_arms_first_reading_and_says_when_it_is_far_from_the
     for (got, want) in pose.iter().zip(away) {
         assert!((got - want).abs() < 1e-6, "{pose:?} is the measured pose");
     }
-    let (_, prompt) = rig.prompts.first().expect("asked at task start");
+    let (_, prompt) = rig.io.prompts.first().expect("asked at task start");
     // The prompt rounds positions to 5 cm: (57.6, 0.1, 43.4) is (60, 0, 45).
     assert!(
         prompt.user.contains("(60, 0, 45) cm") && prompt.user.contains("(90, 0, 90) degrees"),
@@ -627,7 +634,7 @@ fn the_trial_starts_with_the_arms_first_reading_and_says_when_it_is_far_from_the
     assert_eq!(task_start, "(30, 10, 30) cm");
     assert!(!prompt.user.contains(&task_start), "{}", prompt.user);
     // The experimenter is told the arm is far from the task's start pose.
-    let far = rig.logs.iter().find_map(|l| match l {
+    let far = rig.io.logs.iter().find_map(|l| match l {
         LogRecord::Notice { message, .. } if message.starts_with("The arm is ") => {
             Some(message.clone())
         }
@@ -639,6 +646,7 @@ fn the_trial_starts_with_the_arms_first_reading_and_says_when_it_is_far_from_the
     // Started once: further readings do not start it again.
     rig.advance(ms(200));
     let starts = rig
+        .io
         .logs
         .iter()
         .filter(|l| matches!(l, LogRecord::TrialStart { .. }))
@@ -649,7 +657,7 @@ fn the_trial_starts_with_the_arms_first_reading_and_says_when_it_is_far_from_the
 #[test]
 fn an_arm_at_the_tasks_start_pose_gets_no_warning() {
     let rig = rig(methods::method(Method::Manual, &Default::default()).unwrap());
-    assert!(!rig.logs.iter().any(|l| matches!(l,
+    assert!(!rig.io.logs.iter().any(|l| matches!(l,
         LogRecord::Notice { message, .. } if message.starts_with("The arm is ")
             || message.starts_with("Waiting for the arm"))));
 }

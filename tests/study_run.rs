@@ -111,8 +111,8 @@ fn walk(
                     Act::Crash => {
                         // Half the records reach the disk, then the process dies: nothing
                         // learned is saved past that point either.
-                        let half = done.rig.logs.len() / 2;
-                        for r in &done.rig.logs[..half] {
+                        let half = done.rig.io.logs.len() / 2;
+                        for r in &done.rig.io.logs[..half] {
                             log.record(r).unwrap();
                         }
                         drop(log);

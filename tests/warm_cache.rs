@@ -131,12 +131,13 @@ fn all_warms(calls: &Arc<Mutex<Vec<Call>>>) -> Vec<Prompt> {
 fn drive_left(rig: &mut Lockstep) -> Duration {
     rig.hold(PAD, Stick::new(-1.0, 0.0), ms(500));
     rig.hold(PAD, Stick::NEUTRAL, ms(20));
-    common::last_neutral_stop(&rig.logs)
+    common::last_neutral_stop(&rig.io.logs)
 }
 
 /// The mode answers logged after `after`: when each came and how long it took.
 fn mode_answers(rig: &Lockstep, after: Duration) -> Vec<(Duration, Duration)> {
-    rig.logs
+    rig.io
+        .logs
         .iter()
         .filter_map(|r| match r {
             LogRecord::LlmAnswer {
@@ -152,7 +153,8 @@ fn mode_answers(rig: &Lockstep, after: Duration) -> Vec<(Duration, Duration)> {
 
 /// When the rules' answer came.
 fn rules_answered(rig: &Lockstep) -> Vec<Duration> {
-    rig.logs
+    rig.io
+        .logs
         .iter()
         .filter_map(|r| match r {
             LogRecord::LlmAnswer {

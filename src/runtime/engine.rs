@@ -1,20 +1,23 @@
 //! The part of the runtime that needs no terminal: the session, the arm, the LLM calls in
 //! flight and the saver, with the effects performed. The terminal loop drives it; tests drive
-//! it headless with real time and a real (mock) LLM server. Shadow methods (`--shadow`) have
-//! calls and savers of their own: their calls are sent after the live method's and run beside
-//! them, at most one mode and one rule request per method at a time.
+//! it headless with real time and a real (mock) LLM server. The effects are performed by the
+//! session's one interpreter (`session::perform`) on this engine's ports. Shadow methods
+//! (`--shadow`) have lanes and savers of their own: their calls are sent after the live
+//! method's and run beside them, at most one mode and one rule request per method at a time.
 
-use crate::arm::{ArmBackend, StopOnDrop};
+use crate::arm::{ArmBackend, ArmCommand, ArmError, StopOnDrop};
 use crate::core::learning::Learning;
 use crate::core::prompt::Prompt;
-use crate::core::selection::Prediction;
 use crate::core::task::{Task, TaskError};
 use crate::core::{Speeds, StickResponse};
 use crate::llm::predict::{predict, warm, write_rules};
 use crate::llm::{LlmClient, NoLlm};
-use crate::session::LogRecord;
 use crate::session::methods::{Method, MethodError, MethodSetup};
-use crate::session::{Control, Effect, Event, LlmFailure, RequestId, Session, Setup};
+use crate::session::perform::{self, Ports};
+use crate::session::record::RequestKind;
+use crate::session::{
+    Answer, Control, Event, Lane, LlmFailure, LogRecord, RequestId, Session, Setup,
+};
 use crate::store::learning;
 use crate::store::session_log::SessionLog;
 use std::collections::HashMap;
@@ -58,103 +61,60 @@ pub enum EngineError {
     Task(#[from] TaskError),
 }
 
-/// Whose LLM calls a link makes: the live method's, or the shadow methods' (ids of their own).
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Lane {
-    Live,
-    Shadow,
-}
-
-impl Lane {
-    /// The event answering a mode request on this lane.
-    fn predicted(self, id: RequestId, result: Result<Prediction, LlmFailure>) -> Event {
-        match self {
-            Lane::Live => Event::Predicted { id, result },
-            Lane::Shadow => Event::ShadowPredicted { id, result },
-        }
-    }
-
-    /// The event answering a rule request on this lane.
-    fn rules_written(self, id: RequestId, result: Result<String, LlmFailure>) -> Event {
-        match self {
-            Lane::Live => Event::RulesWritten { id, result },
-            Lane::Shadow => Event::ShadowRulesWritten { id, result },
-        }
-    }
-}
-
-/// The LLM calls in flight: each runs as its own task and answers through the channel, so the
-/// control loop never waits on one.
+/// The LLM calls in flight, of every lane: each runs as its own task and answers through the
+/// channel, so the control loop never waits on one.
 pub(crate) struct LlmLink {
     client: std::result::Result<LlmClient, NoLlm>,
-    calls: HashMap<RequestId, tokio::task::AbortHandle>,
+    calls: HashMap<(Lane, RequestId), tokio::task::AbortHandle>,
     /// The cache-warming call in flight: a newer prefix replaces it.
     warming: Option<tokio::task::AbortHandle>,
     answers: UnboundedSender<Event>,
-    lane: Lane,
 }
 
 impl LlmLink {
     fn new(
         client: std::result::Result<LlmClient, NoLlm>,
         answers: UnboundedSender<Event>,
-        lane: Lane,
     ) -> LlmLink {
         LlmLink {
             client,
             calls: HashMap::new(),
             warming: None,
             answers,
-            lane,
         }
     }
 
-    fn start(
-        &mut self,
-        id: RequestId,
-        call: impl std::future::Future<Output = Event> + Send + 'static,
-    ) {
+    /// Starts the call of `kind` for `prompt`; its answer comes back on the channel. Without a
+    /// client it fails at once, saying why there is none.
+    fn ask(&mut self, lane: Lane, id: RequestId, kind: RequestKind, prompt: Prompt) {
+        let client = match self.client.clone() {
+            Ok(client) => client,
+            Err(why) => {
+                let answer = Answer::failed(kind, LlmFailure::no_llm(why.to_string()));
+                let _ = self.answers.send(Event::Answered { lane, id, answer });
+                return;
+            }
+        };
         let answers = self.answers.clone();
-        let shadow = self.lane == Lane::Shadow;
         let handle = tokio::spawn(async move {
-            if shadow {
+            if lane.is_shadow() {
                 // The live request of the same moment was spawned first: let it go first.
                 tokio::task::yield_now().await;
             }
-            let _ = answers.send(call.await);
+            let answer = match kind {
+                RequestKind::Mode => {
+                    Answer::Mode(predict(&client, &prompt).await.map_err(LlmFailure::from))
+                }
+                RequestKind::Rules => Answer::Rules(
+                    write_rules(&client, &prompt)
+                        .await
+                        .map_err(LlmFailure::from),
+                ),
+            };
+            let _ = answers.send(Event::Answered { lane, id, answer });
         });
         self.calls.retain(|_, h| !h.is_finished());
-        self.calls.insert(id, handle.abort_handle());
-    }
-
-    fn predict(&mut self, id: RequestId, prompt: Prompt) {
-        let lane = self.lane;
-        match self.client.clone() {
-            Ok(client) => self.start(id, async move {
-                let result = predict(&client, &prompt).await.map_err(LlmFailure::from);
-                lane.predicted(id, result)
-            }),
-            Err(why) => {
-                let result = Err(LlmFailure::no_llm(why.to_string()));
-                let _ = self.answers.send(lane.predicted(id, result));
-            }
-        }
-    }
-
-    fn write_rules(&mut self, id: RequestId, prompt: Prompt) {
-        let lane = self.lane;
-        match self.client.clone() {
-            Ok(client) => self.start(id, async move {
-                let result = write_rules(&client, &prompt)
-                    .await
-                    .map_err(LlmFailure::from);
-                lane.rules_written(id, result)
-            }),
-            Err(why) => {
-                let result = Err(LlmFailure::no_llm(why.to_string()));
-                let _ = self.answers.send(lane.rules_written(id, result));
-            }
-        }
+        self.calls.insert((lane, id), handle.abort_handle());
     }
 
     /// Sends the prompt prefix for the server to cache, if the client is set to; nothing
@@ -188,8 +148,8 @@ impl LlmLink {
         self.warming = Some(handle.abort_handle());
     }
 
-    fn cancel(&mut self, id: RequestId) {
-        if let Some(h) = self.calls.remove(&id) {
+    fn cancel(&mut self, lane: Lane, id: RequestId) {
+        if let Some(h) = self.calls.remove(&(lane, id)) {
             h.abort();
         }
     }
@@ -228,11 +188,17 @@ fn spawn_saver(path: PathBuf, task: String) -> std::sync::mpsc::Sender<Learning>
 /// asks for. LLM answers arrive on the receiver `Engine::new` returns; feed them back in.
 pub struct Engine {
     pub session: Session,
+    /// What the session's effects are performed on.
+    pub io: LivePorts,
+}
+
+/// The live engine's ports: the arm, the LLM calls of every lane, the savers (one file per
+/// method), the session log, and the screen's state.
+pub struct LivePorts {
     pub arm: StopOnDrop,
     llm: LlmLink,
     saver: Option<std::sync::mpsc::Sender<Learning>>,
-    /// The shadow methods' calls, and their savers (each its own file).
-    shadow_llm: LlmLink,
+    /// The shadow methods' savers (each its own file).
     shadow_savers: HashMap<Method, std::sync::mpsc::Sender<Learning>>,
     session_log: Option<SessionLog>,
     /// Something visible changed since the last draw.
@@ -271,97 +237,95 @@ impl Engine {
         }
         let session = Session::new(setup, switcher)?.with_shadows(shadows);
         let (answers, answers_rx) = tokio::sync::mpsc::unbounded_channel();
-        let mut core = Engine {
+        let mut engine = Engine {
             session,
-            arm: StopOnDrop(o.arm),
-            shadow_llm: LlmLink::new(o.llm.clone(), answers.clone(), Lane::Shadow),
-            llm: LlmLink::new(o.llm, answers, Lane::Live),
-            saver: o.learning_path.map(|p| spawn_saver(p, task_name)),
-            shadow_savers,
-            session_log: o.session_log,
-            dirty: true,
-            quit: false,
+            io: LivePorts {
+                arm: StopOnDrop(o.arm),
+                llm: LlmLink::new(o.llm, answers),
+                saver: o.learning_path.map(|p| spawn_saver(p, task_name)),
+                shadow_savers,
+                session_log: o.session_log,
+                dirty: true,
+                quit: false,
+            },
         };
         // The arm's first reading, at time 0, before anything else: a trial starts from the
         // pose it measures. An arm with nothing to report yet is left to the control loop's
         // polls (and Start waits for its first reading).
-        if let Ok(state) = core.arm.poll(crate::core::Time::ZERO) {
-            core.feed(Event::Arm(state));
+        if let Ok(state) = engine.io.arm.poll(crate::core::Time::ZERO) {
+            engine.feed(Event::Arm(state));
         }
-        Ok((core, answers_rx))
-    }
-
-    /// Writes to the session log; a failing log is reported once and then given up, never
-    /// allowed to stop the arm's control.
-    fn write_log(&mut self, write: impl FnOnce(&mut SessionLog) -> std::io::Result<()>) {
-        if let Some(log) = self.session_log.as_mut()
-            && let Err(e) = write(log)
-        {
-            let path = log.path().display().to_string();
-            tracing::error!("session log {path}: {e}; no longer written");
-            self.session_log = None;
-            self.feed(Event::Notice(format!(
-                "The session log {path} cannot be written: {e}"
-            )));
-        }
+        Ok((engine, answers_rx))
     }
 
     /// Polls the arm and passes its state (or its loss) to the session.
     pub fn poll_arm(&mut self, now: crate::core::Time) {
-        match self.arm.poll(now) {
+        match self.io.arm.poll(now) {
             Ok(state) => self.feed(Event::Arm(state)),
             Err(e) => self.feed(Event::from(e)),
         }
     }
 
     pub fn feed(&mut self, event: Event) {
-        let effects = self.session.handle(event);
-        self.perform(effects, true);
+        perform::feed(&mut self.session, &mut self.io, event);
     }
+}
 
-    fn perform(&mut self, effects: Vec<Effect>, report_failures: bool) {
-        for effect in effects {
-            match effect {
-                Effect::Arm(command) => {
-                    if let Err(e) = self.arm.send(&command) {
-                        tracing::warn!("arm command {command:?} failed: {e}");
-                        if report_failures {
-                            let follow = self.session.handle(Event::from(e));
-                            self.perform(follow, false);
-                        }
-                    }
-                }
-                Effect::Log(record) => {
-                    if !matches!(record, LogRecord::Stick { .. })
-                        && let Ok(line) = serde_json::to_string(&record)
-                    {
-                        tracing::info!(target: "lams::record", "{line}");
-                    }
-                    self.write_log(|log| log.record(&record));
-                }
-                Effect::Predict { id, prompt } => {
-                    let at = self.session.now().as_millis() as u64;
-                    self.write_log(|log| log.prompt(at, &prompt));
-                    self.llm.predict(id, prompt)
-                }
-                Effect::WriteRules { id, prompt } => {
-                    let at = self.session.now().as_millis() as u64;
-                    self.write_log(|log| log.prompt(at, &prompt));
-                    self.llm.write_rules(id, prompt)
-                }
-                Effect::Cancel(id) => self.llm.cancel(id),
-                Effect::Warm(prefix) => self.llm.warm(prefix),
-                Effect::ShadowPredict { id, prompt } => self.shadow_llm.predict(id, prompt),
-                Effect::ShadowWriteRules { id, prompt } => self.shadow_llm.write_rules(id, prompt),
-                Effect::ShadowCancel(id) => self.shadow_llm.cancel(id),
-                Effect::SaveLearning(learning) => save(self.saver.as_ref(), learning),
-                Effect::SaveShadowLearning { method, learning } => {
-                    save(self.shadow_savers.get(&method), learning)
-                }
-                Effect::Redraw => self.dirty = true,
-                Effect::Quit => self.quit = true,
-            }
+impl LivePorts {
+    /// Writes to the session log; a failing log is reported once and then given up, never
+    /// allowed to stop the arm's control.
+    fn write_log(
+        &mut self,
+        write: impl FnOnce(&mut SessionLog) -> std::io::Result<()>,
+    ) -> Result<(), String> {
+        if let Some(log) = self.session_log.as_mut()
+            && let Err(e) = write(log)
+        {
+            let path = log.path().display().to_string();
+            tracing::error!("session log {path}: {e}; no longer written");
+            self.session_log = None;
+            return Err(format!("The session log {path} cannot be written: {e}"));
         }
+        Ok(())
+    }
+}
+
+impl Ports for LivePorts {
+    fn arm(&mut self, command: ArmCommand) -> Result<(), ArmError> {
+        self.arm.send(&command)
+    }
+    fn ask(&mut self, lane: Lane, id: RequestId, kind: RequestKind, prompt: Prompt) {
+        self.llm.ask(lane, id, kind, prompt);
+    }
+    fn cancel(&mut self, lane: Lane, id: RequestId) {
+        self.llm.cancel(lane, id);
+    }
+    fn warm(&mut self, prompt: Prompt) {
+        self.llm.warm(prompt);
+    }
+    fn save(&mut self, owner: Lane, learning: Learning) {
+        let saver = match owner {
+            Lane::Live => self.saver.as_ref(),
+            Lane::Shadow(method) => self.shadow_savers.get(&method),
+        };
+        save(saver, learning);
+    }
+    fn record(&mut self, record: LogRecord) -> Result<(), String> {
+        if !matches!(record, LogRecord::Stick { .. })
+            && let Ok(line) = serde_json::to_string(&record)
+        {
+            tracing::info!(target: "lams::record", "{line}");
+        }
+        self.write_log(|log| log.record(&record))
+    }
+    fn prompt(&mut self, at_ms: u64, _id: RequestId, prompt: &Prompt) -> Result<(), String> {
+        self.write_log(|log| log.prompt(at_ms, prompt))
+    }
+    fn redraw(&mut self) {
+        self.dirty = true;
+    }
+    fn quit(&mut self) {
+        self.quit = true;
     }
 }
 

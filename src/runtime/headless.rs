@@ -69,7 +69,7 @@ pub async fn run_with_screens(
     let mut last_tick: Option<Instant> = None;
     let mut last_frame: Option<Instant> = None;
     engine.feed(Event::Tick(t0.elapsed()));
-    while t0.elapsed() < duration && !engine.quit {
+    while t0.elapsed() < duration && !engine.io.quit {
         tokio::select! {
             _ = tick.tick() => {
                 let now = t0.elapsed();
@@ -84,11 +84,11 @@ pub async fn run_with_screens(
                 last_tick = Some(Instant::now());
                 report.ticks += 1;
                 if screens.server.is_some()
-                    && engine.dirty
+                    && engine.io.dirty
                     && last_frame.is_none_or(|f| f.elapsed() >= FRAME)
                 {
                     screens.publish(&engine.session);
-                    engine.dirty = false;
+                    engine.io.dirty = false;
                     last_frame = Some(Instant::now());
                 }
                 probe(now, engine, screens);

@@ -259,7 +259,7 @@ async fn run_async(
     let mut last_draw: Option<Instant> = None;
 
     let trial_over = |e: &Engine| opts.end_with_trial && e.session.ended();
-    while !(engine.quit || trial_over(&engine)) {
+    while !(engine.io.quit || trial_over(&engine)) {
         tokio::select! {
             _ = tick.tick() => {
                 let t = now();
@@ -269,9 +269,9 @@ async fn run_async(
                     engine.feed(Event::Stick(InputSource::Keyboard, stick));
                 }
                 engine.feed(Event::Tick(t));
-                if engine.dirty && last_draw.is_none_or(|d| d.elapsed() >= FRAME) {
+                if engine.io.dirty && last_draw.is_none_or(|d| d.elapsed() >= FRAME) {
                     draw(&mut terminal, &mut screens, &engine, &opts.theme)?;
-                    engine.dirty = false;
+                    engine.io.dirty = false;
                     last_draw = Some(Instant::now());
                 }
             }
@@ -283,9 +283,9 @@ async fn run_async(
                     for event in reaction.events {
                         engine.feed(event);
                     }
-                    engine.dirty |= reaction.redraw;
+                    engine.io.dirty |= reaction.redraw;
                 }
-                Some(Ok(TermEvent::Resize(..))) => engine.dirty = true,
+                Some(Ok(TermEvent::Resize(..))) => engine.io.dirty = true,
                 Some(Ok(TermEvent::FocusLost)) => screens.participant.focus_lost(),
                 Some(Ok(_)) => {}
                 Some(Err(e)) => {
@@ -306,7 +306,7 @@ async fn run_async(
     }
     // The consoles see how the trial ended.
     screens.publish(&engine.session);
-    if engine.quit {
+    if engine.io.quit {
         tracing::info!("quit");
         Ok(Ending::Quit)
     } else {
@@ -336,7 +336,7 @@ fn feed_pad(engine: &mut Engine, ev: gamepad::PadEvent) {
     match ev {
         PadEvent::Connected(name) => engine.feed(Event::InputConnected(InputSource::Gamepad, name)),
         PadEvent::Disconnected(name) => {
-            engine.arm.set_deadman(false);
+            engine.io.arm.set_deadman(false);
             engine.feed(Event::InputLost(InputSource::Gamepad, name))
         }
         PadEvent::Stick(s) => engine.feed(Event::Stick(InputSource::Gamepad, s)),
@@ -344,7 +344,7 @@ fn feed_pad(engine: &mut Engine, ev: gamepad::PadEvent) {
         PadEvent::CycleGroup => engine.feed(Event::CycleGroup),
         PadEvent::EStop => engine.feed(Event::EStop),
         PadEvent::ReleaseStop => engine.feed(Event::ReleaseStop),
-        PadEvent::Deadman(held) => engine.arm.set_deadman(held),
+        PadEvent::Deadman(held) => engine.io.arm.set_deadman(held),
         PadEvent::Unavailable(why) => tracing::warn!("no gamepad support: {why}"),
     }
 }

@@ -7,7 +7,7 @@
 use super::methods::{Decision, Trigger};
 use super::record::{LogRecord, RequestKind, StateObject};
 use super::view::NoticeKind;
-use super::{Effect, LlmFailure, RequestId, Session, ms};
+use super::{Effect, Lane, LlmFailure, RequestId, Session, ms};
 use crate::core::Time;
 use crate::core::prompt::Prompt;
 use crate::core::selection::Prediction;
@@ -185,7 +185,12 @@ impl Session {
     fn ask(&mut self, prompt: Prompt, fx: &mut Vec<Effect>) -> RequestId {
         let id = self.request(RequestKind::Mode, &prompt, fx);
         self.warmed = Some(prompt.prefix().hash());
-        fx.push(Effect::Predict { id, prompt });
+        fx.push(Effect::Ask {
+            lane: Lane::Live,
+            id,
+            kind: RequestKind::Mode,
+            prompt,
+        });
         id
     }
 
@@ -224,7 +229,10 @@ impl Session {
             if let Some(id) = p.id
                 && p.answer.is_none()
             {
-                fx.push(Effect::Cancel(id));
+                fx.push(Effect::Cancel {
+                    lane: Lane::Live,
+                    id,
+                });
             }
             self.predictor.querying_since = None;
             fx.push(Effect::Redraw);
@@ -440,7 +448,10 @@ impl Session {
                 rules: learning.rules.clone(),
                 examples: learning.examples.len(),
             }));
-            fx.push(Effect::SaveLearning(learning));
+            fx.push(Effect::Save {
+                owner: Lane::Live,
+                learning,
+            });
             self.warm_prefix(fx);
         }
     }
@@ -473,10 +484,18 @@ impl Session {
             Decision::WriteRules(prompt) => {
                 if let Some((old, _)) = self.pending_rules.take() {
                     // The new prompt holds every example, the old one's among them.
-                    fx.push(Effect::Cancel(old));
+                    fx.push(Effect::Cancel {
+                        lane: Lane::Live,
+                        id: old,
+                    });
                 }
                 let id = self.request(RequestKind::Rules, &prompt, fx);
-                fx.push(Effect::WriteRules { id, prompt });
+                fx.push(Effect::Ask {
+                    lane: Lane::Live,
+                    id,
+                    kind: RequestKind::Rules,
+                    prompt,
+                });
                 self.pending_rules = Some((id, self.now));
             }
         }

@@ -3,7 +3,7 @@
 //! the errors events carry.
 
 use super::methods::Method;
-use super::record::LogRecord;
+use super::record::{LogRecord, RequestKind};
 use crate::arm::{ArmCommand, ArmError, ArmState};
 use crate::core::learning::Learning;
 use crate::core::prompt::Prompt;
@@ -12,8 +12,43 @@ use crate::core::{Direction, Stick, Time};
 use crate::llm::LlmError;
 use serde::Serialize;
 
-/// Identifies an LLM request, so its answer finds its question (and a late one is dropped).
+/// Identifies an LLM request within its [`Lane`], so its answer finds its question (and a late
+/// one is dropped).
 pub type RequestId = u64;
+
+/// Whose LLM requests and learning an effect is about: the live method's, or a shadow
+/// method's (`lams run --shadow`), which has request ids of its own and its own file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Lane {
+    Live,
+    Shadow(Method),
+}
+
+impl Lane {
+    pub fn is_shadow(self) -> bool {
+        matches!(self, Lane::Shadow(_))
+    }
+}
+
+/// What came back for an [`Effect::Ask`]: a mode request's letter probabilities, or the rule
+/// writer's text, or what went wrong.
+// A prediction is moved a few times per request, never copied in bulk: boxing it buys nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum Answer {
+    Mode(Result<Prediction, LlmFailure>),
+    Rules(Result<String, LlmFailure>),
+}
+
+impl Answer {
+    /// The answer to a request of `kind` that failed with `failure`.
+    pub fn failed(kind: RequestKind, failure: LlmFailure) -> Answer {
+        match kind {
+            RequestKind::Mode => Answer::Mode(Err(failure)),
+            RequestKind::Rules => Answer::Rules(Err(failure)),
+        }
+    }
+}
 
 /// Where a stick reading came from. Each source is watched on its own, and their pushes add.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
@@ -59,25 +94,11 @@ pub enum Event {
     Notice(String),
     /// The experimenter's controls.
     Experimenter(Command),
-    /// The answer to `Effect::Predict`: the letter probabilities, or what went wrong.
-    Predicted {
+    /// The answer to an [`Effect::Ask`], on the lane and with the id it was asked with.
+    Answered {
+        lane: Lane,
         id: RequestId,
-        result: Result<Prediction, LlmFailure>,
-    },
-    /// The answer to `Effect::WriteRules`: the rule writer's text, or what went wrong.
-    RulesWritten {
-        id: RequestId,
-        result: Result<String, LlmFailure>,
-    },
-    /// The answer to `Effect::ShadowPredict` (a shadow method's mode request).
-    ShadowPredicted {
-        id: RequestId,
-        result: Result<Prediction, LlmFailure>,
-    },
-    /// The answer to `Effect::ShadowWriteRules`.
-    ShadowRulesWritten {
-        id: RequestId,
-        result: Result<String, LlmFailure>,
+        answer: Answer,
     },
     Quit,
 }
@@ -85,42 +106,29 @@ pub enum Event {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Effect {
     Arm(ArmCommand),
-    /// Ask the LLM for a mode; answer with `Event::Predicted` carrying the same id.
-    Predict {
+    /// Ask the LLM: for a mode or for new rules, on behalf of `lane`'s method. The answer comes
+    /// back as [`Event::Answered`] with the same lane and id. A shadow method's requests are
+    /// sent after the live method's of the same moment and must never delay or hold them up.
+    Ask {
+        lane: Lane,
         id: RequestId,
-        prompt: Prompt,
-    },
-    /// Ask the LLM to rewrite the rules; answer with `Event::RulesWritten`.
-    WriteRules {
-        id: RequestId,
+        kind: RequestKind,
         prompt: Prompt,
     },
     /// The answer to this request is no longer wanted.
-    Cancel(RequestId),
+    Cancel {
+        lane: Lane,
+        id: RequestId,
+    },
     /// Have the LLM server cache this prompt in the predictions' slot now, so that the next
     /// prediction finds most of its prompt processed: the prompt's stable part when new
     /// learning changed it, or the whole prompt of the state the arm is coming to rest in. No
     /// answer comes back; a failure costs nothing but the next prediction's time.
     Warm(Prompt),
-    /// Save what the method learned (rules and examples) for this participant and task.
-    SaveLearning(Learning),
-    /// Ask the LLM for a shadow method's mode (`lams run --shadow`); answer with
-    /// `Event::ShadowPredicted`. Shadow requests have ids of their own, and must never delay
-    /// or hold up the live method's: they are sent after them and run beside them.
-    ShadowPredict {
-        id: RequestId,
-        prompt: Prompt,
-    },
-    /// Ask the LLM to rewrite a shadow method's rules; answer with `Event::ShadowRulesWritten`.
-    ShadowWriteRules {
-        id: RequestId,
-        prompt: Prompt,
-    },
-    /// The answer to this shadow request is no longer wanted.
-    ShadowCancel(RequestId),
-    /// Save what a shadow method learned, in that method's own file (never the live method's).
-    SaveShadowLearning {
-        method: Method,
+    /// Save what `owner`'s method learned (rules and examples) for this participant and task,
+    /// each method in its own file: a shadow method's never goes to the live method's.
+    Save {
+        owner: Lane,
         learning: Learning,
     },
     Log(LogRecord),

@@ -27,14 +27,18 @@ mod asking;
 pub mod event;
 pub mod methods;
 mod motion;
+pub mod perform;
 pub mod record;
 pub mod settings;
 pub mod shadow;
 mod switching;
 pub mod view;
 
-pub use event::{Command, Effect, Event, InputSource, LlmFailure, LlmFailureKind, RequestId};
+pub use event::{
+    Answer, Command, Effect, Event, InputSource, Lane, LlmFailure, LlmFailureKind, RequestId,
+};
 pub use methods::{Context, Correction, Decision, Method, ModeSwitcher, Trigger};
+pub use perform::Ports;
 pub use record::{EndReason, LogRecord, RequestKind, StateObject, StopReason};
 pub use settings::{Control, Settings, Setup};
 pub use view::HIGHLIGHT;
@@ -231,12 +235,16 @@ impl Session {
             // From outside the session: files, the session log, the LLM's set-up, the
             // experimenter's keys.
             Event::Notice(message) => self.notice(NoticeKind::Experimenter, &message, &mut fx),
-            Event::Predicted { id, result } => self.on_predicted(id, result, &mut fx),
-            Event::RulesWritten { id, result } => self.on_rules_written(id, result, &mut fx),
-            Event::ShadowPredicted { id, result } => self.on_shadow_predicted(id, result, &mut fx),
-            Event::ShadowRulesWritten { id, result } => {
-                self.on_shadow_rules_written(id, result, &mut fx)
-            }
+            Event::Answered { lane, id, answer } => match (lane, answer) {
+                (Lane::Live, Answer::Mode(result)) => self.on_predicted(id, result, &mut fx),
+                (Lane::Live, Answer::Rules(result)) => self.on_rules_written(id, result, &mut fx),
+                (Lane::Shadow(m), Answer::Mode(result)) => {
+                    self.on_shadow_predicted(m, id, result, &mut fx)
+                }
+                (Lane::Shadow(m), Answer::Rules(result)) => {
+                    self.on_shadow_rules_written(m, id, result, &mut fx)
+                }
+            },
             Event::Experimenter(command) => self.experimenter(command, &mut fx),
             Event::Quit => {
                 self.stop_for_quit(&mut fx);

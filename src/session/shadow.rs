@@ -8,13 +8,13 @@
 //! its count, and how a correction is derived from a movement ([`used`], [`Shadow::on_movement`])
 //! — shared by the live session (`lams run --shadow`, the rest of this file) and the offline
 //! replay of logs (`sim::shadow`). Live, a shadow method asks the LLM through effects of its
-//! own (`Effect::ShadowPredict`, `Effect::ShadowWriteRules`), which come after the live
+//! own (`Effect::Ask` on a shadow [`Lane`](super::Lane)), which come after the live
 //! method's and never change what the live method does, shows or logs: shadow methods write
 //! only their own records (`shadow-start`, `shadow-prediction`, `shadow-correction`).
 
 use super::methods::{Context, Correction, Decision, Method, ModeSwitcher, RulesError, Trigger};
-use super::record::LogRecord;
-use super::{Effect, LlmFailure, RequestId, Session, ms};
+use super::record::{LogRecord, RequestKind};
+use super::{Effect, Lane, LlmFailure, RequestId, Session, ms};
 use crate::arm::ArmState;
 use crate::core::learning::Learning;
 use crate::core::prompt::Prompt;
@@ -279,7 +279,12 @@ impl Session {
                 Decision::Ask(prompt) => {
                     let id = self.next_shadow_request;
                     self.next_shadow_request += 1;
-                    fx.push(Effect::ShadowPredict { id, prompt });
+                    fx.push(Effect::Ask {
+                        lane: Lane::Shadow(s.shadow.method()),
+                        id,
+                        kind: RequestKind::Mode,
+                        prompt,
+                    });
                     s.pending = Some(Pending {
                         id: Some(id),
                         apply_at,
@@ -318,7 +323,10 @@ impl Session {
         if let Some(id) = p.id
             && p.answer.is_none()
         {
-            fx.push(Effect::ShadowCancel(id));
+            fx.push(Effect::Cancel {
+                lane: Lane::Shadow(s.shadow.method()),
+                id,
+            });
         }
         fx.push(Effect::Log(LogRecord::ShadowPrediction {
             at_ms: ms(self.now),
@@ -360,10 +368,16 @@ impl Session {
     fn shadow_call(&mut self, i: usize, call: Call, fx: &mut Vec<Effect>) {
         let id = self.next_shadow_request;
         self.next_shadow_request += 1;
+        let lane = Lane::Shadow(self.shadows[i].shadow.method());
         match call {
             Call::Mode(prompt) => {
                 self.drop_shadow_pending(i, SUPERSEDED, fx);
-                fx.push(Effect::ShadowPredict { id, prompt });
+                fx.push(Effect::Ask {
+                    lane,
+                    id,
+                    kind: RequestKind::Mode,
+                    prompt,
+                });
                 self.shadows[i].pending = Some(Pending {
                     id: Some(id),
                     apply_at: self.now,
@@ -373,24 +387,31 @@ impl Session {
             }
             Call::Rules(prompt) => {
                 if let Some(old) = self.shadows[i].rules.replace(id) {
-                    fx.push(Effect::ShadowCancel(old));
+                    fx.push(Effect::Cancel { lane, id: old });
                 }
-                fx.push(Effect::ShadowWriteRules { id, prompt });
+                fx.push(Effect::Ask {
+                    lane,
+                    id,
+                    kind: RequestKind::Rules,
+                    prompt,
+                });
             }
         }
     }
 
     pub(super) fn on_shadow_predicted(
         &mut self,
+        method: Method,
         id: RequestId,
         result: Result<Prediction, LlmFailure>,
         fx: &mut Vec<Effect>,
     ) {
         // An answer to a request since cancelled (the cancel came too late to stop it) is gone.
         let Some(i) = self.shadows.iter().position(|s| {
-            s.pending
-                .as_ref()
-                .is_some_and(|p| p.id == Some(id) && p.answer.is_none())
+            s.shadow.method() == method
+                && s.pending
+                    .as_ref()
+                    .is_some_and(|p| p.id == Some(id) && p.answer.is_none())
         }) else {
             return;
         };
@@ -455,11 +476,16 @@ impl Session {
 
     pub(super) fn on_shadow_rules_written(
         &mut self,
+        method: Method,
         id: RequestId,
         result: Result<String, LlmFailure>,
         fx: &mut Vec<Effect>,
     ) {
-        let Some(i) = self.shadows.iter().position(|s| s.rules == Some(id)) else {
+        let Some(i) = self
+            .shadows
+            .iter()
+            .position(|s| s.shadow.method() == method && s.rules == Some(id))
+        else {
             return;
         };
         let at = moment!(self);
@@ -479,8 +505,8 @@ impl Session {
     fn save_shadow_learning(&mut self, i: usize, fx: &mut Vec<Effect>) {
         let s = &mut self.shadows[i];
         if let Some(learning) = s.shadow.take_learning() {
-            fx.push(Effect::SaveShadowLearning {
-                method: s.shadow.method(),
+            fx.push(Effect::Save {
+                owner: Lane::Shadow(s.shadow.method()),
                 learning,
             });
         }

@@ -425,15 +425,15 @@ pub struct SimulatedTrial {
 impl SimulatedTrial {
     /// What the method learned by the end of the trial, if it saved anything.
     pub fn learning(&self) -> Option<&Learning> {
-        self.rig.saved.last()
+        self.rig.io.saved.last()
     }
 
     /// Writes the trial's session log (its header, prompts and records) into `log`.
     pub fn write(&self, log: &mut SessionLog) -> std::io::Result<()> {
-        for (_, prompt) in &self.rig.prompts {
+        for (_, prompt) in &self.rig.io.prompts {
             log.prompt(0, prompt)?;
         }
-        for r in &self.rig.logs {
+        for r in &self.rig.io.logs {
             log.record(r)?;
         }
         Ok(())
@@ -603,7 +603,7 @@ pub fn run(
                         pause_marks: rig.session.marks().reached,
                         pause_marks_ready: rig.session.marks().ready,
                     };
-                    outcome.waiting(&done.waits, &rig.logs);
+                    outcome.waiting(&done.waits, &rig.io.logs);
                     outcomes.push(outcome);
                     progress(outcomes.len(), total);
                 }

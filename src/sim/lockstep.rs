@@ -1,18 +1,21 @@
 //! Runs a session against an arm backend synchronously, in virtual time: the runtime's effect
 //! handling without tokio or a terminal. Tests drive whole trials with it, far faster than
-//! real time. Effects are performed as the engine (`runtime::engine`) performs them; only the
-//! LLM answers come from a `Responder`, after a delay counted on the virtual clock.
+//! real time. Effects are performed by the same interpreter as the engine's
+//! (`session::perform`), on ports of virtual time; only the LLM answers come from a
+//! `Responder`, after a delay counted on the virtual clock.
 
 use crate::arm::sim::SimArm;
-use crate::arm::{ArmBackend, ArmCommand};
+use crate::arm::{ArmBackend, ArmCommand, ArmError};
 use crate::core::learning::Learning;
 use crate::core::prompt::Prompt;
 use crate::core::selection::Prediction;
 use crate::core::task::TaskError;
 use crate::core::{Stick, Time};
 use crate::session::methods::{Method, ModeSwitcher};
+use crate::session::perform::{self, Ports};
+use crate::session::record::RequestKind;
 use crate::session::{
-    Effect, Event, InputSource, LlmFailure, LogRecord, RequestId, Session, Setup,
+    Answer, Event, InputSource, Lane, LlmFailure, LogRecord, RequestId, Session, Setup,
 };
 use crate::store::config::Config;
 use std::time::Duration;
@@ -24,7 +27,7 @@ pub trait Responder {
     fn predict(&mut self, prompt: &Prompt) -> (Duration, Result<Prediction, LlmFailure>);
     /// The rule writer's answer, and how long it takes to come.
     fn write_rules(&mut self, prompt: &Prompt) -> (Duration, Result<String, LlmFailure>);
-    /// Has the server cache a prompt prefix ([`Effect::Warm`]); returns how long the
+    /// Has the server cache a prompt prefix ([`Effect::Warm`](crate::session::Effect::Warm)); returns how long the
     /// predictions' slot is busy with it (a prediction asked meanwhile waits). Nothing by
     /// default.
     fn warm(&mut self, _prefix: &Prompt) -> Duration {
@@ -52,26 +55,85 @@ impl Responder for NoLlm {
 
 pub struct Lockstep {
     pub session: Session,
-    pub arm: Box<dyn ArmBackend>,
     now: Time,
     period: Duration,
+    /// What the session's effects are performed on.
+    pub io: VirtualPorts,
+}
+
+/// Lockstep's ports: the arm, the answers on their way in virtual time, and everything the
+/// session asked for, kept for the caller to read.
+pub struct VirtualPorts {
+    pub arm: Box<dyn ArmBackend>,
+    /// The virtual clock (the session's time of the effects being performed).
+    now: Time,
     /// Every command sent to the arm, with the time it was sent.
     pub commands: Vec<(Time, ArmCommand)>,
     pub logs: Vec<LogRecord>,
     pub quit: bool,
     responder: Box<dyn Responder>,
-    /// Answers on their way, due at their time: the live method's (false) or a shadow
-    /// method's (true; their ids are their own).
-    in_flight: Vec<(Time, bool, RequestId, Event)>,
+    /// Answers on their way, due at their time, with the lane and id they answer.
+    in_flight: Vec<(Time, Lane, RequestId, Event)>,
     /// Until when the predictions' slot is busy warming the cache ([`Responder::warm`]): a
     /// prediction asked before then starts then, as a server serving the slot in order does.
     warm_until: Time,
-    /// Every prompt sent, with its request id.
+    /// Every prompt the live method sent, with its request id.
     pub prompts: Vec<(RequestId, Prompt)>,
     /// Every learning state the session asked to save.
     pub saved: Vec<Learning>,
     /// Every learning state of a shadow method the session asked to save.
     pub saved_shadow: Vec<(Method, Learning)>,
+}
+
+impl Ports for VirtualPorts {
+    fn arm(&mut self, command: ArmCommand) -> Result<(), ArmError> {
+        self.commands.push((self.now, command));
+        self.arm.send(&command)
+    }
+    fn ask(&mut self, lane: Lane, id: RequestId, kind: RequestKind, prompt: Prompt) {
+        let (due, answer) = match kind {
+            RequestKind::Mode => {
+                let (delay, result) = self.responder.predict(&prompt);
+                // The live method's predictions share the slot a warming keeps busy.
+                let start = match lane {
+                    Lane::Live => self.now.max(self.warm_until),
+                    Lane::Shadow(_) => self.now,
+                };
+                (start + delay, Answer::Mode(result))
+            }
+            RequestKind::Rules => {
+                let (delay, result) = self.responder.write_rules(&prompt);
+                (self.now + delay, Answer::Rules(result))
+            }
+        };
+        self.in_flight
+            .push((due, lane, id, Event::Answered { lane, id, answer }));
+    }
+    fn cancel(&mut self, lane: Lane, id: RequestId) {
+        self.in_flight.retain(|(_, l, i, _)| (*l, *i) != (lane, id));
+    }
+    fn warm(&mut self, prompt: Prompt) {
+        let busy = self.responder.warm(&prompt);
+        self.warm_until = self.now.max(self.warm_until) + busy;
+    }
+    fn save(&mut self, owner: Lane, learning: Learning) {
+        match owner {
+            Lane::Live => self.saved.push(learning),
+            Lane::Shadow(method) => self.saved_shadow.push((method, learning)),
+        }
+    }
+    fn record(&mut self, record: LogRecord) -> Result<(), String> {
+        self.logs.push(record);
+        Ok(())
+    }
+    fn prompt(&mut self, _at_ms: u64, id: RequestId, prompt: &Prompt) -> Result<(), String> {
+        self.prompts.push((id, prompt.clone()));
+        Ok(())
+    }
+    fn redraw(&mut self) {}
+    fn quit(&mut self) {
+        self.quit = true;
+    }
 }
 
 impl Lockstep {
@@ -84,22 +146,25 @@ impl Lockstep {
         };
         let mut rig = Lockstep {
             session,
-            arm,
             now: Duration::ZERO,
             period: Duration::from_secs_f64(1.0 / rate),
-            commands: Vec::new(),
-            logs: Vec::new(),
-            quit: false,
-            responder: Box::new(NoLlm),
-            in_flight: Vec::new(),
-            warm_until: Duration::ZERO,
-            prompts: Vec::new(),
-            saved: Vec::new(),
-            saved_shadow: Vec::new(),
+            io: VirtualPorts {
+                arm,
+                now: Duration::ZERO,
+                commands: Vec::new(),
+                logs: Vec::new(),
+                quit: false,
+                responder: Box::new(NoLlm),
+                in_flight: Vec::new(),
+                warm_until: Duration::ZERO,
+                prompts: Vec::new(),
+                saved: Vec::new(),
+                saved_shadow: Vec::new(),
+            },
         };
         // The arm's first reading, at time 0, before anything else: a trial starts from the
         // pose it measures (as the engine's first poll does).
-        match rig.arm.poll(rig.now) {
+        match rig.io.arm.poll(rig.now) {
             Ok(state) => rig.send(Event::Arm(state)),
             Err(e) => rig.send(Event::from(e)),
         }
@@ -124,7 +189,7 @@ impl Lockstep {
 
     /// Answers LLM requests with `responder`; without one they fail at once.
     pub fn with_responder(mut self, responder: Box<dyn Responder>) -> Lockstep {
-        self.responder = responder;
+        self.io.responder = responder;
         self
     }
 
@@ -134,69 +199,14 @@ impl Lockstep {
 
     /// Feeds one event and performs its effects.
     pub fn send(&mut self, event: Event) {
-        let effects = self.session.handle(event);
-        self.perform(effects, true);
-    }
-
-    /// Performs `effects` in order. A failed arm command goes back to the session, and the
-    /// effects of that (the zero twist and Stop after a refusal) are performed in turn, as the
-    /// engine does; their own failures are not reported again, so a refusing arm cannot loop.
-    fn perform(&mut self, effects: Vec<Effect>, report_failures: bool) {
-        for effect in effects {
-            match effect {
-                Effect::Arm(command) => {
-                    self.commands.push((self.now, command));
-                    if let Err(e) = self.arm.send(&command)
-                        && report_failures
-                    {
-                        let follow = self.session.handle(Event::from(e));
-                        self.perform(follow, false);
-                    }
-                }
-                Effect::Predict { id, prompt } => {
-                    let (delay, result) = self.responder.predict(&prompt);
-                    self.prompts.push((id, prompt));
-                    let answer = Event::Predicted { id, result };
-                    let start = self.now.max(self.warm_until);
-                    self.in_flight.push((start + delay, false, id, answer));
-                }
-                Effect::Warm(prefix) => {
-                    let busy = self.responder.warm(&prefix);
-                    self.warm_until = self.now.max(self.warm_until) + busy;
-                }
-                Effect::WriteRules { id, prompt } => {
-                    let (delay, result) = self.responder.write_rules(&prompt);
-                    self.prompts.push((id, prompt));
-                    let answer = Event::RulesWritten { id, result };
-                    self.in_flight.push((self.now + delay, false, id, answer));
-                }
-                Effect::ShadowPredict { id, prompt } => {
-                    let (delay, result) = self.responder.predict(&prompt);
-                    let answer = Event::ShadowPredicted { id, result };
-                    self.in_flight.push((self.now + delay, true, id, answer));
-                }
-                Effect::ShadowWriteRules { id, prompt } => {
-                    let (delay, result) = self.responder.write_rules(&prompt);
-                    let answer = Event::ShadowRulesWritten { id, result };
-                    self.in_flight.push((self.now + delay, true, id, answer));
-                }
-                Effect::Cancel(id) => self.in_flight.retain(|(_, s, i, _)| *s || *i != id),
-                Effect::ShadowCancel(id) => self.in_flight.retain(|(_, s, i, _)| !*s || *i != id),
-                Effect::SaveLearning(learning) => self.saved.push(learning),
-                Effect::SaveShadowLearning { method, learning } => {
-                    self.saved_shadow.push((method, learning))
-                }
-                Effect::Log(record) => self.logs.push(record),
-                Effect::Redraw => {}
-                Effect::Quit => self.quit = true,
-            }
-        }
+        self.io.now = self.now;
+        perform::feed(&mut self.session, &mut self.io, event);
     }
 
     /// One control period: the arm reports, `input` (if any) arrives, the clock ticks.
     fn period_step(&mut self, input: Option<(InputSource, Stick)>) {
         self.now += self.period;
-        match self.arm.poll(self.now) {
+        match self.io.arm.poll(self.now) {
             Ok(state) => self.send(Event::Arm(state)),
             Err(e) => self.send(Event::from(e)),
         }
@@ -236,14 +246,15 @@ impl Lockstep {
     fn deliver_due(&mut self) {
         loop {
             let due = self
+                .io
                 .in_flight
                 .iter()
                 .enumerate()
                 .filter(|(_, (t, _, _, _))| *t <= self.now)
-                .min_by_key(|(_, (t, shadow, id, _))| (*t, *shadow, *id))
+                .min_by_key(|(_, (t, lane, id, _))| (*t, lane.is_shadow(), *id))
                 .map(|(i, _)| i);
             let Some(i) = due else { break };
-            let (_, _, _, event) = self.in_flight.remove(i);
+            let (_, _, _, event) = self.io.in_flight.remove(i);
             self.send(event);
         }
     }

@@ -110,7 +110,7 @@ impl<'s> Screens<'s> {
                 engine.feed(Event::Notice(format!(
                     "Console {id} attached ({attached} attached)"
                 )));
-                engine.dirty = true;
+                engine.io.dirty = true;
             }
             Arrival::Left { reason, attached } => engine.feed(Event::Notice(format!(
                 "Console {id} left: {reason} ({attached} attached)"
