@@ -128,6 +128,9 @@ impl Ports for Counting<'_> {
         self.out.remove(&(lane, id));
         self.inner.cancel(lane, id)
     }
+    fn deadman(&mut self, held: bool) {
+        self.inner.deadman(held)
+    }
     fn warm(&mut self, prompt: Prompt) {
         self.inner.warm(prompt)
     }

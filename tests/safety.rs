@@ -409,3 +409,63 @@ fn a_config_that_would_disable_a_rule_is_refused() {
     assert_eq!(c, SafetyConfig::default());
     assert!(toml::from_str::<SafetyConfig>("watchdog = 5").is_err());
 }
+
+#[test]
+fn the_dead_man_goes_through_the_session_and_letting_it_go_stops_the_arm() {
+    use lams::core::task::Task;
+    use lams::session::{Effect, Event, InputSource, Method, Session, Setup, methods};
+    use lams::sim::lockstep::Lockstep;
+    use lams::store::config::Config;
+
+    let config = Config::default();
+    let task = Task::load("water-pouring", None).unwrap();
+    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
+    let setup = Setup {
+        trial: Some(1),
+        ..Setup::new(task, 0, &config)
+    };
+    let session = Session::new(
+        setup,
+        methods::method(Method::Manual, &Default::default()).unwrap(),
+    )
+    .unwrap();
+    let required = SafetyConfig {
+        deadman: true,
+        ..SafetyConfig::default()
+    };
+    let safe: Box<dyn ArmBackend> = Box::new(Safe::new(arm, required).unwrap());
+    let mut rig = Lockstep::new(session, safe, config.control.rate_hz);
+    rig.send(Event::Start);
+    rig.advance(ms(20));
+    let pad = InputSource::Gamepad;
+    let up = Stick::new(0.0, 1.0);
+    // Held: the stick drives the arm.
+    let fx = rig.session.handle(Event::Deadman(pad, true));
+    assert_eq!(fx, vec![Effect::Deadman(true)]);
+    rig.send(Event::Deadman(pad, true));
+    rig.hold(pad, up, ms(300));
+    assert!(rig.session.is_moving());
+    let p = rig.session.arm_state().unwrap().pose.position_cm();
+    // Let go mid-push: the safety layer hears it from the session and stops the arm there, and
+    // the session ends the motion (zero twist and Stop) and waits for the stick's neutral.
+    rig.send(Event::Deadman(pad, false));
+    rig.hold(pad, up, ms(200));
+    assert!(!rig.session.is_moving());
+    let stopped = rig.session.arm_state().unwrap().pose.position_cm();
+    assert!((stopped.x - p.x).abs() < 0.5, "{p:?} then {stopped:?}");
+    rig.hold(pad, up, ms(500));
+    assert_eq!(rig.session.arm_state().unwrap().pose.position_cm(), stopped);
+    let refused = rig
+        .io
+        .logs
+        .iter()
+        .any(|l| format!("{l:?}").contains("dead-man"));
+    assert!(refused, "the screen says why: {:?}", rig.io.logs);
+
+    // A gamepad lost with its dead-man held lets go of it.
+    rig.send(Event::Deadman(pad, true));
+    let fx = rig
+        .session
+        .handle(Event::InputLost(pad, "Xbox Controller".into()));
+    assert!(fx.contains(&Effect::Deadman(false)), "{fx:?}");
+}

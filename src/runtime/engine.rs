@@ -300,6 +300,9 @@ impl Ports for LivePorts {
     fn cancel(&mut self, lane: Lane, id: RequestId) {
         self.llm.cancel(lane, id);
     }
+    fn deadman(&mut self, held: bool) {
+        self.arm.set_deadman(held);
+    }
     fn warm(&mut self, prompt: Prompt) {
         self.llm.warm(prompt);
     }

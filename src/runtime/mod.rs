@@ -335,16 +335,13 @@ fn feed_pad(engine: &mut Engine, ev: gamepad::PadEvent) {
     use gamepad::PadEvent;
     match ev {
         PadEvent::Connected(name) => engine.feed(Event::InputConnected(InputSource::Gamepad, name)),
-        PadEvent::Disconnected(name) => {
-            engine.io.arm.set_deadman(false);
-            engine.feed(Event::InputLost(InputSource::Gamepad, name))
-        }
+        PadEvent::Disconnected(name) => engine.feed(Event::InputLost(InputSource::Gamepad, name)),
         PadEvent::Stick(s) => engine.feed(Event::Stick(InputSource::Gamepad, s)),
         PadEvent::DPad(d) => engine.feed(Event::DPad(d)),
         PadEvent::CycleGroup => engine.feed(Event::CycleGroup),
         PadEvent::EStop => engine.feed(Event::EStop),
         PadEvent::ReleaseStop => engine.feed(Event::ReleaseStop),
-        PadEvent::Deadman(held) => engine.io.arm.set_deadman(held),
+        PadEvent::Deadman(held) => engine.feed(Event::Deadman(InputSource::Gamepad, held)),
         PadEvent::Unavailable(why) => tracing::warn!("no gamepad support: {why}"),
     }
 }

@@ -6,7 +6,7 @@
 
 use super::methods::{Decision, Trigger};
 use super::record::{LogRecord, RequestKind, StateObject};
-use super::view::NoticeKind;
+use super::view::{NoticeKind, PredictorView};
 use super::{Effect, Lane, LlmFailure, RequestId, Session, ms};
 use crate::core::Time;
 use crate::core::prompt::Prompt;
@@ -30,6 +30,52 @@ pub(super) struct PendingMode {
     watch_mark: bool,
 }
 
+/// The asker: the requests to the live method's LLM and what comes of them — the mode request
+/// in flight or its answer waiting for the mark, the rule request in flight, the marks counted,
+/// the prompt prefix the server last saw, and the predictor as the screen shows it.
+#[derive(Debug)]
+pub(super) struct Asker {
+    pub(super) next_request: RequestId,
+    pub(super) pending_mode: Option<PendingMode>,
+    pub(super) marks: MarkCounts,
+    /// The rule-writing request in flight, and when it was asked.
+    pub(super) pending_rules: Option<(RequestId, Time)>,
+    pub(super) predictor: PredictorView,
+    /// The hash of the prompt prefix the server was last sent (by a prediction or
+    /// [`Effect::Warm`]): a new prefix is sent ahead of the next prediction.
+    pub(super) warmed: Option<u64>,
+    /// How many of the method's examples the log has seen.
+    pub(super) examples_logged: Option<usize>,
+    /// A grasp or release that came while moving: asked when the stick comes to rest, in place
+    /// of that rest's pause trigger.
+    pub(super) rest_trigger: Option<Trigger>,
+}
+
+impl Default for Asker {
+    fn default() -> Asker {
+        Asker {
+            next_request: 1,
+            pending_mode: None,
+            marks: MarkCounts::default(),
+            pending_rules: None,
+            predictor: PredictorView::default(),
+            warmed: None,
+            examples_logged: None,
+            rest_trigger: None,
+        }
+    }
+}
+
+impl Asker {
+    /// The next request's id.
+    pub(super) fn next_id(&mut self) -> RequestId {
+        let id = self.next_request;
+        self.next_request += 1;
+        self.predictor.calls += 1;
+        id
+    }
+}
+
 /// How far past the pause mark an answer still counts as ready at the mark.
 pub const MARK_TOLERANCE: std::time::Duration = std::time::Duration::from_millis(50);
 
@@ -49,18 +95,18 @@ impl Session {
     /// freezes the state, so the method is asked right after a short settle and its answer
     /// waits for the pause mark.
     pub(super) fn rest_triggers(&mut self, fx: &mut Vec<Effect>) {
-        if self.moving {
+        if self.gate.moving {
             return;
         }
-        if let Some(trigger) = self.rest_trigger.take() {
-            self.neutral_since = None;
+        if let Some(trigger) = self.asker.rest_trigger.take() {
+            self.gate.neutral_since = None;
             self.trigger(trigger, fx);
             return;
         }
-        if self.adjusting {
+        if self.book.adjusting {
             return;
         }
-        let Some(since) = self.neutral_since else {
+        let Some(since) = self.gate.neutral_since else {
             return;
         };
         let pause = self.setup.control.pause();
@@ -71,7 +117,7 @@ impl Session {
             pause
         };
         if self.now.saturating_sub(since) >= ask_at {
-            self.neutral_since = None;
+            self.gate.neutral_since = None;
             self.trigger_at(Trigger::Pause, since + pause, fx);
         }
     }
@@ -87,12 +133,12 @@ impl Session {
     /// anyway, and a method that switches at once (the heuristic) would change the mode under
     /// the user's held stick.
     pub(super) fn kinematic_trigger(&mut self, trigger: Trigger, fx: &mut Vec<Effect>) {
-        if self.moving {
+        if self.gate.moving {
             // A release after a grasp in the same movement: the latest event is the state.
-            self.rest_trigger = Some(trigger);
+            self.asker.rest_trigger = Some(trigger);
             return;
         }
-        self.neutral_since = None;
+        self.gate.neutral_since = None;
         self.trigger(trigger, fx);
     }
 
@@ -103,12 +149,17 @@ impl Session {
             at_ms: ms(self.now),
             trigger: trigger.clone(),
         }));
-        let pose = self.arm.as_ref().map_or(self.setup.task.start, |a| a.pose);
+        let pose = self
+            .arm
+            .state
+            .as_ref()
+            .map_or(self.setup.task.start, |a| a.pose);
         fx.push(Effect::Log(LogRecord::State {
             at_ms: ms(self.now),
             pose: pose.to_kinova(),
             gripper: self
                 .arm
+                .state
                 .as_ref()
                 .map_or(self.setup.task.start_gripper, |a| a.gripper),
             objects: self
@@ -132,7 +183,7 @@ impl Session {
             Decision::Keep => {}
             Decision::Ask(prompt) => {
                 let id = self.ask(prompt, fx);
-                self.pending_mode = Some(PendingMode {
+                self.asker.pending_mode = Some(PendingMode {
                     id: Some(id),
                     apply_at,
                     decided: None,
@@ -140,13 +191,13 @@ impl Session {
                     early_from,
                     watch_mark: trigger == Trigger::Pause,
                 });
-                self.predictor.querying_since = Some(self.now);
+                self.asker.predictor.querying_since = Some(self.now);
                 fx.push(Effect::Redraw);
             }
             d @ Decision::Switch { .. } if apply_at > self.now => {
                 // A method that decides at once (no prediction to be confident about) waits
                 // for the mark: early switching is for an LLM's answer.
-                self.pending_mode = Some(PendingMode {
+                self.asker.pending_mode = Some(PendingMode {
                     id: None,
                     apply_at,
                     decided: Some(d),
@@ -167,9 +218,7 @@ impl Session {
         prompt: &Prompt,
         fx: &mut Vec<Effect>,
     ) -> RequestId {
-        let id = self.next_request;
-        self.next_request += 1;
-        self.predictor.calls += 1;
+        let id = self.asker.next_id();
         fx.push(Effect::Log(LogRecord::LlmRequest {
             at_ms: ms(self.now),
             id,
@@ -184,7 +233,7 @@ impl Session {
     /// [`warm_prefix`](Self::warm_prefix) then need not send again.
     fn ask(&mut self, prompt: Prompt, fx: &mut Vec<Effect>) -> RequestId {
         let id = self.request(RequestKind::Mode, &prompt, fx);
-        self.warmed = Some(prompt.prefix().hash());
+        self.asker.warmed = Some(prompt.prefix().hash());
         fx.push(Effect::Ask {
             lane: Lane::Live,
             id,
@@ -203,8 +252,8 @@ impl Session {
         };
         // The system part is what new learning changes; the state's lines come along.
         let hash = prefix.prefix().hash();
-        if self.warmed != Some(hash) {
-            self.warmed = Some(hash);
+        if self.asker.warmed != Some(hash) {
+            self.asker.warmed = Some(hash);
             fx.push(Effect::Warm(prefix));
         }
     }
@@ -213,11 +262,11 @@ impl Session {
     /// that the pause's request, asked after the settle or at the mark, mostly finds its
     /// prompt processed (whether it is sent is the LLM link's setting).
     pub(super) fn warm_state(&mut self, fx: &mut Vec<Effect>) {
-        if !self.started {
+        if !self.phase.started() {
             return;
         }
         if let Some(prompt) = self.switcher.prompt_now(&context!(self)) {
-            self.warmed = Some(prompt.prefix().hash());
+            self.asker.warmed = Some(prompt.prefix().hash());
             fx.push(Effect::Warm(prompt));
         }
     }
@@ -225,7 +274,7 @@ impl Session {
     /// The state the request was about is gone (the user moved, adjusted by hand, or a new
     /// trigger came): its answer must not be applied.
     pub(super) fn drop_pending_mode(&mut self, fx: &mut Vec<Effect>) {
-        if let Some(p) = self.pending_mode.take() {
+        if let Some(p) = self.asker.pending_mode.take() {
             if let Some(id) = p.id
                 && p.answer.is_none()
             {
@@ -234,7 +283,7 @@ impl Session {
                     id,
                 });
             }
-            self.predictor.querying_since = None;
+            self.asker.predictor.querying_since = None;
             fx.push(Effect::Redraw);
         }
     }
@@ -246,6 +295,7 @@ impl Session {
         fx: &mut Vec<Effect>,
     ) {
         let current = self
+            .asker
             .pending_mode
             .as_ref()
             .is_some_and(|p| p.id == Some(id) && p.answer.is_none());
@@ -265,14 +315,14 @@ impl Session {
             // An answer for a state the user has since left.
             return;
         }
-        self.predictor.querying_since = None;
+        self.asker.predictor.querying_since = None;
         if let Some(l) = latency {
-            self.predictor.last_latency = Some(l);
+            self.asker.predictor.last_latency = Some(l);
         }
         match result {
             Err(e) => {
-                self.pending_mode = None;
-                self.predictor.last_error = Some(e.to_string());
+                self.asker.pending_mode = None;
+                self.asker.predictor.last_error = Some(e.to_string());
                 self.notice(
                     NoticeKind::Method,
                     &format!("Prediction failed, mode unchanged: {e}"),
@@ -280,12 +330,13 @@ impl Session {
                 );
             }
             Ok(prediction) => {
-                self.predictor.unread = Direction::ALL
+                self.asker.predictor.unread = Direction::ALL
                     .into_iter()
                     .filter(|d| prediction.errors[d.index()].is_some())
                     .collect();
-                self.predictor.last_error = prediction.errors.iter().flatten().next().cloned();
-                if let Some(p) = self.pending_mode.as_mut() {
+                self.asker.predictor.last_error =
+                    prediction.errors.iter().flatten().next().cloned();
+                if let Some(p) = self.asker.pending_mode.as_mut() {
                     p.answer = Some(prediction);
                 }
                 self.apply_due(fx);
@@ -298,16 +349,16 @@ impl Session {
     pub(super) fn apply_due(&mut self, fx: &mut Vec<Effect>) {
         self.count_mark();
         self.apply_early(fx);
-        let due = self.pending_mode.as_ref().is_some_and(|p| {
+        let due = self.asker.pending_mode.as_ref().is_some_and(|p| {
             self.now >= p.apply_at
                 && (p.decided.is_some() || p.answer.is_some())
-                && !self.moving
-                && !self.adjusting
+                && !self.gate.moving
+                && !self.book.adjusting
         });
         if !due {
             return;
         }
-        let Some(p) = self.pending_mode.take() else {
+        let Some(p) = self.asker.pending_mode.take() else {
             return;
         };
         let decision = match (p.decided, p.answer) {
@@ -321,18 +372,18 @@ impl Session {
     /// Counts a pause's mark once the user reached it at rest: ready if the answer is in by
     /// then (or comes within [`MARK_TOLERANCE`]), not ready once the tolerance has passed.
     fn count_mark(&mut self) {
-        let Some(p) = self.pending_mode.as_mut() else {
+        let Some(p) = self.asker.pending_mode.as_mut() else {
             return;
         };
-        if !p.watch_mark || self.now < p.apply_at || self.moving {
+        if !p.watch_mark || self.now < p.apply_at || self.gate.moving {
             return;
         }
         // An early switch has turned the answer into the decision the mark applies.
         let ready = p.answer.is_some() || p.decided.is_some();
         if ready || self.now > p.apply_at + MARK_TOLERANCE {
             p.watch_mark = false;
-            self.marks.reached += 1;
-            self.marks.ready += u32::from(ready);
+            self.asker.marks.reached += 1;
+            self.asker.marks.ready += u32::from(ready);
         }
     }
 
@@ -344,17 +395,17 @@ impl Session {
     /// changes after the full pause. The decision is made once, here, and the mark applies
     /// the same decision.
     fn apply_early(&mut self, fx: &mut Vec<Effect>) {
-        let ready = self.pending_mode.as_ref().is_some_and(|p| {
+        let ready = self.asker.pending_mode.as_ref().is_some_and(|p| {
             p.early_from.is_some_and(|t| self.now >= t)
                 && self.now < p.apply_at
                 && p.decided.is_none()
                 && p.answer.is_some()
-        }) && !self.moving
-            && !self.adjusting;
+        }) && !self.gate.moving
+            && !self.book.adjusting;
         if !ready {
             return;
         }
-        let Some(prediction) = self.pending_mode.as_mut().and_then(|p| {
+        let Some(prediction) = self.asker.pending_mode.as_mut().and_then(|p| {
             p.early_from = None;
             p.answer.take()
         }) else {
@@ -363,12 +414,12 @@ impl Session {
         let decision = self.switcher.on_prediction(&context!(self), &prediction);
         if let Decision::Switch { mode, initiators } = &decision {
             let control = self.setup.control;
-            let mut early = self.mode;
+            let mut early = self.book.mode;
             for d in Direction::ALL {
                 let i = d.index();
                 let Some(action) = mode.get(d) else { continue };
-                if self.driven[i]
-                    || self.mode.get(d) == Some(action)
+                if self.gate.driven[i]
+                    || self.book.mode.get(d) == Some(action)
                     || initiators[i] != Initiator::Llm
                     || !confident(&prediction, d, action, &control)
                 {
@@ -376,11 +427,11 @@ impl Session {
                 }
                 early.set(d, Some(action));
             }
-            if early != self.mode {
+            if early != self.book.mode {
                 self.set_mode_as(early, *initiators, true, fx);
             }
         }
-        if let Some(p) = self.pending_mode.as_mut() {
+        if let Some(p) = self.asker.pending_mode.as_mut() {
             p.decided = Some(decision);
         }
     }
@@ -391,7 +442,11 @@ impl Session {
         result: Result<String, LlmFailure>,
         fx: &mut Vec<Effect>,
     ) {
-        let asked = self.pending_rules.filter(|(p, _)| *p == id).map(|(_, t)| t);
+        let asked = self
+            .asker
+            .pending_rules
+            .filter(|(p, _)| *p == id)
+            .map(|(_, t)| t);
         fx.push(Effect::Log(LogRecord::LlmAnswer {
             at_ms: ms(self.now),
             id,
@@ -406,7 +461,7 @@ impl Session {
         if asked.is_none() {
             return;
         }
-        self.pending_rules = None;
+        self.asker.pending_rules = None;
         // Why the rules stay as they were, if they do: the call failed, or its answer was unusable.
         let failure = match result {
             Ok(text) => self
@@ -417,7 +472,7 @@ impl Session {
             Err(e) => Some(e.to_string()),
         };
         if let Some(e) = failure {
-            self.predictor.last_error = Some(format!("rule writing: {e}"));
+            self.asker.predictor.last_error = Some(format!("rule writing: {e}"));
             self.notice(
                 NoticeKind::Method,
                 &format!("Rule writing failed, rules unchanged: {e}"),
@@ -433,6 +488,7 @@ impl Session {
             // New examples go to the record one by one; the examples before this trial are in
             // the learning file already.
             let known = self
+                .asker
                 .examples_logged
                 .unwrap_or(learning.examples.len().saturating_sub(1));
             for example in learning.examples.iter().skip(known) {
@@ -442,7 +498,7 @@ impl Session {
                     corrections: example.corrections.clone(),
                 }));
             }
-            self.examples_logged = Some(learning.examples.len());
+            self.asker.examples_logged = Some(learning.examples.len());
             fx.push(Effect::Log(LogRecord::RulesChanged {
                 at_ms: ms(self.now),
                 rules: learning.rules.clone(),
@@ -464,14 +520,14 @@ impl Session {
                 if initiators.iter().all(|i| !i.is_user()) {
                     // A new automatic mode: what the user did before no longer counts as "just
                     // executed".
-                    self.last_executed = [None; 4];
+                    self.book.last_executed = [None; 4];
                 }
             }
             Decision::Ask(prompt) => {
                 // Asked outside a trigger (after a correction, say): applied when it comes.
                 self.drop_pending_mode(fx);
                 let id = self.ask(prompt, fx);
-                self.pending_mode = Some(PendingMode {
+                self.asker.pending_mode = Some(PendingMode {
                     id: Some(id),
                     apply_at: self.now,
                     decided: None,
@@ -479,10 +535,10 @@ impl Session {
                     early_from: None,
                     watch_mark: false,
                 });
-                self.predictor.querying_since = Some(self.now);
+                self.asker.predictor.querying_since = Some(self.now);
             }
             Decision::WriteRules(prompt) => {
-                if let Some((old, _)) = self.pending_rules.take() {
+                if let Some((old, _)) = self.asker.pending_rules.take() {
                     // The new prompt holds every example, the old one's among them.
                     fx.push(Effect::Cancel {
                         lane: Lane::Live,
@@ -496,7 +552,7 @@ impl Session {
                     kind: RequestKind::Rules,
                     prompt,
                 });
-                self.pending_rules = Some((id, self.now));
+                self.asker.pending_rules = Some((id, self.now));
             }
         }
     }

@@ -65,9 +65,6 @@ impl InputSource {
         InputSource::Gamepad,
         InputSource::Script,
     ];
-    pub(super) fn index(self) -> usize {
-        self as usize
-    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -86,6 +83,9 @@ pub enum Event {
     ReleaseStop,
     InputConnected(InputSource, String),
     InputLost(InputSource, String),
+    /// The dead-man (enable) button of `source`, held or let go. The arm's safety layer
+    /// refuses motion while a required dead-man is not held.
+    Deadman(InputSource, bool),
     Arm(ArmState),
     ArmLost(String),
     /// The arm refused a command (it is still connected).
@@ -131,6 +131,9 @@ pub enum Effect {
         owner: Lane,
         learning: Learning,
     },
+    /// Tell the arm's safety layer whether the dead-man button is held: letting it go stops the
+    /// arm there at once when the dead-man is required, and motion is refused until it is held.
+    Deadman(bool),
     Log(LogRecord),
     Redraw,
     Quit,

@@ -16,9 +16,9 @@ macro_rules! context {
             now: $s.now,
             task: &$s.setup.task,
             scene: &$s.scene,
-            arm: $s.arm.as_ref(),
-            mode: &$s.mode,
-            last_executed: &$s.last_executed,
+            arm: $s.arm.state.as_ref(),
+            mode: &$s.book.mode,
+            last_executed: &$s.book.last_executed,
         }
     };
 }
@@ -46,11 +46,10 @@ pub use view::HIGHLIGHT;
 use crate::arm::ArmState;
 use crate::core::scene::{Scene, SceneEvent};
 use crate::core::task::{Task, TaskError};
-use crate::core::{Action, Mode, Stick, Time};
-use asking::PendingMode;
+use crate::core::{Mode, Time};
 pub use asking::{MARK_TOLERANCE, MarkCounts};
 use std::time::Duration;
-use view::{Highlight, LinkStatus, MotionState, Notice, NoticeKind, PredictorView};
+use view::{LinkStatus, MotionState, Notice, NoticeKind};
 
 /// A trial starting with the arm further than this from the task's start pose (position, cm;
 /// orientation, degrees) is worth a word to the experimenter: the study's layouts are measured
@@ -58,67 +57,57 @@ use view::{Highlight, LinkStatus, MotionState, Notice, NoticeKind, PredictorView
 const FAR_FROM_START_CM: f64 = 5.0;
 const FAR_FROM_START_DEG: f64 = 20.0;
 
+/// Where the trial is in its life: every state the session can be in, so that no combination
+/// of flags can say two things at once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// Not started: the arm does not move and the method is not asked.
+    Ready,
+    /// Start was asked for before the arm's first reading: it happens with that reading.
+    WaitingForArm,
+    /// The trial runs.
+    Running,
+    /// The trial's end is written; nothing more is (the arm still stops, and quitting quits).
+    Ended,
+}
+
+impl Phase {
+    /// Whether the trial has started (it may have ended since).
+    pub fn started(self) -> bool {
+        matches!(self, Phase::Running | Phase::Ended)
+    }
+}
+
+/// The arm as the session knows it: its last reading and its link.
+struct ArmSide {
+    state: Option<ArmState>,
+    link: LinkStatus,
+}
+
+/// What the status line says: the last notice, and the last one the participant may read, as
+/// they read it.
+#[derive(Default)]
+struct Notices {
+    message: Option<Notice>,
+    participant: Option<Notice>,
+}
+
+/// The session: its setup, scene and method, the clock, the phase, and the parts that each keep
+/// their own state — the motion gate (`motion`), the mode book (`switching`), the asker
+/// (`asking`), the shadows (`shadow`) — wired together by [`Session::handle`].
 pub struct Session {
     setup: Setup,
     scene: Scene,
     switcher: Box<dyn ModeSwitcher>,
     now: Time,
-    started: bool,
-    /// Start was asked for before the arm's first reading: it happens with that reading.
-    start_pending: bool,
-    /// The mode the arm is driven with.
-    mode: Mode,
-    /// The mode as the method last set it (or as the last counted correction left it): the
-    /// reference for counting manual switches.
-    committed: Mode,
-    highlights: [Option<Highlight>; 4],
-    switches: u32,
-    /// The latest shaped reading of each source, with its arrival time.
-    readings: [Option<(Stick, Time)>; 3],
-    inputs: Vec<(InputSource, String)>,
-    /// The stick as it drives the arm (neutral while motion is inhibited).
-    effective: Stick,
-    moving: bool,
-    motion: MotionState,
-    estop: bool,
-    /// After a safety stop the stick must come back to neutral before it moves the arm again.
-    rearm: bool,
-    /// When the stick returned to neutral after a movement, until the pause trigger fires.
-    neutral_since: Option<Time>,
-    /// A grasp or release that came while moving: asked when the stick comes to rest, in place
-    /// of that rest's pause trigger.
-    rest_trigger: Option<Trigger>,
-    /// D-pad presses since the last movement: the user is adjusting by hand.
-    adjusting: bool,
-    dpad_last: [Option<Time>; 4],
-    last_executed: [Option<Action>; 4],
-    /// The directions pushed in the current movement, or in the last one while at rest: the
-    /// ones an early switch leaves to the pause mark.
-    driven: [bool; 4],
-    arm: Option<ArmState>,
-    link: LinkStatus,
+    phase: Phase,
+    gate: motion::Gate,
+    book: switching::ModeBook,
+    asker: asking::Asker,
+    shadows: shadow::Shadows,
+    arm: ArmSide,
+    notices: Notices,
     success: bool,
-    message: Option<Notice>,
-    /// The last notice the participant may read, as they read it.
-    participant_message: Option<Notice>,
-    next_request: RequestId,
-    pending_mode: Option<PendingMode>,
-    marks: MarkCounts,
-    /// The rule-writing request in flight, and when it was asked.
-    pending_rules: Option<(RequestId, Time)>,
-    predictor: PredictorView,
-    /// The last refusal told, so a refusal repeated every tick is told once.
-    last_refusal: Option<String>,
-    last_stick_log: Option<Time>,
-    ended: bool,
-    /// How many of the method's examples the log has seen.
-    examples_logged: Option<usize>,
-    /// The hash of the prompt prefix the server was last sent (by a prediction or
-    /// [`Effect::Warm`]): a new prefix is sent ahead of the next prediction.
-    warmed: Option<u64>,
-    /// The shadow methods beside the live one (none unless asked for).
-    shadows: Vec<shadow::LiveShadow>,
-    next_shadow_request: RequestId,
 }
 
 fn ms(t: Time) -> u64 {
@@ -134,54 +123,29 @@ impl Session {
             scene,
             switcher,
             now: Duration::ZERO,
-            started: false,
-            start_pending: false,
-            mode,
-            committed: mode,
-            highlights: [None; 4],
-            switches: 0,
-            readings: [None; 3],
-            inputs: Vec::new(),
-            effective: Stick::NEUTRAL,
-            moving: false,
-            motion: MotionState::Idle,
-            estop: false,
-            rearm: false,
-            neutral_since: None,
-            rest_trigger: None,
-            adjusting: false,
-            dpad_last: [None; 4],
-            last_executed: [None; 4],
-            driven: [false; 4],
-            arm: None,
-            link: LinkStatus::Connecting,
+            phase: Phase::Ready,
+            gate: motion::Gate::default(),
+            book: switching::ModeBook::new(mode),
+            asker: asking::Asker::default(),
+            shadows: shadow::Shadows::default(),
+            arm: ArmSide {
+                state: None,
+                link: LinkStatus::Connecting,
+            },
+            notices: Notices::default(),
             success: false,
-            message: None,
-            participant_message: None,
-            next_request: 1,
-            pending_mode: None,
-            marks: MarkCounts::default(),
-            pending_rules: None,
-            predictor: PredictorView::default(),
-            last_refusal: None,
-            last_stick_log: None,
-            ended: false,
-            examples_logged: None,
-            warmed: None,
-            shadows: Vec::new(),
-            next_shadow_request: 1,
         })
     }
 
     pub fn mode(&self) -> Mode {
-        self.mode
+        self.book.mode
     }
     pub fn switches(&self) -> u32 {
-        self.switches
+        self.book.switches
     }
     /// The pause marks reached with a prediction out, and how many had its answer in.
     pub fn marks(&self) -> MarkCounts {
-        self.marks
+        self.asker.marks
     }
     pub fn scene(&self) -> &Scene {
         &self.scene
@@ -190,10 +154,10 @@ impl Session {
         self.now
     }
     pub fn motion(&self) -> MotionState {
-        self.motion
+        self.gate.state
     }
     pub fn is_moving(&self) -> bool {
-        self.moving
+        self.gate.moving
     }
     pub fn success(&self) -> bool {
         self.success
@@ -202,7 +166,7 @@ impl Session {
         &self.setup.task
     }
     pub fn arm_state(&self) -> Option<&ArmState> {
-        self.arm.as_ref()
+        self.arm.state.as_ref()
     }
     pub fn method(&self) -> Method {
         self.switcher.method()
@@ -219,8 +183,13 @@ impl Session {
             Event::EStop => self.estop(&mut fx),
             Event::ReleaseStop => self.release_stop(&mut fx),
             Event::InputConnected(source, name) => {
-                if !self.inputs.iter().any(|(s, n)| *s == source && *n == name) {
-                    self.inputs.push((source, name.clone()));
+                if !self
+                    .gate
+                    .inputs
+                    .iter()
+                    .any(|(s, n)| *s == source && *n == name)
+                {
+                    self.gate.inputs.push((source, name.clone()));
                 }
                 self.notice(
                     NoticeKind::Safety,
@@ -229,6 +198,7 @@ impl Session {
                 );
             }
             Event::InputLost(source, name) => self.input_lost(source, name, &mut fx),
+            Event::Deadman(source, held) => self.deadman(source, held, &mut fx),
             Event::Arm(state) => self.on_arm(state, &mut fx),
             Event::ArmLost(reason) => self.arm_lost(reason, &mut fx),
             Event::ArmRefused(reason) => self.arm_refused(reason, &mut fx),
@@ -256,15 +226,15 @@ impl Session {
     }
 
     fn start(&mut self, fx: &mut Vec<Effect>) {
-        if self.started {
+        if self.phase.started() {
             return;
         }
         // The method's first prompt and the first state record describe the arm as measured,
         // never the task file's start pose standing in for it: a real arm reports its first
         // pose a moment after the link is up, and may stand anywhere.
-        if self.arm.is_none() {
-            if !self.start_pending {
-                self.start_pending = true;
+        if self.arm.state.is_none() {
+            if self.phase != Phase::WaitingForArm {
+                self.phase = Phase::WaitingForArm;
                 self.notice(
                     NoticeKind::Safety,
                     "Waiting for the arm: the trial starts with its first pose reading",
@@ -273,11 +243,10 @@ impl Session {
             }
             return;
         }
-        self.start_pending = false;
-        self.started = true;
+        self.phase = Phase::Running;
         let mode = self.switcher.start_mode();
-        self.mode = mode;
-        self.committed = mode;
+        self.book.mode = mode;
+        self.book.committed = mode;
         fx.push(Effect::Log(LogRecord::TrialStart {
             at_ms: ms(self.now),
             task: self.setup.task.name.clone(),
@@ -295,7 +264,7 @@ impl Session {
     /// Tells the experimenter when the trial starts with the arm well away from the task's
     /// start pose (the objects' relations, and the first prediction, are about where it is).
     fn warn_if_far_from_start(&mut self, fx: &mut Vec<Effect>) {
-        let Some(arm) = &self.arm else { return };
+        let Some(arm) = &self.arm.state else { return };
         let start = &self.setup.task.start;
         let (cm, deg) = (arm.pose.distance_cm(start), arm.pose.angle_to_deg(start));
         if cm > FAR_FROM_START_CM || deg > FAR_FROM_START_DEG {
@@ -325,39 +294,42 @@ impl Session {
     /// shows (`LLM asking 1.3 s`): while it waits, each new tenth is a redraw, so the clock
     /// counts up live.
     fn asking_shown(&self) -> Option<u128> {
-        self.predictor
+        self.asker
+            .predictor
             .querying_since
             .map(|since| self.now.saturating_sub(since).as_millis() / 100)
     }
 
     /// Whether a direction is highlighted now (a highlight fading out needs a redraw).
     fn highlighted(&self) -> bool {
-        self.highlights
+        self.book
+            .highlights
             .iter()
             .flatten()
             .any(|h| self.now.saturating_sub(h.at) < HIGHLIGHT)
     }
 
     fn on_arm(&mut self, state: ArmState, fx: &mut Vec<Effect>) {
-        if self.link != LinkStatus::Connected {
-            self.link = LinkStatus::Connected;
+        if self.arm.link != LinkStatus::Connected {
+            self.arm.link = LinkStatus::Connected;
             fx.push(Effect::Redraw);
         }
-        if state.faults.iter().any(|f| f.contains("emergency")) && !self.estop {
+        if state.faults.iter().any(|f| f.contains("emergency")) && !self.gate.estop {
             // Stopped on the arm's side (its own e-stop button): latch here too.
-            self.estop = true;
+            self.gate.estop = true;
             self.halt(StopReason::EStop, fx);
             self.notice(NoticeKind::Safety, "The arm reports an emergency stop", fx);
         }
         let changed = self
             .arm
+            .state
             .as_ref()
             .is_none_or(|a| a.pose != state.pose || a.gripper != state.gripper);
         for ev in self.scene.update(&state.pose, state.gripper) {
             self.scene_event(ev, fx);
         }
-        self.arm = Some(state);
-        if self.start_pending {
+        self.arm.state = Some(state);
+        if self.phase == Phase::WaitingForArm {
             self.start(fx);
         }
         self.check_success(fx);
@@ -395,7 +367,7 @@ impl Session {
         if success && !self.success {
             fx.push(Effect::Log(LogRecord::TaskComplete {
                 at_ms: ms(self.now),
-                switches: self.switches,
+                switches: self.book.switches,
             }));
             self.notice(NoticeKind::Task, "Task complete", fx);
         }
@@ -405,13 +377,17 @@ impl Session {
     fn experimenter(&mut self, command: Command, fx: &mut Vec<Effect>) {
         match command {
             Command::EndTrial => {
-                if self.moving {
+                if self.gate.moving {
                     self.halt(StopReason::Quit, fx);
                 }
                 self.end_trial(EndReason::Experimenter, fx)
             }
             Command::MarkGrasp | Command::MarkRelease => {
-                let pose = self.arm.as_ref().map_or(self.setup.task.start, |a| a.pose);
+                let pose = self
+                    .arm
+                    .state
+                    .as_ref()
+                    .map_or(self.setup.task.start, |a| a.pose);
                 let event = match command {
                     Command::MarkGrasp => self.scene.mark_grasp(&pose),
                     _ => self.scene.mark_release(),
@@ -463,13 +439,13 @@ impl Session {
 
     /// Writes the trial's end, once.
     fn end_trial(&mut self, reason: EndReason, fx: &mut Vec<Effect>) {
-        if self.ended || !self.started {
+        if self.phase != Phase::Running {
             return;
         }
-        self.ended = true;
+        self.phase = Phase::Ended;
         fx.push(Effect::Log(LogRecord::TrialEnd {
             at_ms: ms(self.now),
-            switches: self.switches,
+            switches: self.book.switches,
             success: self.success,
             reason,
         }));
@@ -479,7 +455,11 @@ impl Session {
     }
 
     pub fn ended(&self) -> bool {
-        self.ended
+        self.phase == Phase::Ended
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
     }
 
     /// The examples the method learned from (for the rule editor).
@@ -494,7 +474,7 @@ impl Session {
     }
 
     pub fn started(&self) -> bool {
-        self.started
+        self.phase.started()
     }
 
     /// Tells `text` on the status line and in the log; `kind` says what it is about, and so
@@ -502,13 +482,68 @@ impl Session {
     fn notice(&mut self, kind: NoticeKind, text: &str, fx: &mut Vec<Effect>) {
         let notice = Notice::new(kind, text);
         if let Some(shown) = notice.for_participant() {
-            self.participant_message = Some(shown);
+            self.notices.participant = Some(shown);
         }
-        self.message = Some(notice);
+        self.notices.message = Some(notice);
         fx.push(Effect::Log(LogRecord::Notice {
             at_ms: ms(self.now),
             message: text.to_string(),
         }));
         fx.push(Effect::Redraw);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::session::methods::{MethodSetup, method};
+
+    fn session() -> Session {
+        let task = Task::load("water-pouring", None).unwrap();
+        let setup = Setup::new(task, 0, Settings::default());
+        Session::new(
+            setup,
+            method(Method::Manual, &MethodSetup::default()).unwrap(),
+        )
+        .unwrap()
+    }
+
+    fn arm_at_start(s: &Session) -> Event {
+        Event::Arm(ArmState {
+            time: Duration::ZERO,
+            pose: s.task().start,
+            gripper: 0.0,
+            twist: crate::core::Twist::ZERO,
+            faults: vec![],
+        })
+    }
+
+    #[test]
+    fn the_phase_goes_ready_waiting_running_ended_and_never_back() {
+        let mut s = session();
+        assert_eq!(s.phase(), Phase::Ready);
+        // Ending a trial that has not started writes nothing.
+        s.handle(Event::Experimenter(Command::EndTrial));
+        assert_eq!(s.phase(), Phase::Ready);
+        s.handle(Event::Start);
+        assert_eq!(s.phase(), Phase::WaitingForArm, "no reading yet");
+        let arm = arm_at_start(&s);
+        s.handle(arm.clone());
+        assert_eq!(s.phase(), Phase::Running, "started with the first reading");
+        assert!(
+            s.handle(Event::Start).is_empty(),
+            "a second start is nothing"
+        );
+        s.handle(Event::Experimenter(Command::EndTrial));
+        assert_eq!(s.phase(), Phase::Ended);
+        let fx = s.handle(Event::Quit);
+        let ends = fx
+            .iter()
+            .filter(|e| matches!(e, Effect::Log(LogRecord::TrialEnd { .. })))
+            .count();
+        assert_eq!(ends, 0, "the end is written once");
+        assert!(fx.contains(&Effect::Quit));
+        s.handle(Event::Start);
+        assert_eq!(s.phase(), Phase::Ended);
     }
 }

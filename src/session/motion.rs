@@ -1,6 +1,6 @@
 //! Motion, and when it ends: the stick becomes a twist through the current mode, and every way
 //! motion must stop is here — the stick let go, a stale command (the watchdog), a lost input,
-//! a lost or refusing arm, the e-stop, quitting. This file is DESIGN invariant 1 ("the arm
+//! a lost or refusing arm, the e-stop, the dead-man let go, quitting. This file is DESIGN invariant 1 ("the arm
 //! moves only while a fresh stick command asks for it") in one reviewable place: each of these
 //! ends motion with a zero twist and Stop, through `halt`.
 
@@ -8,6 +8,7 @@ use super::record::{LogRecord, StopReason};
 use super::view::{LinkStatus, MotionState, NoticeKind};
 use super::{Effect, InputSource, Session, ms};
 use crate::arm::ArmCommand;
+use crate::core::Time;
 use crate::core::twist::twist_for;
 use crate::core::{Stick, Twist};
 use std::time::Duration;
@@ -15,36 +16,94 @@ use std::time::Duration;
 /// Stick records are written at most this often while moving.
 const STICK_LOG_PERIOD: Duration = Duration::from_millis(100);
 
+/// The motion gate: what the input asks for and whether it may move the arm. It holds every
+/// source's latest reading, the stick as it drives the arm, and what inhibits it (the e-stop,
+/// the re-arm after a safety stop).
+#[derive(Debug, Default)]
+pub(super) struct Gate {
+    /// The latest shaped reading of each source that sent one, with its arrival time.
+    pub(super) readings: Vec<(InputSource, Stick, Time)>,
+    /// The input devices connected, by source and name.
+    pub(super) inputs: Vec<(InputSource, String)>,
+    /// The stick as it drives the arm (neutral while motion is inhibited).
+    pub(super) effective: Stick,
+    pub(super) moving: bool,
+    pub(super) state: MotionState,
+    pub(super) estop: bool,
+    /// After a safety stop the stick must come back to neutral before it moves the arm again.
+    pub(super) rearm: bool,
+    /// When the stick returned to neutral after a movement, until the pause trigger fires.
+    pub(super) neutral_since: Option<Time>,
+    /// The directions pushed in the current movement, or in the last one while at rest: the
+    /// ones an early switch leaves to the pause mark.
+    pub(super) driven: [bool; 4],
+    pub(super) last_stick_log: Option<Time>,
+    /// The last refusal told, so a refusal repeated every tick is told once.
+    pub(super) last_refusal: Option<String>,
+    /// The source whose dead-man button is held, if one is.
+    pub(super) deadman: Option<InputSource>,
+}
+
+impl Gate {
+    /// Remembers `source`'s shaped reading, arrived at `now`; a real neutral reading re-arms
+    /// motion after a safety stop (a source that fell silent is not a stick let go).
+    pub(super) fn read(&mut self, source: InputSource, shaped: Stick, now: Time) {
+        match self.readings.iter_mut().find(|(s, _, _)| *s == source) {
+            Some(r) => *r = (source, shaped, now),
+            None => self.readings.push((source, shaped, now)),
+        }
+        if self.rearm && !self.estop && self.combined().is_neutral() {
+            self.rearm = false;
+        }
+    }
+
+    /// Forgets `source`'s reading (it was lost).
+    pub(super) fn forget(&mut self, source: InputSource) {
+        self.readings.retain(|(s, _, _)| *s != source);
+    }
+
+    /// Forgets every reading older than `watchdog` at `now`; returns whether one of them was
+    /// pushing (a stale push is a fault; a stale neutral reading just means a quiet source).
+    pub(super) fn expire(&mut self, now: Time, watchdog: Duration) -> bool {
+        let mut tripped = false;
+        self.readings.retain(|(_, stick, at)| {
+            let stale = now.saturating_sub(*at) > watchdog;
+            tripped |= stale && !stick.is_neutral();
+            !stale
+        });
+        tripped
+    }
+
+    /// The sum of all fresh sources' pushes.
+    pub(super) fn combined(&self) -> Stick {
+        let (x, y) = self
+            .readings
+            .iter()
+            .fold((0.0, 0.0), |(x, y), (_, s, _)| (x + s.x, y + s.y));
+        Stick::new(x, y)
+    }
+
+    /// Whether motion is held back: the e-stop, a re-arm pending, or a trial not started.
+    pub(super) fn inhibited(&self, started: bool) -> bool {
+        self.estop || self.rearm || !started
+    }
+}
+
 impl Session {
     /// A raw reading from `source`: shaped, remembered with its arrival time, and driven.
     pub(super) fn on_stick(&mut self, source: InputSource, raw: Stick, fx: &mut Vec<Effect>) {
         let shaped = self.setup.stick.shape(raw);
-        self.readings[source.index()] = Some((shaped, self.now));
-        // Only a real neutral reading re-arms motion after a safety stop: a source that fell
-        // silent is not a stick let go.
-        if self.rearm && !self.estop && self.combined().is_neutral() {
-            self.rearm = false;
-        }
+        self.gate.read(source, shaped, self.now);
         self.drive(fx, false);
     }
 
     /// The watchdog, on every tick: a source whose last reading is older than the watchdog
     /// period is forgotten, and if it was pushing, motion stops.
     pub(super) fn watch(&mut self, fx: &mut Vec<Effect>) {
-        let watchdog = self.setup.control.watchdog();
-        let mut tripped = false;
-        for r in self.readings.iter_mut() {
-            if let Some((stick, at)) = *r
-                && self.now.saturating_sub(at) > watchdog
-            {
-                // A stale push is a fault; a stale neutral reading just means a quiet source.
-                tripped |= !stick.is_neutral();
-                *r = None;
-            }
-        }
-        if tripped && self.moving {
+        let tripped = self.gate.expire(self.now, self.setup.control.watchdog());
+        if tripped && self.gate.moving {
             self.halt(StopReason::Watchdog, fx);
-            self.rearm = true;
+            self.gate.rearm = true;
             self.notice(
                 NoticeKind::Safety,
                 "No fresh stick command: the arm was stopped",
@@ -54,7 +113,7 @@ impl Session {
     }
 
     pub(super) fn estop(&mut self, fx: &mut Vec<Effect>) {
-        self.estop = true;
+        self.gate.estop = true;
         self.drop_pending_mode(fx);
         self.halt(StopReason::EStop, fx);
         fx.push(Effect::Arm(ArmCommand::EmergencyStop));
@@ -68,21 +127,25 @@ impl Session {
     /// Enter (or Start): releases the e-stop, or clears the arm's faults. Either way the stick
     /// must come back to neutral before it moves the arm again.
     pub(super) fn release_stop(&mut self, fx: &mut Vec<Effect>) {
-        let faults = self.arm.as_ref().is_some_and(|a| !a.faults.is_empty());
-        if faults && !self.estop {
+        let faults = self
+            .arm
+            .state
+            .as_ref()
+            .is_some_and(|a| !a.faults.is_empty());
+        if faults && !self.gate.estop {
             // Clearing the arm's faults is an explicit act of the experimenter.
             fx.push(Effect::Arm(ArmCommand::ClearFaults));
-            self.rearm = true;
+            self.gate.rearm = true;
             self.notice(
                 NoticeKind::Safety,
                 "Faults cleared: let go of the stick, then push it to move",
                 fx,
             );
         }
-        if self.estop {
-            self.estop = false;
-            self.rearm = true;
-            self.motion = MotionState::Idle;
+        if self.gate.estop {
+            self.gate.estop = false;
+            self.gate.rearm = true;
+            self.gate.state = MotionState::Idle;
             fx.push(Effect::Arm(ArmCommand::ClearFaults));
             self.notice(
                 NoticeKind::Safety,
@@ -92,13 +155,31 @@ impl Session {
         }
     }
 
+    /// The dead-man button of `source`, held or let go: the arm's safety layer is told. Let go
+    /// while the dead-man is required, the safety layer stops the arm there at once and refuses
+    /// the next twist, which ends the motion here as a refusal (zero twist, Stop, re-arm).
+    pub(super) fn deadman(&mut self, source: InputSource, held: bool, fx: &mut Vec<Effect>) {
+        if held {
+            self.gate.deadman = Some(source);
+        } else if self.gate.deadman == Some(source) {
+            self.gate.deadman = None;
+        }
+        fx.push(Effect::Deadman(held));
+    }
+
     pub(super) fn input_lost(&mut self, source: InputSource, name: String, fx: &mut Vec<Effect>) {
-        self.inputs.retain(|(s, n)| !(*s == source && *n == name));
-        self.readings[source.index()] = None;
-        if self.moving {
+        self.gate
+            .inputs
+            .retain(|(s, n)| !(*s == source && *n == name));
+        self.gate.forget(source);
+        if self.gate.deadman == Some(source) {
+            // A lost device holds no button.
+            self.deadman(source, false, fx);
+        }
+        if self.gate.moving {
             self.halt(StopReason::InputLost, fx);
         }
-        self.rearm = true;
+        self.gate.rearm = true;
         self.notice(
             NoticeKind::Safety,
             &format!("Input lost: {name}; the arm was stopped"),
@@ -107,32 +188,32 @@ impl Session {
     }
 
     pub(super) fn arm_lost(&mut self, reason: String, fx: &mut Vec<Effect>) {
-        if self.moving {
+        if self.gate.moving {
             self.halt(StopReason::ArmLost, fx);
         }
-        self.rearm = true;
+        self.gate.rearm = true;
         // A backend reports a lost link on every call while it lasts: tell once.
         let lost = LinkStatus::Lost(reason.clone());
-        if self.link != lost {
-            self.link = lost;
+        if self.arm.link != lost {
+            self.arm.link = lost;
             self.notice(NoticeKind::Safety, &format!("Arm link lost: {reason}"), fx);
         }
     }
 
     /// The arm refused a command (it is still connected).
     pub(super) fn arm_refused(&mut self, reason: String, fx: &mut Vec<Effect>) {
-        if self.moving {
+        if self.gate.moving {
             self.halt(StopReason::Refused, fx);
-            self.rearm = true;
+            self.gate.rearm = true;
         }
         // Refused on every tick while it lasts: tell once.
-        if self.last_refusal.as_deref() != Some(reason.as_str()) {
+        if self.gate.last_refusal.as_deref() != Some(reason.as_str()) {
             self.notice(
                 NoticeKind::Safety,
                 &format!("The arm refused a command: {reason}"),
                 fx,
             );
-            self.last_refusal = Some(reason);
+            self.gate.last_refusal = Some(reason);
         }
     }
 
@@ -144,55 +225,46 @@ impl Session {
         }
     }
 
-    /// The sum of all fresh sources' pushes.
-    pub(super) fn combined(&self) -> Stick {
-        let (x, y) = self
-            .readings
-            .iter()
-            .flatten()
-            .fold((0.0, 0.0), |(x, y), (s, _)| (x + s.x, y + s.y));
-        Stick::new(x, y)
-    }
-
     /// Turns the current stick into arm commands. On ticks a moving arm gets its command again,
     /// so the arm side always has a fresh one; on readings only starts and stops are sent.
     pub(super) fn drive(&mut self, fx: &mut Vec<Effect>, on_tick: bool) {
-        let stick = self.combined();
-        let inhibited = self.estop || self.rearm || !self.started;
+        let stick = self.gate.combined();
+        let inhibited = self.gate.inhibited(self.phase.started());
         let effective = if inhibited { Stick::NEUTRAL } else { stick };
-        let was_moving = self.moving;
+        let was_moving = self.gate.moving;
         if effective.is_neutral() {
             if was_moving {
                 self.halt(StopReason::Neutral, fx);
             }
-            self.effective = effective;
+            self.gate.effective = effective;
             return;
         }
         if !was_moving {
-            self.last_refusal = None;
+            self.gate.last_refusal = None;
             // Moving leaves the state a request was about.
             self.drop_pending_mode(fx);
             self.shadows_leave_state(fx);
             self.commit_corrections(fx);
-            self.moving = true;
-            self.neutral_since = None;
-            self.adjusting = false;
-            self.motion = MotionState::Moving;
-            self.driven = [false; 4];
+            self.gate.moving = true;
+            self.gate.neutral_since = None;
+            self.book.adjusting = false;
+            self.gate.state = MotionState::Moving;
+            self.gate.driven = [false; 4];
         }
         for (d, _) in effective.pushed() {
-            self.driven[d.index()] = true;
-            if let Some(a) = self.mode.get(d) {
-                self.last_executed[d.index()] = Some(a);
+            self.gate.driven[d.index()] = true;
+            if let Some(a) = self.book.mode.get(d) {
+                self.book.last_executed[d.index()] = Some(a);
             }
         }
-        let changed = effective != self.effective;
-        self.effective = effective;
+        let changed = effective != self.gate.effective;
+        self.gate.effective = effective;
         if self
+            .gate
             .last_stick_log
             .is_none_or(|t| self.now.saturating_sub(t) >= STICK_LOG_PERIOD)
         {
-            self.last_stick_log = Some(self.now);
+            self.gate.last_stick_log = Some(self.now);
             fx.push(Effect::Log(LogRecord::Stick {
                 at_ms: ms(self.now),
                 x: effective.x,
@@ -212,15 +284,15 @@ impl Session {
 
     /// The twist of the current stick through the current mode, for the arm.
     pub(super) fn send_twist(&self, fx: &mut Vec<Effect>) {
-        let twist = twist_for(&self.mode, self.effective, &self.setup.speeds);
+        let twist = twist_for(&self.book.mode, self.gate.effective, &self.setup.speeds);
         fx.push(Effect::Arm(ArmCommand::Move(twist)));
     }
 
     /// Ends motion: a zero twist, then Stop.
     pub(super) fn halt(&mut self, reason: StopReason, fx: &mut Vec<Effect>) {
-        let was_moving = self.moving;
-        self.moving = false;
-        self.effective = Stick::NEUTRAL;
+        let was_moving = self.gate.moving;
+        self.gate.moving = false;
+        self.gate.effective = Stick::NEUTRAL;
         if was_moving || reason != StopReason::Neutral {
             fx.push(Effect::Arm(ArmCommand::Move(Twist::ZERO)));
             fx.push(Effect::Arm(ArmCommand::Stop));
@@ -230,10 +302,10 @@ impl Session {
             }));
         }
         if was_moving && reason == StopReason::Neutral {
-            self.neutral_since = Some(self.now);
+            self.gate.neutral_since = Some(self.now);
             self.warm_state(fx);
         }
-        self.motion = match reason {
+        self.gate.state = match reason {
             StopReason::Neutral | StopReason::Quit | StopReason::ArmLost | StopReason::Refused => {
                 MotionState::Idle
             }
@@ -242,5 +314,63 @@ impl Session {
             StopReason::EStop => MotionState::EStop,
         };
         fx.push(Effect::Redraw);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ms(v: u64) -> Time {
+        Duration::from_millis(v)
+    }
+
+    #[test]
+    fn the_gate_sums_fresh_sources_and_forgets_stale_ones() {
+        let mut g = Gate::default();
+        g.read(InputSource::Keyboard, Stick::new(0.5, 0.0), ms(0));
+        g.read(InputSource::Gamepad, Stick::new(0.25, 1.0), ms(50));
+        assert_eq!(g.combined(), Stick::new(0.75, 1.0));
+        // A newer reading from the same source replaces its last one.
+        g.read(InputSource::Keyboard, Stick::NEUTRAL, ms(60));
+        assert_eq!(g.combined(), Stick::new(0.25, 1.0));
+        // At 200 ms with a 100 ms watchdog the gamepad's push (at 50) is stale: a fault.
+        assert!(g.expire(ms(151), ms(100)));
+        assert_eq!(
+            g.readings.len(),
+            1,
+            "the keyboard's neutral (at 60) is still fresh"
+        );
+        // A stale neutral reading is no fault.
+        assert!(!g.expire(ms(300), ms(100)));
+        assert!(g.readings.is_empty());
+        // Any number of sources, each once.
+        for s in [
+            InputSource::Script,
+            InputSource::Keyboard,
+            InputSource::Script,
+        ] {
+            g.read(s, Stick::new(0.1, 0.0), ms(300));
+        }
+        assert_eq!(g.readings.len(), 2);
+    }
+
+    #[test]
+    fn only_a_real_neutral_reading_re_arms_and_never_under_the_e_stop() {
+        let mut g = Gate {
+            rearm: true,
+            ..Gate::default()
+        };
+        g.read(InputSource::Gamepad, Stick::new(0.0, 1.0), ms(0));
+        assert!(g.inhibited(true), "still pushed");
+        g.forget(InputSource::Gamepad);
+        assert!(g.inhibited(true), "a silent source is not a stick let go");
+        g.estop = true;
+        g.read(InputSource::Gamepad, Stick::NEUTRAL, ms(10));
+        assert!(g.rearm, "the e-stop holds it");
+        g.estop = false;
+        g.read(InputSource::Gamepad, Stick::NEUTRAL, ms(20));
+        assert!(!g.inhibited(true));
+        assert!(g.inhibited(false), "no motion before the trial starts");
     }
 }

@@ -21,6 +21,8 @@ pub trait Ports {
     fn ask(&mut self, lane: Lane, id: RequestId, kind: RequestKind, prompt: Prompt);
     /// The answer to this request is no longer wanted (it may still come: the session drops it).
     fn cancel(&mut self, lane: Lane, id: RequestId);
+    /// Tells the arm's safety layer whether the dead-man button is held.
+    fn deadman(&mut self, held: bool);
     /// Has the server cache a prompt ([`Effect::Warm`]).
     fn warm(&mut self, prompt: Prompt);
     /// Saves `owner`'s learning in its own file.
@@ -89,6 +91,10 @@ fn perform_reporting(
             }
             Effect::Cancel { lane, id } => {
                 ports.cancel(lane, id);
+                None
+            }
+            Effect::Deadman(held) => {
+                ports.deadman(held);
                 None
             }
             Effect::Warm(prompt) => {

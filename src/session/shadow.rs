@@ -186,6 +186,31 @@ impl Shadow {
     }
 }
 
+/// The shadow methods of a live session, and the ids of their requests (their own, apart from
+/// the live method's).
+pub(super) struct Shadows {
+    pub(super) list: Vec<LiveShadow>,
+    pub(super) next_request: RequestId,
+}
+
+impl Default for Shadows {
+    fn default() -> Shadows {
+        Shadows {
+            list: Vec::new(),
+            next_request: 1,
+        }
+    }
+}
+
+impl Shadows {
+    /// The next request's id.
+    fn next_id(&mut self) -> RequestId {
+        let id = self.next_request;
+        self.next_request += 1;
+        id
+    }
+}
+
 /// A shadow method in a live session, with its LLM calls in flight.
 pub(super) struct LiveShadow {
     shadow: Shadow,
@@ -225,7 +250,7 @@ macro_rules! moment {
             now: $s.now,
             task: &$s.setup.task,
             scene: &$s.scene,
-            arm: $s.arm.as_ref(),
+            arm: $s.arm.state.as_ref(),
         }
     };
 }
@@ -233,7 +258,7 @@ macro_rules! moment {
 impl Session {
     /// Runs `switchers` as shadow methods beside the live one (`lams run --shadow`).
     pub fn with_shadows(mut self, switchers: Vec<Box<dyn ModeSwitcher>>) -> Session {
-        self.shadows = switchers
+        self.shadows.list = switchers
             .into_iter()
             .map(|s| LiveShadow {
                 shadow: Shadow::new(s),
@@ -246,12 +271,12 @@ impl Session {
 
     /// The shadow methods, each with its mode and count.
     pub fn shadows(&self) -> impl Iterator<Item = &Shadow> {
-        self.shadows.iter().map(|s| &s.shadow)
+        self.shadows.list.iter().map(|s| &s.shadow)
     }
 
     /// The trial started: each shadow method's start, for the record.
     pub(super) fn shadows_start(&mut self, fx: &mut Vec<Effect>) {
-        for s in &self.shadows {
+        for s in &self.shadows.list {
             fx.push(Effect::Log(LogRecord::ShadowStart {
                 at_ms: ms(self.now),
                 method: s.shadow.method(),
@@ -269,16 +294,16 @@ impl Session {
         apply_at: Time,
         fx: &mut Vec<Effect>,
     ) {
-        for i in 0..self.shadows.len() {
+        for i in 0..self.shadows.list.len() {
             self.drop_shadow_pending(i, SUPERSEDED, fx);
             let at = moment!(self);
-            let s = &mut self.shadows[i];
+            let s = &mut self.shadows.list[i];
             let decision = s.shadow.on_trigger(&at, trigger);
             match decision {
                 Decision::Keep => {}
                 Decision::Ask(prompt) => {
-                    let id = self.next_shadow_request;
-                    self.next_shadow_request += 1;
+                    let id = self.shadows.next_request;
+                    self.shadows.next_request += 1;
                     fx.push(Effect::Ask {
                         lane: Lane::Shadow(s.shadow.method()),
                         id,
@@ -309,14 +334,14 @@ impl Session {
     /// The participant is moving: decisions still on their way are for a state they have
     /// left, as the live method's are.
     pub(super) fn shadows_leave_state(&mut self, fx: &mut Vec<Effect>) {
-        for i in 0..self.shadows.len() {
+        for i in 0..self.shadows.list.len() {
             self.drop_shadow_pending(i, LATE, fx);
         }
     }
 
     /// Drops shadow `i`'s pending decision, cancelling its request, and records why.
     fn drop_shadow_pending(&mut self, i: usize, why: &str, fx: &mut Vec<Effect>) {
-        let s = &mut self.shadows[i];
+        let s = &mut self.shadows.list[i];
         let Some(p) = s.pending.take() else {
             return;
         };
@@ -340,12 +365,12 @@ impl Session {
     /// A stick record while moving: for each shadow method, a correction where its mode lacks
     /// what the participant used.
     pub(super) fn shadows_moved(&mut self, stick: Stick, fx: &mut Vec<Effect>) {
-        let Some((direction, action)) = used(&self.mode, stick.x, stick.y) else {
+        let Some((direction, action)) = used(&self.book.mode, stick.x, stick.y) else {
             return;
         };
-        for i in 0..self.shadows.len() {
+        for i in 0..self.shadows.list.len() {
             let at = moment!(self);
-            let s = &mut self.shadows[i];
+            let s = &mut self.shadows.list[i];
             let Some((_, call)) = s.shadow.on_movement(&at, direction, action) else {
                 continue;
             };
@@ -366,9 +391,8 @@ impl Session {
     /// Sends shadow `i`'s LLM call. A mode request outside a prediction point is applied when it
     /// comes; a new rule request supersedes the one out (its prompt holds every example).
     fn shadow_call(&mut self, i: usize, call: Call, fx: &mut Vec<Effect>) {
-        let id = self.next_shadow_request;
-        self.next_shadow_request += 1;
-        let lane = Lane::Shadow(self.shadows[i].shadow.method());
+        let id = self.shadows.next_id();
+        let lane = Lane::Shadow(self.shadows.list[i].shadow.method());
         match call {
             Call::Mode(prompt) => {
                 self.drop_shadow_pending(i, SUPERSEDED, fx);
@@ -378,7 +402,7 @@ impl Session {
                     kind: RequestKind::Mode,
                     prompt,
                 });
-                self.shadows[i].pending = Some(Pending {
+                self.shadows.list[i].pending = Some(Pending {
                     id: Some(id),
                     apply_at: self.now,
                     decided: None,
@@ -386,7 +410,7 @@ impl Session {
                 });
             }
             Call::Rules(prompt) => {
-                if let Some(old) = self.shadows[i].rules.replace(id) {
+                if let Some(old) = self.shadows.list[i].rules.replace(id) {
                     fx.push(Effect::Cancel { lane, id: old });
                 }
                 fx.push(Effect::Ask {
@@ -407,7 +431,7 @@ impl Session {
         fx: &mut Vec<Effect>,
     ) {
         // An answer to a request since cancelled (the cancel came too late to stop it) is gone.
-        let Some(i) = self.shadows.iter().position(|s| {
+        let Some(i) = self.shadows.list.iter().position(|s| {
             s.shadow.method() == method
                 && s.pending
                     .as_ref()
@@ -417,7 +441,7 @@ impl Session {
         };
         match result {
             Err(e) => {
-                let s = &mut self.shadows[i];
+                let s = &mut self.shadows.list[i];
                 s.pending = None;
                 fx.push(Effect::Log(LogRecord::ShadowPrediction {
                     at_ms: ms(self.now),
@@ -428,7 +452,7 @@ impl Session {
                 }));
             }
             Ok(prediction) => {
-                if let Some(p) = self.shadows[i].pending.as_mut() {
+                if let Some(p) = self.shadows.list[i].pending.as_mut() {
                     p.answer = Some(prediction);
                 }
                 self.shadows_apply_due(fx);
@@ -439,18 +463,18 @@ impl Session {
     /// Applies the shadow decisions whose time has come (the stick is at rest: one made while
     /// moving was dropped when the movement began).
     pub(super) fn shadows_apply_due(&mut self, fx: &mut Vec<Effect>) {
-        if self.moving {
+        if self.gate.moving {
             return;
         }
-        for i in 0..self.shadows.len() {
-            let due = self.shadows[i].pending.as_ref().is_some_and(|p| {
+        for i in 0..self.shadows.list.len() {
+            let due = self.shadows.list[i].pending.as_ref().is_some_and(|p| {
                 self.now >= p.apply_at && (p.decided.is_some() || p.answer.is_some())
             });
             if !due {
                 continue;
             }
             let at = moment!(self);
-            let s = &mut self.shadows[i];
+            let s = &mut self.shadows.list[i];
             let Some(p) = s.pending.take() else {
                 continue;
             };
@@ -483,13 +507,14 @@ impl Session {
     ) {
         let Some(i) = self
             .shadows
+            .list
             .iter()
             .position(|s| s.shadow.method() == method && s.rules == Some(id))
         else {
             return;
         };
         let at = moment!(self);
-        let s = &mut self.shadows[i];
+        let s = &mut self.shadows.list[i];
         s.rules = None;
         let method = s.shadow.method();
         // The rules stay as they were; the shadow method is not on any screen, so the log of
@@ -503,7 +528,7 @@ impl Session {
     }
 
     fn save_shadow_learning(&mut self, i: usize, fx: &mut Vec<Effect>) {
-        let s = &mut self.shadows[i];
+        let s = &mut self.shadows.list[i];
         if let Some(learning) = s.shadow.take_learning() {
             fx.push(Effect::Save {
                 owner: Lane::Shadow(s.shadow.method()),

@@ -153,11 +153,12 @@ pub enum LinkStatus {
 }
 
 /// Why the arm is not moving, when it is not.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum MotionState {
     /// Moving on a fresh stick command.
     Moving,
     /// Stick neutral.
+    #[default]
     Idle,
     /// Stopped by the command watchdog (no fresh input in time).
     Watchdog,
@@ -262,8 +263,12 @@ pub struct PredictorView {
 
 impl Session {
     pub fn view(&self) -> View {
-        let pending = Direction::ALL.map(|d| self.mode.get(d) != self.committed.get(d));
-        let pose = self.arm.as_ref().map_or(self.setup.task.start, |a| a.pose);
+        let pending = Direction::ALL.map(|d| self.book.mode.get(d) != self.book.committed.get(d));
+        let pose = self
+            .arm
+            .state
+            .as_ref()
+            .map_or(self.setup.task.start, |a| a.pose);
         View {
             audience: Audience::Experimenter,
             now: self.now,
@@ -271,26 +276,29 @@ impl Session {
             layout: self.setup.layout,
             trial: self.setup.trial,
             method: self.switcher.method().to_string(),
-            mode: self.mode,
+            mode: self.book.mode,
             highlights: self
+                .book
                 .highlights
                 .map(|h| h.filter(|h| self.now.saturating_sub(h.at) < HIGHLIGHT)),
             pending,
-            pushed: self.effective.per_direction(),
-            switches: self.switches,
+            pushed: self.gate.effective.per_direction(),
+            switches: self.book.switches,
             held: self.scene.held().map(|o| o.name.clone()),
             pose: pose.to_kinova(),
             gripper: self
                 .arm
+                .state
                 .as_ref()
                 .map_or(self.setup.task.start_gripper, |a| a.gripper),
-            motion: self.motion,
+            motion: self.gate.state,
             arm: self.setup.arm.clone(),
-            link: self.link.clone(),
+            link: self.arm.link.clone(),
             inputs: InputSource::ALL
                 .iter()
                 .flat_map(|s| {
-                    self.inputs
+                    self.gate
+                        .inputs
                         .iter()
                         .filter(move |(src, _)| src == s)
                         .map(|(_, n)| n.clone())
@@ -298,12 +306,13 @@ impl Session {
                 .collect(),
             rules: self.switcher.panel_lines(),
             success: self.success,
-            message: self.message.clone(),
-            participant_message: self.participant_message.clone(),
+            message: self.notices.message.clone(),
+            participant_message: self.notices.participant.clone(),
             help: false,
             pitch: self.setup.speeds.pitch,
             faults: self
                 .arm
+                .state
                 .as_ref()
                 .map(|a| a.faults.clone())
                 .unwrap_or_default(),
@@ -329,7 +338,7 @@ impl Session {
             study: None,
             predictor: self.switcher.prefetches_or_asks().then(|| PredictorView {
                 endpoint: self.setup.predictor.clone(),
-                ..self.predictor.clone()
+                ..self.asker.predictor.clone()
             }),
         }
     }

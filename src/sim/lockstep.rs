@@ -112,6 +112,9 @@ impl Ports for VirtualPorts {
     fn cancel(&mut self, lane: Lane, id: RequestId) {
         self.in_flight.retain(|(_, l, i, _)| (*l, *i) != (lane, id));
     }
+    fn deadman(&mut self, held: bool) {
+        self.arm.set_deadman(held);
+    }
     fn warm(&mut self, prompt: Prompt) {
         let busy = self.responder.warm(&prompt);
         self.warm_until = self.now.max(self.warm_until) + busy;
