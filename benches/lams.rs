@@ -1,4 +1,4 @@
-//! lams' speed and size targets (figures in the README):
+//! lams' speed and size targets (figures in docs/evaluation.md, "Benchmarks"):
 //! - grounding + prompt building, and response parsing: each under 100 µs for the water task;
 //! - with a mock LLM answering after 800 ms, the time from letting go of the stick to the new
 //!   mode, in real time over HTTP: 1.5 s of pause plus under 50 ms with prefetch (the goal),

@@ -3,7 +3,7 @@
 random states (seeded), `lams predict --llm local` in the full form, then in the letters form,
 and how often they choose the same action. The second call of a state finds the state in
 the server's prompt cache, so the latencies printed here favour the letters form; compare
-the forms' latency in `lams bench` runs instead (README, "A local model").
+the forms' latency in `lams bench` runs instead (docs/llm.md, "A local model").
 
     python3 scripts/answer-forms.py [path/to/lams]
 """

@@ -1,4 +1,4 @@
-//! Dependencies point down (DESIGN's invariant 8): each top-level module of `src/` imports only
+//! Dependencies point down (docs/ARCHITECTURE.md, invariant 8): each top-level module of `src/` imports only
 //! from the modules below it in this order, so `core` and `session` never reach the config,
 //! the terminal, the runtime or the command line, and there are no import circles.
 

@@ -138,7 +138,7 @@ fn a_plan_naming_an_unknown_object_is_a_clear_error() {
     );
 }
 
-/// The README's figures: `lams bench --llm oracle --participants 10 --methods
+/// docs/evaluation.md's figures: `lams bench --llm oracle --participants 10 --methods
 /// grouped,heuristic,manual` (seed 1, the default population). Pinned, so they stay
 /// reproducible; a change to the participant model or the population must update both.
 #[test]

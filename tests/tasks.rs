@@ -660,13 +660,13 @@ fn book_storage_can_be_done_in_every_layout() {
 
 #[test]
 fn the_documented_example_is_a_valid_task() {
-    let doc = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let doc = std::fs::read_to_string(root().join("docs/tasks.md")).unwrap();
     let example = doc
         .split("```toml\nname = ")
         .nth(1)
         .and_then(|rest| rest.split("```").next())
         .map(|rest| format!("name = {rest}"))
-        .expect("the README has a task file example");
-    let task = Task::parse(&example, "README.md").unwrap();
+        .expect("docs/tasks.md has a task file example");
+    let task = Task::parse(&example, "docs/tasks.md").unwrap();
     task.scene(0).unwrap();
 }

@@ -70,7 +70,7 @@ impl Situation {
     }
 }
 
-/// Runs the method once and returns METHOD's JSON answer shape:
+/// Runs the method once and returns the JSON shape `lams predict` prints:
 /// `{"mode": {...}, "probabilities": {...}, "latency_ms": …, "errors": [...]}`.
 pub async fn predict(
     situation: &Situation,

@@ -1,7 +1,7 @@
 //! Directions, the 14 robot actions, their four groups and the modes built from them.
 //!
-//! The group order is METHOD's: it is both the D-pad cycling order and the A–D letters the
-//! LLM answers with, so it must never be reordered.
+//! The group order is the published method's (docs/ARCHITECTURE.md): it is both the D-pad
+//! cycling order and the A–D letters the LLM answers with, so it must never be reordered.
 
 use serde::{Deserialize, Serialize};
 use std::fmt;

@@ -1,5 +1,5 @@
 //! Grounding: the arm and the objects around it as the text the LLM reads (`l_pose`), in
-//! METHOD's discretised phrases or, for the Num-State ablation, signed numbers.
+//! the method's discretised phrases (5 cm, 15°) or, for the Num-State ablation, signed numbers.
 //!
 //! Relations are measured so that they agree with the actions, whatever the Euler convention:
 //! positions are offsets in the base frame (the frame translations move in), orientations are
@@ -92,7 +92,7 @@ pub enum StateFormat {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Style {
-    /// METHOD's phrases: "forward", "more up", "close".
+    /// The method's phrases: "forward", "more up", "close".
     Phrases,
     /// The Num-State ablation: signed numbers.
     Numbers,

@@ -1,6 +1,6 @@
 //! Reads the answer letters out of a [`Completion`] and turns the token alternatives at each
-//! letter's position into a probability for every action of that group (METHOD, "Reading the
-//! answer: probabilities, not just text"). Pure: no I/O.
+//! letter's position into a probability for every action of that group (docs/ARCHITECTURE.md,
+//! "The method's numbers": the answer). Pure: no I/O.
 //!
 //! The token texts are joined with their byte offsets and scanned tolerantly: the JSON may sit
 //! in ```json fences or among other text, keys may be spaced or cased oddly, and the letter is

@@ -1,6 +1,6 @@
 //! The LLM link: an OpenAI-compatible chat client that asks for token log-probabilities, and a
 //! pure reader that turns the answer's letter probabilities into per-direction action
-//! probabilities (METHOD, "Reading the answer").
+//! probabilities (docs/ARCHITECTURE.md, "The method's numbers": the answer).
 //!
 //! `client` does the HTTP (reqwest over rustls, bounded retries, a body size limit);
 //! `completion` normalises the servers' response shapes into one [`Completion`]; `letters`

@@ -1,4 +1,4 @@
-//! The JSON schema of the answer METHOD asks for: one object whose keys "Group 1" … "Group 4"
+//! The JSON schema of the answer the prompt asks for: one object whose keys "Group 1" … "Group 4"
 //! each hold one of that group's options, written exactly as `"<letter>: <label>"`. Sent as
 //! `response_format` so grammar-constrained servers (llama.cpp, vLLM, OpenAI's strict mode)
 //! can only produce a valid answer.

@@ -1,8 +1,8 @@
 //! Motion, and when it ends: the stick becomes a twist through the current mode, and every way
 //! motion must stop is here — the stick let go, a stale command (the watchdog), a lost input,
-//! a lost or refusing arm, the e-stop, quitting. This file is DESIGN invariant 1 ("the arm
-//! moves only while a fresh stick command asks for it") in one reviewable place: each of these
-//! ends motion with a zero twist and Stop, through `halt`.
+//! a lost or refusing arm, the e-stop, quitting. This file is invariants 1 and 2 of
+//! docs/ARCHITECTURE.md (motion needs fresh input; every way motion ends stops the arm) in one
+//! reviewable place: each of these ends motion with a zero twist and Stop, through `halt`.
 
 use super::record::{LogRecord, StopReason};
 use super::view::{LinkStatus, MotionState, NoticeKind};

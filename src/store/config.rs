@@ -527,15 +527,15 @@ mod tests {
     }
 
     #[test]
-    fn the_readme_shows_the_defaults() {
-        let readme = include_str!("../../README.md");
-        let start = readme
+    fn the_configuration_doc_shows_the_defaults() {
+        let doc = include_str!("../../docs/configuration.md");
+        let start = doc
             .find("```toml\n# config.toml")
-            .expect("README has the config block");
-        let block = &readme[start + 8..];
+            .expect("docs/configuration.md has the config block");
+        let block = &doc[start + 8..];
         let block = &block[..block.find("```").unwrap()];
         assert_eq!(
-            Config::parse(block, Path::new("README.md")).unwrap(),
+            Config::parse(block, Path::new("docs/configuration.md")).unwrap(),
             Config::default()
         );
         // Every section of the config appears in it.
@@ -557,7 +557,7 @@ mod tests {
         ] {
             assert!(
                 block.contains(section),
-                "README config block lacks {section}"
+                "docs/configuration.md's config block lacks {section}"
             );
         }
     }

@@ -52,7 +52,7 @@ impl SceneObject {
     }
 }
 
-/// How close the end effector must be to an object's grasp pose to grasp it: METHOD's
+/// How close the end effector must be to an object's grasp pose to grasp it: the grounding's
 /// "close" (5 cm per axis, 15°) by default.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

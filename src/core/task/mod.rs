@@ -16,7 +16,7 @@ use std::fmt;
 use std::path::PathBuf;
 
 /// Where a user finds the format when a file does not parse.
-const FORMAT_HELP: &str = "see \"Tasks\" in lams' README";
+const FORMAT_HELP: &str = "see docs/tasks.md";
 
 /// One task of the study, as its file defines it.
 #[derive(Debug, Clone, PartialEq)]

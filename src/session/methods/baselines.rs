@@ -1,5 +1,5 @@
 //! The baselines without a predictor: Manual (a fixed start mode, the D-pad only) and Grouped
-//! Mapping (X cycles METHOD's four fixed modes).
+//! Mapping (X cycles the study's four fixed modes).
 
 use super::{Method, ModeSwitcher};
 use crate::core::{GROUPED_MODES, Mode};
@@ -18,7 +18,7 @@ impl ModeSwitcher for Manual {
     }
 }
 
-/// Grouped Mapping: X cycles METHOD's four fixed modes; the D-pad is not used.
+/// Grouped Mapping: X cycles the study's four fixed modes; the D-pad is not used.
 #[derive(Default)]
 pub struct Grouped {
     index: usize,

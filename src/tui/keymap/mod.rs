@@ -1,7 +1,7 @@
 //! The one table of keys: every keyboard key and gamepad button, what it does, where it
 //! applies and how it is described. The app's and the rule editor's dispatch, the gamepad's
-//! mapping, the help overlay, the rule editor's key list and the README's key tables all read
-//! [`BINDINGS`], so they cannot disagree (a test holds the README to it).
+//! mapping, the help overlay, the rule editor's key list and the docs' key tables all read
+//! [`BINDINGS`], so they cannot disagree (a test holds the docs to it).
 //!
 //! Where a key applies is its [`Context`]. The e-stop is in every one: Space wherever Space is
 //! not text, F12 and Ctrl-Space (a NUL byte, which crossterm reads as Ctrl + ' ') even while a
@@ -256,7 +256,7 @@ pub fn help_rows() -> impl Iterator<Item = &'static Binding> {
 }
 
 /// The rows of the rule editor's key list: its own keys and the stop that works while typing
-/// (Space, Enter and Ctrl-C do there what they do on the main screen). The README's table
+/// (Space, Enter and Ctrl-C do there what they do on the main screen). docs/study.md's table
 /// adds the reset question's answers, which the question shows itself.
 pub fn editor_rows(with_confirm: bool) -> impl Iterator<Item = &'static Binding> {
     let editor = move |b: &&Binding| {
@@ -291,7 +291,7 @@ pub fn readme_driving_table() -> String {
     out
 }
 
-/// The README's table of the rule editor's keys, as Markdown.
+/// docs/study.md's table of the rule editor's keys, as Markdown.
 pub fn readme_editor_table() -> String {
     let mut out = String::from("| rule editor key | what it does |\n|---|---|\n");
     for b in editor_rows(true) {
@@ -459,20 +459,25 @@ mod tests {
         }
     }
 
-    /// The README's key tables are the table's, generated: a key changed here must be
-    /// changed there (`readme_driving_table`, `readme_editor_table` print them).
+    /// The docs' key tables are the table's, generated: a key changed here must be changed
+    /// there (`readme_driving_table` prints the README's, `readme_editor_table`
+    /// docs/study.md's).
     #[test]
-    fn the_readme_lists_the_keys_of_the_table() {
+    fn the_docs_list_the_keys_of_the_table() {
         let readme = include_str!("../../../README.md");
-        for table in [readme_driving_table(), readme_editor_table()] {
+        let study = include_str!("../../../docs/study.md");
+        for (doc, name, table) in [
+            (readme, "README.md", readme_driving_table()),
+            (study, "docs/study.md", readme_editor_table()),
+        ] {
             let header = table.lines().next().unwrap_or_default();
-            let start = readme
+            let start = doc
                 .find(header)
-                .unwrap_or_else(|| panic!("the README has no table starting {header:?}"));
-            let end = readme[start..]
+                .unwrap_or_else(|| panic!("{name} has no table starting {header:?}"));
+            let end = doc[start..]
                 .find("\n\n")
-                .map_or(readme.len(), |e| start + e + 1);
-            assert_eq!(&readme[start..end], table);
+                .map_or(doc.len(), |e| start + e + 1);
+            assert_eq!(&doc[start..end], table, "{name}");
         }
     }
 }
