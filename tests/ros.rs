@@ -666,7 +666,7 @@ fn on_a_stalled_socket_the_e_stop_latches_at_once_and_the_link_is_dropped() {
 async fn lams_run_with_arm_ros_drives_the_fake_arm_and_shows_it_on_the_screen() {
     let fake = FakeRosbridge::start("moveit_servo", task_start());
     let mut config = Config::default();
-    config.arm = "ros".into();
+    config.arm = lams::store::config::ArmKind::Ros;
     config.ros = fake.config();
     let task = Task::load("water-pouring", None).unwrap();
     let arm = lams::runtime::connect_arm(&config, &task).expect("connects to the fake");

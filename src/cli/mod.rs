@@ -37,7 +37,7 @@ use crate::llm::{LlmClient, NoLlm};
 use crate::runtime::attach::place::DEFAULT_NAME;
 use crate::runtime::attach::{Place, Server};
 use crate::session::methods::{Method, MethodSetup};
-use crate::store::config::{self, Config};
+use crate::store::config::{self, ArmKind, Config};
 use crate::store::learning;
 use crate::tui::theme::Theme;
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -190,16 +190,6 @@ pub struct ArmArgs {
     pub ros_url: Option<String>,
 }
 
-#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum ArmKind {
-    /// The simulated Gen3.
-    Sim,
-    /// A real Kinova Gen3 over the Kortex protocol.
-    Kortex,
-    /// Any ROS arm through rosbridge (the config's [ros] section, --ros-preset).
-    Ros,
-}
-
 /// The experimenter's consoles (`lams attach`): what run and study run share.
 #[derive(Args, Clone)]
 pub struct ConsoleArgs {
@@ -267,11 +257,8 @@ impl ConsoleArgs {
 impl ArmArgs {
     /// `config` with these flags over its `arm`, `[kortex] ip` and `[ros] preset` and `url`.
     pub fn apply(&self, config: &mut Config) {
-        match self.arm {
-            Some(ArmKind::Sim) => config.arm = "sim".into(),
-            Some(ArmKind::Kortex) => config.arm = "kortex".into(),
-            Some(ArmKind::Ros) => config.arm = "ros".into(),
-            None => {}
+        if let Some(arm) = self.arm {
+            config.arm = arm;
         }
         if let Some(ip) = &self.arm_ip {
             config.kortex.ip = ip.clone();

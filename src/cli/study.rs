@@ -218,7 +218,7 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
             _ => None,
         };
         let mut real_arm = match next_task {
-            Some(task) if arm_config.arm == "kortex" => {
+            Some(task) if arm_config.arm.is_real() => {
                 Some((runtime::connect_arm(&arm_config, task)?, task))
             }
             _ => None,

@@ -22,7 +22,7 @@ use crate::core::task::Task;
 use crate::llm::{LlmClient, NoLlm};
 use crate::session::methods::{Method, MethodSetup};
 use crate::session::{Event, InputSource};
-use crate::store::config::Config;
+use crate::store::config::{ArmKind, Config};
 use crate::tui::app::App;
 use crate::tui::theme::Theme;
 use color_eyre::eyre::{Result, WrapErr};
@@ -77,19 +77,19 @@ pub enum Ending {
     Quit,
 }
 
-/// The configured arm under the safety layer: the Kortex arm, or a simulated Gen3 standing at
-/// `task`'s start. It is reached before the screen is taken, so a wrong address or password is
+/// The configured arm under the safety layer: the Kortex arm, a ROS arm through rosbridge, or
+/// a simulated Gen3 standing at `task`'s start. It is reached before the screen is taken, so a wrong address or password is
 /// said plainly.
 pub fn connect_arm(config: &Config, task: &Task) -> Result<Safe<Box<dyn ArmBackend>>> {
-    let backend: Box<dyn ArmBackend> = match &config.arm[..] {
-        "kortex" => {
+    let backend: Box<dyn ArmBackend> = match config.arm {
+        ArmKind::Kortex => {
             let mut k = config.kortex.clone();
             k.apply_env();
             eprintln!("lams: connecting to the arm at {}…", k.address());
             let wait = k.startup_wait();
             Box::new(KortexArm::connect(k, wait)?)
         }
-        "ros" => {
+        ArmKind::Ros => {
             eprintln!("lams: connecting to rosbridge at {}…", config.ros.url);
             // `--arm ros` may come after the config's own check.
             config
@@ -101,7 +101,7 @@ pub fn connect_arm(config: &Config, task: &Task) -> Result<Safe<Box<dyn ArmBacke
                 Duration::from_secs(5),
             )?)
         }
-        _ => Box::new(SimArm::new(config.sim, task.start, task.start_gripper)),
+        ArmKind::Sim => Box::new(SimArm::new(config.sim, task.start, task.start_gripper)),
     };
     Ok(Safe::new(backend, config.safety)?)
 }

@@ -16,6 +16,30 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+/// Which arm lams drives: the config's `arm` and `--arm`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ArmKind {
+    /// The simulated Gen3.
+    #[default]
+    Sim,
+    /// A real Kinova Gen3 over the Kortex protocol.
+    Kortex,
+    /// Any ROS arm through rosbridge (the config's [ros] section, --ros-preset).
+    Ros,
+}
+
+impl ArmKind {
+    /// Whether this is a real arm: it stays where the last trial left it, so a study brings
+    /// it back to the next trial's start (the simulated one starts every trial there).
+    pub fn is_real(self) -> bool {
+        match self {
+            ArmKind::Sim => false,
+            ArmKind::Kortex | ArmKind::Ros => true,
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
@@ -45,8 +69,8 @@ pub struct Config {
     pub sim: SimConfig,
     pub llm: LlmSettings,
     pub lams: LamsConfig,
-    /// The arm backend: "sim", "kortex" or "ros".
-    pub arm: String,
+    /// The arm backend: `sim`, `kortex` or `ros`.
+    pub arm: ArmKind,
     pub kortex: KortexConfig,
     pub ros: RosConfig,
     pub safety: SafetyConfig,
@@ -69,7 +93,7 @@ impl Default for Config {
             sim: SimConfig::default(),
             llm: LlmSettings::default(),
             lams: LamsConfig::default(),
-            arm: "sim".into(),
+            arm: ArmKind::Sim,
             kortex: KortexConfig::default(),
             ros: RosConfig::default(),
             safety: SafetyConfig::default(),
@@ -460,15 +484,9 @@ impl Config {
                 return Err(format!("lams.grounding.{name} = {v} must be above 0"));
             }
         }
-        if !["sim", "kortex", "ros"].contains(&self.arm.as_str()) {
-            return Err(format!(
-                "arm = \"{}\": the arm backends are \"sim\", \"kortex\" and \"ros\"",
-                self.arm
-            ));
-        }
         // Checked whatever the arm, so that a mistake shows before `--arm ros` meets it.
         let iface = self.ros.validate().map_err(|e| e.to_string())?;
-        if self.arm == "ros" {
+        if self.arm == ArmKind::Ros {
             iface
                 .check_watchdog(self.safety.watchdog_ms)
                 .map_err(|e| e.to_string())?;

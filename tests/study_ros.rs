@@ -1,0 +1,135 @@
+//! `lams study run --arm ros` against the fake rosbridge, on a pseudo-terminal (util-linux's
+//! `script`): a real arm is not where the next trial starts, so the study screen says how far
+//! it is, and holding `h` brings it toward the start pose through rosbridge; letting go stops
+//! it; `q` pauses the study.
+//!
+//! Real time (a WebSocket server and a client thread), so every wait is a condition polled
+//! with a generous deadline and the distances carry wide margins.
+
+mod common;
+mod support;
+
+use common::fake_rosbridge::FakeRosbridge;
+use lams::core::task::Task;
+use std::io::Write;
+use std::time::Duration;
+
+fn ms(v: u64) -> Duration {
+    Duration::from_millis(v)
+}
+
+#[test]
+fn a_study_on_a_ros_arm_brings_it_home_while_h_is_held() {
+    let start = Task::load("water-pouring", None).unwrap().start;
+    // 6 cm in front of the first trial's start.
+    let mut away = start.to_kinova();
+    away[0] += 6.0;
+    let fake = FakeRosbridge::start("moveit_servo", away);
+    let home = tempfile::tempdir().unwrap();
+    let logs = home.path().join("logs");
+    let lams = format!(
+        "stty cols 100 rows 30; exec '{}' study run --participant P01 --tasks water-pouring \
+         --trials 1 --participants 4 --arm ros --ros-preset moveit_servo --ros-url {} \
+         --no-attach --log-dir '{}'",
+        env!("CARGO_BIN_EXE_lams"),
+        fake.url,
+        logs.display()
+    );
+    let mut script = std::process::Command::new("script");
+    script.args(["-qfec", &lams, "/dev/null"]).env_clear();
+    // The private home of the other binary tests, and a terminal type.
+    for (k, v) in support::lams(home.path()).get_envs() {
+        if let Some(v) = v {
+            script.env(k, v);
+        }
+    }
+    let mut child = script
+        .env("TERM", "xterm")
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("util-linux's script(1) gives lams a terminal");
+    let distance = |fake: &FakeRosbridge| fake.state().arm_state().pose.distance_cm(&start);
+    assert!(
+        fake.wait_for(Duration::from_secs(20), |s| !s.connections().is_empty()),
+        "the study screen connected to the arm"
+    );
+    // The screen is up once the arm is measured; nothing moves before h.
+    std::thread::sleep(ms(1500));
+    let before = distance(&fake);
+    assert!((before - 6.0).abs() < 0.5, "{before}");
+    let mut keys = child.stdin.take().unwrap();
+    // Key repeats, as a held key gives them, for 3 s.
+    for _ in 0..60 {
+        keys.write_all(b"h").unwrap();
+        keys.flush().unwrap();
+        std::thread::sleep(ms(50));
+    }
+    // Let go: the hold ends, the arm stops and stays where it is.
+    std::thread::sleep(ms(1000));
+    let held = distance(&fake);
+    std::thread::sleep(ms(1000));
+    let later = distance(&fake);
+    let still = fake.state().arm_state().twist;
+    keys.write_all(b"q").unwrap();
+    keys.flush().unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{:?}", out.status);
+    assert!(
+        held < before - 2.0,
+        "the arm came toward the start: {before:.1} → {held:.1} cm"
+    );
+    assert!(still.is_zero(), "stopped after h: {still:?}");
+    assert!(
+        (later - held).abs() < 0.2,
+        "no motion after h: {held:.2} → {later:.2} cm"
+    );
+    let screen = words(&String::from_utf8_lossy(&out.stdout));
+    assert!(
+        screen.contains("6.0 cm and 0° from the start pose: hold h to bring it there"),
+        "{screen}"
+    );
+    assert!(!screen.contains("simulated"), "{screen}");
+    // The terminal carries lams' stderr too.
+    assert!(screen.contains("study paused at 0 of 4 trials"), "{screen}");
+    // Nothing was run, skipped or marked.
+    assert!(!logs.join("P01").exists() || walk(&logs.join("P01")).is_empty());
+}
+
+/// Every file under `dir`.
+fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// The terminal's output as words: every escape sequence (the cursor moves between words
+/// among them) a space, runs of spaces one.
+fn words(raw: &str) -> String {
+    let mut text = String::new();
+    let mut chars = raw.chars();
+    while let Some(c) = chars.next() {
+        if c == '\x1b' {
+            // CSI: ESC [ parameters, then a final byte from @ to ~.
+            if chars.next() == Some('[') {
+                for f in chars.by_ref() {
+                    if ('@'..='~').contains(&f) {
+                        break;
+                    }
+                }
+            }
+            text.push(' ');
+        } else {
+            text.push(c);
+        }
+    }
+    text.split_whitespace().collect::<Vec<_>>().join(" ")
+}
