@@ -531,6 +531,32 @@ mod tests {
     }
 
     #[test]
+    fn the_arm_is_one_of_the_backends_and_an_unknown_one_is_named_with_the_choices() {
+        for (text, arm, real) in [
+            ("sim", ArmKind::Sim, false),
+            ("kortex", ArmKind::Kortex, true),
+            ("ros", ArmKind::Ros, true),
+        ] {
+            let c = Config::parse(&format!("arm = \"{text}\"\n"), Path::new("c.toml")).unwrap();
+            assert_eq!((c.arm, c.arm.is_real()), (arm, real));
+            assert!(
+                toml::to_string(&c)
+                    .unwrap()
+                    .contains(&format!("arm = \"{text}\""))
+            );
+        }
+        assert_eq!(Config::default().arm, ArmKind::Sim);
+        let e = Config::parse("layout = 1\narm = \"ur5\"\n", Path::new("c.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("c.toml:2:"), "{e}");
+        assert!(
+            e.contains("ur5") && e.contains("`sim`, `kortex`, `ros`"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn the_method_is_one_of_the_methods_and_an_unknown_one_is_named_with_the_choices() {
         let c = Config::parse("method = \"static-llm\"\n", Path::new("c.toml")).unwrap();
         assert_eq!(c.method, Method::StaticLlm);
