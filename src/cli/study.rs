@@ -1,17 +1,16 @@
 //! `lams study`: counterbalanced study plans, and a participant's whole study run from one
 //! command (`lams study run`).
 
-use super::{ArmArgs, CommonArgs, ConsoleArgs, Consoles, LlmArgs, load_config_with, resolve_with};
-use crate::core::homing::Homing;
+use super::{ArmArgs, CommonArgs, ConsoleArgs, LlmArgs, load_config_with, resolve_with};
 use crate::core::task::Task;
-use crate::runtime::study::Choice;
+use crate::runtime::attach::Server;
+use crate::runtime::study::StudyRun;
 use crate::runtime::{self, RunOptions};
 use crate::session::Method;
 use crate::store::config;
 use crate::study::plan;
-use crate::study::runner::{Next, Study};
+use crate::study::runner::Study;
 use crate::study::schedule::{ScheduledTrial, StudyTask, schedule};
-use crate::tui::study_screen::StudyScreen;
 use crate::tui::theme::Theme;
 use clap::{Args, Subcommand, ValueEnum};
 use color_eyre::eyre::{Result, WrapErr, eyre};
@@ -122,7 +121,8 @@ pub fn run(command: StudyCommand) -> Result<()> {
     }
 }
 
-/// `lams study run`: the loop of screens and trials, each step read back from the files.
+/// `lams study run`: the plan, the participant's schedule and the study's settings; the
+/// study's round of screens and trials is `runtime::study::run`'s.
 fn study_run(a: StudyRunArgs) -> Result<()> {
     // The consoles stay attached across the study's trials and screens.
     let mut consoles = a.consoles.start()?;
@@ -187,171 +187,107 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
         return Err(eyre!("no data folder for learning (is HOME set?)"));
     }
     let theme = super::theme(a.theme.as_deref(), &config, config_dir.as_deref())?;
-    let mut blind = !a.not_blind;
-    loop {
-        let study = Study::new(&a.participant, schedule.clone(), &log_dir)
-            .with_settings(config.log_settings());
-        let (status, next) = study.state();
-        if let Next::Questionnaire { task, .. } = &next {
-            let title = tasks
-                .iter()
-                .find(|t| &t.name == task)
-                .map_or(task.clone(), |t| t.title.clone());
-            if !runtime::study::questionnaire(
-                &study,
-                &next,
-                &title,
-                &theme,
-                consoles.server.as_mut(),
-            )? {
-                return Ok(());
-            }
-            continue;
-        }
-        let mut screen = StudyScreen::new(schedule.clone(), status, blind);
-        // A real arm is brought back to the next trial's start by hand (hold h); the simulated
-        // one starts every trial there.
-        let mut arm_config = config.clone();
-        a.arm.apply(&mut arm_config);
-        let next_task = match &next {
-            Next::Trial { trial, .. } => tasks.iter().find(|t| t.name == trial.task),
-            _ => None,
-        };
-        let mut real_arm = match next_task {
-            Some(task) if arm_config.arm.is_real() => {
-                Some((runtime::connect_arm(&arm_config, task)?, task))
-            }
-            _ => None,
-        };
-        if real_arm.is_none() {
-            screen.arm = "simulated: every trial starts at the start pose".into();
-        }
-        let home = real_arm
-            .as_mut()
-            .map(|(arm, task)| runtime::study::HomeArm {
-                arm,
-                target: task.start,
-                gripper: task.start_gripper,
-                homing: Homing::default(),
-            });
-        let choice = runtime::study::choose(
-            &mut screen,
-            &theme,
-            &config.keyboard,
-            home,
-            consoles.server.as_mut(),
-        )?;
-        // The trial connects on its own.
-        drop(real_arm);
-        blind = screen.blind;
-        match choice {
-            Choice::Pause => {
-                eprintln!(
-                    "lams: study paused at {} of {} trials; `lams study run --participant {}` resumes",
-                    screen.settled(),
-                    schedule.len(),
-                    a.participant
-                );
-                return Ok(());
-            }
-            Choice::RepeatLast => {
-                study.repeat_last()?;
-            }
-            Choice::Skip(reason) => {
-                if let Next::Trial { trial, .. } = &next {
-                    study.skip(trial, &reason)?;
-                }
-            }
-            Choice::Start => {
-                let Next::Trial { trial, .. } = &next else {
-                    continue;
-                };
-                study.begin(&next)?;
-                let task = tasks
-                    .iter()
-                    .find(|t| t.name == trial.task)
-                    .ok_or_else(|| eyre!("task {} is not loaded", trial.task))?;
-                let ending = run_trial(&a, &study, trial, task, &theme, blind, &mut consoles)?;
-                if ending == runtime::Ending::Quit {
-                    eprintln!(
-                        "lams: study paused during trial {}; it runs again when the study resumes",
-                        trial.number
-                    );
-                    return Ok(());
-                }
-            }
-        }
-    }
-}
-
-/// One trial of the study through the live runtime, on its own log and its method's learning.
-fn run_trial(
-    a: &StudyRunArgs,
-    study: &Study,
-    trial: &ScheduledTrial,
-    task: &Task,
-    theme: &Theme,
-    blind: bool,
-    consoles: &mut Consoles,
-) -> Result<runtime::Ending> {
-    let common = CommonArgs {
-        config: a.config.clone(),
-        task: Some(task.name.clone()),
-        layout: Some(trial.layout),
-        method: Some(trial.method),
-        participant: trial.participant.clone(),
-        profile: a.profile.clone(),
-        llm: a.llm.clone(),
+    let study = Study::new(&a.participant, schedule, &log_dir).with_settings(config.log_settings());
+    let mut arm_config = config.clone();
+    a.arm.apply(&mut arm_config);
+    let trials = StudyTrials {
+        args: &a,
+        study: &study,
+        theme: &theme,
+        console_notices: &consoles.notices,
     };
-    let r = resolve_with(&common, |data, task, method| {
-        Study::learning_path(data, &trial.participant, &task.name, method)
-    })?;
-    let mut config = r.config;
-    a.arm.apply(&mut config);
-    let mut notices = r.notices;
-    notices.extend_from_slice(&consoles.notices);
-    // As in the paper: the shadow methods run beside LAMS.
-    let shadows = if trial.method == Method::Lams {
-        super::run::shadows(
-            &a.shadow,
-            trial.method,
-            &trial.participant,
-            &r.task,
-            &mut notices,
-        )?
-    } else {
-        Vec::new()
-    };
-    let log = study.create_log(trial)?;
-    tracing::info!("study trial {}: {}", trial.number, log.path().display());
-    runtime::run(
-        RunOptions {
-            config,
-            task: r.task,
-            layout: trial.layout,
-            trial: Some(trial.trial),
-            method: trial.method,
-            theme: theme.clone(),
-            method_setup: r.method_setup,
-            llm: r.llm,
-            learning_path: r.learning_path,
-            notices,
-            session_log: Some(log),
-            wait_start: true,
-            blind,
-            end_with_trial: true,
-            shadows,
-            headless: false,
-            study: Some(format!(
-                "{} · trial {} of {}",
-                trial.participant,
-                trial.number,
-                study.schedule.len()
-            )),
+    runtime::study::run(
+        StudyRun {
+            study: &study,
+            tasks: &tasks,
+            config: &arm_config,
+            theme: &theme,
+            blind: !a.not_blind,
         },
         consoles.server.as_mut(),
+        |trial, task, blind, server| trials.run(trial, task, blind, server),
     )
-    .wrap_err("lams stopped with an error (the arm was stopped)")
+}
+
+/// What every trial of the study is run with.
+struct StudyTrials<'a> {
+    args: &'a StudyRunArgs,
+    study: &'a Study,
+    theme: &'a Theme,
+    /// Where the consoles attach, for the status line.
+    console_notices: &'a [String],
+}
+
+impl StudyTrials<'_> {
+    /// One trial of the study through the live runtime, on its own log and its method's
+    /// learning.
+    fn run(
+        &self,
+        trial: &ScheduledTrial,
+        task: &Task,
+        blind: bool,
+        server: Option<&mut Server>,
+    ) -> Result<runtime::Ending> {
+        let a = self.args;
+        let common = CommonArgs {
+            config: a.config.clone(),
+            task: Some(task.name.clone()),
+            layout: Some(trial.layout),
+            method: Some(trial.method),
+            participant: trial.participant.clone(),
+            profile: a.profile.clone(),
+            llm: a.llm.clone(),
+        };
+        let r = resolve_with(&common, |data, task, method| {
+            Study::learning_path(data, &trial.participant, &task.name, method)
+        })?;
+        let mut config = r.config;
+        a.arm.apply(&mut config);
+        let mut notices = r.notices;
+        notices.extend_from_slice(self.console_notices);
+        // As in the paper: the shadow methods run beside LAMS.
+        let shadows = if trial.method == Method::Lams {
+            super::run::shadows(
+                &a.shadow,
+                trial.method,
+                &trial.participant,
+                &r.task,
+                &mut notices,
+            )?
+        } else {
+            Vec::new()
+        };
+        let log = self.study.create_log(trial)?;
+        tracing::info!("study trial {}: {}", trial.number, log.path().display());
+        runtime::run(
+            RunOptions {
+                config,
+                task: r.task,
+                layout: trial.layout,
+                trial: Some(trial.trial),
+                method: trial.method,
+                theme: self.theme.clone(),
+                method_setup: r.method_setup,
+                llm: r.llm,
+                learning_path: r.learning_path,
+                notices,
+                session_log: Some(log),
+                wait_start: true,
+                blind,
+                end_with_trial: true,
+                shadows,
+                headless: false,
+                study: Some(format!(
+                    "{} · trial {} of {}",
+                    trial.participant,
+                    trial.number,
+                    self.study.schedule.len()
+                )),
+            },
+            server,
+        )
+        .wrap_err("lams stopped with an error (the arm was stopped)")
+    }
 }
 
 fn study_plan(

@@ -1,33 +1,30 @@
-//! The study's screens on the terminal, between trials: the experimenter's screen (next trial,
-//! progress, start / repeat / skip / pause), the hold-to-run key that brings a real arm back
-//! to the start pose, and the preference questionnaire. Trials themselves run through
-//! `runtime::run`; what comes next is always read back from the files (`study::runner`).
-//! The experimenter's consoles see the study screen too and may choose on it (start, repeat,
-//! skip, blind, the e-stop); while the participant answers the questionnaire they are told so.
+//! `lams study run` on the terminal: [`run`] drives the study's workflow (`study::workflow`,
+//! which says what comes next), performing its steps — the files read and marked through
+//! `study::runner`, the experimenter's screen between trials (next trial, progress, start /
+//! repeat / skip / pause), the hold-to-run key that brings a real arm back to the start pose,
+//! the preference questionnaire, and the trials themselves, run by the caller (through
+//! `runtime::run`). The experimenter's consoles see the study screen too and may choose on it
+//! (start, repeat, skip, blind, the e-stop); while the participant answers the questionnaire
+//! they are told so.
 
-use super::TerminalGuard;
 use super::attach::{Arrival, ConsoleCommand, Screen, Server, StudyStep};
+use super::{Ending, TerminalGuard};
 use crate::arm::{ArmBackend, ArmCommand};
 use crate::core::homing::Homing;
-use crate::core::questionnaire::QuestionnaireRecord;
+use crate::core::questionnaire::{Label, QuestionnaireRecord};
+use crate::core::task::Task;
 use crate::core::{Direction, Pose, Time};
-use crate::store::config::Keyboard;
-use crate::study::runner::{Next, Study};
+use crate::store::config::{Config, Keyboard};
+use crate::study::runner::Study;
+use crate::study::schedule::ScheduledTrial;
+use crate::study::workflow::{self, Decision, Stop, Workflow};
 use crate::tui::keyboard::KeyStick;
 use crate::tui::questionnaire::{Input, QuestionnaireForm, Step};
 use crate::tui::study_screen::{StudyChoice, StudyScreen};
 use crate::tui::theme::Theme;
-use color_eyre::eyre::{Result, WrapErr};
+use color_eyre::eyre::{Result, WrapErr, eyre};
 use crossterm::event::{Event as TermEvent, KeyCode, KeyEventKind, KeyModifiers};
 use std::time::{Duration, Instant};
-
-/// What the experimenter chose on the study screen.
-pub enum Choice {
-    Start,
-    RepeatLast,
-    Skip(String),
-    Pause,
-}
 
 /// The arm to bring home, for a real arm; `None` on the simulated arm (each trial starts a new
 /// one at the start pose).
@@ -39,6 +36,132 @@ pub struct HomeArm<'a> {
 }
 
 const PERIOD: Duration = Duration::from_millis(20);
+
+/// A participant's study, as `lams study run` drives it.
+pub struct StudyRun<'a> {
+    /// The participant's study on disk.
+    pub study: &'a Study,
+    /// The study's tasks, loaded: their titles and start poses.
+    pub tasks: &'a [Task],
+    /// The settings, with the command line's arm over them.
+    pub config: &'a Config,
+    pub theme: &'a Theme,
+    /// The screens start blind (the participant does not see the method).
+    pub blind: bool,
+}
+
+impl StudyRun<'_> {
+    fn task(&self, name: &str) -> Result<&Task> {
+        self.tasks
+            .iter()
+            .find(|t| t.name == name)
+            .ok_or_else(|| eyre!("task {name} is not loaded"))
+    }
+}
+
+/// Runs the study until it pauses: the study's workflow, its steps performed here, each trial
+/// by `run_trial` (the trial, its task, blind or not, and the consoles).
+pub fn run(
+    s: StudyRun<'_>,
+    mut server: Option<&mut Server>,
+    mut run_trial: impl FnMut(&ScheduledTrial, &Task, bool, Option<&mut Server>) -> Result<Ending>,
+) -> Result<()> {
+    let (mut workflow, steps) = Workflow::new(s.blind, s.config.arm.is_real());
+    let mut todo = std::collections::VecDeque::from(steps);
+    while let Some(step) = todo.pop_front() {
+        let input = match step {
+            workflow::Step::ReadFiles => {
+                let (status, next) = s.study.state();
+                workflow::Input::Read { status, next }
+            }
+            workflow::Step::ShowScreen {
+                status,
+                blind,
+                home,
+            } => {
+                let mut screen = StudyScreen::new(s.study.schedule.clone(), status, blind);
+                if !s.config.arm.is_real() {
+                    screen.arm = "simulated: every trial starts at the start pose".into();
+                }
+                // A real arm is brought back to the next trial's start by hand (hold h); the
+                // trial connects on its own, after the screen let the arm go.
+                let mut arm = match &home {
+                    Some(trial) => {
+                        let task = s.task(&trial.task)?;
+                        Some((super::connect_arm(s.config, task)?, task))
+                    }
+                    None => None,
+                };
+                let home = arm.as_mut().map(|(arm, task)| HomeArm {
+                    arm,
+                    target: task.start,
+                    gripper: task.start_gripper,
+                    homing: Homing::default(),
+                });
+                let decision = choose(
+                    &mut screen,
+                    s.theme,
+                    &s.config.keyboard,
+                    home,
+                    server.as_deref_mut(),
+                )?;
+                workflow::Input::Decided {
+                    decision,
+                    blind: screen.blind,
+                }
+            }
+            workflow::Step::AskQuestionnaire { task, labels } => {
+                let title = s.task(&task).map_or(task.clone(), |t| t.title.clone());
+                let complete = questionnaire(
+                    s.study,
+                    &task,
+                    labels,
+                    &title,
+                    s.theme,
+                    server.as_deref_mut(),
+                )?;
+                workflow::Input::QuestionnaireEnded { complete }
+            }
+            workflow::Step::MarkInterrupted { file } => {
+                s.study.mark_interrupted(&file)?;
+                continue;
+            }
+            workflow::Step::MarkLastRepeated => {
+                s.study.repeat_last()?;
+                continue;
+            }
+            workflow::Step::Skip { trial, reason } => {
+                s.study.skip(&trial, &reason)?;
+                continue;
+            }
+            workflow::Step::RunTrial { trial, blind } => {
+                let task = s.task(&trial.task)?;
+                let ending = run_trial(&trial, task, blind, server.as_deref_mut())?;
+                workflow::Input::TrialEnded {
+                    quit: ending == Ending::Quit,
+                }
+            }
+            workflow::Step::Quit(why) => {
+                match why {
+                    Stop::Paused { settled, total } => eprintln!(
+                        "lams: study paused at {settled} of {total} trials; `lams study run \
+                         --participant {}` resumes",
+                        s.study.participant
+                    ),
+                    Stop::QuitTrial { number } => eprintln!(
+                        "lams: study paused during trial {number}; it runs again when the study \
+                         resumes"
+                    ),
+                    // Asked again when the study resumes.
+                    Stop::QuestionnaireBrokenOff => {}
+                }
+                return Ok(());
+            }
+        };
+        todo.extend(workflow.handle(input));
+    }
+    Ok(())
+}
 
 /// The hold-to-run key for homing: held as the keyboard's stick keys are (from a press until
 /// the repeats that should follow it stop, or a release: `tui::keyboard::KeyStick`, with the
@@ -113,16 +236,16 @@ fn stop_home(home: &mut Option<HomeArm<'_>>) {
 
 /// The choice a console made on the study screen, if the screen allows it now: a trial to
 /// start, a trial to repeat, a reason to skip with.
-fn console_choice(screen: &StudyScreen, step: StudyStep) -> Option<Choice> {
+fn console_choice(screen: &StudyScreen, step: StudyStep) -> Option<Decision> {
     match step {
-        StudyStep::Start => screen.next().map(|_| Choice::Start),
-        StudyStep::RepeatLast => screen.last_settled().map(|_| Choice::RepeatLast),
+        StudyStep::Start => screen.next().map(|_| Decision::Start),
+        StudyStep::RepeatLast => screen.last_settled().map(|_| Decision::RepeatLast),
         StudyStep::Skip(reason) => {
             let reason = reason.trim();
             let fits = !reason.is_empty()
                 && reason.chars().count() <= crate::tui::study_screen::MAX_REASON
                 && !reason.chars().any(char::is_control);
-            (fits && screen.next().is_some()).then(|| Choice::Skip(reason.to_string()))
+            (fits && screen.next().is_some()).then(|| Decision::Skip(reason.to_string()))
         }
     }
 }
@@ -136,7 +259,7 @@ pub fn choose(
     keyboard: &Keyboard,
     mut home: Option<HomeArm<'_>>,
     mut server: Option<&mut Server>,
-) -> Result<Choice> {
+) -> Result<Decision> {
     let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
     let _guard = TerminalGuard { enhanced: false };
     let t0 = Instant::now();
@@ -158,10 +281,10 @@ pub fn choose(
                     }
                     ConsoleCommand::ToggleBlind => screen.blind = !screen.blind,
                     ConsoleCommand::Study(step) => {
-                        if let Some(choice) = console_choice(screen, step) {
+                        if let Some(decision) = console_choice(screen, step) {
                             stop_home(&mut home);
                             server.publish(Screen::Waiting("Starting…".into()));
-                            return Ok(choice);
+                            return Ok(decision);
                         }
                     }
                     // A trial's commands wait for a trial.
@@ -194,15 +317,15 @@ pub fn choose(
             stop_home(&mut home);
             continue;
         }
-        let choice = match screen.key(key) {
+        let decision = match screen.key(key) {
             StudyChoice::Nothing | StudyChoice::Home(_) => continue,
-            StudyChoice::Start => Choice::Start,
-            StudyChoice::RepeatLast => Choice::RepeatLast,
-            StudyChoice::Skip(reason) => Choice::Skip(reason),
-            StudyChoice::Pause => Choice::Pause,
+            StudyChoice::Start => Decision::Start,
+            StudyChoice::RepeatLast => Decision::RepeatLast,
+            StudyChoice::Skip(reason) => Decision::Skip(reason),
+            StudyChoice::Pause => Decision::Pause,
         };
         stop_home(&mut home);
-        return Ok(choice);
+        return Ok(decision);
     }
 }
 
@@ -218,16 +341,14 @@ fn drain(server: &mut Option<&mut Server>) {
 /// time.
 pub fn questionnaire(
     study: &Study,
-    next: &Next,
+    task: &str,
+    labels: Vec<Label>,
     task_title: &str,
     theme: &Theme,
     mut server: Option<&mut Server>,
 ) -> Result<bool> {
-    let Next::Questionnaire { task, labels } = next else {
-        return Ok(true);
-    };
     let mut log = study.questionnaire(task)?;
-    let mut form = QuestionnaireForm::new(task_title, labels.clone());
+    let mut form = QuestionnaireForm::new(task_title, labels);
     let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
     let _guard = TerminalGuard { enhanced: false };
     // The participant may answer with the gamepad: D-pad up/down to choose, left to go back,

@@ -1,7 +1,9 @@
 //! The real study, with no tokio: its plan (who does which method on which task and layout,
 //! in which order), the schedule of one participant's trials and their progress as the logs
-//! tell it, and the runner that says what comes next and acts on the study's files.
+//! tell it, the runner that says what comes next and acts on the study's files, and the
+//! workflow that says what `lams study run` does next, as a pure state machine.
 
 pub mod plan;
 pub mod runner;
 pub mod schedule;
+pub mod workflow;

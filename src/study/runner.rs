@@ -4,7 +4,8 @@
 //! questionnaire. Nothing is held in memory between trials, so quitting, a crash or a power cut
 //! loses at most the trial in progress, and the same command continues where the files say.
 //!
-//! Driven by `lams study run` on a terminal, and by tests with simulated participants.
+//! Driven by `lams study run` on a terminal (what it does next is `study::workflow`'s), and by
+//! tests with simulated participants.
 
 use super::schedule::{LoggedTrial, ScheduledTrial, TrialStatus, next, progress};
 use crate::core::questionnaire::{Label, Questionnaire, labels};
@@ -221,9 +222,15 @@ impl Study {
             ..
         } = next
         {
-            self.mark_repeated(file, "interrupted")?;
+            self.mark_interrupted(file)?;
         }
         Ok(())
+    }
+
+    /// Marks `file`, the log of an earlier run of the next trial that never ended, repeated:
+    /// the trial runs again.
+    pub fn mark_interrupted(&self, file: &Path) -> Result<(), StudyError> {
+        self.mark_repeated(file, "interrupted")
     }
 
     fn mark_repeated(&self, file: &Path, reason: &str) -> Result<(), StudyError> {

@@ -1,0 +1,491 @@
+//! A participant's study as a pure state machine: what `lams study run` does next, given what
+//! the files say and what the experimenter, the trial or the questionnaire answered. It reads
+//! no file and draws nothing: each [`Input`] gives the steps ([`Step`]) its driver performs in
+//! order (`runtime::study` on a terminal; the tests here with none), and the steps that ask
+//! something (read the files, show the study screen, run a trial, ask the questionnaire) are
+//! answered with the next input.
+//!
+//! The study's round: read the files; if a task's questionnaire is due, ask it; else show the
+//! study screen (a real arm is brought home there while the experimenter holds h), where the
+//! experimenter starts the next trial, repeats the last one, skips the next one or pauses;
+//! after every act on the files, read them again. Nothing is kept between rounds but whether
+//! the screens are blind: a quit, a crash or a power cut loses at most the trial in progress.
+
+use super::runner::Next;
+use super::schedule::{ScheduledTrial, TrialStatus};
+use crate::core::questionnaire::Label;
+use std::path::PathBuf;
+
+/// What the experimenter decided on the study screen.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Decision {
+    /// Run the next trial.
+    Start,
+    /// Run the last settled trial again (its log is kept and marked repeated).
+    RepeatLast,
+    /// Skip the next trial, for this reason.
+    Skip(String),
+    /// Stop here; the same command resumes.
+    Pause,
+}
+
+/// What the workflow is told.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// What the files say (the answer to [`Step::ReadFiles`]): every trial's status and what
+    /// comes next.
+    Read {
+        status: Vec<TrialStatus>,
+        next: Next,
+    },
+    /// The experimenter's decision on the study screen, and whether the screen was blind then.
+    Decided { decision: Decision, blind: bool },
+    /// The trial ended; `quit` when the experimenter quit it instead (it runs again when the
+    /// study resumes).
+    TrialEnded { quit: bool },
+    /// The questionnaire was answered to its end (`complete`), or broken off (its answers so
+    /// far are kept, and it is asked again when the study resumes).
+    QuestionnaireEnded { complete: bool },
+    /// Go on with a paused study: as running the same command again.
+    Resume,
+}
+
+/// Why the study stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stop {
+    /// The experimenter paused on the study screen, with `settled` of `total` trials settled.
+    Paused { settled: usize, total: usize },
+    /// The experimenter quit trial `number`.
+    QuitTrial { number: usize },
+    /// The questionnaire was broken off.
+    QuestionnaireBrokenOff,
+}
+
+/// What the driver does next.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Step {
+    /// Read the participant's files; answer with [`Input::Read`].
+    ReadFiles,
+    /// Show the study screen over `status`, blind or not, until the experimenter decides;
+    /// answer with [`Input::Decided`]. With `home`, the arm is a real one and `home` the trial
+    /// whose start pose it is brought to while h is held.
+    ShowScreen {
+        status: Vec<TrialStatus>,
+        blind: bool,
+        home: Option<ScheduledTrial>,
+    },
+    /// Ask `task`'s questionnaire; answer with [`Input::QuestionnaireEnded`].
+    AskQuestionnaire { task: String, labels: Vec<Label> },
+    /// Append a `trial-repeated` mark to the log of an earlier run of the next trial that never
+    /// ended: it runs again.
+    MarkInterrupted { file: PathBuf },
+    /// Append a `trial-repeated` mark to the log of the last settled trial (the experimenter's
+    /// repeat): it runs next.
+    MarkLastRepeated,
+    /// Write the log of a skipped trial, with the reason.
+    Skip {
+        trial: ScheduledTrial,
+        reason: String,
+    },
+    /// Run the trial, blind or not; answer with [`Input::TrialEnded`].
+    RunTrial { trial: ScheduledTrial, blind: bool },
+    /// Stop the study here; the same command resumes it.
+    Quit(Stop),
+}
+
+/// Where the study stands.
+#[derive(Debug, Clone, PartialEq)]
+pub enum State {
+    /// Waiting for what the files say.
+    Reading,
+    /// The study screen is up (and a real arm may be brought home); `next` is what Start
+    /// does, a trial or nothing (the study is complete); `settled` of the schedule's `total`
+    /// trials are settled.
+    Choosing {
+        next: Next,
+        settled: usize,
+        total: usize,
+    },
+    /// A trial runs.
+    Running { trial: ScheduledTrial },
+    /// The participant answers a task's questionnaire.
+    Questionnaire { task: String },
+    /// Stopped; [`Input::Resume`] goes on.
+    Paused,
+}
+
+/// The study's workflow: its state, and what it keeps between rounds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Workflow {
+    state: State,
+    /// The method names are hidden on the screens.
+    blind: bool,
+    /// The arm stays where a trial left it, so the study screen brings it home.
+    real_arm: bool,
+}
+
+impl Workflow {
+    /// A study starting (or resuming: the files say where), its screens `blind` or not, on a
+    /// real arm or the simulated one. Returns the first steps too.
+    pub fn new(blind: bool, real_arm: bool) -> (Workflow, Vec<Step>) {
+        let w = Workflow {
+            state: State::Reading,
+            blind,
+            real_arm,
+        };
+        (w, vec![Step::ReadFiles])
+    }
+
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// Whether the screens are blind now.
+    pub fn blind(&self) -> bool {
+        self.blind
+    }
+
+    /// Reads the files again.
+    fn reread(&mut self, mut steps: Vec<Step>) -> Vec<Step> {
+        self.state = State::Reading;
+        steps.push(Step::ReadFiles);
+        steps
+    }
+
+    fn stop(&mut self, why: Stop) -> Vec<Step> {
+        self.state = State::Paused;
+        vec![Step::Quit(why)]
+    }
+
+    /// The steps `input` calls for. An input the state does not wait for changes nothing and
+    /// calls for none.
+    pub fn handle(&mut self, input: Input) -> Vec<Step> {
+        let state = std::mem::replace(&mut self.state, State::Reading);
+        match (state, input) {
+            (State::Reading, Input::Read { status, next }) => match next {
+                Next::Questionnaire { task, labels } => {
+                    self.state = State::Questionnaire { task: task.clone() };
+                    vec![Step::AskQuestionnaire { task, labels }]
+                }
+                next => {
+                    let home = match &next {
+                        Next::Trial { trial, .. } if self.real_arm => Some(trial.clone()),
+                        _ => None,
+                    };
+                    self.state = State::Choosing {
+                        next,
+                        settled: status.iter().filter(|s| s.is_settled()).count(),
+                        total: status.len(),
+                    };
+                    vec![Step::ShowScreen {
+                        status,
+                        blind: self.blind,
+                        home,
+                    }]
+                }
+            },
+            (
+                State::Choosing {
+                    next,
+                    settled,
+                    total,
+                },
+                Input::Decided { decision, blind },
+            ) => {
+                self.blind = blind;
+                match (decision, next) {
+                    (Decision::Pause, _) => self.stop(Stop::Paused { settled, total }),
+                    (Decision::RepeatLast, _) => self.reread(vec![Step::MarkLastRepeated]),
+                    (Decision::Skip(reason), Next::Trial { trial, .. }) => {
+                        self.reread(vec![Step::Skip { trial, reason }])
+                    }
+                    (
+                        Decision::Start,
+                        Next::Trial {
+                            trial, interrupted, ..
+                        },
+                    ) => {
+                        let mut steps: Vec<Step> = interrupted
+                            .map(|file| Step::MarkInterrupted { file })
+                            .into_iter()
+                            .collect();
+                        steps.push(Step::RunTrial {
+                            trial: trial.clone(),
+                            blind: self.blind,
+                        });
+                        self.state = State::Running { trial };
+                        steps
+                    }
+                    // Nothing to start or skip: the screen again.
+                    (Decision::Start | Decision::Skip(_), _) => self.reread(Vec::new()),
+                }
+            }
+            (State::Running { trial }, Input::TrialEnded { quit }) => {
+                if quit {
+                    self.stop(Stop::QuitTrial {
+                        number: trial.number,
+                    })
+                } else {
+                    self.reread(Vec::new())
+                }
+            }
+            (State::Questionnaire { .. }, Input::QuestionnaireEnded { complete }) => {
+                if complete {
+                    self.reread(Vec::new())
+                } else {
+                    self.stop(Stop::QuestionnaireBrokenOff)
+                }
+            }
+            (State::Paused, Input::Resume) => self.reread(Vec::new()),
+            (state, _) => {
+                self.state = state;
+                Vec::new()
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::session::methods::Method;
+    use crate::study::plan::plan;
+    use crate::study::schedule::{StudyTask, schedule};
+
+    /// P01's three trials of one task (three methods, one trial each).
+    fn trials() -> Vec<ScheduledTrial> {
+        let rows = plan(&[Method::Lams, Method::StaticLlm, Method::Heuristic], 3, 1);
+        let tasks = [StudyTask {
+            name: "water-pouring".into(),
+            layouts: vec![0],
+        }];
+        schedule(&rows, "P01", &tasks).unwrap()
+    }
+
+    fn done() -> TrialStatus {
+        TrialStatus::Done {
+            file: "done.jsonl".into(),
+        }
+    }
+
+    /// The files with the first `settled` trials done and trial `settled + 1` next.
+    fn read(settled: usize, interrupted: Option<&str>) -> Input {
+        let t = trials();
+        let status = (0..t.len())
+            .map(|i| match i.cmp(&settled) {
+                std::cmp::Ordering::Less => done(),
+                std::cmp::Ordering::Equal if interrupted.is_some() => TrialStatus::Interrupted {
+                    file: interrupted.unwrap().into(),
+                },
+                _ => TrialStatus::Pending,
+            })
+            .collect();
+        let next = match t.get(settled) {
+            Some(trial) => Next::Trial {
+                index: settled,
+                trial: trial.clone(),
+                interrupted: interrupted.map(PathBuf::from),
+            },
+            None => Next::Complete,
+        };
+        Input::Read { status, next }
+    }
+
+    fn decided(decision: Decision) -> Input {
+        Input::Decided {
+            decision,
+            blind: true,
+        }
+    }
+
+    fn screen(steps: &[Step]) -> (usize, bool, Option<usize>) {
+        match steps {
+            [
+                Step::ShowScreen {
+                    status,
+                    blind,
+                    home,
+                },
+            ] => (
+                status.iter().filter(|s| s.is_settled()).count(),
+                *blind,
+                home.as_ref().map(|t| t.number),
+            ),
+            other => panic!("not the study screen: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn start_runs_the_next_trial_and_its_end_reads_the_files_again() {
+        let (mut w, steps) = Workflow::new(true, false);
+        assert_eq!(steps, [Step::ReadFiles]);
+        assert_eq!(screen(&w.handle(read(0, None))), (0, true, None));
+        let steps = w.handle(decided(Decision::Start));
+        assert_eq!(
+            steps,
+            [Step::RunTrial {
+                trial: trials()[0].clone(),
+                blind: true
+            }]
+        );
+        assert!(matches!(w.state(), State::Running { trial } if trial.number == 1));
+        // The screen's keys wait for the screen.
+        assert!(w.handle(decided(Decision::Pause)).is_empty());
+        assert_eq!(
+            w.handle(Input::TrialEnded { quit: false }),
+            [Step::ReadFiles]
+        );
+        assert_eq!(screen(&w.handle(read(1, None))), (1, true, None));
+        // The complete study offers nothing to start.
+        w.handle(decided(Decision::Start));
+        w.handle(Input::TrialEnded { quit: false });
+        assert_eq!(screen(&w.handle(read(3, None))), (3, true, None));
+        assert_eq!(w.handle(decided(Decision::Start)), [Step::ReadFiles]);
+    }
+
+    #[test]
+    fn a_real_arm_is_brought_home_to_the_next_trial_and_only_when_there_is_one() {
+        let (mut w, _) = Workflow::new(true, true);
+        assert_eq!(screen(&w.handle(read(1, None))), (1, true, Some(2)));
+        w.handle(decided(Decision::Start));
+        w.handle(Input::TrialEnded { quit: false });
+        assert_eq!(screen(&w.handle(read(3, None))), (3, true, None));
+    }
+
+    #[test]
+    fn an_interrupted_trial_is_marked_repeated_before_it_runs_again() {
+        let (mut w, _) = Workflow::new(false, false);
+        w.handle(read(1, Some("old.jsonl")));
+        assert_eq!(
+            w.handle(decided(Decision::Start)),
+            [
+                Step::MarkInterrupted {
+                    file: "old.jsonl".into()
+                },
+                Step::RunTrial {
+                    trial: trials()[1].clone(),
+                    blind: true
+                }
+            ]
+        );
+    }
+
+    #[test]
+    fn repeat_marks_the_last_trial_and_reads_the_files_again() {
+        let (mut w, _) = Workflow::new(true, false);
+        w.handle(read(2, None));
+        assert_eq!(
+            w.handle(decided(Decision::RepeatLast)),
+            [Step::MarkLastRepeated, Step::ReadFiles]
+        );
+        assert_eq!(w.state(), &State::Reading);
+    }
+
+    #[test]
+    fn skip_writes_the_skipped_trial_with_its_reason_and_a_complete_study_skips_nothing() {
+        let (mut w, _) = Workflow::new(true, false);
+        w.handle(read(0, None));
+        assert_eq!(
+            w.handle(decided(Decision::Skip("arm fault".into()))),
+            [
+                Step::Skip {
+                    trial: trials()[0].clone(),
+                    reason: "arm fault".into()
+                },
+                Step::ReadFiles
+            ]
+        );
+        w.handle(read(3, None));
+        assert_eq!(
+            w.handle(decided(Decision::Skip("late".into()))),
+            [Step::ReadFiles]
+        );
+    }
+
+    #[test]
+    fn pause_stops_with_the_progress_and_resume_reads_the_files_again() {
+        let (mut w, _) = Workflow::new(true, false);
+        w.handle(read(2, None));
+        assert_eq!(
+            w.handle(decided(Decision::Pause)),
+            [Step::Quit(Stop::Paused {
+                settled: 2,
+                total: 3
+            })]
+        );
+        assert_eq!(w.state(), &State::Paused);
+        assert!(w.handle(read(2, None)).is_empty(), "paused: nothing runs");
+        assert!(w.handle(decided(Decision::Start)).is_empty());
+        assert_eq!(w.handle(Input::Resume), [Step::ReadFiles]);
+        assert_eq!(screen(&w.handle(read(2, None))), (2, true, None));
+        // Resuming with the same command is the same as a new workflow.
+        let (mut fresh, _) = Workflow::new(true, false);
+        fresh.handle(read(2, None));
+        assert_eq!(fresh, w);
+    }
+
+    #[test]
+    fn quitting_a_trial_stops_the_study_at_that_trial() {
+        let (mut w, _) = Workflow::new(true, false);
+        w.handle(read(1, None));
+        w.handle(decided(Decision::Start));
+        assert_eq!(
+            w.handle(Input::TrialEnded { quit: true }),
+            [Step::Quit(Stop::QuitTrial { number: 2 })]
+        );
+        assert_eq!(w.state(), &State::Paused);
+    }
+
+    #[test]
+    fn a_due_questionnaire_is_asked_before_the_screen_and_breaking_it_off_stops() {
+        let labels = vec![Label {
+            label: "A".into(),
+            method: "lams".into(),
+        }];
+        let questionnaire = || Input::Read {
+            status: vec![done(), done(), done()],
+            next: Next::Questionnaire {
+                task: "water-pouring".into(),
+                labels: labels.clone(),
+            },
+        };
+        let (mut w, _) = Workflow::new(true, true);
+        assert_eq!(
+            w.handle(questionnaire()),
+            [Step::AskQuestionnaire {
+                task: "water-pouring".into(),
+                labels: labels.clone()
+            }]
+        );
+        assert!(w.handle(decided(Decision::Start)).is_empty());
+        assert_eq!(
+            w.handle(Input::QuestionnaireEnded { complete: true }),
+            [Step::ReadFiles]
+        );
+        w.handle(questionnaire());
+        assert_eq!(
+            w.handle(Input::QuestionnaireEnded { complete: false }),
+            [Step::Quit(Stop::QuestionnaireBrokenOff)]
+        );
+    }
+
+    #[test]
+    fn the_screen_s_blind_is_kept_for_the_trial_and_the_screens_after_it() {
+        let (mut w, _) = Workflow::new(true, false);
+        w.handle(read(0, None));
+        let steps = w.handle(Input::Decided {
+            decision: Decision::Start,
+            blind: false,
+        });
+        assert!(matches!(&steps[..], [Step::RunTrial { blind: false, .. }]));
+        w.handle(Input::TrialEnded { quit: false });
+        assert_eq!(screen(&w.handle(read(1, None))), (1, false, None));
+        assert!(!w.blind());
+        // A pause keeps what the screen showed too (for nothing: the process ends).
+        w.handle(Input::Decided {
+            decision: Decision::RepeatLast,
+            blind: true,
+        });
+        assert!(w.blind());
+    }
+}
