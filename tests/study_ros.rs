@@ -27,29 +27,15 @@ fn a_study_on_a_ros_arm_brings_it_home_while_h_is_held() {
     let fake = FakeRosbridge::start("moveit_servo", away);
     let home = tempfile::tempdir().unwrap();
     let logs = home.path().join("logs");
-    let lams = format!(
-        "stty cols 100 rows 30; exec '{}' study run --participant P01 --tasks water-pouring \
-         --trials 1 --participants 4 --arm ros --ros-preset moveit_servo --ros-url {} \
-         --no-attach --log-dir '{}'",
-        env!("CARGO_BIN_EXE_lams"),
-        fake.url,
-        logs.display()
+    let mut child = support::lams_on_a_terminal(
+        home.path(),
+        &format!(
+            "study run --participant P01 --tasks water-pouring --trials 1 --participants 4 \
+             --arm ros --ros-preset moveit_servo --ros-url {} --no-attach --log-dir '{}'",
+            fake.url,
+            logs.display()
+        ),
     );
-    let mut script = std::process::Command::new("script");
-    script.args(["-qfec", &lams, "/dev/null"]).env_clear();
-    // The private home of the other binary tests, and a terminal type.
-    for (k, v) in support::lams(home.path()).get_envs() {
-        if let Some(v) = v {
-            script.env(k, v);
-        }
-    }
-    let mut child = script
-        .env("TERM", "xterm")
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .expect("util-linux's script(1) gives lams a terminal");
     let distance = |fake: &FakeRosbridge| fake.state().arm_state().pose.distance_cm(&start);
     assert!(
         fake.wait_for(Duration::from_secs(20), |s| !s.connections().is_empty()),
@@ -85,7 +71,7 @@ fn a_study_on_a_ros_arm_brings_it_home_while_h_is_held() {
         (later - held).abs() < 0.2,
         "no motion after h: {held:.2} → {later:.2} cm"
     );
-    let screen = words(&String::from_utf8_lossy(&out.stdout));
+    let screen = support::terminal_words(&out.stdout);
     assert!(
         screen.contains("6.0 cm and 0° from the start pose: hold h to bring it there"),
         "{screen}"
@@ -94,42 +80,5 @@ fn a_study_on_a_ros_arm_brings_it_home_while_h_is_held() {
     // The terminal carries lams' stderr too.
     assert!(screen.contains("study paused at 0 of 4 trials"), "{screen}");
     // Nothing was run, skipped or marked.
-    assert!(!logs.join("P01").exists() || walk(&logs.join("P01")).is_empty());
-}
-
-/// Every file under `dir`.
-fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(dir).unwrap().flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            out.extend(walk(&p));
-        } else {
-            out.push(p);
-        }
-    }
-    out
-}
-
-/// The terminal's output as words: every escape sequence (the cursor moves between words
-/// among them) a space, runs of spaces one.
-fn words(raw: &str) -> String {
-    let mut text = String::new();
-    let mut chars = raw.chars();
-    while let Some(c) = chars.next() {
-        if c == '\x1b' {
-            // CSI: ESC [ parameters, then a final byte from @ to ~.
-            if chars.next() == Some('[') {
-                for f in chars.by_ref() {
-                    if ('@'..='~').contains(&f) {
-                        break;
-                    }
-                }
-            }
-            text.push(' ');
-        } else {
-            text.push(c);
-        }
-    }
-    text.split_whitespace().collect::<Vec<_>>().join(" ")
+    assert!(!logs.join("P01").exists());
 }

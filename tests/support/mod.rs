@@ -94,3 +94,53 @@ pub fn find(buffer: &ratatui::buffer::Buffer, needle: &str) -> Option<(u16, u16)
     }
     None
 }
+
+/// `lams <args>` (a shell command line) on a 100 × 30 pseudo-terminal of util-linux's
+/// `script`, with the private home of [`lams`] and a terminal type: its stdin is the keyboard,
+/// its stdout the terminal (lams' stderr included; see [`terminal_words`]).
+#[allow(dead_code)]
+pub fn lams_on_a_terminal(home: &std::path::Path, args: &str) -> std::process::Child {
+    let line = format!(
+        "stty cols 100 rows 30; exec '{}' {args}",
+        env!("CARGO_BIN_EXE_lams")
+    );
+    let mut script = std::process::Command::new("script");
+    script.args(["-qfec", &line, "/dev/null"]).env_clear();
+    for (k, v) in lams(home).get_envs() {
+        if let Some(v) = v {
+            script.env(k, v);
+        }
+    }
+    script
+        .env("TERM", "xterm")
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("util-linux's script(1) gives lams a terminal")
+}
+
+/// What a terminal was sent, as words: every escape sequence (the cursor moves between words
+/// among them) a space, runs of spaces one.
+#[allow(dead_code)]
+pub fn terminal_words(raw: &[u8]) -> String {
+    let raw = String::from_utf8_lossy(raw);
+    let mut text = String::new();
+    let mut chars = raw.chars();
+    while let Some(c) = chars.next() {
+        if c == '\x1b' {
+            // CSI: ESC [ parameters, then a final byte from @ to ~.
+            if chars.next() == Some('[') {
+                for f in chars.by_ref() {
+                    if ('@'..='~').contains(&f) {
+                        break;
+                    }
+                }
+            }
+            text.push(' ');
+        } else {
+            text.push(c);
+        }
+    }
+    text.split_whitespace().collect::<Vec<_>>().join(" ")
+}
