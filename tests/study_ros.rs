@@ -1,7 +1,7 @@
 //! `lams study run --arm ros` against the fake rosbridge, on a pseudo-terminal (util-linux's
 //! `script`): a real arm is not where the next trial starts, so the study screen says how far
 //! it is, and holding `h` brings it toward the start pose through rosbridge; letting go stops
-//! it; `q` pauses the study.
+//! it; `q` pauses the study. And homing itself on the interface of each ROS preset.
 //!
 //! Real time (a WebSocket server and a client thread), so every wait is a condition polled
 //! with a generous deadline and the distances carry wide margins.
@@ -10,9 +10,13 @@ mod common;
 mod support;
 
 use common::fake_rosbridge::FakeRosbridge;
+use crossterm::event::KeyEventKind;
+use lams::core::homing::Homing;
 use lams::core::task::Task;
+use lams::runtime::study::{HomeArm, HomeKey};
+use lams::store::config::{ArmKind, Config};
 use std::io::Write;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 fn ms(v: u64) -> Duration {
     Duration::from_millis(v)
@@ -81,4 +85,57 @@ fn a_study_on_a_ros_arm_brings_it_home_while_h_is_held() {
     assert!(screen.contains("study paused at 0 of 4 trials"), "{screen}");
     // Nothing was run, skipped or marked.
     assert!(!logs.join("P01").exists());
+}
+
+/// What the study screen does while h is held, on each preset's interface: every ROS arm
+/// reports the measured pose homing steers by and takes its twists, and arrives at the start
+/// pose (with the gripper open, where the interface has a gripper).
+#[test]
+fn homing_brings_the_arm_of_every_ros_preset_to_the_start_pose() {
+    let task = Task::load("water-pouring", None).unwrap();
+    let mut away = task.start.to_kinova();
+    away[0] -= 2.0;
+    away[1] += 1.5;
+    away[5] += 4.0;
+    for preset in ["moveit_servo", "ros2_kortex", "ros_kortex"] {
+        let fake = FakeRosbridge::start(preset, away);
+        let mut config = Config::default();
+        config.arm = ArmKind::Ros;
+        config.ros = fake.config();
+        let mut arm = lams::runtime::connect_arm(&config, &task).expect("connects to the fake");
+        let mut home = HomeArm {
+            arm: &mut arm,
+            target: task.start,
+            gripper: task.start_gripper,
+            homing: Homing::default(),
+        };
+        let mut key = HomeKey::new(&config.keyboard);
+        let t0 = Instant::now();
+        let mut line = String::new();
+        // h held (its key repeats every 50 ms), one control period every 20 ms.
+        while t0.elapsed() < Duration::from_secs(30) && line != "at the start pose" {
+            let now = t0.elapsed();
+            if now.as_millis() % 50 < 20 {
+                key.key(KeyEventKind::Press, now);
+            }
+            line = key.step(&mut home, now);
+            std::thread::sleep(ms(20));
+        }
+        assert_eq!(line, "at the start pose", "{preset}");
+        let state = home.arm.poll(t0.elapsed()).unwrap();
+        assert!(Homing::default().arrived(&state.pose, state.gripper, &task.start, 0.0));
+        // Let go: it stops there.
+        key.release();
+        key.step(&mut home, t0.elapsed());
+        let at = fake.state().arm_state();
+        assert!(
+            at.pose.distance_cm(&task.start) < 0.6 && at.pose.angle_to_deg(&task.start) < 1.2,
+            "{preset}: {:?}",
+            at.pose.to_kinova()
+        );
+        assert!(
+            fake.wait_for(Duration::from_secs(5), |s| s.arm_state().twist.is_zero()),
+            "{preset}: stopped"
+        );
+    }
 }
