@@ -232,9 +232,7 @@ pub fn run(mut args: PredictArgs) -> color_eyre::eyre::Result<()> {
         held: args.held,
     };
     let show = args.show_prompt;
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()?;
+    let rt = crate::runtime::current_thread()?;
     let answer = rt
         .block_on(predict(
             &situation,

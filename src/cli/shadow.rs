@@ -6,7 +6,7 @@ use super::{LlmArgs, load_config};
 use crate::session::methods::{Method, MethodSetup};
 use crate::session::record::read_header;
 use crate::sim::bench::Server;
-use crate::sim::lockstep::{NoLlm, Responder};
+use crate::sim::lockstep::{Responder, Unanswered};
 use crate::sim::shadow::{Carried, Replay, live_methods, render};
 use clap::Args;
 use color_eyre::eyre::{Result, eyre};
@@ -80,7 +80,7 @@ pub fn run(a: ShadowArgs) -> Result<()> {
             .map_err(|why| eyre!("no LLM to replay the LLM methods: {why}"))?;
         Box::new(Server::new(client)?)
     } else {
-        Box::new(NoLlm)
+        Box::new(Unanswered)
     };
     let setup = MethodSetup {
         prompts: super::prompts(&config, config_dir.as_deref())?,

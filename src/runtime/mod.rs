@@ -1,5 +1,6 @@
-//! The only place with tokio tasks and devices: owns the terminal, the input streams, the
-//! signals and the engine; passes key presses to the app (`tui::app`) and gamepad input, arm
+//! The live program: devices, the terminal and the event loop (tokio; the other places tokio
+//! runs are a real arm's client thread and a simulation waiting on a real LLM server). It owns
+//! the terminal, the input streams, the signals and the engine; passes key presses to the app (`tui::app`) and gamepad input, arm
 //! state, signals and the clock to the session as events; draws the app when the screen
 //! changed, and sends the same moments to the experimenter's consoles (`attach`), whose
 //! commands it checks and feeds to the session. Headless, there is no terminal: only the
@@ -109,10 +110,17 @@ pub fn connect_arm(config: &Config, task: &Task) -> Result<Safe<Box<dyn ArmBacke
 /// Runs the trial on this terminal (or headless), with the consoles of `attach`, if any.
 pub fn run(opts: RunOptions, attach: Option<&mut attach::Server>) -> Result<Ending> {
     let arm = connect_arm(&opts.config, &opts.task)?;
-    let rt = tokio::runtime::Builder::new_current_thread()
+    current_thread()?.block_on(run_async(opts, Box::new(arm), attach))
+}
+
+/// The runtime each of lams' own event loops runs on — the trial's, a console's, the console
+/// server's thread, `lams predict`'s call: one thread, with timers and sockets. (Below this
+/// room, a real arm's client thread and a simulation waiting on a real LLM server build the
+/// same kind of runtime for themselves: see docs/ARCHITECTURE.md, "Where tokio runs".)
+pub fn current_thread() -> std::io::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_current_thread()
         .enable_all()
-        .build()?;
-    rt.block_on(run_async(opts, Box::new(arm), attach))
+        .build()
 }
 
 /// Restores the terminal when dropped, also during a panic's unwinding.

@@ -35,10 +35,10 @@ pub trait Responder {
     }
 }
 
-/// No LLM: every request fails at once.
-pub struct NoLlm;
+/// A responder that answers nothing: every request fails at once (no LLM in this run).
+pub struct Unanswered;
 
-impl Responder for NoLlm {
+impl Responder for Unanswered {
     fn predict(&mut self, _prompt: &Prompt) -> (Duration, Result<Prediction, LlmFailure>) {
         (
             Duration::ZERO,
@@ -157,7 +157,7 @@ impl Lockstep {
                 commands: Vec::new(),
                 logs: Vec::new(),
                 quit: false,
-                responder: Box::new(NoLlm),
+                responder: Box::new(Unanswered),
                 in_flight: Vec::new(),
                 warm_until: Duration::ZERO,
                 prompts: Vec::new(),

@@ -437,7 +437,7 @@ mod tests {
             .trial(
                 Path::new("t.jsonl"),
                 text,
-                &mut crate::sim::lockstep::NoLlm,
+                &mut crate::sim::lockstep::Unanswered,
                 &mut Carried::new(),
             )
             .unwrap();

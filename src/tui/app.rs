@@ -17,7 +17,7 @@ use crate::session::view::View;
 use crate::session::{Command, Event, Session};
 use crate::store::config::Keyboard;
 use crate::tui::keyboard::KeyStick;
-use crate::tui::keymap::{self, Context, KeyCommand};
+use crate::tui::keymap::{self, KeyCommand, KeyScope};
 use crate::tui::rule_editor::{self, AppKey, EditorOutcome, RuleEditor};
 use crate::tui::theme::Theme;
 
@@ -169,9 +169,9 @@ impl App {
             return self.editor_key(key);
         }
         let context = if self.help {
-            Context::Help
+            KeyScope::Help
         } else {
-            Context::Main
+            KeyScope::Main
         };
         let Some(command) = keymap::command(context, &key) else {
             return Reaction::default();

@@ -12,7 +12,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, BorderType, Paragraph, Wrap};
 
 use crate::session::view::{LinkStatus, MotionState, PredictorView, View};
-use crate::tui::keymap::{self, Context, KeyCommand};
+use crate::tui::keymap::{self, KeyCommand, KeyScope};
 use crate::tui::layout::{share, take_bottom, take_right, take_top};
 use crate::tui::panels::{
     held_spans, render_arm, render_counter, render_held, render_legend, render_rules, render_sketch,
@@ -247,11 +247,11 @@ fn render_header(view: &View, theme: &Theme, frame: &mut Frame, row: Rect) {
 
 /// The keys the header names, from the keymap.
 fn help_key() -> String {
-    keymap::key_name(Context::Main, KeyCommand::ToggleHelp)
+    keymap::key_name(KeyScope::Main, KeyCommand::ToggleHelp)
 }
 
 fn quit_key() -> String {
-    keymap::key_name(Context::Main, KeyCommand::Quit)
+    keymap::key_name(KeyScope::Main, KeyCommand::Quit)
 }
 
 /// `left` on the row, and `hint` right-aligned only if both fit with a space between.

@@ -11,7 +11,7 @@ use super::wire::{
 use crate::core::Time;
 use crate::store::config::Keyboard;
 use crate::tui::app::App;
-use crate::tui::keymap::{self, Context, KeyCommand};
+use crate::tui::keymap::{self, KeyCommand, KeyScope};
 use crate::tui::study_screen::{StudyChoice, StudyScreen};
 use crate::tui::theme::Theme;
 use crossterm::event::{Event as TermEvent, EventStream, KeyEvent, KeyEventKind};
@@ -108,7 +108,7 @@ impl Console {
                 if key.kind != KeyEventKind::Press {
                     return Outcome::default();
                 }
-                match keymap::command(Context::Main, &key) {
+                match keymap::command(KeyScope::Main, &key) {
                     Some(KeyCommand::EStop) => Outcome {
                         commands: vec![ConsoleCommand::EStop],
                         ..Outcome::default()
@@ -148,7 +148,7 @@ fn study_key(study: &mut StudyScreen, key: KeyEvent) -> Outcome {
     let stop = if study.typing() {
         keymap::is_text_free_stop(&key)
     } else {
-        keymap::command(Context::Main, &key) == Some(KeyCommand::EStop)
+        keymap::command(KeyScope::Main, &key) == Some(KeyCommand::EStop)
     };
     if stop {
         return command(ConsoleCommand::EStop);
@@ -281,10 +281,7 @@ pub enum Ended {
 
 /// The console on this terminal until the experimenter closes it or the session does.
 pub fn run(place: &Place, theme: &Theme, keyboard: &Keyboard) -> color_eyre::Result<Ended> {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()?;
-    rt.block_on(run_async(place, theme, keyboard))
+    crate::runtime::current_thread()?.block_on(run_async(place, theme, keyboard))
 }
 
 async fn run_async(place: &Place, theme: &Theme, keyboard: &Keyboard) -> color_eyre::Result<Ended> {

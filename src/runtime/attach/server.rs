@@ -123,10 +123,7 @@ impl Server {
         let thread = std::thread::Builder::new()
             .name("lams-attach".into())
             .spawn(move || {
-                let rt = match tokio::runtime::Builder::new_current_thread()
-                    .enable_all()
-                    .build()
-                {
+                let rt = match crate::runtime::current_thread() {
                     Ok(rt) => rt,
                     Err(e) => {
                         tracing::error!("no console server: {e}");

@@ -3,27 +3,27 @@
 
 use crossterm::event::KeyCode;
 
-use super::{Binding, Context, EditorCommand as E, Key, KeyCommand, PadButton};
+use super::{Binding, EditorCommand as E, Key, KeyCommand, KeyScope, PadButton};
 use crate::core::Direction::{Down, Left, Right, Up};
 use KeyCommand::Editor as Ed;
 
-pub(super) const ALL: &[Context] = &[
-    Context::Main,
-    Context::Help,
-    Context::Editor,
-    Context::Confirm,
-    Context::Typing,
+pub(super) const ALL: &[KeyScope] = &[
+    KeyScope::Main,
+    KeyScope::Help,
+    KeyScope::Editor,
+    KeyScope::Confirm,
+    KeyScope::Typing,
 ];
-const MAIN: &[Context] = &[Context::Main, Context::Help];
-const OUTSIDE_TEXT: &[Context] = &[
-    Context::Main,
-    Context::Help,
-    Context::Editor,
-    Context::Confirm,
+const MAIN: &[KeyScope] = &[KeyScope::Main, KeyScope::Help];
+const OUTSIDE_TEXT: &[KeyScope] = &[
+    KeyScope::Main,
+    KeyScope::Help,
+    KeyScope::Editor,
+    KeyScope::Confirm,
 ];
 
 const fn row(
-    contexts: &'static [Context],
+    contexts: &'static [KeyScope],
     keys: &'static [(Key, KeyCommand)],
     long: &'static str,
     short: &'static str,
@@ -55,7 +55,7 @@ pub const BINDINGS: &[Binding] = &[
     // The teleoperation screen.
     with_pad(
         row(
-            &[Context::Main],
+            &[KeyScope::Main],
             &[
                 (Key::Code(KeyCode::Up), KeyCommand::Push(Up)),
                 (Key::Code(KeyCode::Left), KeyCommand::Push(Left)),
@@ -138,7 +138,7 @@ pub const BINDINGS: &[Binding] = &[
         "this help",
     ),
     row(
-        &[Context::Help],
+        &[KeyScope::Help],
         &[
             (Key::Code(KeyCode::Esc), KeyCommand::CloseHelp),
             (Key::Letter('q'), KeyCommand::CloseHelp),
@@ -147,7 +147,7 @@ pub const BINDINGS: &[Binding] = &[
         "close the help",
     ),
     row(
-        &[Context::Main],
+        &[KeyScope::Main],
         &[(Key::Letter('q'), KeyCommand::Quit)],
         "quit (the arm stops first)",
         "quit (arm stops)",
@@ -201,7 +201,7 @@ pub const BINDINGS: &[Binding] = &[
     ),
     // The rule editor.
     row(
-        &[Context::Editor],
+        &[KeyScope::Editor],
         &[
             (Key::Code(KeyCode::Up), Ed(E::Up)),
             (Key::Code(KeyCode::Down), Ed(E::Down)),
@@ -212,7 +212,7 @@ pub const BINDINGS: &[Binding] = &[
         "select",
     ),
     row(
-        &[Context::Editor],
+        &[KeyScope::Editor],
         &[
             (Key::Code(KeyCode::PageUp), Ed(E::PageUp)),
             (Key::Code(KeyCode::PageDown), Ed(E::PageDown)),
@@ -225,13 +225,13 @@ pub const BINDINGS: &[Binding] = &[
         "jump",
     ),
     row(
-        &[Context::Editor],
+        &[KeyScope::Editor],
         &[(Key::Char('e'), Ed(E::Edit))],
         "edit the selected rule in place",
         "edit",
     ),
     row(
-        &[Context::Editor],
+        &[KeyScope::Editor],
         &[
             (Key::Char('a'), Ed(E::Add)),
             (Key::Code(KeyCode::Insert), Ed(E::Add)),
@@ -240,7 +240,7 @@ pub const BINDINGS: &[Binding] = &[
         "add",
     ),
     row(
-        &[Context::Editor],
+        &[KeyScope::Editor],
         &[
             (Key::Char('d'), Ed(E::Delete)),
             (Key::Code(KeyCode::Delete), Ed(E::Delete)),
@@ -249,19 +249,19 @@ pub const BINDINGS: &[Binding] = &[
         "delete",
     ),
     row(
-        &[Context::Editor],
+        &[KeyScope::Editor],
         &[(Key::Char('R'), Ed(E::Reset))],
         "reset: delete all rules (asks y / n)",
         "reset all",
     ),
     row(
-        &[Context::Confirm],
+        &[KeyScope::Confirm],
         &[(Key::Letter('y'), Ed(E::Yes))],
         "yes: delete all rules (u undoes it)",
         "yes",
     ),
     row(
-        &[Context::Confirm],
+        &[KeyScope::Confirm],
         &[
             (Key::Letter('n'), Ed(E::No)),
             (Key::Code(KeyCode::Esc), Ed(E::No)),
@@ -270,19 +270,19 @@ pub const BINDINGS: &[Binding] = &[
         "no",
     ),
     row(
-        &[Context::Editor],
+        &[KeyScope::Editor],
         &[(Key::Char('u'), Ed(E::Undo))],
         "undo the last edit, add, delete or reset",
         "undo",
     ),
     row(
-        &[Context::Editor],
+        &[KeyScope::Editor],
         &[(Key::Char('x'), Ed(E::Examples))],
         "the examples the rules were written from",
         "examples",
     ),
     row(
-        &[Context::Editor],
+        &[KeyScope::Editor],
         &[
             (Key::Code(KeyCode::Esc), Ed(E::Close)),
             (Key::Char('q'), Ed(E::Close)),
@@ -291,13 +291,13 @@ pub const BINDINGS: &[Binding] = &[
         "close",
     ),
     row(
-        &[Context::Editor, Context::Confirm],
+        &[KeyScope::Editor, KeyScope::Confirm],
         &[(Key::Char('?'), Ed(E::Keys))],
         "this list of keys",
         "keys",
     ),
     row(
-        &[Context::Typing],
+        &[KeyScope::Typing],
         &[
             (Key::Code(KeyCode::Left), Ed(E::Left)),
             (Key::Code(KeyCode::Right), Ed(E::Right)),
@@ -308,7 +308,7 @@ pub const BINDINGS: &[Binding] = &[
         "move",
     ),
     row(
-        &[Context::Typing],
+        &[KeyScope::Typing],
         &[
             (Key::Code(KeyCode::Backspace), Ed(E::EraseBack)),
             (Key::Code(KeyCode::Delete), Ed(E::EraseForward)),
@@ -317,7 +317,7 @@ pub const BINDINGS: &[Binding] = &[
         "erase",
     ),
     row(
-        &[Context::Typing],
+        &[KeyScope::Typing],
         &[
             (Key::Code(KeyCode::Enter), Ed(E::Save)),
             (Key::Code(KeyCode::Esc), Ed(E::Cancel)),

@@ -3,7 +3,7 @@
 //! mapping, the help overlay, the rule editor's key list and the docs' key tables all read
 //! [`BINDINGS`], so they cannot disagree (a test holds the docs to it).
 //!
-//! Where a key applies is its [`Context`]. The e-stop is in every one: Space wherever Space is
+//! Where a key applies is its [`KeyScope`]. The e-stop is in every one: Space wherever Space is
 //! not text, F12 and Ctrl-Space (a NUL byte, which crossterm reads as Ctrl + ' ') even while a
 //! rule is typed ([`is_text_free_stop`]); the gamepad's B always.
 
@@ -19,7 +19,7 @@ pub use bindings::BINDINGS;
 
 /// Where the experimenter is, for what a key means.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Context {
+pub enum KeyScope {
     /// The teleoperation screen.
     Main,
     /// The key-help overlay over it.
@@ -32,11 +32,14 @@ pub enum Context {
     Typing,
 }
 
-impl Context {
+impl KeyScope {
     /// In the rule editor, a key with Alt is no editor command (Alt-x must not open the
     /// examples); on the main screen only Ctrl changes what a key is.
     fn strict(self) -> bool {
-        matches!(self, Context::Editor | Context::Confirm | Context::Typing)
+        matches!(
+            self,
+            KeyScope::Editor | KeyScope::Confirm | KeyScope::Typing
+        )
     }
 }
 
@@ -55,7 +58,7 @@ pub enum Key {
 }
 
 impl Key {
-    fn matches(self, key: &KeyEvent, context: Context) -> bool {
+    fn matches(self, key: &KeyEvent, context: KeyScope) -> bool {
         let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
         match self {
             Key::Code(KeyCode::F(n)) => key.code == KeyCode::F(n),
@@ -183,7 +186,7 @@ pub enum EditorCommand {
 /// descriptions.
 #[derive(Debug, Clone, Copy)]
 pub struct Binding {
-    pub contexts: &'static [Context],
+    pub contexts: &'static [KeyScope],
     pub keys: &'static [(Key, KeyCommand)],
     pub buttons: &'static [(PadButton, KeyCommand)],
     /// The gamepad's part as the help and the README write it ("left stick", "B").
@@ -201,7 +204,7 @@ impl Binding {
         names.join(" ")
     }
 
-    fn applies(&self, context: Context) -> bool {
+    fn applies(&self, context: KeyScope) -> bool {
         self.contexts.contains(&context)
     }
 
@@ -212,7 +215,7 @@ impl Binding {
 
 /// What `key` asks for in `context`, if anything. Key kinds (press, repeat, release) are the
 /// caller's: the table only says which key is which.
-pub fn command(context: Context, key: &KeyEvent) -> Option<KeyCommand> {
+pub fn command(context: KeyScope, key: &KeyEvent) -> Option<KeyCommand> {
     BINDINGS
         .iter()
         .filter(|b| b.applies(context))
@@ -232,12 +235,12 @@ pub fn pad_command(button: PadButton) -> Option<KeyCommand> {
 
 /// A stop that is never text: it stops the arm even while a rule is typed, where Space types.
 pub fn is_text_free_stop(key: &KeyEvent) -> bool {
-    command(Context::Typing, key) == Some(KeyCommand::EStop)
+    command(KeyScope::Typing, key) == Some(KeyCommand::EStop)
 }
 
 /// The first key that asks for `command` in `context`, as the screen names it (the header's
 /// "? help").
-pub fn key_name(context: Context, command: KeyCommand) -> String {
+pub fn key_name(context: KeyScope, command: KeyCommand) -> String {
     BINDINGS
         .iter()
         .filter(|b| b.applies(context))
@@ -252,7 +255,7 @@ pub fn key_name(context: Context, command: KeyCommand) -> String {
 pub fn help_rows() -> impl Iterator<Item = &'static Binding> {
     BINDINGS
         .iter()
-        .filter(|b| b.applies(Context::Main) || b.applies(Context::Help))
+        .filter(|b| b.applies(KeyScope::Main) || b.applies(KeyScope::Help))
 }
 
 /// The rows of the rule editor's key list: its own keys and the stop that works while typing
@@ -260,18 +263,18 @@ pub fn help_rows() -> impl Iterator<Item = &'static Binding> {
 /// adds the reset question's answers, which the question shows itself.
 pub fn editor_rows(with_confirm: bool) -> impl Iterator<Item = &'static Binding> {
     let editor = move |b: &&Binding| {
-        b.applies(Context::Editor)
-            || b.applies(Context::Typing)
-            || (with_confirm && b.applies(Context::Confirm))
+        b.applies(KeyScope::Editor)
+            || b.applies(KeyScope::Typing)
+            || (with_confirm && b.applies(KeyScope::Confirm))
     };
     let own = BINDINGS
         .iter()
         .filter(editor)
-        .filter(|b| !b.applies(Context::Main));
+        .filter(|b| !b.applies(KeyScope::Main));
     // Last, the stop that works while typing.
     let stops = BINDINGS
         .iter()
-        .filter(|b| b.applies(Context::Main) && b.applies(Context::Typing))
+        .filter(|b| b.applies(KeyScope::Main) && b.applies(KeyScope::Typing))
         .filter(|b| b.does(KeyCommand::EStop));
     own.chain(stops)
 }
@@ -314,7 +317,7 @@ mod tests {
     }
 
     fn main(k: KeyEvent) -> Option<KeyCommand> {
-        command(Context::Main, &k)
+        command(KeyScope::Main, &k)
     }
 
     #[test]
@@ -348,7 +351,7 @@ mod tests {
     fn q_closes_the_help_and_ctrl_c_quits_from_it() {
         let q = key(KeyCode::Char('q'));
         assert_eq!(main(q), Some(KeyCommand::Quit));
-        assert_eq!(command(Context::Help, &q), Some(KeyCommand::CloseHelp));
+        assert_eq!(command(KeyScope::Help, &q), Some(KeyCommand::CloseHelp));
         for context in ALL {
             assert_eq!(
                 command(*context, &with(KeyCode::Char('C'), KeyModifiers::CONTROL)),
@@ -357,7 +360,7 @@ mod tests {
             );
         }
         // No stick under the help.
-        assert_eq!(command(Context::Help, &key(KeyCode::Char('w'))), None);
+        assert_eq!(command(KeyScope::Help, &key(KeyCode::Char('w'))), None);
     }
 
     #[test]
@@ -374,7 +377,7 @@ mod tests {
                 );
             }
             let space = command(*context, &key(KeyCode::Char(' ')));
-            let expected = (*context != Context::Typing).then_some(KeyCommand::EStop);
+            let expected = (*context != KeyScope::Typing).then_some(KeyCommand::EStop);
             assert_eq!(space, expected, "{context:?}: Space");
         }
         assert!(is_text_free_stop(&ctrl_space));
@@ -382,8 +385,8 @@ mod tests {
         assert!(!is_text_free_stop(&key(KeyCode::Char(' '))));
         // Alt makes no editor key, on the main screen it does not matter.
         let alt_space = with(KeyCode::Char(' '), KeyModifiers::ALT);
-        assert_eq!(command(Context::Editor, &alt_space), None);
-        assert_eq!(command(Context::Main, &alt_space), Some(KeyCommand::EStop));
+        assert_eq!(command(KeyScope::Editor, &alt_space), None);
+        assert_eq!(command(KeyScope::Main, &alt_space), Some(KeyCommand::EStop));
     }
 
     #[test]

@@ -27,7 +27,7 @@ mod text;
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
 use crate::core::learning::{Example, same_rule, tidy_rule};
-use crate::tui::keymap::{self, Context, EditorCommand, KeyCommand, is_text_free_stop};
+use crate::tui::keymap::{self, EditorCommand, KeyCommand, KeyScope, is_text_free_stop};
 use text::Draft;
 
 pub use render::editor_area;
@@ -70,7 +70,7 @@ pub fn app_key(key: &KeyEvent) -> Option<AppKey> {
     if key.kind == KeyEventKind::Release {
         return None;
     }
-    match keymap::command(Context::Editor, key)? {
+    match keymap::command(KeyScope::Editor, key)? {
         KeyCommand::EStop => Some(AppKey::EStop),
         KeyCommand::ReleaseStop => Some(AppKey::ReleaseStop),
         KeyCommand::Quit => Some(AppKey::Quit),
@@ -224,11 +224,11 @@ impl RuleEditor {
     }
 
     /// Where the keys are read, for the keymap.
-    fn context(&self) -> Context {
+    fn context(&self) -> KeyScope {
         match self.mode {
-            Mode::Browsing | Mode::Examples { .. } => Context::Editor,
-            Mode::Typing { .. } => Context::Typing,
-            Mode::ConfirmReset => Context::Confirm,
+            Mode::Browsing | Mode::Examples { .. } => KeyScope::Editor,
+            Mode::Typing { .. } => KeyScope::Typing,
+            Mode::ConfirmReset => KeyScope::Confirm,
         }
     }
 

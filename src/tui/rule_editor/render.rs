@@ -384,7 +384,7 @@ fn render_help(theme: &Theme, frame: &mut Frame, area: Rect) {
 mod tests {
     use super::super::text::Draft;
     use super::*;
-    use crate::tui::keymap::{BINDINGS, Context};
+    use crate::tui::keymap::{BINDINGS, KeyScope};
 
     /// The footer's short hints name keys that the keymap binds in the mode they are shown in
     /// ("↑↓" is ↑ and ↓, "Ctrl-Space/F12" is both), so they cannot drift from the dispatch.
@@ -392,18 +392,18 @@ mod tests {
     fn the_hints_name_keys_the_mode_binds() {
         let rules = vec!["Move up.".to_owned()];
         let modes = [
-            (Mode::Browsing, Context::Editor, rules.clone()),
-            (Mode::Browsing, Context::Editor, vec![]),
+            (Mode::Browsing, KeyScope::Editor, rules.clone()),
+            (Mode::Browsing, KeyScope::Editor, vec![]),
             (
                 Mode::Typing {
                     target: None,
                     draft: Draft::new(""),
                 },
-                Context::Typing,
+                KeyScope::Typing,
                 rules.clone(),
             ),
-            (Mode::ConfirmReset, Context::Confirm, rules.clone()),
-            (Mode::Examples { scroll: 0 }, Context::Editor, rules),
+            (Mode::ConfirmReset, KeyScope::Confirm, rules.clone()),
+            (Mode::Examples { scroll: 0 }, KeyScope::Editor, rules),
         ];
         for (mode, context, rules) in modes {
             let mut editor = RuleEditor::new(rules, vec![]);
