@@ -358,8 +358,8 @@ struct Recorder {
 
 impl ModeSwitcher for Recorder {
     fn method(&self) -> Method {
-        // It stands in for an automatic method.
-        Method::Lams
+        // It stands in for an automatic method that asks no LLM (so nothing is prefetched).
+        Method::Memory
     }
     fn start_mode(&self) -> Mode {
         Mode::TRANSLATE

@@ -16,6 +16,7 @@ use crate::core::action::PitchConvention;
 use crate::core::grounding::{Axis, offsets};
 use crate::core::task::PlanStep;
 use crate::core::{Action, Direction, Mode, Pose, Stick, Time};
+use crate::session::methods::Switching;
 use crate::session::{Method, Session};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -181,8 +182,8 @@ pub struct Participant {
     step: usize,
     goal: Option<Goal>,
     cfg: ParticipantConfig,
-    automatic: bool,
-    grouped: bool,
+    /// How this trial's method has modes switched.
+    switching: Switching,
     /// The motion in hand.
     motion: Option<Motion>,
     wanted: Option<Action>,
@@ -200,8 +201,8 @@ pub struct Participant {
 }
 
 impl Participant {
-    /// `method` decides how modes get switched: Manual with the D-pad, Grouped with X, any
-    /// other automatically (pause, then correct). The plan's variants are chosen here, once
+    /// `method`'s traits decide how modes get switched: by hand with the D-pad, by hand with
+    /// X, or automatically (pause, then correct). The plan's variants are chosen here, once
     /// for the trial.
     pub fn new(plan: Vec<PlanStep>, method: Method, cfg: ParticipantConfig) -> Participant {
         let mut p = Participant {
@@ -209,8 +210,7 @@ impl Participant {
             step: 0,
             goal: None,
             cfg,
-            automatic: !matches!(method, Method::Manual | Method::Grouped),
-            grouped: method == Method::Grouped,
+            switching: method.traits().switching,
             motion: None,
             wanted: None,
             waiting_since: None,
@@ -569,7 +569,7 @@ impl Participant {
     }
 
     fn switch(&mut self, now: Time, action: Action) -> Act {
-        if self.automatic {
+        if self.switching == Switching::Automatic {
             let since = *self.waiting_since.get_or_insert(now);
             if now.saturating_sub(since) < Duration::from_millis(self.cfg.patience_ms) {
                 // Let go and wait: the pause asks the method for a new mode.
@@ -582,7 +582,7 @@ impl Participant {
         }
         self.last_press = Some(now);
         let slip = self.random() < self.cfg.slip_now();
-        if self.grouped {
+        if self.switching == Switching::Cycle {
             // A slip presses X once too often: round the cycle again.
             self.extra_press = slip;
             Act::CycleGroup

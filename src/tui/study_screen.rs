@@ -4,7 +4,6 @@
 //! pose, or pause the study. The method is shown only when the screen is not blind. The
 //! experimenter's consoles show the same screen, sent to them as it is (hence serde).
 
-use crate::session::methods::Method;
 use crate::study::schedule::{ScheduledTrial, TrialStatus};
 use crate::tui::theme::Theme;
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
@@ -130,7 +129,7 @@ impl StudyScreen {
     }
 
     fn method(&self, t: &ScheduledTrial) -> String {
-        if self.blind && t.method != Method::Grouped {
+        if self.blind && t.method.can_be_hidden() {
             "(hidden)".into()
         } else {
             t.method.to_string()
@@ -252,6 +251,7 @@ impl StudyScreen {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::session::methods::Method;
     use crate::study::plan::plan;
     use crate::study::schedule::{StudyTask, schedule};
 
@@ -316,10 +316,11 @@ mod tests {
     #[test]
     fn the_blind_screen_hides_the_method_but_grouped_mapping() {
         let mut s = screen(|_| TrialStatus::Pending);
-        let next_method = s.next().unwrap().method.to_string();
+        let next = s.next().unwrap().method;
+        let next_method = next.to_string();
         let blind = text(&s, 80, 24);
         assert!(blind.contains("trial 1 of 12"), "{blind}");
-        if next_method != Method::Grouped.to_string() {
+        if next.can_be_hidden() {
             assert!(!blind.contains(&next_method), "{blind}");
             assert!(blind.contains("(hidden)"));
         }

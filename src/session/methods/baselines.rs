@@ -31,9 +31,6 @@ impl ModeSwitcher for Grouped {
     fn start_mode(&self) -> Mode {
         GROUPED_MODES[0]
     }
-    fn uses_dpad(&self) -> bool {
-        false
-    }
     fn on_cycle(&mut self, current: &Mode) -> Option<Mode> {
         // Resynchronise if the mode was set from elsewhere.
         if GROUPED_MODES[self.index] != *current

@@ -338,10 +338,6 @@ impl ModeSwitcher for Lams {
         Ok(())
     }
 
-    fn prefetches(&self) -> bool {
-        true
-    }
-
     fn prompt_now(&self, cx: &Context) -> Option<crate::core::prompt::Prompt> {
         let (text, _) = self.state(cx);
         let prompt = self.prompt_for(&text).ok()?;

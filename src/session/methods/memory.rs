@@ -104,10 +104,6 @@ impl ModeSwitcher for Memory {
         Decision::Keep
     }
 
-    fn prefetches_or_asks(&self) -> bool {
-        false
-    }
-
     fn panel_lines(&self) -> Vec<String> {
         self.learning
             .examples

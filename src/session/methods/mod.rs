@@ -10,7 +10,7 @@ pub mod memory;
 pub mod registry;
 
 pub use baselines::{Grouped, Manual};
-pub use registry::{Method, MethodError, MethodSetup, UnknownMethod, method};
+pub use registry::{Method, MethodError, MethodSetup, Switching, Traits, UnknownMethod, method};
 
 use crate::arm::ArmState;
 use crate::core::grounding::{GroundedState, GroundingConfig, Style};
@@ -120,14 +120,12 @@ pub enum RulesError {
     NoRules,
 }
 
+/// A method at work. What kind of method it is (how the user switches with it, whether it asks
+/// an LLM, whether it prefetches) is not the switcher's to say: `Method::traits` says it.
 pub trait ModeSwitcher: Send {
-    /// Which method this is.
+    /// Which method this is: its traits are `Method::traits`.
     fn method(&self) -> Method;
     fn start_mode(&self) -> Mode;
-    /// Whether the D-pad may change single directions (Grouped Mapping uses X only).
-    fn uses_dpad(&self) -> bool {
-        true
-    }
     /// X was pressed: the next whole mode, for methods that cycle groups.
     fn on_cycle(&mut self, _current: &Mode) -> Option<Mode> {
         None
@@ -146,15 +144,6 @@ pub trait ModeSwitcher: Send {
     /// was not used (the rules stay as they were).
     fn on_rules_written(&mut self, _cx: &Context, _text: &str) -> Result<(), RulesError> {
         Ok(())
-    }
-    /// Whether the method may be asked as soon as the stick is let go (its answer is applied at
-    /// the pause mark), so that a slow LLM costs no visible latency.
-    fn prefetches(&self) -> bool {
-        false
-    }
-    /// Whether the method asks an LLM (the screen then shows the predictor's state).
-    fn prefetches_or_asks(&self) -> bool {
-        self.prefetches()
     }
     /// The prediction prompt as far as it will stay as it is: the system part (instructions,
     /// rules) and the lines the state is expected to begin with, for the server to cache
@@ -191,5 +180,22 @@ pub trait ModeSwitcher: Send {
     /// has no rules to edit (then `set_rules` refuses an edit).
     fn stored_rules(&self) -> Option<Vec<String>> {
         None
+    }
+}
+
+/// The method's traits, asked of the switcher at work; they are read from `Method::traits`, so
+/// no switcher can say otherwise.
+impl dyn ModeSwitcher {
+    /// Whether the D-pad may change single directions (Grouped Mapping uses X only).
+    pub fn uses_dpad(&self) -> bool {
+        self.method().uses_dpad()
+    }
+    /// Whether the method may be asked as soon as the stick is let go.
+    pub fn prefetches(&self) -> bool {
+        self.method().traits().prefetches
+    }
+    /// Whether the method asks an LLM (the screen then shows the predictor's state).
+    pub fn prefetches_or_asks(&self) -> bool {
+        self.method().uses_llm()
     }
 }

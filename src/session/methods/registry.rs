@@ -14,56 +14,123 @@ use crate::core::task::Subtask;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
-/// A mode-switching method.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(into = "&'static str", try_from = "String")]
-pub enum Method {
+/// Declares `Method` from one list of its variants and their names, so `Method::ALL` holds
+/// every method by construction and `Method::name` has a name for each.
+macro_rules! methods {
+    ($( $(#[doc = $doc:literal])* $variant:ident => $name:literal, )+) => {
+        /// A mode-switching method.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+        #[serde(into = "&'static str", try_from = "String")]
+        pub enum Method {
+            $( $(#[doc = $doc])* $variant, )+
+        }
+
+        impl Method {
+            /// Every method, in the order the command line lists them.
+            pub const ALL: [Method; [$($name),+].len()] = [$(Method::$variant),+];
+
+            /// The method's name as the command line, the config and the logs spell it.
+            pub const fn name(self) -> &'static str {
+                match self {
+                    $( Method::$variant => $name, )+
+                }
+            }
+        }
+    };
+}
+
+methods! {
     /// No automatic switching: the D-pad only.
-    Manual,
+    Manual => "manual",
     /// Grouped Mapping: X cycles four fixed modes.
-    Grouped,
+    Grouped => "grouped",
     /// LAMS: an LLM predicts the mode, with rules learned from corrections.
-    Lams,
+    Lams => "lams",
     /// The LLM without rules (never learns).
-    StaticLlm,
+    StaticLlm => "static-llm",
     /// LAMS ablation: always the most likely action.
-    TopAction,
+    TopAction => "top-action",
     /// LAMS ablation: numbers instead of phrases in the state.
-    NumState,
+    NumState => "num-state",
     /// LAMS ablation: the examples themselves in the prompt instead of rules.
-    DirectExamples,
+    DirectExamples => "direct-examples",
     /// No LLM: repeats the nearest remembered correction.
-    Memory,
+    Memory => "memory",
     /// The task split by hand into subtasks, each with a fixed mode.
-    Heuristic,
+    Heuristic => "heuristic",
+}
+
+/// How the user changes modes with a method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Switching {
+    /// By hand with the D-pad, one direction at a time; the method never switches.
+    DPad,
+    /// By hand with X, which cycles fixed groups of modes; the D-pad is not used.
+    Cycle,
+    /// The method switches at its triggers (start, pause, grasp, release); the D-pad corrects
+    /// it.
+    Automatic,
+}
+
+/// What a method is like as the session, the screens and the simulated participant see it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Traits {
+    pub switching: Switching,
+    /// Whether the method asks an LLM (it needs a server, and the screen shows the predictor's
+    /// state).
+    pub asks_llm: bool,
+    /// Whether the method may be asked as soon as the stick is let go (its answer is applied at
+    /// the pause mark), so that a slow LLM costs no visible latency.
+    pub prefetches: bool,
 }
 
 impl Method {
-    pub const ALL: [Method; 9] = [
-        Method::Manual,
-        Method::Grouped,
-        Method::Lams,
-        Method::StaticLlm,
-        Method::TopAction,
-        Method::NumState,
-        Method::DirectExamples,
-        Method::Memory,
-        Method::Heuristic,
-    ];
-
-    /// The method's name as the command line, the config and the logs spell it.
-    pub const fn name(self) -> &'static str {
+    /// The method's traits: the one place that says them.
+    pub const fn traits(self) -> Traits {
+        const BY_HAND: Traits = Traits {
+            switching: Switching::DPad,
+            asks_llm: false,
+            prefetches: false,
+        };
+        const LLM: Traits = Traits {
+            switching: Switching::Automatic,
+            asks_llm: true,
+            prefetches: true,
+        };
+        const NO_LLM: Traits = Traits {
+            switching: Switching::Automatic,
+            asks_llm: false,
+            prefetches: false,
+        };
         match self {
-            Method::Manual => "manual",
-            Method::Grouped => "grouped",
-            Method::Lams => "lams",
-            Method::StaticLlm => "static-llm",
-            Method::TopAction => "top-action",
-            Method::NumState => "num-state",
-            Method::DirectExamples => "direct-examples",
-            Method::Memory => "memory",
-            Method::Heuristic => "heuristic",
+            Method::Manual => BY_HAND,
+            Method::Grouped => Traits {
+                switching: Switching::Cycle,
+                ..BY_HAND
+            },
+            Method::Lams
+            | Method::StaticLlm
+            | Method::TopAction
+            | Method::NumState
+            | Method::DirectExamples => LLM,
+            Method::Memory | Method::Heuristic => NO_LLM,
         }
+    }
+
+    /// Whether the method asks an LLM.
+    pub const fn uses_llm(self) -> bool {
+        self.traits().asks_llm
+    }
+
+    /// Whether the D-pad may change single directions (not with Grouped Mapping's X).
+    pub const fn uses_dpad(self) -> bool {
+        !matches!(self.traits().switching, Switching::Cycle)
+    }
+
+    /// Whether the method's name can be kept from the participant (a blind study): X cycling
+    /// groups gives the method away.
+    pub const fn can_be_hidden(self) -> bool {
+        self.uses_dpad()
     }
 
     /// Which of the LLM methods this is, if it is one.
@@ -76,11 +143,6 @@ impl Method {
             Method::DirectExamples => Some(Variant::DirectExamples),
             Method::Manual | Method::Grouped | Method::Memory | Method::Heuristic => None,
         }
-    }
-
-    /// Whether the method asks an LLM.
-    pub fn uses_llm(self) -> bool {
-        self.variant().is_some()
     }
 }
 
@@ -210,6 +272,7 @@ pub fn method(method: Method, setup: &MethodSetup) -> Result<Box<dyn ModeSwitche
 mod tests {
     use super::*;
     use clap::ValueEnum;
+    use std::collections::HashSet;
 
     #[test]
     fn every_method_has_one_name_for_the_command_line_the_config_and_the_logs() {
@@ -229,6 +292,50 @@ mod tests {
                 Err(e) => assert_eq!((m, e), (Method::Heuristic, MethodError::NoSubtasks)),
             }
         }
+        assert_eq!(
+            Method::ALL.len(),
+            Method::ALL
+                .map(Method::name)
+                .iter()
+                .collect::<HashSet<_>>()
+                .len(),
+            "one name each"
+        );
+    }
+
+    #[test]
+    fn the_traits_say_what_each_switcher_does() {
+        let setup = MethodSetup {
+            subtasks: vec![Subtask {
+                name: "all of it".into(),
+                mode: Mode::TRANSLATE,
+                until: None,
+            }],
+            ..MethodSetup::default()
+        };
+        for m in Method::ALL {
+            let t = m.traits();
+            let mut switcher = method(m, &setup).unwrap();
+            let start = switcher.start_mode();
+            // Only the methods that cycle groups answer X.
+            assert_eq!(
+                switcher.on_cycle(&start).is_some(),
+                t.switching == Switching::Cycle,
+                "{m}"
+            );
+            // The LLM methods, and only they, have a prompt to ask with.
+            assert_eq!(m.variant().is_some(), t.asks_llm, "{m}");
+            assert_eq!(switcher.prompt_prefix().is_some(), t.asks_llm, "{m}");
+            assert!(
+                !t.prefetches || t.asks_llm,
+                "{m}: only an LLM is worth prefetching"
+            );
+            assert_eq!(m.uses_dpad(), t.switching != Switching::Cycle, "{m}");
+        }
+        assert!(Method::Lams.traits().prefetches);
+        assert_eq!(Method::Manual.traits().switching, Switching::DPad);
+        assert_eq!(Method::Memory.traits().switching, Switching::Automatic);
+        assert!(!Method::Grouped.can_be_hidden() && Method::Manual.can_be_hidden());
     }
 
     #[test]
