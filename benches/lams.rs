@@ -46,11 +46,17 @@ fn grounding_and_prompt(c: &mut Criterion) {
     let r = rules(12);
     c.bench_function("grounding + prompt (water, 12 rules)", |b| {
         b.iter(|| {
-            let state = GroundedState::new(black_box(&scene), black_box(&ee), 0.0, &g);
+            let state = GroundedState::new(
+                black_box(&scene),
+                black_box(&ee),
+                0.0,
+                &g,
+                Default::default(),
+            );
             let text = state.text(&task.description, Style::Phrases, &g);
             black_box(
                 prompts
-                    .prediction(Style::Phrases, &g, &r, &[], &text)
+                    .prediction(Style::Phrases, &g, Default::default(), &r, &[], &text)
                     .unwrap(),
             )
         })

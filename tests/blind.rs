@@ -121,6 +121,7 @@ fn learning_for(method: Method, task: &Task) -> Learning {
                 &task.start,
                 task.start_gripper,
                 &GroundingConfig::default(),
+                Default::default(),
             );
             Learning {
                 examples: vec![Example {

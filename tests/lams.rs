@@ -471,7 +471,7 @@ async fn a_trial_is_logged_line_by_line_with_prompts_once() {
         method_setup: MethodSetup::default(),
         control: config.control,
         stick: config.stick,
-        speeds: config.speeds,
+        speeds: config.speeds(),
         arm: Box::new(arm),
         llm: llm(server.base_url()),
         learning_path: None,

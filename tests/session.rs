@@ -28,7 +28,7 @@ fn setup(task: &str, layout: usize) -> Setup {
         arm: "simulated Gen3".into(),
         control: config.control,
         stick: config.stick,
-        speeds: config.speeds,
+        speeds: config.speeds(),
         predictor: "test".into(),
     }
 }

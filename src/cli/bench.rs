@@ -307,6 +307,7 @@ fn run_one(
         setup: MethodSetup {
             prompts,
             lams: config.lams,
+            pitch: config.pitch_up,
             ..MethodSetup::default()
         },
         limit: std::time::Duration::from_secs(900),

@@ -399,6 +399,7 @@ pub fn resolve_with(
     let method_setup = MethodSetup {
         prompts,
         lams: config.lams,
+        pitch: config.pitch_up,
         learning,
         subtasks: task.subtasks.clone(),
     };

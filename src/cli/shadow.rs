@@ -85,6 +85,7 @@ pub fn run(a: ShadowArgs) -> Result<()> {
     let setup = MethodSetup {
         prompts: super::prompts(&config, config_dir.as_deref())?,
         lams: config.lams,
+        pitch: config.pitch_up,
         ..MethodSetup::default()
     };
     let replay = Replay {

@@ -31,10 +31,6 @@ pub struct GroundingConfig {
     pub angles: AngleRange,
     /// How the state is laid out.
     pub format: StateFormat,
-    /// Which rotation "Pitch up" names: the config's one `pitch_up` setting, copied here (and
-    /// into the speeds) when the config is read, never set in `[lams.grounding]`.
-    #[serde(skip)]
-    pub pitch: PitchConvention,
 }
 
 impl Default for GroundingConfig {
@@ -47,7 +43,6 @@ impl Default for GroundingConfig {
             released: ReleasedObjects::default(),
             angles: AngleRange::default(),
             format: StateFormat::default(),
-            pitch: PitchConvention::default(),
         }
     }
 }
@@ -271,7 +266,15 @@ fn relation(axis: Axis, offset: f64, cfg: &GroundingConfig) -> Relation {
 }
 
 impl GroundedState {
-    pub fn new(scene: &Scene, ee: &Pose, gripper: f64, cfg: &GroundingConfig) -> GroundedState {
+    /// The state of `scene` with the gripper at `ee`, opened `gripper`, its offsets signed as
+    /// `pitch` names the pitch.
+    pub fn new(
+        scene: &Scene,
+        ee: &Pose,
+        gripper: f64,
+        cfg: &GroundingConfig,
+        pitch: PitchConvention,
+    ) -> GroundedState {
         let p = ee.position_cm();
         let t = ee.theta_deg();
         let angle = |v: f64| {
@@ -290,7 +293,7 @@ impl GroundedState {
             objects: scene
                 .objects()
                 .iter()
-                .map(|o| object_state(o, ee, cfg))
+                .map(|o| object_state(o, ee, cfg, pitch))
                 .collect(),
         }
     }
@@ -427,8 +430,13 @@ impl GroundedState {
     }
 }
 
-fn object_state(o: &SceneObject, ee: &Pose, cfg: &GroundingConfig) -> ObjectState {
-    let offsets = offsets(ee, &o.pose, cfg.pitch);
+fn object_state(
+    o: &SceneObject,
+    ee: &Pose,
+    cfg: &GroundingConfig,
+    pitch: PitchConvention,
+) -> ObjectState {
+    let offsets = offsets(ee, &o.pose, pitch);
     let mut relations = [Relation::Close; 6];
     for (i, axis) in Axis::ALL.iter().enumerate() {
         relations[i] = relation(*axis, offsets[i], cfg);
@@ -471,7 +479,13 @@ mod tests {
             ("bowl", [66.45, 5.0, 6.0, 90.0, 0.0, 90.0]),
         ]);
         let ee = Pose::from_kinova([31.0, 12.6, 29.0, 178.0, 3.0, 91.0]);
-        let g = GroundedState::new(&s, &ee, 0.0, &GroundingConfig::default());
+        let g = GroundedState::new(
+            &s,
+            &ee,
+            0.0,
+            &GroundingConfig::default(),
+            PitchConvention::default(),
+        );
         assert_eq!(g.position_cm, [30.0, 15.0, 30.0]);
         assert_eq!(g.theta_deg, [180.0, 0.0, 90.0]);
         let text = g.text(
@@ -503,7 +517,13 @@ Objects, relative to the gripper:\n\
         let at = Pose::from_kinova([50.0, 20.0, 10.0, 180.0, 0.0, 15.0]);
         s.update(&at, 0.0);
         s.update(&at, 1.0);
-        let g = GroundedState::new(&s, &at, 1.0, &GroundingConfig::default());
+        let g = GroundedState::new(
+            &s,
+            &at,
+            1.0,
+            &GroundingConfig::default(),
+            PitchConvention::default(),
+        );
         assert!(
             g.text("t", Style::Phrases, &GroundingConfig::default())
                 .contains("- book: The robot arm is holding the book.\n")
@@ -515,7 +535,13 @@ Objects, relative to the gripper:\n\
         let high = Pose::from_kinova([50.0, 20.0, 40.0, 180.0, 0.0, 15.0]);
         s.update(&high, 1.0);
         s.update(&high, 0.0);
-        let g = GroundedState::new(&s, &high, 0.0, &GroundingConfig::default());
+        let g = GroundedState::new(
+            &s,
+            &high,
+            0.0,
+            &GroundingConfig::default(),
+            PitchConvention::default(),
+        );
         let text = g.text("t", Style::Phrases, &GroundingConfig::default());
         assert!(text.contains("the book has been dropped"), "{text}");
     }
@@ -577,7 +603,7 @@ Objects, relative to the gripper:\n\
             ..GroundingConfig::default()
         };
         let ee = Pose::from_kinova([31.0, 12.6, 29.0, 178.0, 3.0, -91.0]);
-        let g = GroundedState::new(&s, &ee, 0.0, &paper);
+        let g = GroundedState::new(&s, &ee, 0.0, &paper, PitchConvention::default());
         // theta_z -91 reads 270 from 0 to 360; 178 rounds to 180.
         assert_eq!(g.theta_deg, [180.0, 0.0, 270.0]);
         let text = g.text("Open the cap.", Style::Phrases, &paper);
@@ -603,7 +629,7 @@ Objects, relative to the gripper:\n\
         let cap_pose = Pose::from_kinova([40.05, 34.77, 12.5, 180.0, 0.0, 90.0]);
         s.update(&cap_pose, 0.0);
         s.update(&cap_pose, 1.0);
-        let held = GroundedState::new(&s, &cap_pose, 1.0, &paper);
+        let held = GroundedState::new(&s, &cap_pose, 1.0, &paper, PitchConvention::default());
         let (_, objects) = json_blocks(&held.text("t", Style::Phrases, &paper));
         assert_eq!(
             objects["bottle cap"],
@@ -611,12 +637,12 @@ Objects, relative to the gripper:\n\
         );
         s.update(&cap_pose, 0.0);
         assert!(!s.object("bottle cap").unwrap().dropped);
-        let after = GroundedState::new(&s, &cap_pose, 0.0, &paper);
+        let after = GroundedState::new(&s, &cap_pose, 0.0, &paper, PitchConvention::default());
         let (_, objects) = json_blocks(&after.text("t", Style::Phrases, &paper));
         assert_eq!(objects["bottle cap"], "The bottle cap has been dropped.");
         // lams' default keeps its six relations: it only fell if let go in the air.
         let ours = GroundingConfig::default();
-        let after = GroundedState::new(&s, &cap_pose, 0.0, &ours);
+        let after = GroundedState::new(&s, &cap_pose, 0.0, &ours, PitchConvention::default());
         let lines = after.text("t", Style::Phrases, &ours);
         assert!(
             lines.contains(
@@ -670,7 +696,7 @@ Objects, relative to the gripper:\n\
                     angles,
                     ..GroundingConfig::default()
                 };
-                GroundedState::new(&s, &ee, 0.0, &cfg).theta_deg
+                GroundedState::new(&s, &ee, 0.0, &cfg, PitchConvention::default()).theta_deg
             };
             let close =
                 |a: [f64; 3], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
@@ -743,9 +769,8 @@ Objects, relative to the gripper:\n\
             // At exactly 180 degrees apart every turn is as good as another: stay clear of it.
             prop_assume!(ee.angle_to_deg(&obj_pose) < 170.0);
             let s = Scene::new(vec![SceneObject::new("thing", obj_pose, false)], GraspTolerance::default());
-            let cfg = GroundingConfig { pitch, ..GroundingConfig::default() };
             let speeds = Speeds { pitch, ..Speeds::default() };
-            let g = GroundedState::new(&s, &ee, 0.0, &cfg);
+            let g = GroundedState::new(&s, &ee, 0.0, &GroundingConfig::default(), pitch);
             let o = &g.objects[0];
             for (i, axis) in Axis::ALL.iter().enumerate() {
                 let (pos, neg) = axis.actions();

@@ -15,7 +15,7 @@ pub mod twist;
 
 pub use action::{Action, Direction, GROUPED_MODES, Mode};
 pub use pose::Pose;
-pub use twist::{Speeds, Stick, StickResponse, Twist};
+pub use twist::{FullSpeeds, Speeds, Stick, StickResponse, Twist};
 
 use serde::{Deserialize, Serialize};
 

@@ -3,7 +3,7 @@
 //! user's replacements in `<config dir>/prompts/` are read by `store` (`Prompts::load`, in
 //! `store::assets`) and handed in as text.
 
-use crate::core::action::{Action, Direction};
+use crate::core::action::{Action, Direction, PitchConvention};
 use crate::core::grounding::{AngleRange, GroundingConfig, Style};
 pub use crate::core::learning::Example;
 use serde::{Deserialize, Serialize};
@@ -176,16 +176,30 @@ impl Prompts {
             state: "s".into(),
             corrections: vec![],
         };
-        self.prediction(Style::Phrases, &g, &["a rule".into()], &[], "state")?;
+        self.prediction(
+            Style::Phrases,
+            &g,
+            PitchConvention::default(),
+            &["a rule".into()],
+            &[],
+            "state",
+        )?;
         self.prediction(
             Style::Numbers,
             &g,
+            PitchConvention::default(),
             &[],
             std::slice::from_ref(&example),
             "state",
         )?;
-        self.rule_writing(&g, Some(&[]), std::slice::from_ref(&example), 10)?;
-        self.rule_writing(&g, None, &[example], 10)?;
+        self.rule_writing(
+            &g,
+            PitchConvention::default(),
+            Some(&[]),
+            std::slice::from_ref(&example),
+            10,
+        )?;
+        self.rule_writing(&g, PitchConvention::default(), None, &[example], 10)?;
         Ok(())
     }
 
@@ -204,6 +218,7 @@ impl Prompts {
         &self,
         style: Style,
         grounding: &GroundingConfig,
+        pitch: PitchConvention,
         rules: &[String],
         examples: &[Example],
         state: &str,
@@ -233,7 +248,7 @@ impl Prompts {
                 ("groups", &groups_text()),
                 ("answer_example", &answer_example()),
                 ("answer_format", &answer_format()),
-                ("pitch", grounding.pitch.description()),
+                ("pitch", pitch.description()),
             ],
         )?;
         if !rules.is_empty() {
@@ -270,6 +285,7 @@ impl Prompts {
     pub fn rule_writing(
         &self,
         grounding: &GroundingConfig,
+        pitch: PitchConvention,
         rules: Option<&[String]>,
         examples: &[Example],
         max_rules: usize,
@@ -281,7 +297,7 @@ impl Prompts {
                 ("max_rules", &max_rules.to_string()),
                 ("answer_format", &answer_format()),
                 ("angle_range", angle_range(grounding)),
-                ("pitch", grounding.pitch.description()),
+                ("pitch", pitch.description()),
             ],
         )?;
         let mut user = String::new();
@@ -443,6 +459,7 @@ mod tests {
             p.prediction(
                 Style::Phrases,
                 &g,
+                PitchConvention::default(),
                 &["Pitch up before grasping the bottle.".into()],
                 &[],
                 "Task: t\n",
@@ -451,6 +468,7 @@ mod tests {
             p.prediction(
                 Style::Numbers,
                 &g,
+                PitchConvention::default(),
                 &[],
                 std::slice::from_ref(&ex),
                 "Task: t\n",
@@ -458,6 +476,7 @@ mod tests {
             .unwrap(),
             p.rule_writing(
                 &g,
+                PitchConvention::default(),
                 Some(&["Old rule.".into()]),
                 std::slice::from_ref(&ex),
                 12,
@@ -472,6 +491,7 @@ mod tests {
             .prediction(
                 Style::Phrases,
                 &g,
+                PitchConvention::default(),
                 &["Pitch up before grasping the bottle.".into()],
                 &[],
                 "S",
@@ -492,13 +512,24 @@ mod tests {
                 .contains("\n1. Pitch up before grasping the bottle.")
         );
         assert_eq!(pred.user, "S");
-        let num = p.prediction(Style::Numbers, &g, &[], &[ex], "S").unwrap();
+        let num = p
+            .prediction(
+                Style::Numbers,
+                &g,
+                PitchConvention::default(),
+                &[],
+                &[ex],
+                "S",
+            )
+            .unwrap();
         assert!(num.system.contains("signed numbers"));
         assert!(
             num.system
                 .contains("Corrected: {\"Group 1\": \"C: Pitch up\"}")
         );
-        let rw = p.rule_writing(&g, Some(&[]), &[], 12).unwrap();
+        let rw = p
+            .rule_writing(&g, PitchConvention::default(), Some(&[]), &[], 12)
+            .unwrap();
         assert!(rw.system.contains("at most 12 rules"));
         assert!(rw.user.contains("(none yet)"));
     }
@@ -507,7 +538,14 @@ mod tests {
     fn every_json_answer_in_the_prompts_is_valid_and_names_actions_one_way() {
         let p = Prompts::builtin();
         let pred = p
-            .prediction(Style::Phrases, &GroundingConfig::default(), &[], &[], "S")
+            .prediction(
+                Style::Phrases,
+                &GroundingConfig::default(),
+                PitchConvention::default(),
+                &[],
+                &[],
+                "S",
+            )
             .unwrap();
         let example = answer_example();
         assert!(pred.system.contains(&example));
@@ -580,7 +618,14 @@ mod tests {
             ..GroundingConfig::default()
         };
         let pred = p
-            .prediction(Style::Phrases, &g, &["Rule one.".into()], &[], "STATE\n")
+            .prediction(
+                Style::Phrases,
+                &g,
+                PitchConvention::default(),
+                &["Rule one.".into()],
+                &[],
+                "STATE\n",
+            )
             .unwrap();
         let mut at = 0;
         for section in [
@@ -605,7 +650,14 @@ mod tests {
         assert!(state_at < format_at, "the format follows the state");
         // The default set keeps its hints and asks for the state alone.
         let ours = Prompts::builtin()
-            .prediction(Style::Phrases, &g, &[], &[], "STATE\n")
+            .prediction(
+                Style::Phrases,
+                &g,
+                PitchConvention::default(),
+                &[],
+                &[],
+                "STATE\n",
+            )
             .unwrap();
         assert!(
             ours.system
@@ -640,11 +692,23 @@ mod tests {
         };
         for p in [Prompts::builtin(), set("paper")] {
             let revise = p
-                .rule_writing(&g, Some(&["Old.".into()]), std::slice::from_ref(&ex), 12)
+                .rule_writing(
+                    &g,
+                    PitchConvention::default(),
+                    Some(&["Old.".into()]),
+                    std::slice::from_ref(&ex),
+                    12,
+                )
                 .unwrap();
             assert!(revise.user.starts_with("Current rules:\n1. Old.\n"));
             let append = p
-                .rule_writing(&g, None, std::slice::from_ref(&ex), 12)
+                .rule_writing(
+                    &g,
+                    PitchConvention::default(),
+                    None,
+                    std::slice::from_ref(&ex),
+                    12,
+                )
                 .unwrap();
             assert!(
                 append.user.starts_with("Examples:\nExample 1:\nS\n"),
@@ -653,7 +717,9 @@ mod tests {
             );
             assert!(!append.user.contains("Old.") && !append.user.contains("(none yet)"));
         }
-        let paper = set("paper").rule_writing(&g, None, &[ex], 12).unwrap();
+        let paper = set("paper")
+            .rule_writing(&g, PitchConvention::default(), None, &[ex], 12)
+            .unwrap();
         assert!(paper.system.contains("**Objective**"));
         assert!(paper.system.contains("Group 1 (up): A: Move forward"));
     }
@@ -662,11 +728,10 @@ mod tests {
     fn the_pitch_description_follows_the_convention() {
         let p = Prompts::builtin();
         for pitch in [PitchConvention::TipUp, PitchConvention::ThetaX] {
-            let g = GroundingConfig {
-                pitch,
-                ..GroundingConfig::default()
-            };
-            let pred = p.prediction(Style::Phrases, &g, &[], &[], "S").unwrap();
+            let g = GroundingConfig::default();
+            let pred = p
+                .prediction(Style::Phrases, &g, pitch, &[], &[], "S")
+                .unwrap();
             assert!(pred.system.contains(pitch.description()), "{pitch:?}");
         }
     }
@@ -677,10 +742,24 @@ mod tests {
         let g = GroundingConfig::default();
         let rules = vec!["A.".to_string(), "B.".to_string()];
         let a = p
-            .prediction(Style::Phrases, &g, &rules, &[], "state one")
+            .prediction(
+                Style::Phrases,
+                &g,
+                PitchConvention::default(),
+                &rules,
+                &[],
+                "state one",
+            )
             .unwrap();
         let b = p
-            .prediction(Style::Phrases, &g, &rules, &[], "state two")
+            .prediction(
+                Style::Phrases,
+                &g,
+                PitchConvention::default(),
+                &rules,
+                &[],
+                "state two",
+            )
             .unwrap();
         assert_eq!(a.system, b.system);
         assert_ne!(a.hash(), b.hash());

@@ -102,10 +102,10 @@ pub fn deadzone(v: f64, dz: f64) -> f64 {
     }
 }
 
-/// Speeds at full deflection.
+/// Speeds at full deflection (the config's `[speeds]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct Speeds {
+pub struct FullSpeeds {
     /// `v_tr`, metres per second.
     pub translation: f64,
     /// `v_ro` for pitch and yaw, degrees per second.
@@ -116,22 +116,26 @@ pub struct Speeds {
     /// study (and Kinova's gripper example) sends 0.1, and so does lams by default; at 1.0 a
     /// 2F-85 slams shut in about half a second, too fast for a grasp a person can judge.
     pub gripper: f64,
-    /// Which rotation "Pitch up" commands: the config's one `pitch_up` setting, copied here
-    /// (and into the grounding) when the config is read, never set in `[speeds]`.
-    #[serde(skip)]
-    pub pitch: PitchConvention,
 }
 
-impl Default for Speeds {
+impl Default for FullSpeeds {
     fn default() -> Self {
-        Speeds {
+        FullSpeeds {
             translation: 0.08,
             rotation: 8.0,
             roll: 16.0,
             gripper: 0.1,
-            pitch: PitchConvention::default(),
         }
     }
+}
+
+/// How an action becomes a velocity: the speeds at full deflection, and which rotation
+/// "Pitch up" commands (the config's `pitch_up`, which `Config::speeds` puts beside its
+/// `[speeds]`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Speeds {
+    pub full: FullSpeeds,
+    pub pitch: PitchConvention,
 }
 
 /// A MIXED-frame velocity command: `linear` in m/s in the base frame, `angular` in deg/s about
@@ -166,17 +170,14 @@ impl Twist {
     /// The command for one action at `magnitude` (0 to 1) of full speed.
     pub fn for_action(action: Action, magnitude: f64, speeds: &Speeds) -> Twist {
         let mut t = Twist::ZERO;
+        let full = &speeds.full;
         match action.motion_with(speeds.pitch) {
-            Motion::Linear { axis, sign } => t.linear[axis] = sign * magnitude * speeds.translation,
+            Motion::Linear { axis, sign } => t.linear[axis] = sign * magnitude * full.translation,
             Motion::Angular { axis, sign } => {
-                let speed = if axis == 2 {
-                    speeds.roll
-                } else {
-                    speeds.rotation
-                };
+                let speed = if axis == 2 { full.roll } else { full.rotation };
                 t.angular[axis] = sign * magnitude * speed;
             }
-            Motion::Gripper { sign } => t.gripper = sign * magnitude * speeds.gripper,
+            Motion::Gripper { sign } => t.gripper = sign * magnitude * full.gripper,
         }
         t
     }

@@ -200,7 +200,7 @@ async fn run_async(
         method_setup: opts.method_setup,
         control: config.control,
         stick: config.stick,
-        speeds: config.speeds,
+        speeds: config.speeds(),
         arm,
         llm: opts.llm,
         learning_path: opts.learning_path,

@@ -490,7 +490,7 @@ impl Simulator {
         };
         ParticipantConfig {
             seed: self.participant.seed ^ (p as u64 * 7919 + trial as u64),
-            pitch: self.config.speeds.pitch,
+            pitch: self.config.pitch_up,
             trial,
             ..person
         }

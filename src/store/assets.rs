@@ -232,6 +232,7 @@ const PROFILES_KIND: &str = "profiles";
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::core::action::PitchConvention;
     use crate::core::grounding::{GroundingConfig, Style};
 
     const FRUIT: Assets = Assets {
@@ -307,6 +308,7 @@ mod tests {
             .prediction(
                 Style::Phrases,
                 &GroundingConfig::default(),
+                PitchConvention::default(),
                 &["R".into()],
                 &[],
                 "S",

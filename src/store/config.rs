@@ -8,7 +8,7 @@ use crate::arm::safety::SafetyConfig;
 use crate::arm::sim::SimConfig;
 use crate::core::LineCol;
 use crate::core::action::PitchConvention;
-use crate::core::{Speeds, StickResponse};
+use crate::core::{FullSpeeds, Speeds, StickResponse};
 use crate::llm::{LlmConfig, NoLlm};
 use crate::session::methods::lams::LamsConfig;
 use crate::session::{Control, Method, Settings};
@@ -39,7 +39,9 @@ pub struct Config {
     /// name is refused with the methods listed.
     pub method: Method,
     pub stick: StickResponse,
-    pub speeds: Speeds,
+    /// The speeds at full deflection; with `pitch_up` they make the session's `Speeds`
+    /// (`Config::speeds`).
+    pub speeds: FullSpeeds,
     pub control: Control,
     pub keyboard: Keyboard,
     pub sim: SimConfig,
@@ -63,7 +65,7 @@ impl Default for Config {
             layout: 0,
             method: Method::Manual,
             stick: StickResponse::default(),
-            speeds: Speeds::default(),
+            speeds: FullSpeeds::default(),
             control: Control::default(),
             keyboard: Keyboard::default(),
             sim: SimConfig::default(),
@@ -83,7 +85,7 @@ impl From<&Config> for Settings {
         Settings {
             control: config.control,
             stick: config.stick,
-            speeds: config.speeds,
+            speeds: config.speeds(),
         }
     }
 }
@@ -323,16 +325,22 @@ impl Config {
         })
     }
 
-    /// A config from a config file's keys (profile applied already), checked, with the one
-    /// pitch setting copied to where it acts.
+    /// A config from a config file's keys (profile applied already), checked.
     pub fn from_table(table: toml::Table) -> Result<Config, String> {
-        let mut config: Config = toml::Value::Table(table)
+        let config: Config = toml::Value::Table(table)
             .try_into()
             .map_err(|e: toml::de::Error| e.message().to_string())?;
-        config.speeds.pitch = config.pitch_up;
-        config.lams.grounding.pitch = config.pitch_up;
         config.validate()?;
         Ok(config)
+    }
+
+    /// How an action becomes a velocity: `[speeds]`, with `pitch_up` naming the rotation
+    /// "Pitch up" commands.
+    pub fn speeds(&self) -> Speeds {
+        Speeds {
+            full: self.speeds,
+            pitch: self.pitch_up,
+        }
     }
 
     /// Loads `explicit` (which must exist), else `<config dir>/config.toml` if present, else
@@ -523,6 +531,23 @@ mod tests {
         assert!(
             e.contains("unknown method 'teleport'; methods: manual, grouped, lams, static-llm"),
             "{e}"
+        );
+    }
+
+    #[test]
+    fn the_pitch_convention_reaches_the_session_however_the_config_was_made() {
+        let built = Config {
+            pitch_up: PitchConvention::ThetaX,
+            ..Config::default()
+        };
+        let parsed = Config::parse("pitch_up = \"theta-x\"\n", Path::new("c.toml")).unwrap();
+        for c in [built, parsed] {
+            assert_eq!(Settings::from(&c).speeds.pitch, PitchConvention::ThetaX);
+            assert_eq!(c.speeds().full, c.speeds);
+        }
+        assert_eq!(
+            Settings::from(&Config::default()).speeds.pitch,
+            PitchConvention::TipUp
         );
     }
 

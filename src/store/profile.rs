@@ -274,8 +274,7 @@ mod tests {
         assert_eq!(c.profile, "paper");
         assert_eq!(c.prompt_set, "paper");
         assert_eq!(c.pitch_up, PitchConvention::ThetaX);
-        assert_eq!(c.speeds.pitch, PitchConvention::ThetaX);
-        assert_eq!(c.lams.grounding.pitch, PitchConvention::ThetaX);
+        assert_eq!(c.speeds().pitch, PitchConvention::ThetaX);
         assert_eq!(c.lams.rule_update, RuleUpdate::Append);
         assert_eq!(c.lams.grounding.format, StateFormat::Json);
         assert_eq!(c.lams.grounding.released, ReleasedObjects::Dropped);

@@ -55,7 +55,7 @@ pub fn options(method: Method, llm: Result<LlmClient, NoLlm>) -> EngineOptions {
         method_setup: MethodSetup::default(),
         control: config.control,
         stick: config.stick,
-        speeds: config.speeds,
+        speeds: config.speeds(),
         arm: Box::new(arm),
         llm,
         learning_path: None,

@@ -3,6 +3,7 @@
 //! only in what it puts in the prompt, how it selects, and what it learns.
 
 use super::{Context, Correction, Decision, Method, ModeSwitcher, RulesError, Trigger, ground};
+use crate::core::action::PitchConvention;
 use crate::core::grounding::{GroundedState, GroundingConfig, Style};
 use crate::core::learning::{Example, Learning, parse_rules};
 use crate::core::prompt::Prompts;
@@ -94,6 +95,8 @@ pub struct Lams {
     variant: Variant,
     prompts: Prompts,
     cfg: LamsConfig,
+    /// Which rotation "Pitch up" is, for the state's offsets and the prompt's words.
+    pitch: PitchConvention,
     learning: Learning,
     /// The order the rules (or, for Direct-Examples, the examples) stand in the prompt. It
     /// changes only when they change, so the prompt's prefix stays byte-identical between
@@ -112,10 +115,17 @@ pub struct Lams {
 }
 
 impl Lams {
-    pub fn new(variant: Variant, prompts: Prompts, cfg: LamsConfig, learning: Learning) -> Lams {
+    pub fn new(
+        variant: Variant,
+        prompts: Prompts,
+        cfg: LamsConfig,
+        pitch: PitchConvention,
+        learning: Learning,
+    ) -> Lams {
         let mut lams = Lams {
             variant,
             prompts,
+            pitch,
             rng: cfg.seed ^ 0x9e37_79b9_7f4a_7c15,
             cfg,
             learning,
@@ -189,6 +199,7 @@ impl Lams {
         self.prompts.prediction(
             self.variant.style(),
             &self.cfg.grounding,
+            self.pitch,
             &self.prompt_rules(),
             &self.prompt_examples(),
             state,
@@ -196,7 +207,7 @@ impl Lams {
     }
 
     fn state(&self, cx: &Context) -> (String, GroundedState) {
-        ground(cx, &self.cfg.grounding, self.variant.style())
+        ground(cx, &self.cfg.grounding, self.pitch, self.variant.style())
     }
 
     fn decide(&self, cx: &Context, prediction: &Prediction) -> Decision {
@@ -298,10 +309,13 @@ impl ModeSwitcher for Lams {
             RuleUpdate::Revise => Some(self.learning.rules.as_slice()),
             RuleUpdate::Append => None,
         };
-        match self
-            .prompts
-            .rule_writing(&self.cfg.grounding, current, &shuffled, self.cfg.max_rules)
-        {
+        match self.prompts.rule_writing(
+            &self.cfg.grounding,
+            self.pitch,
+            current,
+            &shuffled,
+            self.cfg.max_rules,
+        ) {
             Ok(prompt) => Decision::WriteRules(prompt),
             Err(e) => {
                 tracing::error!("cannot build the rule-writing prompt: {e}");
@@ -472,7 +486,13 @@ mod tests {
                 max_rules: 3,
                 ..LamsConfig::default()
             };
-            let mut lams = Lams::new(Variant::Lams, Prompts::builtin(), cfg, Learning::default());
+            let mut lams = Lams::new(
+                Variant::Lams,
+                Prompts::builtin(),
+                cfg,
+                PitchConvention::default(),
+                Learning::default(),
+            );
             let first = correct_then_write(&mut lams, &cx, "1. Rule A.\n2. Rule B.");
             let second = correct_then_write(&mut lams, &cx, "1. Rule C.\n2. Rule D.");
             let rules = lams.learning().rules.clone();

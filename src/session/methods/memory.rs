@@ -3,6 +3,7 @@
 //! mapping stays as it is.
 
 use super::{Context, Correction, Decision, Method, ModeSwitcher, Trigger, ground};
+use crate::core::action::PitchConvention;
 use crate::core::grounding::{GroundedState, GroundingConfig, Style};
 use crate::core::learning::Learning;
 use crate::core::{Initiator, Mode};
@@ -12,15 +13,18 @@ pub const MAX_DISTANCE: u32 = 6;
 
 pub struct Memory {
     grounding: GroundingConfig,
+    /// Which rotation "Pitch up" is, for the state's offsets.
+    pitch: PitchConvention,
     learning: Learning,
     last: Option<(String, GroundedState)>,
     dirty: bool,
 }
 
 impl Memory {
-    pub fn new(grounding: GroundingConfig, learning: Learning) -> Memory {
+    pub fn new(grounding: GroundingConfig, pitch: PitchConvention, learning: Learning) -> Memory {
         Memory {
             grounding,
+            pitch,
             learning,
             last: None,
             dirty: false,
@@ -28,7 +32,7 @@ impl Memory {
     }
 
     fn state(&self, cx: &Context) -> (String, GroundedState) {
-        ground(cx, &self.grounding, Style::Phrases)
+        ground(cx, &self.grounding, self.pitch, Style::Phrases)
     }
 }
 
@@ -142,7 +146,11 @@ mod tests {
     fn repeats_the_nearest_correction_and_keeps_the_mode_when_nothing_is_near() {
         let task = Task::load("water-pouring", None).unwrap();
         let scene = task.scene(0).unwrap();
-        let mut m = Memory::new(GroundingConfig::default(), Learning::default());
+        let mut m = Memory::new(
+            GroundingConfig::default(),
+            PitchConvention::default(),
+            Learning::default(),
+        );
         let none = [None; 4];
         let above_cap = arm([40.0, 35.0, 20.0, 180.0, 0.0, 90.0]);
         let mode = Mode::TRANSLATE;

@@ -13,6 +13,7 @@ pub use baselines::{Grouped, Manual};
 pub use registry::{Method, MethodError, MethodSetup, Switching, Traits, UnknownMethod, method};
 
 use crate::arm::ArmState;
+use crate::core::action::PitchConvention;
 use crate::core::grounding::{GroundedState, GroundingConfig, Style};
 use crate::core::learning::{Example, Learning};
 use crate::core::prompt::Prompt;
@@ -59,13 +60,19 @@ pub struct Correction {
     pub changed: Vec<(Direction, Option<Action>)>,
 }
 
-/// The state as a method grounds it: `l_pose` (in `style`) and the same as data. Before the
-/// arm has reported, the task's start stands in for it.
-pub fn ground(cx: &Context, cfg: &GroundingConfig, style: Style) -> (String, GroundedState) {
+/// The state as a method grounds it: `l_pose` (in `style`, its offsets signed as `pitch`
+/// names the pitch) and the same as data. Before the arm has reported, the task's start stands
+/// in for it.
+pub fn ground(
+    cx: &Context,
+    cfg: &GroundingConfig,
+    pitch: PitchConvention,
+    style: Style,
+) -> (String, GroundedState) {
     let (pose, gripper) = cx.arm.map_or((cx.task.start, cx.task.start_gripper), |a| {
         (a.pose, a.gripper)
     });
-    let grounded = GroundedState::new(cx.scene, &pose, gripper, cfg);
+    let grounded = GroundedState::new(cx.scene, &pose, gripper, cfg, pitch);
     (grounded.text(&cx.task.description, style, cfg), grounded)
 }
 

@@ -8,6 +8,7 @@ use super::baselines::{Grouped, Manual};
 use super::lams::{Lams, LamsConfig, Variant};
 use super::{ModeSwitcher, heuristic, memory};
 use crate::core::Mode;
+use crate::core::action::PitchConvention;
 use crate::core::learning::Learning;
 use crate::core::prompt::Prompts;
 use crate::core::task::Subtask;
@@ -222,6 +223,9 @@ pub enum MethodError {
 pub struct MethodSetup {
     pub prompts: Prompts,
     pub lams: LamsConfig,
+    /// Which rotation "Pitch up" is (the config's `pitch_up`): the state's offsets and the
+    /// prompt's words follow it.
+    pub pitch: PitchConvention,
     /// What was learned before, for this participant and task.
     pub learning: Learning,
     /// The task's subtasks, for the heuristic baseline.
@@ -233,6 +237,7 @@ impl Default for MethodSetup {
         MethodSetup {
             prompts: Prompts::builtin(),
             lams: LamsConfig::default(),
+            pitch: PitchConvention::default(),
             learning: Learning::default(),
             subtasks: Vec::new(),
         }
@@ -246,6 +251,7 @@ pub fn method(method: Method, setup: &MethodSetup) -> Result<Box<dyn ModeSwitche
             variant,
             setup.prompts.clone(),
             setup.lams,
+            setup.pitch,
             setup.learning.clone(),
         ))
     };
@@ -261,6 +267,7 @@ pub fn method(method: Method, setup: &MethodSetup) -> Result<Box<dyn ModeSwitche
         Method::DirectExamples => llm(Variant::DirectExamples),
         Method::Memory => Box::new(memory::Memory::new(
             setup.lams.grounding,
+            setup.pitch,
             setup.learning.clone(),
         )),
         Method::Heuristic if setup.subtasks.is_empty() => return Err(MethodError::NoSubtasks),
@@ -336,6 +343,21 @@ mod tests {
         assert_eq!(Method::Manual.traits().switching, Switching::DPad);
         assert_eq!(Method::Memory.traits().switching, Switching::Automatic);
         assert!(!Method::Grouped.can_be_hidden() && Method::Manual.can_be_hidden());
+    }
+
+    #[test]
+    fn the_setups_pitch_convention_is_the_one_the_prompt_names() {
+        for pitch in [PitchConvention::TipUp, PitchConvention::ThetaX] {
+            let setup = MethodSetup {
+                pitch,
+                ..MethodSetup::default()
+            };
+            let prefix = method(Method::Lams, &setup).unwrap().prompt_prefix();
+            assert!(
+                prefix.unwrap().system.contains(pitch.description()),
+                "{pitch:?}"
+            );
+        }
     }
 
     #[test]
