@@ -55,34 +55,42 @@ impl SafetyConfig {
         Duration::from_millis(self.watchdog_ms)
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), SafetyLimitError> {
         if self.watchdog_ms == 0 || self.watchdog_ms > 1000 {
-            return Err(format!(
-                "safety.watchdog_ms is {}: it must be 1 to 1000",
-                self.watchdog_ms
-            ));
+            return Err(SafetyLimitError::WatchdogMs(self.watchdog_ms));
         }
-        for (name, v, hi) in [
+        for (name, value, max) in [
             ("max_linear", self.max_linear, 0.5),
             ("max_angular", self.max_angular, 90.0),
             ("max_gripper", self.max_gripper, 1.0),
         ] {
-            if !(v.is_finite() && v > 0.0 && v <= hi) {
-                return Err(format!(
-                    "safety.{name} is {v}: it must be above 0 and at most {hi}"
-                ));
+            if !(value.is_finite() && value > 0.0 && value <= max) {
+                return Err(SafetyLimitError::Limit { name, value, max });
             }
         }
         if self.lookahead_ms > 2000 {
-            return Err(format!(
-                "safety.lookahead_ms is {}: it must be at most 2000",
-                self.lookahead_ms
-            ));
+            return Err(SafetyLimitError::LookaheadMs(self.lookahead_ms));
         }
-        self.workspace
-            .validate()
-            .map_err(|e| format!("safety.workspace: {e}"))
+        Ok(self.workspace.validate()?)
     }
+}
+
+/// A `[safety]` setting that cannot be enforced (a limit that is not a positive number would
+/// silently disable its clamp).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SafetyLimitError {
+    #[error("safety.watchdog_ms is {0}: it must be 1 to 1000")]
+    WatchdogMs(u64),
+    #[error("safety.{name} is {value}: it must be above 0 and at most {max}")]
+    Limit {
+        name: &'static str,
+        value: f64,
+        max: f64,
+    },
+    #[error("safety.lookahead_ms is {0}: it must be at most 2000")]
+    LookaheadMs(u64),
+    #[error("safety.workspace: {0}")]
+    Workspace(#[from] super::sim::WorkspaceError),
 }
 
 /// Something the layer did to a command, for the status line.
@@ -132,7 +140,7 @@ pub struct Safe<B: ArmBackend> {
 /// would silently disable its clamp).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("invalid safety configuration: {0}")]
-pub struct SafetyConfigError(pub String);
+pub struct SafetyConfigError(pub SafetyLimitError);
 
 impl<B: ArmBackend> Safe<B> {
     /// Puts `inner` under `config`'s rules; refuses a config that fails

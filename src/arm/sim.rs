@@ -35,17 +35,24 @@ impl Workspace {
         Vector3::from_fn(|i, _| p[i].clamp(self.min_cm[i] / 100.0, self.max_cm[i] / 100.0))
     }
 
-    pub fn validate(&self) -> Result<(), String> {
-        for i in 0..3 {
-            let (lo, hi) = (self.min_cm[i], self.max_cm[i]);
-            if !lo.is_finite() || !hi.is_finite() || lo >= hi {
-                return Err(format!(
-                    "workspace axis {i}: min {lo} must be below max {hi}"
-                ));
+    pub fn validate(&self) -> Result<(), WorkspaceError> {
+        for axis in 0..3 {
+            let (min, max) = (self.min_cm[axis], self.max_cm[axis]);
+            if !min.is_finite() || !max.is_finite() || min >= max {
+                return Err(WorkspaceError { axis, min, max });
             }
         }
         Ok(())
     }
+}
+
+/// A workspace box that is empty along one axis.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("workspace axis {axis}: min {min} must be below max {max}")]
+pub struct WorkspaceError {
+    pub axis: usize,
+    pub min: f64,
+    pub max: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -68,6 +75,24 @@ impl Default for SimConfig {
             workspace: Workspace::default(),
         }
     }
+}
+
+impl SimConfig {
+    pub fn validate(&self) -> Result<(), SimConfigError> {
+        if !(self.rate_hz.is_finite() && self.rate_hz >= 10.0) {
+            return Err(SimConfigError::RateHz(self.rate_hz));
+        }
+        Ok(self.workspace.validate()?)
+    }
+}
+
+/// A `[sim]` setting the simulated arm cannot run with (named as under `[sim]`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimConfigError {
+    #[error("rate_hz = {0} must be at least 10")]
+    RateHz(f64),
+    #[error("{0}")]
+    Workspace(#[from] WorkspaceError),
 }
 
 pub struct SimArm {

@@ -47,6 +47,31 @@ impl Default for GroundingConfig {
     }
 }
 
+impl GroundingConfig {
+    /// Every step and closeness above 0.
+    pub fn validate(&self) -> Result<(), GroundingError> {
+        for (name, value) in [
+            ("position_step_cm", self.position_step_cm),
+            ("angle_step_deg", self.angle_step_deg),
+            ("close_cm", self.close_cm),
+            ("close_deg", self.close_deg),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(GroundingError { name, value });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A grounding step or closeness that is not above 0.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{name} = {value} must be above 0")]
+pub struct GroundingError {
+    pub name: &'static str,
+    pub value: f64,
+}
+
 /// How an object reads after a release.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]

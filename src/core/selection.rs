@@ -68,6 +68,22 @@ impl Default for SelectionConfig {
     }
 }
 
+impl SelectionConfig {
+    pub fn validate(&self) -> Result<(), ThresholdError> {
+        let t = self.second_choice_threshold;
+        if (0.0..1.0).contains(&t) {
+            Ok(())
+        } else {
+            Err(ThresholdError(t))
+        }
+    }
+}
+
+/// A second-choice threshold that is not a probability below 1.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("second_choice_threshold = {0} must be at least 0 and below 1")]
+pub struct ThresholdError(pub f64);
+
 /// One direction's choice.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Choice {

@@ -75,7 +75,20 @@ impl Default for StickResponse {
     }
 }
 
+/// A dead zone that would swallow the stick (named as in `[stick]`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("deadzone = {0} must be at least 0 and below 0.95")]
+pub struct DeadzoneError(pub f64);
+
 impl StickResponse {
+    pub fn validate(&self) -> Result<(), DeadzoneError> {
+        if (0.0..0.95).contains(&self.deadzone) {
+            Ok(())
+        } else {
+            Err(DeadzoneError(self.deadzone))
+        }
+    }
+
     pub fn shape(&self, raw: Stick) -> Stick {
         let sx = if self.invert_x { -1.0 } else { 1.0 };
         let sy = if self.invert_y { -1.0 } else { 1.0 };
@@ -127,6 +140,32 @@ impl Default for FullSpeeds {
             gripper: 0.1,
         }
     }
+}
+
+impl FullSpeeds {
+    /// Every speed above 0 and at most its ceiling.
+    pub fn validate(&self) -> Result<(), SpeedsError> {
+        for (name, value, max) in [
+            ("translation", self.translation, 0.5),
+            ("rotation", self.rotation, 90.0),
+            ("roll", self.roll, 90.0),
+            ("gripper", self.gripper, 1.0),
+        ] {
+            if !(value.is_finite() && value > 0.0 && value <= max) {
+                return Err(SpeedsError { name, value, max });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A speed out of its range (named as in `[speeds]`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{name} = {value} is out of range: it must be above 0 and at most {max}")]
+pub struct SpeedsError {
+    pub name: &'static str,
+    pub value: f64,
+    pub max: f64,
 }
 
 /// How an action becomes a velocity: the speeds at full deflection, and which rotation

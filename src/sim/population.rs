@@ -70,6 +70,30 @@ pub struct Population {
     pub familiarity: Normal,
 }
 
+/// A population parameter no person can be drawn from.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InvalidPopulation {
+    #[error("{name}: numbers must be finite, and sd at least 0")]
+    NotFinite { name: &'static str },
+    #[error("{name}: min {min} is above max {max}")]
+    Bounds {
+        name: &'static str,
+        min: f64,
+        max: f64,
+    },
+    #[error(
+        "{name}: mean {mean} must lie within {min}..={max} (its bounds, and what the parameter allows)"
+    )]
+    Mean {
+        name: &'static str,
+        mean: f64,
+        min: f64,
+        max: f64,
+    },
+    #[error("translations_first: share {0} must be from 0 to 1")]
+    Share(f64),
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum PopulationError {
     #[error("{path}:{line}:{column}: {message}")]
@@ -79,8 +103,11 @@ pub enum PopulationError {
         column: usize,
         message: String,
     },
-    #[error("{path}: {message}")]
-    Invalid { path: String, message: String },
+    #[error("{path}: {reason}")]
+    Invalid {
+        path: String,
+        reason: InvalidPopulation,
+    },
     #[error("cannot read population {path}: {source}")]
     Read {
         path: String,
@@ -132,9 +159,9 @@ impl Population {
                 message: e.message().to_string(),
             }
         })?;
-        p.validate().map_err(|message| PopulationError::Invalid {
+        p.validate().map_err(|reason| PopulationError::Invalid {
             path: path.into(),
-            message,
+            reason,
         })?;
         Ok(p)
     }
@@ -173,7 +200,7 @@ impl Population {
         Population::parse(&asset.text, &shown)
     }
 
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), InvalidPopulation> {
         let ranges: [(&str, &Normal, f64, f64); 11] = [
             ("reaction_ms", &self.reaction_ms, 0.0, 5000.0),
             ("patience_ms", &self.patience_ms, 0.0, 20000.0),
@@ -190,22 +217,28 @@ impl Population {
         for (name, d, lo, hi) in ranges {
             let ok = |v: f64| v.is_finite() || v == f64::MIN || v == f64::MAX;
             if !(ok(d.mean) && d.sd.is_finite() && d.sd >= 0.0 && ok(d.min) && ok(d.max)) {
-                return Err(format!("{name}: numbers must be finite, and sd at least 0"));
+                return Err(InvalidPopulation::NotFinite { name });
             }
             if d.min > d.max {
-                return Err(format!("{name}: min {} is above max {}", d.min, d.max));
+                return Err(InvalidPopulation::Bounds {
+                    name,
+                    min: d.min,
+                    max: d.max,
+                });
             }
             let (min, max) = (d.min.max(lo), d.max.min(hi));
             if !(min..=max).contains(&d.mean) {
-                return Err(format!(
-                    "{name}: mean {} must lie within {min}..={max} (its bounds, and what the parameter allows)",
-                    d.mean
-                ));
+                return Err(InvalidPopulation::Mean {
+                    name,
+                    mean: d.mean,
+                    min,
+                    max,
+                });
             }
         }
         let s = self.translations_first.share;
         if !(0.0..=1.0).contains(&s) {
-            return Err(format!("translations_first: share {s} must be from 0 to 1"));
+            return Err(InvalidPopulation::Share(s));
         }
         Ok(())
     }

@@ -103,6 +103,21 @@ pub struct Keyboard {
     pub deflection: f64,
 }
 
+impl Keyboard {
+    pub fn validate(&self) -> Result<(), DeflectionError> {
+        if self.deflection > 0.0 && self.deflection <= 1.0 {
+            Ok(())
+        } else {
+            Err(DeflectionError(self.deflection))
+        }
+    }
+}
+
+/// A key's deflection that is not a stick's (named as under `[keyboard]`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("deflection = {0} must be above 0 and at most 1")]
+pub struct DeflectionError(pub f64);
+
 impl Default for Keyboard {
     fn default() -> Self {
         Keyboard {
@@ -162,7 +177,20 @@ impl Default for LlmSettings {
     }
 }
 
+/// LLM timeouts that would never wait, or retries without end.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("timeouts must be above 0 ms and max_retries at most 10")]
+pub struct LlmLimitsError;
+
 impl LlmSettings {
+    pub fn validate(&self) -> Result<(), LlmLimitsError> {
+        if self.connect_timeout_ms == 0 || self.request_timeout_ms == 0 || self.max_retries > 10 {
+            Err(LlmLimitsError)
+        } else {
+            Ok(())
+        }
+    }
+
     /// The client's configuration: `flags` (base URL, model) over the environment over this
     /// file. An error says why lams runs without an LLM.
     pub fn resolve(
@@ -253,8 +281,11 @@ pub enum ConfigError {
         column: usize,
         message: String,
     },
-    #[error("{path}: {message}")]
-    Invalid { path: PathBuf, message: String },
+    #[error("{path}: {reason}")]
+    Invalid {
+        path: PathBuf,
+        reason: InvalidConfig,
+    },
     #[error("cannot read config file {path}: {source}")]
     Read {
         path: PathBuf,
@@ -319,17 +350,17 @@ impl Config {
             .map(str::to_string)
             .unwrap_or_else(|| alone.profile.clone());
         let profile = Profile::load(&name, config_dir)?;
-        Config::from_table(profile.with(table)).map_err(|message| ConfigError::Invalid {
+        Config::from_table(profile.with(table)).map_err(|reason| ConfigError::Invalid {
             path: path.into(),
-            message,
+            reason,
         })
     }
 
     /// A config from a config file's keys (profile applied already), checked.
-    pub fn from_table(table: toml::Table) -> Result<Config, String> {
+    pub fn from_table(table: toml::Table) -> Result<Config, InvalidConfig> {
         let config: Config = toml::Value::Table(table)
             .try_into()
-            .map_err(|e: toml::de::Error| e.message().to_string())?;
+            .map_err(|e: toml::de::Error| InvalidConfig::Value(e.message().to_string()))?;
         config.validate()?;
         Ok(config)
     }
@@ -364,9 +395,9 @@ impl Config {
                     let name = profile.unwrap_or(DEFAULT_PROFILE);
                     let config = Profile::load(name, config_dir)?
                         .config()
-                        .map_err(|message| ConfigError::Invalid {
+                        .map_err(|reason| ConfigError::Invalid {
                             path: PathBuf::from(format!("profile {name}")),
-                            message,
+                            reason,
                         })?;
                     return Ok((config, None));
                 }
@@ -382,114 +413,107 @@ impl Config {
         ))
     }
 
-    fn validate(&self) -> Result<(), String> {
-        let s = &self.speeds;
-        for (name, v, max) in [
-            ("speeds.translation", s.translation, 0.5),
-            ("speeds.rotation", s.rotation, 90.0),
-            ("speeds.roll", s.roll, 90.0),
-            ("speeds.gripper", s.gripper, 1.0),
-        ] {
-            if !(v.is_finite() && v > 0.0 && v <= max) {
-                return Err(format!(
-                    "{name} = {v} is out of range: it must be above 0 and at most {max}"
-                ));
-            }
-        }
-        if !(0.0..0.95).contains(&self.stick.deadzone) {
-            return Err(format!(
-                "stick.deadzone = {} must be at least 0 and below 0.95",
-                self.stick.deadzone
-            ));
-        }
-        let c = &self.control;
-        if !(c.rate_hz.is_finite() && (10.0..=1000.0).contains(&c.rate_hz)) {
-            return Err(format!(
-                "control.rate_hz = {} must be between 10 and 1000",
-                c.rate_hz
-            ));
-        }
-        let period_ms = 1000.0 / c.rate_hz;
-        if (c.watchdog_ms as f64) < 2.0 * period_ms || c.watchdog_ms > 1000 {
-            return Err(format!(
-                "control.watchdog_ms = {} must be at least two control periods ({:.0} ms) and at most 1000",
-                c.watchdog_ms,
-                2.0 * period_ms
-            ));
-        }
-        if c.early_settle_ms > c.pause_ms {
-            return Err(format!(
-                "control.early_settle_ms = {} must be at most control.pause_ms ({})",
-                c.early_settle_ms, c.pause_ms
-            ));
-        }
-        for (name, v) in [
-            ("control.early_min_probability", c.early_min_probability),
-            ("control.early_min_margin", c.early_min_margin),
-        ] {
-            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
-                return Err(format!("{name} = {v} must be between 0 and 1"));
-            }
-        }
-        if !(self.keyboard.deflection > 0.0 && self.keyboard.deflection <= 1.0) {
-            return Err(format!(
-                "keyboard.deflection = {} must be above 0 and at most 1",
-                self.keyboard.deflection
-            ));
-        }
-        if !(self.sim.rate_hz.is_finite() && self.sim.rate_hz >= 10.0) {
-            return Err(format!(
-                "sim.rate_hz = {} must be at least 10",
-                self.sim.rate_hz
-            ));
-        }
-        self.sim
-            .workspace
-            .validate()
-            .map_err(|e| format!("sim.{e}"))?;
-        let l = &self.llm;
-        if l.connect_timeout_ms == 0 || l.request_timeout_ms == 0 || l.max_retries > 10 {
-            return Err("llm: timeouts must be above 0 ms and max_retries at most 10".into());
-        }
-        let t = self.lams.selection.second_choice_threshold;
-        if !(0.0..1.0).contains(&t) {
-            return Err(format!(
-                "lams.selection.second_choice_threshold = {t} must be at least 0 and below 1"
-            ));
-        }
-        let g = &self.lams.grounding;
-        for (name, v) in [
-            ("position_step_cm", g.position_step_cm),
-            ("angle_step_deg", g.angle_step_deg),
-            ("close_cm", g.close_cm),
-            ("close_deg", g.close_deg),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("lams.grounding.{name} = {v} must be above 0"));
-            }
-        }
+    /// Each section checks itself; what spans sections (the arm and its interface) is
+    /// checked here.
+    fn validate(&self) -> Result<(), InvalidConfig> {
+        self.speeds.validate()?;
+        self.stick.validate()?;
+        validate_control(&self.control)?;
+        self.keyboard.validate()?;
+        self.sim.validate()?;
+        self.llm.validate()?;
+        self.lams.validate()?;
         if !["sim", "kortex", "ros"].contains(&self.arm.as_str()) {
-            return Err(format!(
-                "arm = \"{}\": the arm backends are \"sim\", \"kortex\" and \"ros\"",
-                self.arm
-            ));
+            return Err(InvalidConfig::Arm(self.arm.clone()));
         }
         // Checked whatever the arm, so that a mistake shows before `--arm ros` meets it.
-        let iface = self.ros.validate().map_err(|e| e.to_string())?;
+        let iface = self.ros.validate()?;
         if self.arm == "ros" {
-            iface
-                .check_watchdog(self.safety.watchdog_ms)
-                .map_err(|e| e.to_string())?;
+            iface.check_watchdog(self.safety.watchdog_ms)?;
         }
-        self.safety.validate().map_err(|e| format!("safety: {e}"))?;
-        if self.lams.max_rules == 0 || self.lams.max_rules > 100 {
-            return Err(format!(
-                "lams.max_rules = {} must be between 1 and 100",
-                self.lams.max_rules
-            ));
-        }
+        self.safety.validate()?;
         Ok(())
     }
+}
+
+/// `[control]`'s timing: a rate the loop can keep, a watchdog the loop can feed, an early
+/// switch that comes before the pause. (The section's type is the session's; its check is
+/// here until the session's settings have a home of their own.)
+fn validate_control(c: &Control) -> Result<(), ControlError> {
+    if !(c.rate_hz.is_finite() && (10.0..=1000.0).contains(&c.rate_hz)) {
+        return Err(ControlError::RateHz(c.rate_hz));
+    }
+    let period_ms = 1000.0 / c.rate_hz;
+    let two_periods_ms = 2.0 * period_ms;
+    if (c.watchdog_ms as f64) < two_periods_ms || c.watchdog_ms > 1000 {
+        return Err(ControlError::WatchdogMs {
+            watchdog_ms: c.watchdog_ms,
+            two_periods_ms,
+        });
+    }
+    if c.early_settle_ms > c.pause_ms {
+        return Err(ControlError::EarlySettle {
+            early_settle_ms: c.early_settle_ms,
+            pause_ms: c.pause_ms,
+        });
+    }
+    for (name, value) in [
+        ("early_min_probability", c.early_min_probability),
+        ("early_min_margin", c.early_min_margin),
+    ] {
+        if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
+            return Err(ControlError::NotAProbability { name, value });
+        }
+    }
+    Ok(())
+}
+
+/// A `[control]` setting out of range (named as under `[control]`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ControlError {
+    #[error("rate_hz = {0} must be between 10 and 1000")]
+    RateHz(f64),
+    #[error(
+        "watchdog_ms = {watchdog_ms} must be at least two control periods ({two_periods_ms:.0} ms) and at most 1000"
+    )]
+    WatchdogMs {
+        watchdog_ms: u64,
+        two_periods_ms: f64,
+    },
+    #[error("early_settle_ms = {early_settle_ms} must be at most control.pause_ms ({pause_ms})")]
+    EarlySettle { early_settle_ms: u64, pause_ms: u64 },
+    #[error("{name} = {value} must be between 0 and 1")]
+    NotAProbability { name: &'static str, value: f64 },
+}
+
+/// Why a config (a file over its profile, or a profile alone) cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InvalidConfig {
+    /// A key's value is of the wrong kind (the TOML reader's words).
+    #[error("{0}")]
+    Value(String),
+    #[error("a profile cannot name another profile")]
+    ProfileInProfile,
+    #[error("speeds.{0}")]
+    Speeds(#[from] crate::core::twist::SpeedsError),
+    #[error("stick.{0}")]
+    Stick(#[from] crate::core::twist::DeadzoneError),
+    #[error("control.{0}")]
+    Control(#[from] ControlError),
+    #[error("keyboard.{0}")]
+    Keyboard(#[from] DeflectionError),
+    #[error("sim.{0}")]
+    Sim(#[from] crate::arm::sim::SimConfigError),
+    #[error("llm: {0}")]
+    Llm(#[from] LlmLimitsError),
+    #[error("lams.{0}")]
+    Lams(#[from] crate::session::methods::lams::LamsConfigError),
+    #[error("arm = \"{0}\": the arm backends are \"sim\", \"kortex\" and \"ros\"")]
+    Arm(String),
+    #[error("{0}")]
+    Ros(#[from] crate::arm::ros::RosError),
+    #[error("safety: {0}")]
+    Safety(#[from] crate::arm::safety::SafetyLimitError),
 }
 
 #[cfg(test)]
@@ -518,6 +542,63 @@ mod tests {
         assert!(e.to_string().contains("speeds.translation = 3"), "{e}");
         let e = Config::parse("[control]\nwatchdog_ms = 5\n", Path::new("c.toml")).unwrap_err();
         assert!(e.to_string().contains("watchdog_ms"), "{e}");
+    }
+
+    #[test]
+    fn each_section_says_what_is_wrong_with_it_in_the_words_it_always_did() {
+        for (text, message) in [
+            (
+                "[speeds]\nroll = 0\n",
+                "speeds.roll = 0 is out of range: it must be above 0 and at most 90",
+            ),
+            (
+                "[stick]\ndeadzone = 0.95\n",
+                "stick.deadzone = 0.95 must be at least 0 and below 0.95",
+            ),
+            (
+                "[control]\nwatchdog_ms = 5\n",
+                "control.watchdog_ms = 5 must be at least two control periods (40 ms) and at most 1000",
+            ),
+            (
+                "[control]\nearly_settle_ms = 9000\n",
+                "control.early_settle_ms = 9000 must be at most control.pause_ms (1500)",
+            ),
+            (
+                "[keyboard]\ndeflection = 2.0\n",
+                "keyboard.deflection = 2 must be above 0 and at most 1",
+            ),
+            (
+                "[sim.workspace]\nmin_cm = [0.0, 0.0, 0.0]\nmax_cm = [1.0, 0.0, 1.0]\n",
+                "sim.workspace axis 1: min 0 must be below max 0",
+            ),
+            (
+                "[llm]\nmax_retries = 11\n",
+                "llm: timeouts must be above 0 ms and max_retries at most 10",
+            ),
+            (
+                "[lams.selection]\nsecond_choice_threshold = 1.0\n",
+                "lams.selection.second_choice_threshold = 1 must be at least 0 and below 1",
+            ),
+            (
+                "[lams.grounding]\nclose_cm = 0.0\n",
+                "lams.grounding.close_cm = 0 must be above 0",
+            ),
+            (
+                "[lams]\nmax_rules = 0\n",
+                "lams.max_rules = 0 must be between 1 and 100",
+            ),
+            (
+                "[safety]\nmax_linear = 0.9\n",
+                "safety: safety.max_linear is 0.9: it must be above 0 and at most 0.5",
+            ),
+            (
+                "[safety.workspace]\nmin_cm = [2.0, 0.0, 0.0]\nmax_cm = [1.0, 1.0, 1.0]\n",
+                "safety: safety.workspace: workspace axis 0: min 2 must be below max 1",
+            ),
+        ] {
+            let e = Config::parse(text, Path::new("c.toml")).unwrap_err();
+            assert_eq!(e.to_string(), format!("c.toml: {message}"), "{text}");
+        }
     }
 
     #[test]

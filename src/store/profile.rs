@@ -7,7 +7,7 @@
 //! the command line. A config file may therefore switch one row of a profile back.
 
 use super::assets::{Assets, Origin};
-use super::config::{Config, ConfigError};
+use super::config::{Config, ConfigError, InvalidConfig};
 use crate::session::record::LogSettings;
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -89,7 +89,7 @@ impl Profile {
         if file.settings.contains_key("profile") {
             return Err(ConfigError::Invalid {
                 path,
-                message: "a profile cannot name another profile".into(),
+                reason: InvalidConfig::ProfileInProfile,
             });
         }
         let profile = Profile {
@@ -100,9 +100,9 @@ impl Profile {
             origin: asset.origin,
         };
         // Its settings must make a valid config on their own.
-        profile.config().map_err(|message| ConfigError::Invalid {
+        profile.config().map_err(|reason| ConfigError::Invalid {
             path: path.clone(),
-            message,
+            reason,
         })?;
         Ok(profile)
     }
@@ -121,7 +121,7 @@ impl Profile {
     }
 
     /// lams' defaults with this profile's settings.
-    pub fn config(&self) -> Result<Config, String> {
+    pub fn config(&self) -> Result<Config, InvalidConfig> {
         Config::from_table(self.with(toml::Table::new()))
     }
 

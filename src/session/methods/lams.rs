@@ -75,6 +75,28 @@ impl Default for LamsConfig {
     }
 }
 
+impl LamsConfig {
+    pub fn validate(&self) -> Result<(), LamsConfigError> {
+        self.selection.validate()?;
+        self.grounding.validate()?;
+        if self.max_rules == 0 || self.max_rules > 100 {
+            return Err(LamsConfigError::MaxRules(self.max_rules));
+        }
+        Ok(())
+    }
+}
+
+/// A `[lams]` setting out of range (named as under `[lams]`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LamsConfigError {
+    #[error("selection.{0}")]
+    Selection(#[from] crate::core::selection::ThresholdError),
+    #[error("grounding.{0}")]
+    Grounding(#[from] crate::core::grounding::GroundingError),
+    #[error("max_rules = {0} must be between 1 and 100")]
+    MaxRules(usize),
+}
+
 /// How the rule writer's answer changes the rule list R.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
