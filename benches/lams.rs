@@ -107,10 +107,8 @@ impl Responder for Growing {
 
 /// The last prediction prompt after `n` corrections under `profile`, made in virtual time.
 fn prompt_after(n: usize, profile: &str) -> Prompt {
-    let config = lams::store::profile::Profile::load(profile, None)
-        .unwrap()
-        .config()
-        .unwrap();
+    let profile = lams::store::profile::Profile::load(profile, None).unwrap();
+    let config = lams::store::config::Config::of_profile(&profile).unwrap();
     let task = Task::load("water-pouring", None).unwrap();
     let setup = Setup {
         trial: Some(1),
@@ -119,6 +117,7 @@ fn prompt_after(n: usize, profile: &str) -> Prompt {
     let method_setup = MethodSetup {
         prompts: Prompts::load(None, &config.prompt_set).unwrap(),
         lams: config.lams,
+        pitch: config.pitch_up,
         ..MethodSetup::default()
     };
     let batch =

@@ -1,7 +1,7 @@
 //! lams' settings: one TOML file in the XDG config dir (or `--config PATH`), every field with a
 //! default, unknown keys rejected with the file and line named.
 
-use super::profile::{DEFAULT_PROFILE, Profile};
+use super::profile::{DEFAULT_PROFILE, Profile, ProfileError};
 use crate::arm::kortex::KortexConfig;
 use crate::arm::ros::RosConfig;
 use crate::arm::safety::SafetyConfig;
@@ -11,8 +11,10 @@ use crate::core::action::PitchConvention;
 use crate::core::{FullSpeeds, Speeds, StickResponse};
 use crate::llm::{LlmConfig, NoLlm};
 use crate::session::methods::lams::LamsConfig;
+use crate::session::record::LogSettings;
 use crate::session::{Control, Method, Settings};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -291,8 +293,8 @@ pub enum ConfigError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("unknown profile '{name}'; profiles: {known}")]
-    UnknownProfile { name: String, known: String },
+    #[error(transparent)]
+    Profile(#[from] ProfileError),
 }
 
 impl ConfigError {
@@ -350,9 +352,30 @@ impl Config {
             .map(str::to_string)
             .unwrap_or_else(|| alone.profile.clone());
         let profile = Profile::load(&name, config_dir)?;
-        Config::from_table(profile.with(table)).map_err(|reason| ConfigError::Invalid {
+        Config::of_profile(&profile)?;
+        Config::from_table(layered(&profile, table)).map_err(|reason| ConfigError::Invalid {
             path: path.into(),
             reason,
+        })
+    }
+
+    /// lams' defaults with `profile`'s settings, checked as a config: a wrong key or value is
+    /// named with its line in the profile's file, and the settings must make a valid config on
+    /// their own.
+    pub fn of_profile(profile: &Profile) -> Result<Config, ConfigError> {
+        #[derive(Deserialize)]
+        struct Typed {
+            #[serde(default)]
+            #[allow(dead_code)]
+            settings: Config,
+        }
+        toml::from_str::<Typed>(&profile.text)
+            .map_err(|e| ConfigError::parse(&profile.text, &profile.path, e))?;
+        Config::from_table(layered(profile, toml::Table::new())).map_err(|reason| {
+            ConfigError::Invalid {
+                path: profile.path.clone(),
+                reason,
+            }
         })
     }
 
@@ -393,12 +416,7 @@ impl Config {
                 Some(p) if p.exists() => p,
                 _ => {
                     let name = profile.unwrap_or(DEFAULT_PROFILE);
-                    let config = Profile::load(name, config_dir)?
-                        .config()
-                        .map_err(|reason| ConfigError::Invalid {
-                            path: PathBuf::from(format!("profile {name}")),
-                            reason,
-                        })?;
+                    let config = Config::of_profile(&Profile::load(name, config_dir)?)?;
                     return Ok((config, None));
                 }
             },
@@ -433,6 +451,97 @@ impl Config {
         }
         self.safety.validate()?;
         Ok(())
+    }
+}
+
+/// `file` (a config file's keys) over `profile`'s settings, naming the profile.
+fn layered(profile: &Profile, file: toml::Table) -> toml::Table {
+    let mut merged = profile.settings.clone();
+    merge(&mut merged, file);
+    merged.insert("profile".into(), toml::Value::String(profile.name.clone()));
+    merged
+}
+
+/// Puts `over`'s keys into `base`; tables merge key by key, anything else replaces.
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
+/// One setting a profile or a config changes from lams' defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Difference {
+    /// The dotted key, as a config file writes it (`lams.grounding.format`).
+    pub key: String,
+    pub default: serde_json::Value,
+    pub value: serde_json::Value,
+}
+
+/// The leaves of `value` by dotted key.
+fn flatten(prefix: &str, value: &serde_json::Value, out: &mut BTreeMap<String, serde_json::Value>) {
+    match value {
+        serde_json::Value::Object(map) => {
+            for (k, v) in map {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                flatten(&key, v, out);
+            }
+        }
+        v => {
+            out.insert(prefix.to_string(), v.clone());
+        }
+    }
+}
+
+impl Config {
+    /// The settings that differ from lams' defaults, by dotted key, sorted; secrets (any key
+    /// naming a password) are never among them.
+    pub fn differences(&self) -> Vec<Difference> {
+        let leaves = |c: &Config| {
+            let mut out = BTreeMap::new();
+            flatten("", &serde_json::to_value(c).unwrap_or_default(), &mut out);
+            out
+        };
+        let defaults = leaves(&Config::default());
+        leaves(self)
+            .into_iter()
+            .filter(|(key, _)| !key.contains("password"))
+            .filter_map(|(key, value)| {
+                let default = defaults
+                    .get(&key)
+                    .cloned()
+                    .unwrap_or(serde_json::Value::Null);
+                (default != value).then_some(Difference {
+                    key,
+                    default,
+                    value,
+                })
+            })
+            .collect()
+    }
+}
+
+impl Config {
+    /// What a session log records of these settings: the profile and every setting that
+    /// differs from lams' defaults.
+    pub fn log_settings(&self) -> LogSettings {
+        LogSettings {
+            profile: self.profile.clone(),
+            settings: self
+                .differences()
+                .into_iter()
+                .map(|d| (d.key, d.value))
+                .collect(),
+        }
     }
 }
 
@@ -492,8 +601,6 @@ pub enum InvalidConfig {
     /// A key's value is of the wrong kind (the TOML reader's words).
     #[error("{0}")]
     Value(String),
-    #[error("a profile cannot name another profile")]
-    ProfileInProfile,
     #[error("speeds.{0}")]
     Speeds(#[from] crate::core::twist::SpeedsError),
     #[error("stick.{0}")]
@@ -519,6 +626,92 @@ pub enum InvalidConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::core::grounding::{AngleRange, ReleasedObjects, StateFormat};
+    use crate::session::methods::lams::RuleUpdate;
+
+    #[test]
+    fn the_paper_profile_sets_every_published_row_and_default_sets_none() {
+        let d = Profile::load("default", None).unwrap();
+        assert!(Config::of_profile(&d).unwrap().differences().is_empty());
+        let p = Profile::load("paper", None).unwrap();
+        let c = Config::of_profile(&p).unwrap();
+        assert_eq!(c.profile, "paper");
+        assert_eq!(c.prompt_set, "paper");
+        assert_eq!(c.pitch_up, PitchConvention::ThetaX);
+        assert_eq!(c.speeds().pitch, PitchConvention::ThetaX);
+        assert_eq!(c.lams.rule_update, RuleUpdate::Append);
+        assert_eq!(c.lams.grounding.format, StateFormat::Json);
+        assert_eq!(c.lams.grounding.released, ReleasedObjects::Dropped);
+        assert_eq!(c.lams.grounding.angles, AngleRange::Full);
+        // Where the paper and the published code disagree, the paper's value stands.
+        assert_eq!(c.lams.grounding.angle_step_deg, 15.0);
+        assert_eq!(c.lams.grounding.close_deg, 15.0);
+        assert_eq!(c.lams.selection.second_choice_threshold, 0.2);
+        // Every setting it changes has its reason.
+        for diff in c.differences() {
+            if diff.key != "profile" {
+                assert!(p.notes.contains_key(&diff.key), "no note for {}", diff.key);
+            }
+        }
+        for key in p.notes.keys() {
+            assert!(
+                c.differences().iter().any(|d| &d.key == key),
+                "a note for {key}, which the profile does not change"
+            );
+        }
+    }
+
+    #[test]
+    fn a_config_file_stands_over_its_profile_and_a_user_profile_is_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("config.toml");
+        std::fs::write(
+            &path,
+            "profile = \"paper\"\n[lams]\nrule_update = \"revise\"\n",
+        )
+        .unwrap();
+        let (c, _) = Config::load_in(Some(&path), None, Some(dir.path())).unwrap();
+        assert_eq!(c.profile, "paper");
+        assert_eq!(c.lams.rule_update, RuleUpdate::Revise, "the file wins");
+        assert_eq!(c.lams.grounding.format, StateFormat::Json, "the rest stays");
+        // The flag beats the file's profile.
+        let (c, _) = Config::load_in(Some(&path), Some("default"), Some(dir.path())).unwrap();
+        assert_eq!(c.profile, "default");
+        assert_eq!(c.lams.grounding.format, StateFormat::Lines);
+
+        std::fs::create_dir_all(dir.path().join("profiles")).unwrap();
+        std::fs::write(
+            dir.path().join("profiles/lab.toml"),
+            "description = \"ours\"\n[settings.lams.grounding]\nformat = \"jsn\"\n",
+        )
+        .unwrap();
+        let lab = Profile::load("lab", Some(dir.path())).unwrap();
+        let e = Config::of_profile(&lab).unwrap_err().to_string();
+        assert!(e.contains("profiles/lab.toml:3:10:"), "{e}");
+        assert!(e.contains("jsn"), "{e}");
+        // A config standing on it is refused with the same words.
+        let e = Config::parse_in("", &path, Some("lab"), Some(dir.path()))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("profiles/lab.toml:3:10:"), "{e}");
+        std::fs::write(
+            dir.path().join("profiles/lab.toml"),
+            "description = \"ours\"\n[settings]\nprofile = \"paper\"\n",
+        )
+        .unwrap();
+        assert!(Config::load_in(Some(&path), Some("lab"), Some(dir.path())).is_err());
+    }
+
+    #[test]
+    fn differences_never_carry_a_password() {
+        let mut c = Config::default();
+        c.kortex.password = crate::arm::kortex::Password::new("hunter2");
+        c.lams.max_rules = 20;
+        let d = c.differences();
+        assert_eq!(d.len(), 1, "{d:?}");
+        assert_eq!(d[0].key, "lams.max_rules");
+        assert!(!format!("{d:?}").contains("hunter2"));
+    }
 
     #[test]
     fn empty_file_is_all_defaults() {
