@@ -50,6 +50,28 @@ struct RawStart {
     gripper: Option<Spanned<f64>>,
 }
 
+/// The declared objects, against which the rest of the file's names are checked.
+struct Declared<'o> {
+    objects: &'o [ObjectSpec],
+    /// `"bottle", "cup"`, for messages.
+    names: String,
+}
+
+impl<'o> Declared<'o> {
+    fn new(objects: &'o [ObjectSpec]) -> Declared<'o> {
+        let names = objects
+            .iter()
+            .map(|o| format!("\"{}\"", o.name))
+            .collect::<Vec<_>>()
+            .join(", ");
+        Declared { objects, names }
+    }
+
+    fn get(&self, name: &str) -> Option<&'o ObjectSpec> {
+        self.objects.iter().find(|o| o.name == name)
+    }
+}
+
 /// Validation of a parsed file against `text`, for line numbers.
 pub(super) struct Check<'a> {
     pub(super) origin: &'a str,
@@ -65,7 +87,36 @@ impl Check<'_> {
         }
     }
 
+    /// The task `raw` describes, each part checked in turn: the texts, the start, the grasp
+    /// tolerance, the objects, and what names them (layouts, success conditions, subtasks,
+    /// the simulated participant's plan).
     pub(super) fn task(&self, raw: RawTask) -> Result<Task, TaskError> {
+        self.texts(&raw)?;
+        let start_gripper = self.start_gripper(raw.start.gripper)?;
+        let grasp = self.grasp(raw.grasp)?;
+        let objects = self.objects(raw.objects)?;
+        let declared = Declared::new(&objects);
+        let layouts = self.layouts(raw.layouts, &declared)?;
+        let success = self.success(raw.success, &declared)?;
+        let subtasks = self.subtasks(raw.subtasks, &declared)?;
+        let plan = self.plan(raw.plan, &declared)?;
+        Ok(Task {
+            name: raw.name.into_inner(),
+            title: raw.title.into_inner(),
+            description: raw.description.into_inner(),
+            objects,
+            layouts,
+            start: raw.start.pose,
+            start_gripper,
+            grasp,
+            success,
+            subtasks,
+            plan,
+        })
+    }
+
+    /// The name, title and description.
+    fn texts(&self, raw: &RawTask) -> Result<(), TaskError> {
         if !is_task_name(raw.name.get_ref()) {
             return Err(self.error(
                 raw.name.span(),
@@ -92,22 +143,27 @@ impl Check<'_> {
                 return Err(self.error(value.span(), format!("{field} is empty: give {what}")));
             }
         }
+        Ok(())
+    }
 
-        let start_gripper = match raw.start.gripper {
-            Some(g) if !(0.0..=1.0).contains(g.get_ref()) => {
-                return Err(self.error(
-                    g.span(),
-                    format!(
-                        "start.gripper is {}: it must be from 0 (open) to 1 (closed)",
-                        g.get_ref()
-                    ),
-                ));
-            }
-            Some(g) => g.into_inner(),
-            None => 0.0,
-        };
+    /// The gripper's opening at the start (open when not given).
+    fn start_gripper(&self, gripper: Option<Spanned<f64>>) -> Result<f64, TaskError> {
+        match gripper {
+            Some(g) if !(0.0..=1.0).contains(g.get_ref()) => Err(self.error(
+                g.span(),
+                format!(
+                    "start.gripper is {}: it must be from 0 (open) to 1 (closed)",
+                    g.get_ref()
+                ),
+            )),
+            Some(g) => Ok(g.into_inner()),
+            None => Ok(0.0),
+        }
+    }
 
-        let grasp = match raw.grasp {
+    /// The grasp tolerance: positive distances, angles up to 180 degrees.
+    fn grasp(&self, grasp: Option<Spanned<GraspTolerance>>) -> Result<GraspTolerance, TaskError> {
+        Ok(match grasp {
             Some(g) => {
                 let tolerance = *g.get_ref();
                 self.positive(&g.span(), "grasp.position_cm", tolerance.position_cm, "cm")?;
@@ -115,10 +171,16 @@ impl Check<'_> {
                 tolerance
             }
             None => GraspTolerance::default(),
-        };
+        })
+    }
 
-        let objects_span = raw.objects.span();
-        let objects: Vec<Spanned<ObjectSpec>> = raw.objects.into_inner();
+    /// The objects: at least one, each named, no name twice.
+    fn objects(
+        &self,
+        raw: Spanned<Vec<Spanned<ObjectSpec>>>,
+    ) -> Result<Vec<ObjectSpec>, TaskError> {
+        let objects_span = raw.span();
+        let objects: Vec<Spanned<ObjectSpec>> = raw.into_inner();
         if objects.is_empty() {
             return Err(self.error(
                 objects_span,
@@ -139,16 +201,18 @@ impl Check<'_> {
                 ));
             }
         }
-        let objects: Vec<ObjectSpec> = objects.into_iter().map(Spanned::into_inner).collect();
-        let names = objects
-            .iter()
-            .map(|o| format!("\"{}\"", o.name))
-            .collect::<Vec<_>>()
-            .join(", ");
-        let declared = |name: &str| objects.iter().find(|o| o.name == name);
+        Ok(objects.into_iter().map(Spanned::into_inner).collect())
+    }
 
-        let layouts_span = raw.layouts.span();
-        let raw_layouts = raw.layouts.into_inner();
+    /// The layouts: at least one, each placing every declared object and nothing else.
+    fn layouts(
+        &self,
+        raw: Spanned<Vec<Spanned<RawLayout>>>,
+        declared: &Declared,
+    ) -> Result<Vec<Layout>, TaskError> {
+        let names = &declared.names;
+        let layouts_span = raw.span();
+        let raw_layouts = raw.into_inner();
         if raw_layouts.is_empty() {
             return Err(self.error(
                 layouts_span,
@@ -160,7 +224,7 @@ impl Check<'_> {
             let span = layout.span();
             let poses = layout.into_inner();
             for key in poses.keys() {
-                if declared(key.get_ref()).is_none() {
+                if declared.get(key.get_ref()).is_none() {
                     return Err(self.error(
                         key.span(),
                         format!(
@@ -172,7 +236,7 @@ impl Check<'_> {
                     ));
                 }
             }
-            for o in &objects {
+            for o in declared.objects {
                 if !poses.keys().any(|k| k.get_ref() == &o.name) {
                     return Err(self.error(
                         span,
@@ -192,9 +256,17 @@ impl Check<'_> {
                     .collect(),
             });
         }
+        Ok(layouts)
+    }
 
-        let success_span = raw.success.span();
-        let raw_success = raw.success.into_inner();
+    /// The success conditions: at least one, each checked by `condition`.
+    fn success(
+        &self,
+        raw: Spanned<Vec<Spanned<Condition>>>,
+        declared: &Declared,
+    ) -> Result<Vec<Condition>, TaskError> {
+        let success_span = raw.span();
+        let raw_success = raw.into_inner();
         if raw_success.is_empty() {
             return Err(self.error(
                 success_span,
@@ -207,110 +279,106 @@ impl Check<'_> {
         for (index, condition) in raw_success.into_iter().enumerate() {
             let span = condition.span();
             let c = condition.into_inner();
-            let which = format!("success condition {index} ({})", c.kind());
-            let named = c.objects();
-            for name in &named {
-                if declared(name).is_none() {
-                    return Err(self.error(
-                        span.clone(),
-                        format!(
-                            "{which} names \"{name}\", which is not a declared object (the \
-                             objects are {names}): fix the name"
-                        ),
-                    ));
-                }
-            }
-            if named.len() == 2 && named[0] == named[1] {
+            self.condition(index, span, &c, declared)?;
+            success.push(c);
+        }
+        Ok(success)
+    }
+
+    /// One success condition: it names declared objects (two different ones when it relates
+    /// two), a graspable one when it is about holding, and numbers in range.
+    fn condition(
+        &self,
+        index: usize,
+        span: Range<usize>,
+        c: &Condition,
+        declared: &Declared,
+    ) -> Result<(), TaskError> {
+        let names = &declared.names;
+        let which = format!("success condition {index} ({})", c.kind());
+        let named = c.objects();
+        for name in &named {
+            if declared.get(name).is_none() {
                 return Err(self.error(
-                    span,
+                    span.clone(),
                     format!(
-                        "{which} relates \"{}\" to itself: name two different objects",
-                        named[0]
+                        "{which} names \"{name}\", which is not a declared object (the \
+                         objects are {names}): fix the name"
                     ),
                 ));
             }
-            match &c {
-                Condition::Held { object } | Condition::Released { object }
-                    if declared(object).is_some_and(|o| !o.graspable) =>
-                {
+        }
+        if named.len() == 2 && named[0] == named[1] {
+            return Err(self.error(
+                span,
+                format!(
+                    "{which} relates \"{}\" to itself: name two different objects",
+                    named[0]
+                ),
+            ));
+        }
+        match c {
+            Condition::Held { object } | Condition::Released { object }
+                if declared.get(object).is_some_and(|o| !o.graspable) =>
+            {
+                return Err(self.error(
+                    span,
+                    format!(
+                        "{which} is about \"{object}\", which is not graspable, so it is \
+                         never held: name a graspable object or make it graspable"
+                    ),
+                ));
+            }
+            Condition::Detached { min_cm, .. } => {
+                self.positive(&span, &format!("{which}: min_cm"), *min_cm, "cm")?
+            }
+            Condition::Over {
+                radius_cm,
+                min_height_cm,
+                ..
+            } => {
+                self.positive(&span, &format!("{which}: radius_cm"), *radius_cm, "cm")?;
+                if !min_height_cm.is_finite() {
                     return Err(self.error(
                         span,
-                        format!(
-                            "{which} is about \"{object}\", which is not graspable, so it is \
-                             never held: name a graspable object or make it graspable"
-                        ),
+                        format!("{which}: min_height_cm must be a number of cm"),
                     ));
                 }
-                Condition::Detached { min_cm, .. } => {
-                    self.positive(&span, &format!("{which}: min_cm"), *min_cm, "cm")?
-                }
-                Condition::Over {
-                    radius_cm,
-                    min_height_cm,
-                    ..
-                } => {
-                    self.positive(&span, &format!("{which}: radius_cm"), *radius_cm, "cm")?;
-                    if !min_height_cm.is_finite() {
-                        return Err(self.error(
-                            span,
-                            format!("{which}: min_height_cm must be a number of cm"),
-                        ));
-                    }
-                }
-                Condition::Tilted { min_deg, .. } => {
-                    self.angle(&span, &format!("{which}: min_deg"), *min_deg)?
-                }
-                Condition::At {
-                    position_cm,
-                    angle_deg,
-                    ..
-                } => {
-                    self.positive(&span, &format!("{which}: position_cm"), *position_cm, "cm")?;
-                    self.angle(&span, &format!("{which}: angle_deg"), *angle_deg)?;
-                }
-                _ => {}
             }
-            success.push(c);
+            Condition::Tilted { min_deg, .. } => {
+                self.angle(&span, &format!("{which}: min_deg"), *min_deg)?
+            }
+            Condition::At {
+                position_cm,
+                angle_deg,
+                ..
+            } => {
+                self.positive(&span, &format!("{which}: position_cm"), *position_cm, "cm")?;
+                self.angle(&span, &format!("{which}: angle_deg"), *angle_deg)?;
+            }
+            _ => {}
         }
+        Ok(())
+    }
 
-        let mut subtasks = Vec::with_capacity(raw.subtasks.len());
-        let count = raw.subtasks.len();
-        for (index, st) in raw.subtasks.into_iter().enumerate() {
+    /// The subtasks: each with a mode, and an `until` naming a declared object, but the last.
+    fn subtasks(
+        &self,
+        raw: Vec<Spanned<RawSubtask>>,
+        declared: &Declared,
+    ) -> Result<Vec<Subtask>, TaskError> {
+        let names = &declared.names;
+        let mut subtasks = Vec::with_capacity(raw.len());
+        let count = raw.len();
+        for (index, st) in raw.into_iter().enumerate() {
             let span = st.span();
             let st = st.into_inner();
             let which = format!("subtask {index} (\"{}\")", st.name);
-            let mut mode = Mode([None; 4]);
-            for (key, action) in &st.mode {
-                let Some(d) = Direction::ALL.into_iter().find(|d| d.name() == key) else {
-                    return Err(self.error(
-                        span,
-                        format!(
-                            "{which}: mode has \"{key}\"; the directions are up, down, left, right"
-                        ),
-                    ));
-                };
-                let a = Action::from_label(action).filter(|a| a.direction() == d);
-                let Some(a) = a else {
-                    let options: Vec<String> = d
-                        .group()
-                        .iter()
-                        .map(|a| a.label().to_lowercase().replace(' ', "-"))
-                        .collect();
-                    return Err(self.error(
-                        span,
-                        format!(
-                            "{which}: \"{action}\" is not an action of the {key} direction; \
-                             its actions are {}",
-                            options.join(", ")
-                        ),
-                    ));
-                };
-                mode.set(d, Some(a));
-            }
+            let mode = self.subtask_mode(&which, &span, &st.mode)?;
             match &st.until {
                 Some(
                     SubtaskEnd::Grasp { object: Some(o) } | SubtaskEnd::Release { object: Some(o) },
-                ) if declared(o).is_none() => {
+                ) if declared.get(o).is_none() => {
                     return Err(self.error(
                         span,
                         format!("{which} ends on \"{o}\", which is not a declared object (the objects are {names})"),
@@ -332,13 +400,60 @@ impl Check<'_> {
                 until: st.until,
             });
         }
+        Ok(subtasks)
+    }
 
-        let mut plan = Vec::with_capacity(raw.plan.len());
-        for (index, step) in raw.plan.into_iter().enumerate() {
+    /// A subtask's mode: per direction, an action of that direction.
+    fn subtask_mode(
+        &self,
+        which: &str,
+        span: &Range<usize>,
+        written: &BTreeMap<String, String>,
+    ) -> Result<Mode, TaskError> {
+        let mut mode = Mode([None; 4]);
+        for (key, action) in written {
+            let Some(d) = Direction::ALL.into_iter().find(|d| d.name() == key) else {
+                return Err(self.error(
+                    span.clone(),
+                    format!(
+                        "{which}: mode has \"{key}\"; the directions are up, down, left, right"
+                    ),
+                ));
+            };
+            let a = Action::from_label(action).filter(|a| a.direction() == d);
+            let Some(a) = a else {
+                let options: Vec<String> = d
+                    .group()
+                    .iter()
+                    .map(|a| a.label().to_lowercase().replace(' ', "-"))
+                    .collect();
+                return Err(self.error(
+                    span.clone(),
+                    format!(
+                        "{which}: \"{action}\" is not an action of the {key} direction; \
+                         its actions are {}",
+                        options.join(", ")
+                    ),
+                ));
+            };
+            mode.set(d, Some(a));
+        }
+        Ok(mode)
+    }
+
+    /// The plan: steps reaching for declared objects, with finite numbers.
+    fn plan(
+        &self,
+        raw: Vec<Spanned<PlanStep>>,
+        declared: &Declared,
+    ) -> Result<Vec<PlanStep>, TaskError> {
+        let names = &declared.names;
+        let mut plan = Vec::with_capacity(raw.len());
+        for (index, step) in raw.into_iter().enumerate() {
             let span = step.span();
             let step = step.into_inner();
             if let PlanStep::Reach { object, .. } = &step
-                && declared(object).is_none()
+                && declared.get(object).is_none()
             {
                 return Err(self.error(
                     span,
@@ -379,20 +494,7 @@ impl Check<'_> {
             }
             plan.push(step);
         }
-
-        Ok(Task {
-            name: raw.name.into_inner(),
-            title: raw.title.into_inner(),
-            description: raw.description.into_inner(),
-            objects,
-            layouts,
-            start: raw.start.pose,
-            start_gripper,
-            grasp,
-            success,
-            subtasks,
-            plan,
-        })
+        Ok(plan)
     }
 
     fn positive(
