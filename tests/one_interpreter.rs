@@ -243,7 +243,7 @@ fn one_trial_through_the_engine_and_through_lockstep_does_the_same() {
         method_setup: MethodSetup::default(),
         control: config.control,
         stick: config.stick,
-        speeds: config.speeds,
+        speeds: config.speeds(),
         arm: Box::new(arm(&engine_sent)),
         llm: Ok(client(url)),
         learning_path: None,

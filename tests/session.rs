@@ -28,7 +28,7 @@ fn setup(task: &str, layout: usize) -> Setup {
         arm: "simulated Gen3".into(),
         control: config.control,
         stick: config.stick,
-        speeds: config.speeds,
+        speeds: config.speeds(),
         predictor: "test".into(),
     }
 }
@@ -362,8 +362,8 @@ struct Recorder {
 
 impl ModeSwitcher for Recorder {
     fn method(&self) -> Method {
-        // It stands in for an automatic method.
-        Method::Lams
+        // It stands in for an automatic method that asks no LLM (so nothing is prefetched).
+        Method::Memory
     }
     fn start_mode(&self) -> Mode {
         Mode::TRANSLATE

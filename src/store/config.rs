@@ -1,18 +1,20 @@
 //! lams' settings: one TOML file in the XDG config dir (or `--config PATH`), every field with a
 //! default, unknown keys rejected with the file and line named.
 
-use super::profile::{DEFAULT_PROFILE, Profile};
+use super::profile::{DEFAULT_PROFILE, Profile, ProfileError};
 use crate::arm::kortex::KortexConfig;
 use crate::arm::ros::RosConfig;
 use crate::arm::safety::SafetyConfig;
 use crate::arm::sim::SimConfig;
 use crate::core::LineCol;
 use crate::core::action::PitchConvention;
-use crate::core::{Speeds, StickResponse};
+use crate::core::{FullSpeeds, Speeds, StickResponse};
 use crate::llm::{LlmConfig, NoLlm};
 use crate::session::methods::lams::LamsConfig;
+use crate::session::record::LogSettings;
 use crate::session::{Control, Method, Settings};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -63,7 +65,9 @@ pub struct Config {
     /// name is refused with the methods listed.
     pub method: Method,
     pub stick: StickResponse,
-    pub speeds: Speeds,
+    /// The speeds at full deflection; with `pitch_up` they make the session's `Speeds`
+    /// (`Config::speeds`).
+    pub speeds: FullSpeeds,
     pub control: Control,
     pub keyboard: Keyboard,
     pub sim: SimConfig,
@@ -87,7 +91,7 @@ impl Default for Config {
             layout: 0,
             method: Method::Manual,
             stick: StickResponse::default(),
-            speeds: Speeds::default(),
+            speeds: FullSpeeds::default(),
             control: Control::default(),
             keyboard: Keyboard::default(),
             sim: SimConfig::default(),
@@ -107,7 +111,7 @@ impl From<&Config> for Settings {
         Settings {
             control: config.control,
             stick: config.stick,
-            speeds: config.speeds,
+            speeds: config.speeds(),
         }
     }
 }
@@ -124,6 +128,21 @@ pub struct Keyboard {
     /// Stick deflection a key gives (0 to 1).
     pub deflection: f64,
 }
+
+impl Keyboard {
+    pub fn validate(&self) -> Result<(), DeflectionError> {
+        if self.deflection > 0.0 && self.deflection <= 1.0 {
+            Ok(())
+        } else {
+            Err(DeflectionError(self.deflection))
+        }
+    }
+}
+
+/// A key's deflection that is not a stick's (named as under `[keyboard]`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("deflection = {0} must be above 0 and at most 1")]
+pub struct DeflectionError(pub f64);
 
 impl Default for Keyboard {
     fn default() -> Self {
@@ -184,7 +203,20 @@ impl Default for LlmSettings {
     }
 }
 
+/// LLM timeouts that would never wait, or retries without end.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("timeouts must be above 0 ms and max_retries at most 10")]
+pub struct LlmLimitsError;
+
 impl LlmSettings {
+    pub fn validate(&self) -> Result<(), LlmLimitsError> {
+        if self.connect_timeout_ms == 0 || self.request_timeout_ms == 0 || self.max_retries > 10 {
+            Err(LlmLimitsError)
+        } else {
+            Ok(())
+        }
+    }
+
     /// The client's configuration: `flags` (base URL, model) over the environment over this
     /// file. An error says why lams runs without an LLM.
     pub fn resolve(
@@ -275,15 +307,18 @@ pub enum ConfigError {
         column: usize,
         message: String,
     },
-    #[error("{path}: {message}")]
-    Invalid { path: PathBuf, message: String },
+    #[error("{path}: {reason}")]
+    Invalid {
+        path: PathBuf,
+        reason: InvalidConfig,
+    },
     #[error("cannot read config file {path}: {source}")]
     Read {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("unknown profile '{name}'; profiles: {known}")]
-    UnknownProfile { name: String, known: String },
+    #[error(transparent)]
+    Profile(#[from] ProfileError),
 }
 
 impl ConfigError {
@@ -341,22 +376,49 @@ impl Config {
             .map(str::to_string)
             .unwrap_or_else(|| alone.profile.clone());
         let profile = Profile::load(&name, config_dir)?;
-        Config::from_table(profile.with(table)).map_err(|message| ConfigError::Invalid {
+        Config::of_profile(&profile)?;
+        Config::from_table(layered(&profile, table)).map_err(|reason| ConfigError::Invalid {
             path: path.into(),
-            message,
+            reason,
         })
     }
 
-    /// A config from a config file's keys (profile applied already), checked, with the one
-    /// pitch setting copied to where it acts.
-    pub fn from_table(table: toml::Table) -> Result<Config, String> {
-        let mut config: Config = toml::Value::Table(table)
+    /// lams' defaults with `profile`'s settings, checked as a config: a wrong key or value is
+    /// named with its line in the profile's file, and the settings must make a valid config on
+    /// their own.
+    pub fn of_profile(profile: &Profile) -> Result<Config, ConfigError> {
+        #[derive(Deserialize)]
+        struct Typed {
+            #[serde(default)]
+            #[allow(dead_code)]
+            settings: Config,
+        }
+        toml::from_str::<Typed>(&profile.text)
+            .map_err(|e| ConfigError::parse(&profile.text, &profile.path, e))?;
+        Config::from_table(layered(profile, toml::Table::new())).map_err(|reason| {
+            ConfigError::Invalid {
+                path: profile.path.clone(),
+                reason,
+            }
+        })
+    }
+
+    /// A config from a config file's keys (profile applied already), checked.
+    pub fn from_table(table: toml::Table) -> Result<Config, InvalidConfig> {
+        let config: Config = toml::Value::Table(table)
             .try_into()
-            .map_err(|e: toml::de::Error| e.message().to_string())?;
-        config.speeds.pitch = config.pitch_up;
-        config.lams.grounding.pitch = config.pitch_up;
+            .map_err(|e: toml::de::Error| InvalidConfig::Value(e.message().to_string()))?;
         config.validate()?;
         Ok(config)
+    }
+
+    /// How an action becomes a velocity: `[speeds]`, with `pitch_up` naming the rotation
+    /// "Pitch up" commands.
+    pub fn speeds(&self) -> Speeds {
+        Speeds {
+            full: self.speeds,
+            pitch: self.pitch_up,
+        }
     }
 
     /// Loads `explicit` (which must exist), else `<config dir>/config.toml` if present, else
@@ -378,12 +440,7 @@ impl Config {
                 Some(p) if p.exists() => p,
                 _ => {
                     let name = profile.unwrap_or(DEFAULT_PROFILE);
-                    let config = Profile::load(name, config_dir)?
-                        .config()
-                        .map_err(|message| ConfigError::Invalid {
-                            path: PathBuf::from(format!("profile {name}")),
-                            message,
-                        })?;
+                    let config = Config::of_profile(&Profile::load(name, config_dir)?)?;
                     return Ok((config, None));
                 }
             },
@@ -398,113 +455,282 @@ impl Config {
         ))
     }
 
-    fn validate(&self) -> Result<(), String> {
-        let s = &self.speeds;
-        for (name, v, max) in [
-            ("speeds.translation", s.translation, 0.5),
-            ("speeds.rotation", s.rotation, 90.0),
-            ("speeds.roll", s.roll, 90.0),
-            ("speeds.gripper", s.gripper, 1.0),
-        ] {
-            if !(v.is_finite() && v > 0.0 && v <= max) {
-                return Err(format!(
-                    "{name} = {v} is out of range: it must be above 0 and at most {max}"
-                ));
-            }
-        }
-        if !(0.0..0.95).contains(&self.stick.deadzone) {
-            return Err(format!(
-                "stick.deadzone = {} must be at least 0 and below 0.95",
-                self.stick.deadzone
-            ));
-        }
-        let c = &self.control;
-        if !(c.rate_hz.is_finite() && (10.0..=1000.0).contains(&c.rate_hz)) {
-            return Err(format!(
-                "control.rate_hz = {} must be between 10 and 1000",
-                c.rate_hz
-            ));
-        }
-        let period_ms = 1000.0 / c.rate_hz;
-        if (c.watchdog_ms as f64) < 2.0 * period_ms || c.watchdog_ms > 1000 {
-            return Err(format!(
-                "control.watchdog_ms = {} must be at least two control periods ({:.0} ms) and at most 1000",
-                c.watchdog_ms,
-                2.0 * period_ms
-            ));
-        }
-        if c.early_settle_ms > c.pause_ms {
-            return Err(format!(
-                "control.early_settle_ms = {} must be at most control.pause_ms ({})",
-                c.early_settle_ms, c.pause_ms
-            ));
-        }
-        for (name, v) in [
-            ("control.early_min_probability", c.early_min_probability),
-            ("control.early_min_margin", c.early_min_margin),
-        ] {
-            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
-                return Err(format!("{name} = {v} must be between 0 and 1"));
-            }
-        }
-        if !(self.keyboard.deflection > 0.0 && self.keyboard.deflection <= 1.0) {
-            return Err(format!(
-                "keyboard.deflection = {} must be above 0 and at most 1",
-                self.keyboard.deflection
-            ));
-        }
-        if !(self.sim.rate_hz.is_finite() && self.sim.rate_hz >= 10.0) {
-            return Err(format!(
-                "sim.rate_hz = {} must be at least 10",
-                self.sim.rate_hz
-            ));
-        }
-        self.sim
-            .workspace
-            .validate()
-            .map_err(|e| format!("sim.{e}"))?;
-        let l = &self.llm;
-        if l.connect_timeout_ms == 0 || l.request_timeout_ms == 0 || l.max_retries > 10 {
-            return Err("llm: timeouts must be above 0 ms and max_retries at most 10".into());
-        }
-        let t = self.lams.selection.second_choice_threshold;
-        if !(0.0..1.0).contains(&t) {
-            return Err(format!(
-                "lams.selection.second_choice_threshold = {t} must be at least 0 and below 1"
-            ));
-        }
-        let g = &self.lams.grounding;
-        for (name, v) in [
-            ("position_step_cm", g.position_step_cm),
-            ("angle_step_deg", g.angle_step_deg),
-            ("close_cm", g.close_cm),
-            ("close_deg", g.close_deg),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("lams.grounding.{name} = {v} must be above 0"));
-            }
-        }
+    /// Each section checks itself; what spans sections (the arm and its interface) is
+    /// checked here.
+    fn validate(&self) -> Result<(), InvalidConfig> {
+        self.speeds.validate()?;
+        self.stick.validate()?;
+        validate_control(&self.control)?;
+        self.keyboard.validate()?;
+        self.sim.validate()?;
+        self.llm.validate()?;
+        self.lams.validate()?;
         // Checked whatever the arm, so that a mistake shows before `--arm ros` meets it.
-        let iface = self.ros.validate().map_err(|e| e.to_string())?;
+        let iface = self.ros.validate()?;
         if self.arm == ArmKind::Ros {
-            iface
-                .check_watchdog(self.safety.watchdog_ms)
-                .map_err(|e| e.to_string())?;
+            iface.check_watchdog(self.safety.watchdog_ms)?;
         }
-        self.safety.validate().map_err(|e| format!("safety: {e}"))?;
-        if self.lams.max_rules == 0 || self.lams.max_rules > 100 {
-            return Err(format!(
-                "lams.max_rules = {} must be between 1 and 100",
-                self.lams.max_rules
-            ));
-        }
+        self.safety.validate()?;
         Ok(())
     }
+}
+
+/// `file` (a config file's keys) over `profile`'s settings, naming the profile.
+fn layered(profile: &Profile, file: toml::Table) -> toml::Table {
+    let mut merged = profile.settings.clone();
+    merge(&mut merged, file);
+    merged.insert("profile".into(), toml::Value::String(profile.name.clone()));
+    merged
+}
+
+/// Puts `over`'s keys into `base`; tables merge key by key, anything else replaces.
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
+/// One setting a profile or a config changes from lams' defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Difference {
+    /// The dotted key, as a config file writes it (`lams.grounding.format`).
+    pub key: String,
+    pub default: serde_json::Value,
+    pub value: serde_json::Value,
+}
+
+/// The leaves of `value` by dotted key.
+fn flatten(prefix: &str, value: &serde_json::Value, out: &mut BTreeMap<String, serde_json::Value>) {
+    match value {
+        serde_json::Value::Object(map) => {
+            for (k, v) in map {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                flatten(&key, v, out);
+            }
+        }
+        v => {
+            out.insert(prefix.to_string(), v.clone());
+        }
+    }
+}
+
+impl Config {
+    /// The settings that differ from lams' defaults, by dotted key, sorted; secrets (any key
+    /// naming a password) are never among them.
+    pub fn differences(&self) -> Vec<Difference> {
+        let leaves = |c: &Config| {
+            let mut out = BTreeMap::new();
+            flatten("", &serde_json::to_value(c).unwrap_or_default(), &mut out);
+            out
+        };
+        let defaults = leaves(&Config::default());
+        leaves(self)
+            .into_iter()
+            .filter(|(key, _)| !key.contains("password"))
+            .filter_map(|(key, value)| {
+                let default = defaults
+                    .get(&key)
+                    .cloned()
+                    .unwrap_or(serde_json::Value::Null);
+                (default != value).then_some(Difference {
+                    key,
+                    default,
+                    value,
+                })
+            })
+            .collect()
+    }
+}
+
+impl Config {
+    /// What a session log records of these settings: the profile and every setting that
+    /// differs from lams' defaults.
+    pub fn log_settings(&self) -> LogSettings {
+        LogSettings {
+            profile: self.profile.clone(),
+            settings: self
+                .differences()
+                .into_iter()
+                .map(|d| (d.key, d.value))
+                .collect(),
+        }
+    }
+}
+
+/// `[control]`'s timing: a rate the loop can keep, a watchdog the loop can feed, an early
+/// switch that comes before the pause. (The section's type is the session's; its check is
+/// here until the session's settings have a home of their own.)
+fn validate_control(c: &Control) -> Result<(), ControlError> {
+    if !(c.rate_hz.is_finite() && (10.0..=1000.0).contains(&c.rate_hz)) {
+        return Err(ControlError::RateHz(c.rate_hz));
+    }
+    let period_ms = 1000.0 / c.rate_hz;
+    let two_periods_ms = 2.0 * period_ms;
+    if (c.watchdog_ms as f64) < two_periods_ms || c.watchdog_ms > 1000 {
+        return Err(ControlError::WatchdogMs {
+            watchdog_ms: c.watchdog_ms,
+            two_periods_ms,
+        });
+    }
+    if c.early_settle_ms > c.pause_ms {
+        return Err(ControlError::EarlySettle {
+            early_settle_ms: c.early_settle_ms,
+            pause_ms: c.pause_ms,
+        });
+    }
+    for (name, value) in [
+        ("early_min_probability", c.early_min_probability),
+        ("early_min_margin", c.early_min_margin),
+    ] {
+        if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
+            return Err(ControlError::NotAProbability { name, value });
+        }
+    }
+    Ok(())
+}
+
+/// A `[control]` setting out of range (named as under `[control]`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ControlError {
+    #[error("rate_hz = {0} must be between 10 and 1000")]
+    RateHz(f64),
+    #[error(
+        "watchdog_ms = {watchdog_ms} must be at least two control periods ({two_periods_ms:.0} ms) and at most 1000"
+    )]
+    WatchdogMs {
+        watchdog_ms: u64,
+        two_periods_ms: f64,
+    },
+    #[error("early_settle_ms = {early_settle_ms} must be at most control.pause_ms ({pause_ms})")]
+    EarlySettle { early_settle_ms: u64, pause_ms: u64 },
+    #[error("{name} = {value} must be between 0 and 1")]
+    NotAProbability { name: &'static str, value: f64 },
+}
+
+/// Why a config (a file over its profile, or a profile alone) cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InvalidConfig {
+    /// A key's value is of the wrong kind (the TOML reader's words).
+    #[error("{0}")]
+    Value(String),
+    #[error("speeds.{0}")]
+    Speeds(#[from] crate::core::twist::SpeedsError),
+    #[error("stick.{0}")]
+    Stick(#[from] crate::core::twist::DeadzoneError),
+    #[error("control.{0}")]
+    Control(#[from] ControlError),
+    #[error("keyboard.{0}")]
+    Keyboard(#[from] DeflectionError),
+    #[error("sim.{0}")]
+    Sim(#[from] crate::arm::sim::SimConfigError),
+    #[error("llm: {0}")]
+    Llm(#[from] LlmLimitsError),
+    #[error("lams.{0}")]
+    Lams(#[from] crate::session::methods::lams::LamsConfigError),
+    #[error("{0}")]
+    Ros(#[from] crate::arm::ros::RosError),
+    #[error("safety: {0}")]
+    Safety(#[from] crate::arm::safety::SafetyLimitError),
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::core::grounding::{AngleRange, ReleasedObjects, StateFormat};
+    use crate::session::methods::lams::RuleUpdate;
+
+    #[test]
+    fn the_paper_profile_sets_every_published_row_and_default_sets_none() {
+        let d = Profile::load("default", None).unwrap();
+        assert!(Config::of_profile(&d).unwrap().differences().is_empty());
+        let p = Profile::load("paper", None).unwrap();
+        let c = Config::of_profile(&p).unwrap();
+        assert_eq!(c.profile, "paper");
+        assert_eq!(c.prompt_set, "paper");
+        assert_eq!(c.pitch_up, PitchConvention::ThetaX);
+        assert_eq!(c.speeds().pitch, PitchConvention::ThetaX);
+        assert_eq!(c.lams.rule_update, RuleUpdate::Append);
+        assert_eq!(c.lams.grounding.format, StateFormat::Json);
+        assert_eq!(c.lams.grounding.released, ReleasedObjects::Dropped);
+        assert_eq!(c.lams.grounding.angles, AngleRange::Full);
+        // Where the paper and the published code disagree, the paper's value stands.
+        assert_eq!(c.lams.grounding.angle_step_deg, 15.0);
+        assert_eq!(c.lams.grounding.close_deg, 15.0);
+        assert_eq!(c.lams.selection.second_choice_threshold, 0.2);
+        // Every setting it changes has its reason.
+        for diff in c.differences() {
+            if diff.key != "profile" {
+                assert!(p.notes.contains_key(&diff.key), "no note for {}", diff.key);
+            }
+        }
+        for key in p.notes.keys() {
+            assert!(
+                c.differences().iter().any(|d| &d.key == key),
+                "a note for {key}, which the profile does not change"
+            );
+        }
+    }
+
+    #[test]
+    fn a_config_file_stands_over_its_profile_and_a_user_profile_is_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("config.toml");
+        std::fs::write(
+            &path,
+            "profile = \"paper\"\n[lams]\nrule_update = \"revise\"\n",
+        )
+        .unwrap();
+        let (c, _) = Config::load_in(Some(&path), None, Some(dir.path())).unwrap();
+        assert_eq!(c.profile, "paper");
+        assert_eq!(c.lams.rule_update, RuleUpdate::Revise, "the file wins");
+        assert_eq!(c.lams.grounding.format, StateFormat::Json, "the rest stays");
+        // The flag beats the file's profile.
+        let (c, _) = Config::load_in(Some(&path), Some("default"), Some(dir.path())).unwrap();
+        assert_eq!(c.profile, "default");
+        assert_eq!(c.lams.grounding.format, StateFormat::Lines);
+
+        std::fs::create_dir_all(dir.path().join("profiles")).unwrap();
+        std::fs::write(
+            dir.path().join("profiles/lab.toml"),
+            "description = \"ours\"\n[settings.lams.grounding]\nformat = \"jsn\"\n",
+        )
+        .unwrap();
+        let lab = Profile::load("lab", Some(dir.path())).unwrap();
+        let e = Config::of_profile(&lab).unwrap_err().to_string();
+        assert!(e.contains("profiles/lab.toml:3:10:"), "{e}");
+        assert!(e.contains("jsn"), "{e}");
+        // A config standing on it is refused with the same words.
+        let e = Config::parse_in("", &path, Some("lab"), Some(dir.path()))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("profiles/lab.toml:3:10:"), "{e}");
+        std::fs::write(
+            dir.path().join("profiles/lab.toml"),
+            "description = \"ours\"\n[settings]\nprofile = \"paper\"\n",
+        )
+        .unwrap();
+        assert!(Config::load_in(Some(&path), Some("lab"), Some(dir.path())).is_err());
+    }
+
+    #[test]
+    fn differences_never_carry_a_password() {
+        let mut c = Config::default();
+        c.kortex.password = crate::arm::kortex::Password::new("hunter2");
+        c.lams.max_rules = 20;
+        let d = c.differences();
+        assert_eq!(d.len(), 1, "{d:?}");
+        assert_eq!(d[0].key, "lams.max_rules");
+        assert!(!format!("{d:?}").contains("hunter2"));
+    }
 
     #[test]
     fn empty_file_is_all_defaults() {
@@ -557,6 +783,63 @@ mod tests {
     }
 
     #[test]
+    fn each_section_says_what_is_wrong_with_it_in_the_words_it_always_did() {
+        for (text, message) in [
+            (
+                "[speeds]\nroll = 0\n",
+                "speeds.roll = 0 is out of range: it must be above 0 and at most 90",
+            ),
+            (
+                "[stick]\ndeadzone = 0.95\n",
+                "stick.deadzone = 0.95 must be at least 0 and below 0.95",
+            ),
+            (
+                "[control]\nwatchdog_ms = 5\n",
+                "control.watchdog_ms = 5 must be at least two control periods (40 ms) and at most 1000",
+            ),
+            (
+                "[control]\nearly_settle_ms = 9000\n",
+                "control.early_settle_ms = 9000 must be at most control.pause_ms (1500)",
+            ),
+            (
+                "[keyboard]\ndeflection = 2.0\n",
+                "keyboard.deflection = 2 must be above 0 and at most 1",
+            ),
+            (
+                "[sim.workspace]\nmin_cm = [0.0, 0.0, 0.0]\nmax_cm = [1.0, 0.0, 1.0]\n",
+                "sim.workspace axis 1: min 0 must be below max 0",
+            ),
+            (
+                "[llm]\nmax_retries = 11\n",
+                "llm: timeouts must be above 0 ms and max_retries at most 10",
+            ),
+            (
+                "[lams.selection]\nsecond_choice_threshold = 1.0\n",
+                "lams.selection.second_choice_threshold = 1 must be at least 0 and below 1",
+            ),
+            (
+                "[lams.grounding]\nclose_cm = 0.0\n",
+                "lams.grounding.close_cm = 0 must be above 0",
+            ),
+            (
+                "[lams]\nmax_rules = 0\n",
+                "lams.max_rules = 0 must be between 1 and 100",
+            ),
+            (
+                "[safety]\nmax_linear = 0.9\n",
+                "safety: safety.max_linear is 0.9: it must be above 0 and at most 0.5",
+            ),
+            (
+                "[safety.workspace]\nmin_cm = [2.0, 0.0, 0.0]\nmax_cm = [1.0, 1.0, 1.0]\n",
+                "safety: safety.workspace: workspace axis 0: min 2 must be below max 1",
+            ),
+        ] {
+            let e = Config::parse(text, Path::new("c.toml")).unwrap_err();
+            assert_eq!(e.to_string(), format!("c.toml: {message}"), "{text}");
+        }
+    }
+
+    #[test]
     fn the_method_is_one_of_the_methods_and_an_unknown_one_is_named_with_the_choices() {
         let c = Config::parse("method = \"static-llm\"\n", Path::new("c.toml")).unwrap();
         assert_eq!(c.method, Method::StaticLlm);
@@ -567,6 +850,23 @@ mod tests {
         assert!(
             e.contains("unknown method 'teleport'; methods: manual, grouped, lams, static-llm"),
             "{e}"
+        );
+    }
+
+    #[test]
+    fn the_pitch_convention_reaches_the_session_however_the_config_was_made() {
+        let built = Config {
+            pitch_up: PitchConvention::ThetaX,
+            ..Config::default()
+        };
+        let parsed = Config::parse("pitch_up = \"theta-x\"\n", Path::new("c.toml")).unwrap();
+        for c in [built, parsed] {
+            assert_eq!(Settings::from(&c).speeds.pitch, PitchConvention::ThetaX);
+            assert_eq!(c.speeds().full, c.speeds);
+        }
+        assert_eq!(
+            Settings::from(&Config::default()).speeds.pitch,
+            PitchConvention::TipUp
         );
     }
 

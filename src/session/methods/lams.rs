@@ -3,6 +3,7 @@
 //! only in what it puts in the prompt, how it selects, and what it learns.
 
 use super::{Context, Correction, Decision, Method, ModeSwitcher, RulesError, Trigger, ground};
+use crate::core::action::PitchConvention;
 use crate::core::grounding::{GroundedState, GroundingConfig, Style};
 use crate::core::learning::{Example, Learning, parse_rules};
 use crate::core::prompt::Prompts;
@@ -74,6 +75,28 @@ impl Default for LamsConfig {
     }
 }
 
+impl LamsConfig {
+    pub fn validate(&self) -> Result<(), LamsConfigError> {
+        self.selection.validate()?;
+        self.grounding.validate()?;
+        if self.max_rules == 0 || self.max_rules > 100 {
+            return Err(LamsConfigError::MaxRules(self.max_rules));
+        }
+        Ok(())
+    }
+}
+
+/// A `[lams]` setting out of range (named as under `[lams]`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LamsConfigError {
+    #[error("selection.{0}")]
+    Selection(#[from] crate::core::selection::ThresholdError),
+    #[error("grounding.{0}")]
+    Grounding(#[from] crate::core::grounding::GroundingError),
+    #[error("max_rules = {0} must be between 1 and 100")]
+    MaxRules(usize),
+}
+
 /// How the rule writer's answer changes the rule list R.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -94,6 +117,8 @@ pub struct Lams {
     variant: Variant,
     prompts: Prompts,
     cfg: LamsConfig,
+    /// Which rotation "Pitch up" is, for the state's offsets and the prompt's words.
+    pitch: PitchConvention,
     learning: Learning,
     /// The order the rules (or, for Direct-Examples, the examples) stand in the prompt. It
     /// changes only when they change, so the prompt's prefix stays byte-identical between
@@ -112,10 +137,17 @@ pub struct Lams {
 }
 
 impl Lams {
-    pub fn new(variant: Variant, prompts: Prompts, cfg: LamsConfig, learning: Learning) -> Lams {
+    pub fn new(
+        variant: Variant,
+        prompts: Prompts,
+        cfg: LamsConfig,
+        pitch: PitchConvention,
+        learning: Learning,
+    ) -> Lams {
         let mut lams = Lams {
             variant,
             prompts,
+            pitch,
             rng: cfg.seed ^ 0x9e37_79b9_7f4a_7c15,
             cfg,
             learning,
@@ -189,6 +221,7 @@ impl Lams {
         self.prompts.prediction(
             self.variant.style(),
             &self.cfg.grounding,
+            self.pitch,
             &self.prompt_rules(),
             &self.prompt_examples(),
             state,
@@ -196,7 +229,7 @@ impl Lams {
     }
 
     fn state(&self, cx: &Context) -> (String, GroundedState) {
-        ground(cx, &self.cfg.grounding, self.variant.style())
+        ground(cx, &self.cfg.grounding, self.pitch, self.variant.style())
     }
 
     fn decide(&self, cx: &Context, prediction: &Prediction) -> Decision {
@@ -298,10 +331,13 @@ impl ModeSwitcher for Lams {
             RuleUpdate::Revise => Some(self.learning.rules.as_slice()),
             RuleUpdate::Append => None,
         };
-        match self
-            .prompts
-            .rule_writing(&self.cfg.grounding, current, &shuffled, self.cfg.max_rules)
-        {
+        match self.prompts.rule_writing(
+            &self.cfg.grounding,
+            self.pitch,
+            current,
+            &shuffled,
+            self.cfg.max_rules,
+        ) {
             Ok(prompt) => Decision::WriteRules(prompt),
             Err(e) => {
                 tracing::error!("cannot build the rule-writing prompt: {e}");
@@ -336,10 +372,6 @@ impl ModeSwitcher for Lams {
             self.dirty = true;
         }
         Ok(())
-    }
-
-    fn prefetches(&self) -> bool {
-        true
     }
 
     fn prompt_now(&self, cx: &Context) -> Option<crate::core::prompt::Prompt> {
@@ -476,7 +508,13 @@ mod tests {
                 max_rules: 3,
                 ..LamsConfig::default()
             };
-            let mut lams = Lams::new(Variant::Lams, Prompts::builtin(), cfg, Learning::default());
+            let mut lams = Lams::new(
+                Variant::Lams,
+                Prompts::builtin(),
+                cfg,
+                PitchConvention::default(),
+                Learning::default(),
+            );
             let first = correct_then_write(&mut lams, &cx, "1. Rule A.\n2. Rule B.");
             let second = correct_then_write(&mut lams, &cx, "1. Rule C.\n2. Rule D.");
             let rules = lams.learning().rules.clone();
