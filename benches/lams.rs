@@ -21,7 +21,7 @@ use lams::core::task::Task;
 use lams::core::{Action, Direction, Mode, Pose, Stick};
 use lams::llm::predict::to_prediction;
 use lams::llm::{Completion, LlmClient, LlmConfig};
-use lams::runtime::engine::{Engine, EngineOptions};
+use lams::runtime::engine::Engine;
 use lams::runtime::headless;
 use lams::session::methods::{self, Method, MethodSetup};
 use lams::session::{Event, InputSource, LlmFailure, Setup};
@@ -208,12 +208,10 @@ fn pause_to_mode(prefetch: bool) -> Duration {
             ..LlmConfig::default()
         })
         .map_err(lams::llm::NoLlm::settings);
-        let (mut engine, mut answers) = Engine::new(EngineOptions {
-            trial: None,
-            control: config.control,
-            ..engine_options::options(Method::Lams, llm)
-        })
-        .unwrap();
+        let mut options = engine_options::options(Method::Lams, llm);
+        options.trial.setup.trial = None;
+        options.trial.setup.settings.control = config.control;
+        let (mut engine, mut answers) = Engine::new(options).unwrap();
         engine.feed(Event::Start);
         // Wait out the task-start call, push forward for a second, let go.
         let mut script = Vec::new();

@@ -444,10 +444,9 @@ async fn a_console_killed_with_sigkill_or_cut_mid_message_leaves_the_trial_runni
 async fn a_malformed_or_oversized_message_closes_that_console_only() {
     let logs = tempfile::tempdir().unwrap();
     let (log, log_path) = support::engine::session_log(logs.path());
-    let mut s = served(EngineOptions {
-        session_log: Some(log),
-        ..manual()
-    });
+    let mut options = manual();
+    options.trial.session_log = Some(log);
+    let mut s = served(options);
     let mut screens = screens(Some(&mut s.server));
     let (mut junk, junk_heard) = attach(&s.place).await;
     let (mut big, big_heard) = attach(&s.place).await;
@@ -636,14 +635,13 @@ fn lams_session() -> (Engine, Answers) {
     )
     .unwrap();
     let learning: Learning = learning::load(&path, "water-pouring").unwrap();
-    let (mut engine, answers) = Engine::new(EngineOptions {
-        method_setup: MethodSetup {
-            learning,
-            ..MethodSetup::default()
-        },
-        ..support::engine::options(Method::Lams, Err(NoLlm::settings("no LLM in this test")))
-    })
-    .unwrap();
+    let mut options =
+        support::engine::options(Method::Lams, Err(NoLlm::settings("no LLM in this test")));
+    options.trial.method_setup = MethodSetup {
+        learning,
+        ..MethodSetup::default()
+    };
+    let (mut engine, answers) = Engine::new(options).unwrap();
     engine.feed(Event::Start);
     engine.feed(Event::DPad(Direction::Up));
     (engine, answers)

@@ -57,15 +57,13 @@ fn engine(
         .as_deref()
         .map(|p| learning::load(p, "water-pouring").unwrap())
         .unwrap_or_default();
-    let (mut engine, answers) = Engine::new(EngineOptions {
-        method_setup: MethodSetup {
-            learning,
-            ..MethodSetup::default()
-        },
-        learning_path,
-        ..support::engine::options(method, llm)
-    })
-    .unwrap();
+    let mut options = support::engine::options(method, llm);
+    options.trial.method_setup = MethodSetup {
+        learning,
+        ..MethodSetup::default()
+    };
+    options.trial.learning_path = learning_path;
+    let (mut engine, answers) = Engine::new(options).unwrap();
     engine.feed(Event::Start);
     (engine, answers)
 }
@@ -463,20 +461,11 @@ async fn a_trial_is_logged_line_by_line_with_prompts_once() {
     let task = Task::load("water-pouring", None).unwrap();
     let config = Config::default();
     let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
+    let mut trial = support::engine::trial(Method::Lams, llm(server.base_url()), &config, task);
+    trial.session_log = Some(log);
     let (e, a) = Engine::new(EngineOptions {
-        task,
-        layout: 0,
-        trial: Some(1),
-        method: Method::Lams,
-        method_setup: MethodSetup::default(),
-        control: config.control,
-        stick: config.stick,
-        speeds: config.speeds(),
+        trial,
         arm: Box::new(arm),
-        llm: llm(server.base_url()),
-        learning_path: None,
-        session_log: Some(log),
-        shadows: vec![],
     })
     .unwrap();
     let mut rig = (e, a);

@@ -13,7 +13,7 @@ use lams::core::selection::Prediction;
 use lams::core::task::Task;
 use lams::core::{Action, Direction, Mode, Stick};
 use lams::llm::{LlmClient, LlmConfig};
-use lams::runtime::engine::{Engine, EngineOptions, ShadowOptions};
+use lams::runtime::engine::{Engine, ShadowOptions};
 use lams::runtime::headless;
 use lams::session::methods::{self, Method, MethodSetup};
 use lams::session::record::LogRecord;
@@ -320,17 +320,15 @@ fn engine(
     dir: &Path,
 ) -> (Engine, tokio::sync::mpsc::UnboundedReceiver<Event>, PathBuf) {
     let (log, path) = support::engine::session_log(dir);
-    let (mut engine, answers) = Engine::new(EngineOptions {
-        learning_path: Some(dir.join("lams.json")),
-        session_log: Some(log),
-        shadows: vec![ShadowOptions {
-            method: Method::NumState,
-            learning: Default::default(),
-            learning_path: Some(dir.join("num-state.json")),
-        }],
-        ..support::engine::options(Method::Lams, llm(url, timeout))
-    })
-    .unwrap();
+    let mut options = support::engine::options(Method::Lams, llm(url, timeout));
+    options.trial.learning_path = Some(dir.join("lams.json"));
+    options.trial.session_log = Some(log);
+    options.trial.shadows = vec![ShadowOptions {
+        method: Method::NumState,
+        learning: Default::default(),
+        learning_path: Some(dir.join("num-state.json")),
+    }];
+    let (mut engine, answers) = Engine::new(options).unwrap();
     engine.feed(Event::Start);
     (engine, answers, path)
 }

@@ -235,20 +235,12 @@ fn one_trial_through_the_engine_and_through_lockstep_does_the_same() {
     .unwrap();
     let log_path = log.path().to_path_buf();
     let _guard = net.enter();
+    // The engine runs the same setup.
+    let mut trial = support::engine::trial(Method::Lams, Ok(client(url)), &config, task.clone());
+    trial.session_log = Some(log);
     let (mut engine, mut answers) = Engine::new(EngineOptions {
-        task: task.clone(),
-        layout: 0,
-        trial: Some(1),
-        method: Method::Lams,
-        method_setup: MethodSetup::default(),
-        control: config.control,
-        stick: config.stick,
-        speeds: config.speeds(),
+        trial,
         arm: Box::new(arm(&engine_sent)),
-        llm: Ok(client(url)),
-        learning_path: None,
-        session_log: Some(log),
-        shadows: vec![],
     })
     .unwrap();
     let mut out = HashSet::new();

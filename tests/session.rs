@@ -26,9 +26,7 @@ fn setup(task: &str, layout: usize) -> Setup {
         layout,
         trial: Some(1),
         arm: "simulated Gen3".into(),
-        control: config.control,
-        stick: config.stick,
-        speeds: config.speeds(),
+        settings: (&config).into(),
         predictor: "test".into(),
     }
 }

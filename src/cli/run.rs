@@ -5,8 +5,10 @@ use super::{ArmArgs, CommonArgs, ConsoleArgs, load_config, resolve};
 use crate::core::learning::Learning;
 use crate::core::task::Task;
 use crate::runtime::engine::ShadowOptions;
+use crate::runtime::engine::Trial;
 use crate::runtime::{self, RunOptions};
 use crate::session::Method;
+use crate::session::Setup;
 use crate::session::record::LogHeader;
 use crate::store::session_log::SessionLog;
 use crate::store::{config, learning};
@@ -192,21 +194,24 @@ pub fn run(mut args: RunArgs) -> Result<()> {
     });
     runtime::run(
         RunOptions {
+            trial: Trial {
+                setup: Setup {
+                    trial: args.trial,
+                    ..Setup::new(r.task, r.layout, &config)
+                },
+                method: r.method,
+                method_setup: r.method_setup,
+                llm: r.llm,
+                learning_path: r.learning_path,
+                session_log,
+                shadows,
+            },
             config,
-            task: r.task,
-            layout: r.layout,
-            trial: args.trial,
-            method: r.method,
             theme,
-            method_setup: r.method_setup,
-            llm: r.llm,
-            learning_path: r.learning_path,
             notices,
-            session_log,
             wait_start: args.wait,
             blind: false,
             end_with_trial: false,
-            shadows,
             headless: args.headless,
             study: None,
         },

@@ -4,9 +4,11 @@
 use super::{ArmArgs, CommonArgs, ConsoleArgs, LlmArgs, load_config_with, resolve_with};
 use crate::core::task::Task;
 use crate::runtime::attach::Server;
+use crate::runtime::engine::Trial;
 use crate::runtime::study::StudyRun;
 use crate::runtime::{self, RunOptions};
 use crate::session::Method;
+use crate::session::Setup;
 use crate::store::config;
 use crate::study::plan;
 use crate::study::runner::Study;
@@ -261,21 +263,24 @@ impl StudyTrials<'_> {
         tracing::info!("study trial {}: {}", trial.number, log.path().display());
         runtime::run(
             RunOptions {
+                trial: Trial {
+                    setup: Setup {
+                        trial: Some(trial.trial),
+                        ..Setup::new(r.task, trial.layout, &config)
+                    },
+                    method: trial.method,
+                    method_setup: r.method_setup,
+                    llm: r.llm,
+                    learning_path: r.learning_path,
+                    session_log: Some(log),
+                    shadows,
+                },
                 config,
-                task: r.task,
-                layout: trial.layout,
-                trial: Some(trial.trial),
-                method: trial.method,
                 theme: self.theme.clone(),
-                method_setup: r.method_setup,
-                llm: r.llm,
-                learning_path: r.learning_path,
                 notices,
-                session_log: Some(log),
                 wait_start: true,
                 blind,
                 end_with_trial: true,
-                shadows,
                 headless: false,
                 study: Some(format!(
                     "{} · trial {} of {}",

@@ -8,33 +8,26 @@
 use crate::arm::{ArmBackend, ArmCommand, ArmError, StopOnDrop};
 use crate::core::learning::Learning;
 use crate::core::prompt::Prompt;
-use crate::core::task::{Task, TaskError};
-use crate::core::{Speeds, StickResponse};
+use crate::core::task::TaskError;
 use crate::llm::predict::{predict, warm, write_rules};
 use crate::llm::{LlmClient, NoLlm};
 use crate::session::methods::{Method, MethodError, MethodSetup};
 use crate::session::perform::{self, Ports};
 use crate::session::record::RequestKind;
-use crate::session::{
-    Answer, Control, Event, Lane, LlmFailure, LogRecord, RequestId, Session, Setup,
-};
+use crate::session::{Answer, Event, Lane, LlmFailure, LogRecord, RequestId, Session, Setup};
 use crate::store::learning;
 use crate::store::session_log::SessionLog;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use tokio::sync::mpsc::{UnboundedReceiver, UnboundedSender};
 
-/// Everything a `Engine` is made from.
-pub struct EngineOptions {
-    pub task: Task,
-    pub layout: usize,
-    pub trial: Option<u32>,
+/// A trial as lams runs it, besides its arm: the session's setup (task, layout, trial,
+/// settings), the method and what it starts from, the LLM, and where its learning and its record
+/// go. `lams run`, the study and the tests make one; the engine runs it.
+pub struct Trial {
+    pub setup: Setup,
     pub method: Method,
     pub method_setup: MethodSetup,
-    pub control: Control,
-    pub stick: StickResponse,
-    pub speeds: Speeds,
-    pub arm: Box<dyn ArmBackend>,
     /// The LLM, or why there is none (LLM methods then keep their mode and say so).
     pub llm: Result<LlmClient, NoLlm>,
     /// Where the method's learning is saved (per participant and task).
@@ -43,6 +36,12 @@ pub struct EngineOptions {
     pub session_log: Option<SessionLog>,
     /// Methods run beside the live one, as the paper's shadow mode did (none: no shadows).
     pub shadows: Vec<ShadowOptions>,
+}
+
+/// Everything an `Engine` is made from: the trial, and the arm it runs on.
+pub struct EngineOptions {
+    pub trial: Trial,
+    pub arm: Box<dyn ArmBackend>,
 }
 
 /// A shadow method: what it has learned before, and where its learning is saved (its own file,
@@ -207,19 +206,15 @@ pub struct LivePorts {
 }
 
 impl Engine {
-    pub fn new(o: EngineOptions) -> Result<(Engine, UnboundedReceiver<Event>), EngineError> {
+    pub fn new(options: EngineOptions) -> Result<(Engine, UnboundedReceiver<Event>), EngineError> {
+        let EngineOptions { trial: o, arm } = options;
         let setup = Setup {
-            task: o.task,
-            layout: o.layout,
-            trial: o.trial,
-            arm: o.arm.name().to_string(),
-            control: o.control,
-            stick: o.stick,
-            speeds: o.speeds,
+            arm: arm.name().to_string(),
             predictor: match &o.llm {
                 Ok(c) => describe(c),
                 Err(why) => format!("offline: {why}"),
             },
+            ..o.setup
         };
         let switcher = crate::session::methods::method(o.method, &o.method_setup)?;
         let task_name = setup.task.name.clone();
@@ -240,7 +235,7 @@ impl Engine {
         let mut engine = Engine {
             session,
             io: LivePorts {
-                arm: StopOnDrop(o.arm),
+                arm: StopOnDrop(arm),
                 llm: LlmLink::new(o.llm, answers),
                 saver: o.learning_path.map(|p| spawn_saver(p, task_name)),
                 shadow_savers,

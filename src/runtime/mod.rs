@@ -20,8 +20,6 @@ use crate::arm::kortex::KortexArm;
 use crate::arm::safety::Safe;
 use crate::arm::sim::SimArm;
 use crate::core::task::Task;
-use crate::llm::{LlmClient, NoLlm};
-use crate::session::methods::{Method, MethodSetup};
 use crate::session::{Event, InputSource};
 use crate::store::config::{ArmKind, Config};
 use crate::tui::app::App;
@@ -30,39 +28,25 @@ use color_eyre::eyre::{Result, WrapErr};
 use crossterm::event::{Event as TermEvent, EventStream, KeyEventKind, KeyboardEnhancementFlags};
 use engine::{Engine, EngineOptions};
 use futures_util::StreamExt;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tokio::signal::unix::{SignalKind, signal};
 
 /// Frames are drawn (and sent to consoles) at most this often (SSH links are slow).
 const FRAME: Duration = Duration::from_millis(33);
 
-/// What `lams run` was asked to do.
+/// What `lams run` was asked to do: the trial, and how the terminal and the screens run it.
 pub struct RunOptions {
     pub config: Config,
-    pub task: Task,
-    pub layout: usize,
-    pub trial: Option<u32>,
-    pub method: Method,
+    pub trial: engine::Trial,
     pub theme: Theme,
-    /// What the method starts from (prompts, settings, what was learned before).
-    pub method_setup: MethodSetup,
-    /// The LLM, or why there is none (lams then runs offline: LLM methods keep their mode).
-    pub llm: std::result::Result<LlmClient, NoLlm>,
-    /// Where the method's learning is saved (per participant and task).
-    pub learning_path: Option<PathBuf>,
     /// Shown on the status line once the screen is up.
     pub notices: Vec<String>,
-    /// The trial's session log.
-    pub session_log: Option<crate::store::session_log::SessionLog>,
     /// Wait for the experimenter (t) before the trial starts.
     pub wait_start: bool,
     /// Start with the participant's blind view (`b` toggles it).
     pub blind: bool,
     /// Return as soon as the trial ends (a study's trial), instead of at quit.
     pub end_with_trial: bool,
-    /// Methods run beside the live one (`--shadow`), each with its own learning.
-    pub shadows: Vec<engine::ShadowOptions>,
     /// No terminal: the participant's input is the gamepad, and the consoles are the screens.
     pub headless: bool,
     /// Where the study stands, for the experimenter's screens (in a study).
@@ -109,7 +93,7 @@ pub fn connect_arm(config: &Config, task: &Task) -> Result<Safe<Box<dyn ArmBacke
 
 /// Runs the trial on this terminal (or headless), with the consoles of `attach`, if any.
 pub fn run(opts: RunOptions, attach: Option<&mut attach::Server>) -> Result<Ending> {
-    let arm = connect_arm(&opts.config, &opts.task)?;
+    let arm = connect_arm(&opts.config, &opts.trial.setup.task)?;
     current_thread()?.block_on(run_async(opts, Box::new(arm), attach))
 }
 
@@ -197,23 +181,13 @@ async fn run_async(
     let now = move || t0.elapsed();
     let config = opts.config;
     let log_name = opts
+        .trial
         .session_log
         .as_ref()
         .map(|l| l.path().display().to_string());
     let (mut engine, mut answers_rx) = Engine::new(EngineOptions {
-        task: opts.task,
-        layout: opts.layout,
         trial: opts.trial,
-        method: opts.method,
-        method_setup: opts.method_setup,
-        control: config.control,
-        stick: config.stick,
-        speeds: config.speeds(),
         arm,
-        llm: opts.llm,
-        learning_path: opts.learning_path,
-        session_log: opts.session_log,
-        shadows: opts.shadows,
     })
     .wrap_err("cannot start the session")?;
     let mut screens = attach::Screens {

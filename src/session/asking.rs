@@ -109,10 +109,10 @@ impl Session {
         let Some(since) = self.gate.neutral_since else {
             return;
         };
-        let pause = self.setup.control.pause();
-        let prefetch = self.setup.control.prefetch && self.switcher.prefetches();
+        let pause = self.setup.settings.control.pause();
+        let prefetch = self.setup.settings.control.prefetch && self.switcher.prefetches();
         let ask_at = if prefetch {
-            self.setup.control.prefetch_settle().min(pause)
+            self.setup.settings.control.prefetch_settle().min(pause)
         } else {
             pause
         };
@@ -176,7 +176,7 @@ impl Session {
         }));
         self.drop_pending_mode(fx);
         let decision = self.switcher.on_trigger(&context!(self), &trigger);
-        let control = self.setup.control;
+        let control = self.setup.settings.control;
         let early_from = (control.early_switch && apply_at > self.now)
             .then(|| apply_at.saturating_sub(control.pause()) + control.early_settle());
         match decision {
@@ -413,7 +413,7 @@ impl Session {
         };
         let decision = self.switcher.on_prediction(&context!(self), &prediction);
         if let Decision::Switch { mode, initiators } = &decision {
-            let control = self.setup.control;
+            let control = self.setup.settings.control;
             let mut early = self.book.mode;
             for d in Direction::ALL {
                 let i = d.index();

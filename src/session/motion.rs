@@ -92,7 +92,7 @@ impl Gate {
 impl Session {
     /// A raw reading from `source`: shaped, remembered with its arrival time, and driven.
     pub(super) fn on_stick(&mut self, source: InputSource, raw: Stick, fx: &mut Vec<Effect>) {
-        let shaped = self.setup.stick.shape(raw);
+        let shaped = self.setup.settings.stick.shape(raw);
         self.gate.read(source, shaped, self.now);
         self.drive(fx, false);
     }
@@ -100,7 +100,9 @@ impl Session {
     /// The watchdog, on every tick: a source whose last reading is older than the watchdog
     /// period is forgotten, and if it was pushing, motion stops.
     pub(super) fn watch(&mut self, fx: &mut Vec<Effect>) {
-        let tripped = self.gate.expire(self.now, self.setup.control.watchdog());
+        let tripped = self
+            .gate
+            .expire(self.now, self.setup.settings.control.watchdog());
         if tripped && self.gate.moving {
             self.halt(StopReason::Watchdog, fx);
             self.gate.rearm = true;
@@ -284,7 +286,11 @@ impl Session {
 
     /// The twist of the current stick through the current mode, for the arm.
     pub(super) fn send_twist(&self, fx: &mut Vec<Effect>) {
-        let twist = twist_for(&self.book.mode, self.gate.effective, &self.setup.speeds);
+        let twist = twist_for(
+            &self.book.mode,
+            self.gate.effective,
+            &self.setup.settings.speeds,
+        );
         fx.push(Effect::Arm(ArmCommand::Move(twist)));
     }
 

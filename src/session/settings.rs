@@ -81,18 +81,19 @@ pub struct Settings {
     pub speeds: Speeds,
 }
 
-/// Everything a session needs besides its method.
+/// Everything a session needs besides its method: the run's one record of which task, layout
+/// and trial it is and with which settings (the engine, `lams run` and the study carry this,
+/// not copies of its fields).
 #[derive(Debug, Clone)]
 pub struct Setup {
     pub task: Task,
     pub layout: usize,
     pub trial: Option<u32>,
-    /// The arm's name, e.g. "simulated Gen3".
+    pub settings: Settings,
+    /// The arm's name, e.g. "simulated Gen3" (the engine sets its backend's).
     pub arm: String,
-    pub control: Control,
-    pub stick: StickResponse,
-    pub speeds: Speeds,
-    /// Where the LLM predictor runs, or why there is none (shown on screen).
+    /// Where the LLM predictor runs, or why there is none (shown on screen; the engine sets
+    /// its LLM's).
     pub predictor: String,
 }
 
@@ -100,19 +101,12 @@ impl Setup {
     /// A setup for `task` and `layout` with `settings` (the config's, say: `&config`), no trial
     /// number, and the simulated arm's name.
     pub fn new(task: Task, layout: usize, settings: impl Into<Settings>) -> Setup {
-        let Settings {
-            control,
-            stick,
-            speeds,
-        } = settings.into();
         Setup {
             task,
             layout,
             trial: None,
+            settings: settings.into(),
             arm: "simulated Gen3".into(),
-            control,
-            stick,
-            speeds,
             predictor: "none".into(),
         }
     }

@@ -114,7 +114,7 @@ impl Session {
         }
         if !self
             .book
-            .press(d, self.now, self.setup.control.dpad_debounce())
+            .press(d, self.now, self.setup.settings.control.dpad_debounce())
         {
             return;
         }

@@ -309,7 +309,7 @@ impl Session {
             message: self.notices.message.clone(),
             participant_message: self.notices.participant.clone(),
             help: false,
-            pitch: self.setup.speeds.pitch,
+            pitch: self.setup.settings.speeds.pitch,
             faults: self
                 .arm
                 .state

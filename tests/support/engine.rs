@@ -8,10 +8,10 @@ use lams::arm::sim::{SimArm, SimConfig};
 use lams::core::Stick;
 use lams::core::task::Task;
 use lams::llm::{LlmClient, NoLlm};
-use lams::runtime::engine::EngineOptions;
+use lams::runtime::engine::{EngineOptions, Trial};
 use lams::session::methods::{Method, MethodSetup};
 use lams::session::record::LogHeader;
-use lams::session::{Event, InputSource};
+use lams::session::{Event, InputSource, Setup};
 use lams::store::config::Config;
 use lams::store::session_log::SessionLog;
 use std::path::{Path, PathBuf};
@@ -48,15 +48,21 @@ pub fn options(method: Method, llm: Result<LlmClient, NoLlm>) -> EngineOptions {
     config.control.prefetch_settle_ms = 100;
     let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
     EngineOptions {
-        task,
-        layout: 0,
-        trial: Some(1),
+        trial: trial(method, llm, &config, task),
+        arm: Box::new(arm),
+    }
+}
+
+/// `method` asking `llm` on `task`, layout 0, trial 1 with `config`'s settings, with no
+/// learning file, session log or shadow method.
+pub fn trial(method: Method, llm: Result<LlmClient, NoLlm>, config: &Config, task: Task) -> Trial {
+    Trial {
+        setup: Setup {
+            trial: Some(1),
+            ..Setup::new(task, 0, config)
+        },
         method,
         method_setup: MethodSetup::default(),
-        control: config.control,
-        stick: config.stick,
-        speeds: config.speeds(),
-        arm: Box::new(arm),
         llm,
         learning_path: None,
         session_log: None,
