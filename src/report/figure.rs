@@ -244,11 +244,40 @@ pub fn layout_bars(chart: &BarChart, width: u32, height: u32) -> Figure {
         role: Role::Background,
         title: None,
     }];
-    let series = &chart.series;
-    let colour = |i: usize| PALETTE[i % PALETTE.len()];
-
-    // Legend across the top.
     let font = 13.0;
+    legend(&mut shapes, &chart.series, font);
+    if chart.panels.is_empty() {
+        shapes.push(Shape::Text {
+            x: w / 2.0,
+            y: h / 2.0,
+            size: font,
+            anchor: Anchor::Middle,
+            color: INK,
+            text: chart.empty.clone(),
+        });
+    } else {
+        let scale = Scale::new(chart, h);
+        let panel_w = w / chart.panels.len() as f64;
+        for (ti, panel) in chart.panels.iter().enumerate() {
+            let left = ti as f64 * panel_w + 52.0;
+            let right = (ti + 1) as f64 * panel_w - 14.0;
+            draw_panel(&mut shapes, chart, panel, &scale, left, right);
+        }
+    }
+    Figure {
+        width,
+        height,
+        shapes,
+    }
+}
+
+/// Series `i`'s colour.
+fn colour(i: usize) -> Rgb {
+    PALETTE[i % PALETTE.len()]
+}
+
+/// The legend across the top: a swatch and a name per series.
+fn legend(shapes: &mut Vec<Shape>, series: &[String], font: f64) {
     let mut lx = 16.0;
     for (i, m) in series.iter().enumerate() {
         shapes.push(Shape::Rect {
@@ -270,152 +299,170 @@ pub fn layout_bars(chart: &BarChart, width: u32, height: u32) -> Figure {
         });
         lx += 20.0 + estimate_width(m, font) + 24.0;
     }
+}
 
-    if chart.panels.is_empty() {
-        shapes.push(Shape::Text {
-            x: w / 2.0,
-            y: h / 2.0,
-            size: font,
-            anchor: Anchor::Middle,
-            color: INK,
-            text: chart.empty.clone(),
+/// The one y scale all panels share, so tasks compare by eye: where the plots stand and how
+/// a value maps to a height.
+struct Scale {
+    step: f64,
+    y_max: f64,
+    plot_top: f64,
+    plot_bottom: f64,
+}
+
+impl Scale {
+    fn new(chart: &BarChart, h: f64) -> Scale {
+        let top = chart.y_max.unwrap_or_else(|| {
+            chart
+                .panels
+                .iter()
+                .flat_map(|p| &p.groups)
+                .flat_map(|g| &g.bars)
+                .map(|b| b.value + b.error.unwrap_or(0.0))
+                .filter(|v| v.is_finite())
+                .fold(1.0f64, f64::max)
         });
-        return Figure {
-            width,
-            height,
-            shapes,
-        };
+        let step = tick_step(top, 5.0);
+        Scale {
+            step,
+            y_max: (top / step).ceil() * step,
+            plot_top: 70.0,
+            plot_bottom: h - 46.0,
+        }
     }
 
-    // One y scale for all panels, so tasks compare by eye.
-    let top = chart.y_max.unwrap_or_else(|| {
-        chart
-            .panels
-            .iter()
-            .flat_map(|p| &p.groups)
-            .flat_map(|g| &g.bars)
-            .map(|b| b.value + b.error.unwrap_or(0.0))
-            .filter(|v| v.is_finite())
-            .fold(1.0f64, f64::max)
+    fn y(&self, v: f64) -> f64 {
+        let plot_h = (self.plot_bottom - self.plot_top).max(1.0);
+        self.plot_bottom - (v / self.y_max).clamp(0.0, 1.0) * plot_h
+    }
+}
+
+/// One panel between `left` and `right`: its title, the y label, the grid with its ticks, the
+/// groups of bars with their labels, and the axes.
+fn draw_panel(
+    shapes: &mut Vec<Shape>,
+    chart: &BarChart,
+    panel: &Panel,
+    scale: &Scale,
+    left: f64,
+    right: f64,
+) {
+    let plot_w = (right - left).max(1.0);
+    shapes.push(Shape::Text {
+        x: (left + right) / 2.0,
+        y: 52.0,
+        size: 15.0,
+        anchor: Anchor::Middle,
+        color: INK,
+        text: panel.title.clone(),
     });
-    let step = tick_step(top, 5.0);
-    let y_max = (top / step).ceil() * step;
-
-    let panel_w = w / chart.panels.len() as f64;
-    let (plot_top, plot_bottom) = (70.0, h - 46.0);
-    let plot_h = (plot_bottom - plot_top).max(1.0);
-    let to_y = |v: f64| plot_bottom - (v / y_max).clamp(0.0, 1.0) * plot_h;
-
-    for (ti, panel) in chart.panels.iter().enumerate() {
-        let left = ti as f64 * panel_w + 52.0;
-        let right = (ti + 1) as f64 * panel_w - 14.0;
-        let plot_w = (right - left).max(1.0);
+    shapes.push(Shape::Text {
+        x: left - 40.0,
+        y: scale.plot_top - 6.0,
+        size: 11.0,
+        anchor: Anchor::Start,
+        color: INK,
+        text: chart.y_label.clone(),
+    });
+    grid(shapes, scale, left, right);
+    let series = chart.series.len();
+    let group_w = plot_w / panel.groups.len().max(1) as f64;
+    // Bars no wider than 60 px, centred in their group.
+    let bar_w = (group_w * 0.8 / series.max(1) as f64).min(60.0);
+    let bars_w = bar_w * series as f64;
+    for (gi, group) in panel.groups.iter().enumerate() {
+        let group_left = left + gi as f64 * group_w + (group_w - bars_w) / 2.0;
+        for bar in &group.bars {
+            draw_bar(
+                shapes,
+                bar,
+                group_left + bar.series as f64 * bar_w,
+                bar_w,
+                scale,
+            );
+        }
         shapes.push(Shape::Text {
-            x: (left + right) / 2.0,
-            y: 52.0,
-            size: 15.0,
+            x: left + (gi as f64 + 0.5) * group_w,
+            y: scale.plot_bottom + 18.0,
+            size: 12.0,
             anchor: Anchor::Middle,
             color: INK,
-            text: panel.title.clone(),
+            text: group.label.clone(),
+        });
+    }
+    for (x1, y1, x2, y2) in [
+        (left, scale.plot_top, left, scale.plot_bottom),
+        (left, scale.plot_bottom, right, scale.plot_bottom),
+    ] {
+        shapes.push(Shape::Line {
+            x1,
+            y1,
+            x2,
+            y2,
+            width: 1.0,
+            color: INK,
+            role: Role::Axis,
+        });
+    }
+}
+
+/// The grid lines and the y ticks' numbers, one per step up to the scale's top.
+fn grid(shapes: &mut Vec<Shape>, scale: &Scale, left: f64, right: f64) {
+    let mut v = 0.0;
+    while v <= scale.y_max + scale.step * 1e-6 {
+        let y = scale.y(v);
+        shapes.push(Shape::Line {
+            x1: left,
+            y1: y,
+            x2: right,
+            y2: y,
+            width: 1.0,
+            color: GRID,
+            role: Role::Grid,
         });
         shapes.push(Shape::Text {
-            x: left - 40.0,
-            y: plot_top - 6.0,
+            x: left - 6.0,
+            y: y + 4.0,
             size: 11.0,
-            anchor: Anchor::Start,
+            anchor: Anchor::End,
             color: INK,
-            text: chart.y_label.clone(),
+            text: number_label(v),
         });
-        // Grid and y ticks.
-        let mut v = 0.0;
-        while v <= y_max + step * 1e-6 {
-            let y = to_y(v);
-            shapes.push(Shape::Line {
-                x1: left,
-                y1: y,
-                x2: right,
-                y2: y,
-                width: 1.0,
-                color: GRID,
-                role: Role::Grid,
-            });
-            shapes.push(Shape::Text {
-                x: left - 6.0,
-                y: y + 4.0,
-                size: 11.0,
-                anchor: Anchor::End,
-                color: INK,
-                text: number_label(v),
-            });
-            v += step;
-        }
-        let group_w = plot_w / panel.groups.len().max(1) as f64;
-        // Bars no wider than 60 px, centred in their group.
-        let bar_w = (group_w * 0.8 / series.len().max(1) as f64).min(60.0);
-        let bars_w = bar_w * series.len() as f64;
-        for (gi, group) in panel.groups.iter().enumerate() {
-            let group_left = left + gi as f64 * group_w + (group_w - bars_w) / 2.0;
-            for bar in &group.bars {
-                let x = group_left + bar.series as f64 * bar_w;
-                let y = to_y(bar.value);
-                shapes.push(Shape::Rect {
-                    x: x + 1.0,
-                    y,
-                    w: (bar_w - 2.0).max(1.0),
-                    h: plot_bottom - y,
-                    fill: colour(bar.series),
-                    role: Role::Bar,
-                    title: Some(bar.title.clone()),
-                });
-                if let Some(sd) = bar.error.filter(|sd| *sd > 0.0) {
-                    let cx = x + bar_w / 2.0;
-                    let (lo, hi) = (to_y(bar.value - sd), to_y(bar.value + sd));
-                    let cap = (bar_w * 0.2).max(2.0);
-                    for (x1, y1, x2, y2) in [
-                        (cx, hi, cx, lo),
-                        (cx - cap, hi, cx + cap, hi),
-                        (cx - cap, lo, cx + cap, lo),
-                    ] {
-                        shapes.push(Shape::Line {
-                            x1,
-                            y1,
-                            x2,
-                            y2,
-                            width: 1.5,
-                            color: INK,
-                            role: Role::ErrorBar,
-                        });
-                    }
-                }
-            }
-            shapes.push(Shape::Text {
-                x: left + (gi as f64 + 0.5) * group_w,
-                y: plot_bottom + 18.0,
-                size: 12.0,
-                anchor: Anchor::Middle,
-                color: INK,
-                text: group.label.clone(),
-            });
-        }
+        v += scale.step;
+    }
+}
+
+/// One bar at `x`, `bar_w` wide, with its error bar (a line and two caps) when it has one.
+fn draw_bar(shapes: &mut Vec<Shape>, bar: &Bar, x: f64, bar_w: f64, scale: &Scale) {
+    let y = scale.y(bar.value);
+    shapes.push(Shape::Rect {
+        x: x + 1.0,
+        y,
+        w: (bar_w - 2.0).max(1.0),
+        h: scale.plot_bottom - y,
+        fill: colour(bar.series),
+        role: Role::Bar,
+        title: Some(bar.title.clone()),
+    });
+    if let Some(sd) = bar.error.filter(|sd| *sd > 0.0) {
+        let cx = x + bar_w / 2.0;
+        let (lo, hi) = (scale.y(bar.value - sd), scale.y(bar.value + sd));
+        let cap = (bar_w * 0.2).max(2.0);
         for (x1, y1, x2, y2) in [
-            (left, plot_top, left, plot_bottom),
-            (left, plot_bottom, right, plot_bottom),
+            (cx, hi, cx, lo),
+            (cx - cap, hi, cx + cap, hi),
+            (cx - cap, lo, cx + cap, lo),
         ] {
             shapes.push(Shape::Line {
                 x1,
                 y1,
                 x2,
                 y2,
-                width: 1.0,
+                width: 1.5,
                 color: INK,
-                role: Role::Axis,
+                role: Role::ErrorBar,
             });
         }
-    }
-    Figure {
-        width,
-        height,
-        shapes,
     }
 }
 
