@@ -36,22 +36,23 @@ impl Conn {
         shared: &SharedRef,
         carry: &mut Carry,
     ) -> Result<Conn, LinkError> {
-        let address = config.address();
-        let connect = timeout(
-            Duration::from_millis(config.connect_timeout_ms),
-            TcpStream::connect((config.ip.as_str(), config.port)),
-        )
-        .await;
-        let stream = match connect {
-            Err(_) => {
-                return Err(LinkError::ConnectTimeout {
-                    address,
-                    ms: config.connect_timeout_ms,
-                });
-            }
-            Ok(Err(source)) => return Err(LinkError::Connect { address, source }),
-            Ok(Ok(s)) => s,
-        };
+        let mut conn = Conn::start(connect(config).await?);
+        // Everything at login may take the long timeout: an arm busy starting up is not a
+        // lost link, and nothing moves until login has finished.
+        let rpc = rpc_timeout(config, FunctionUid::CREATE_SESSION);
+        conn.log_in(config, rpc).await?;
+        conn.prepare(shared, carry, rpc).await?;
+        conn.measure_first(shared, rpc).await?;
+        tracing::info!(
+            "arm link up: {}, session {}",
+            config.address(),
+            conn.session_id
+        );
+        Ok(conn)
+    }
+
+    /// A connection over `stream`, with a task reading its frames.
+    fn start(stream: TcpStream) -> Conn {
         // Twists are tiny and time-critical: no Nagle delay.
         let _ = stream.set_nodelay(true);
         let (mut read_half, writer) = stream.into_split();
@@ -71,7 +72,7 @@ impl Conn {
             }
         });
         let now = Instant::now();
-        let mut conn = Conn {
+        Conn {
             writer,
             frames,
             reader,
@@ -84,17 +85,19 @@ impl Conn {
             gripper_sent: 0.0,
             last_motion_command: now,
             skipped: Skipped::default(),
-        };
-        // Everything at login may take the long timeout: an arm busy starting up is not a
-        // lost link, and nothing moves until login has finished.
-        let rpc = rpc_timeout(config, FunctionUid::CREATE_SESSION);
+        }
+    }
+
+    /// Creates the session; the arm's answer carries the session id every later request
+    /// carries.
+    async fn log_in(&mut self, config: &KortexConfig, rpc: Duration) -> Result<(), LinkError> {
         let login = CreateSessionInfo {
             username: config.username.clone(),
             session_inactivity_timeout: config.session_timeout_ms as u32,
             password: config.password.expose().to_string(),
             connection_inactivity_timeout: config.connection_timeout_ms as u32,
         };
-        let reply = conn
+        let reply = self
             .call(FunctionUid::CREATE_SESSION, login.encode_to_vec(), rpc)
             .await?;
         let reply = reply.map_err(|r| {
@@ -106,13 +109,22 @@ impl Conn {
                 LinkError::Refused(r.text)
             }
         })?;
-        // The arm assigns the session id in its response; every later request carries it.
-        conn.session_id = reply.header.session_id;
+        self.session_id = reply.header.session_id;
+        Ok(())
+    }
 
+    /// Single-level servoing, the arm stopped, and the e-stop asked for while the link was
+    /// down applied; a refusal is shown as a fault, not the end of the connection.
+    async fn prepare(
+        &mut self,
+        shared: &SharedRef,
+        carry: &mut Carry,
+        rpc: Duration,
+    ) -> Result<(), LinkError> {
         let servo = ServoingModeInformation {
             servoing_mode: ServoingMode::SingleLevel as i32,
         };
-        if let Err(r) = conn
+        if let Err(r) = self
             .call(FunctionUid::SET_SERVOING_MODE, servo.encode_to_vec(), rpc)
             .await?
         {
@@ -120,13 +132,13 @@ impl Conn {
             lock(shared).fault(r.text);
         }
         // Whatever the arm was doing before this connection, it stops now.
-        if let Err(r) = conn.call(FunctionUid::STOP, Vec::new(), rpc).await?
+        if let Err(r) = self.call(FunctionUid::STOP, Vec::new(), rpc).await?
             && r.sub != ROBOT_NOT_MOVING
         {
             lock(shared).fault(r.text);
         }
         if carry.estop_pending {
-            match conn
+            match self
                 .call(FunctionUid::APPLY_EMERGENCY_STOP, Vec::new(), rpc)
                 .await?
             {
@@ -137,12 +149,17 @@ impl Conn {
                 Err(r) => lock(shared).fault(r.text),
             }
         }
-        let pose_frame = conn
+        Ok(())
+    }
+
+    /// The first pose and gripper measurement; with them the link is up (a new epoch).
+    async fn measure_first(&mut self, shared: &SharedRef, rpc: Duration) -> Result<(), LinkError> {
+        let pose_frame = self
             .call(FunctionUid::GET_MEASURED_CARTESIAN_POSE, Vec::new(), rpc)
             .await?
             .map_err(|r| LinkError::Refused(r.text))?;
         let pose = decode_pose(&pose_frame.payload)?;
-        let gripper = conn
+        let gripper = self
             .call(
                 FunctionUid::GET_MEASURED_GRIPPER_MOVEMENT,
                 gripper_request(),
@@ -159,9 +176,8 @@ impl Conn {
         s.twist = Twist::ZERO;
         s.epoch += 1;
         s.link = LinkState::Up;
-        conn.epoch = s.epoch;
-        tracing::info!("arm link up: {address}, session {}", conn.session_id);
-        Ok(conn)
+        self.epoch = s.epoch;
+        Ok(())
     }
 
     /// One request and its response, during login. The outer error ends the connection; the
@@ -246,4 +262,22 @@ pub(super) fn refusal(function: FunctionUid, f: &Frame) -> Option<Refusal> {
             &f.payload,
         ),
     })
+}
+
+/// The TCP connection to the arm, within the connect timeout.
+async fn connect(config: &KortexConfig) -> Result<TcpStream, LinkError> {
+    let address = config.address();
+    let connect = timeout(
+        Duration::from_millis(config.connect_timeout_ms),
+        TcpStream::connect((config.ip.as_str(), config.port)),
+    )
+    .await;
+    match connect {
+        Err(_) => Err(LinkError::ConnectTimeout {
+            address,
+            ms: config.connect_timeout_ms,
+        }),
+        Ok(Err(source)) => Err(LinkError::Connect { address, source }),
+        Ok(Ok(s)) => Ok(s),
+    }
 }
