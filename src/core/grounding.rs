@@ -486,6 +486,11 @@ mod tests {
     use crate::core::{Speeds, Twist};
     use proptest::prelude::*;
 
+    /// The state under the default pitch convention.
+    fn grounded(s: &Scene, ee: &Pose, gripper: f64, cfg: &GroundingConfig) -> GroundedState {
+        GroundedState::new(s, ee, gripper, cfg, PitchConvention::default())
+    }
+
     fn scene(objects: &[(&str, [f64; 6])]) -> Scene {
         Scene::new(
             objects
@@ -504,13 +509,7 @@ mod tests {
             ("bowl", [66.45, 5.0, 6.0, 90.0, 0.0, 90.0]),
         ]);
         let ee = Pose::from_kinova([31.0, 12.6, 29.0, 178.0, 3.0, 91.0]);
-        let g = GroundedState::new(
-            &s,
-            &ee,
-            0.0,
-            &GroundingConfig::default(),
-            PitchConvention::default(),
-        );
+        let g = grounded(&s, &ee, 0.0, &GroundingConfig::default());
         assert_eq!(g.position_cm, [30.0, 15.0, 30.0]);
         assert_eq!(g.theta_deg, [180.0, 0.0, 90.0]);
         let text = g.text(
@@ -542,13 +541,7 @@ Objects, relative to the gripper:\n\
         let at = Pose::from_kinova([50.0, 20.0, 10.0, 180.0, 0.0, 15.0]);
         s.update(&at, 0.0);
         s.update(&at, 1.0);
-        let g = GroundedState::new(
-            &s,
-            &at,
-            1.0,
-            &GroundingConfig::default(),
-            PitchConvention::default(),
-        );
+        let g = grounded(&s, &at, 1.0, &GroundingConfig::default());
         assert!(
             g.text("t", Style::Phrases, &GroundingConfig::default())
                 .contains("- book: The robot arm is holding the book.\n")
@@ -560,13 +553,7 @@ Objects, relative to the gripper:\n\
         let high = Pose::from_kinova([50.0, 20.0, 40.0, 180.0, 0.0, 15.0]);
         s.update(&high, 1.0);
         s.update(&high, 0.0);
-        let g = GroundedState::new(
-            &s,
-            &high,
-            0.0,
-            &GroundingConfig::default(),
-            PitchConvention::default(),
-        );
+        let g = grounded(&s, &high, 0.0, &GroundingConfig::default());
         let text = g.text("t", Style::Phrases, &GroundingConfig::default());
         assert!(text.contains("the book has been dropped"), "{text}");
     }
@@ -628,7 +615,7 @@ Objects, relative to the gripper:\n\
             ..GroundingConfig::default()
         };
         let ee = Pose::from_kinova([31.0, 12.6, 29.0, 178.0, 3.0, -91.0]);
-        let g = GroundedState::new(&s, &ee, 0.0, &paper, PitchConvention::default());
+        let g = grounded(&s, &ee, 0.0, &paper);
         // theta_z -91 reads 270 from 0 to 360; 178 rounds to 180.
         assert_eq!(g.theta_deg, [180.0, 0.0, 270.0]);
         let text = g.text("Open the cap.", Style::Phrases, &paper);
@@ -654,7 +641,7 @@ Objects, relative to the gripper:\n\
         let cap_pose = Pose::from_kinova([40.05, 34.77, 12.5, 180.0, 0.0, 90.0]);
         s.update(&cap_pose, 0.0);
         s.update(&cap_pose, 1.0);
-        let held = GroundedState::new(&s, &cap_pose, 1.0, &paper, PitchConvention::default());
+        let held = grounded(&s, &cap_pose, 1.0, &paper);
         let (_, objects) = json_blocks(&held.text("t", Style::Phrases, &paper));
         assert_eq!(
             objects["bottle cap"],
@@ -662,12 +649,12 @@ Objects, relative to the gripper:\n\
         );
         s.update(&cap_pose, 0.0);
         assert!(!s.object("bottle cap").unwrap().dropped);
-        let after = GroundedState::new(&s, &cap_pose, 0.0, &paper, PitchConvention::default());
+        let after = grounded(&s, &cap_pose, 0.0, &paper);
         let (_, objects) = json_blocks(&after.text("t", Style::Phrases, &paper));
         assert_eq!(objects["bottle cap"], "The bottle cap has been dropped.");
         // lams' default keeps its six relations: it only fell if let go in the air.
         let ours = GroundingConfig::default();
-        let after = GroundedState::new(&s, &cap_pose, 0.0, &ours, PitchConvention::default());
+        let after = grounded(&s, &cap_pose, 0.0, &ours);
         let lines = after.text("t", Style::Phrases, &ours);
         assert!(
             lines.contains(
@@ -721,7 +708,7 @@ Objects, relative to the gripper:\n\
                     angles,
                     ..GroundingConfig::default()
                 };
-                GroundedState::new(&s, &ee, 0.0, &cfg, PitchConvention::default()).theta_deg
+                grounded(&s, &ee, 0.0, &cfg).theta_deg
             };
             let close =
                 |a: [f64; 3], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);

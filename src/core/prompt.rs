@@ -741,26 +741,18 @@ mod tests {
         let p = Prompts::builtin();
         let g = GroundingConfig::default();
         let rules = vec!["A.".to_string(), "B.".to_string()];
-        let a = p
-            .prediction(
+        let ask = |state| {
+            p.prediction(
                 Style::Phrases,
                 &g,
                 PitchConvention::default(),
                 &rules,
                 &[],
-                "state one",
+                state,
             )
-            .unwrap();
-        let b = p
-            .prediction(
-                Style::Phrases,
-                &g,
-                PitchConvention::default(),
-                &rules,
-                &[],
-                "state two",
-            )
-            .unwrap();
+            .unwrap()
+        };
+        let (a, b) = (ask("state one"), ask("state two"));
         assert_eq!(a.system, b.system);
         assert_ne!(a.hash(), b.hash());
     }

@@ -6,7 +6,6 @@ use crate::arm::kortex::KortexConfig;
 use crate::arm::ros::RosConfig;
 use crate::arm::safety::SafetyConfig;
 use crate::arm::sim::SimConfig;
-use crate::core::LineCol;
 use crate::core::action::PitchConvention;
 use crate::core::{FullSpeeds, Speeds, StickResponse};
 use crate::llm::{LlmConfig, NoLlm};
@@ -276,13 +275,8 @@ pub const LOCAL_MODEL: &str = "local";
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{path}:{line}:{column}: {message}")]
-    Parse {
-        path: PathBuf,
-        line: usize,
-        column: usize,
-        message: String,
-    },
+    #[error(transparent)]
+    Parse(#[from] super::TomlError),
     #[error("{path}: {reason}")]
     Invalid {
         path: PathBuf,
@@ -300,13 +294,7 @@ pub enum ConfigError {
 impl ConfigError {
     /// A TOML error in `text` (the file at `path`), named by its line and column.
     pub fn parse(text: &str, path: &Path, e: toml::de::Error) -> ConfigError {
-        let at = LineCol::of(text, e.span().map_or(0, |s| s.start));
-        ConfigError::Parse {
-            path: path.into(),
-            line: at.line,
-            column: at.column,
-            message: e.message().to_string(),
-        }
+        ConfigError::Parse(super::TomlError::new(text, path, &e))
     }
 }
 

@@ -9,7 +9,6 @@
 //! checks the result (`store::config`).
 
 use super::assets::{Assets, Origin};
-use crate::core::LineCol;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -64,13 +63,8 @@ pub enum ProfileError {
     },
     #[error("unknown profile '{name}'; profiles: {known}")]
     Unknown { name: String, known: String },
-    #[error("{path}:{line}:{column}: {message}")]
-    Parse {
-        path: PathBuf,
-        line: usize,
-        column: usize,
-        message: String,
-    },
+    #[error(transparent)]
+    Parse(#[from] super::TomlError),
     #[error("{path}: a profile cannot name another profile")]
     NamesAProfile { path: PathBuf },
 }
@@ -92,15 +86,8 @@ impl Profile {
             Origin::File(p) => p.clone(),
             Origin::Builtin => PathBuf::from(format!("profiles/{name}.toml")),
         };
-        let file: ProfileFile = toml::from_str(&asset.text).map_err(|e| {
-            let at = LineCol::of(&asset.text, e.span().map_or(0, |s| s.start));
-            ProfileError::Parse {
-                path: path.clone(),
-                line: at.line,
-                column: at.column,
-                message: e.message().to_string(),
-            }
-        })?;
+        let file: ProfileFile = toml::from_str(&asset.text)
+            .map_err(|e| super::TomlError::new(&asset.text, &path, &e))?;
         if file.settings.contains_key("profile") {
             return Err(ProfileError::NamesAProfile { path });
         }
