@@ -16,6 +16,37 @@ use super::{CommonArgs, resolve};
 use clap::Args;
 use color_eyre::eyre::eyre;
 
+/// Why no prediction can be made for a situation.
+#[derive(Debug, thiserror::Error)]
+pub enum PredictError {
+    #[error("{0}")]
+    Task(crate::core::task::TaskError),
+    #[error("no object '{name}' in task '{task}'; objects: {objects}")]
+    NoObject {
+        name: String,
+        task: String,
+        objects: String,
+    },
+    #[error("the {0} cannot be held: it is not graspable")]
+    NotGraspable(String),
+    #[error("{0}")]
+    Method(crate::session::methods::MethodError),
+}
+
+/// A `--pose` that is not six finite numbers.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PoseError {
+    #[error("'{part}': {error}")]
+    Number {
+        part: String,
+        error: std::num::ParseFloatError,
+    },
+    #[error("a pose has 6 numbers, not {0}")]
+    Count(usize),
+    #[error("a pose's numbers must be finite")]
+    NotFinite,
+}
+
 /// The situation to predict for.
 pub struct Situation {
     pub task: Task,
@@ -31,21 +62,21 @@ pub struct Situation {
 
 impl Situation {
     /// The scene and the arm's state it describes.
-    pub fn build(&self) -> Result<(Scene, ArmState), String> {
-        let mut scene = self.task.scene(self.layout).map_err(|e| e.to_string())?;
+    pub fn build(&self) -> Result<(Scene, ArmState), PredictError> {
+        let mut scene = self.task.scene(self.layout).map_err(PredictError::Task)?;
         let pose = self.pose.map_or(self.task.start, Pose::from_kinova);
         let mut gripper = self.gripper.unwrap_or(self.task.start_gripper);
         if let Some(name) = &self.held {
             let obj = scene.object(name).ok_or_else(|| {
                 let names: Vec<&str> = scene.objects().iter().map(|o| o.name.as_str()).collect();
-                format!(
-                    "no object '{name}' in task '{}'; objects: {}",
-                    self.task.name,
-                    names.join(", ")
-                )
+                PredictError::NoObject {
+                    name: name.clone(),
+                    task: self.task.name.clone(),
+                    objects: names.join(", "),
+                }
             })?;
             if !obj.graspable {
-                return Err(format!("the {name} cannot be held: it is not graspable"));
+                return Err(PredictError::NotGraspable(name.clone()));
             }
             // Grasp it where it stands, then carry it to the pose: the scene's own rules.
             let at = obj.pose;
@@ -78,9 +109,9 @@ pub async fn predict(
     setup: &MethodSetup,
     llm: &Result<LlmClient, NoLlm>,
     mut show_prompt: impl FnMut(&Prompt),
-) -> Result<Value, String> {
+) -> Result<Value, PredictError> {
     let (scene, arm) = situation.build()?;
-    let mut switcher = method(method_name, setup).map_err(|e| e.to_string())?;
+    let mut switcher = method(method_name, setup).map_err(PredictError::Method)?;
     let start = switcher.start_mode();
     let context = Context {
         now: Duration::ZERO,
@@ -185,16 +216,21 @@ pub struct PredictArgs {
     pub show_prompt: bool,
 }
 
-pub fn parse_pose(s: &str) -> Result<[f64; 6], String> {
+pub fn parse_pose(s: &str) -> Result<[f64; 6], PoseError> {
     let v: Vec<f64> = s
         .split(',')
-        .map(|p| p.trim().parse::<f64>().map_err(|e| format!("'{p}': {e}")))
+        .map(|p| {
+            p.trim().parse::<f64>().map_err(|error| PoseError::Number {
+                part: p.to_string(),
+                error,
+            })
+        })
         .collect::<Result<_, _>>()?;
     let arr: [f64; 6] = v
         .try_into()
-        .map_err(|v: Vec<f64>| format!("a pose has 6 numbers, not {}", v.len()))?;
+        .map_err(|v: Vec<f64>| PoseError::Count(v.len()))?;
     if arr.iter().any(|x| !x.is_finite()) {
-        return Err("a pose's numbers must be finite".into());
+        return Err(PoseError::NotFinite);
     }
     Ok(arr)
 }
