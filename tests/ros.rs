@@ -393,8 +393,6 @@ fn when_the_stick_stops_a_zero_twist_follows_within_the_watchdog() {
         let last_moving = all.iter().rposition(|(_, t, _)| !t.is_zero()).unwrap();
         let (zero, t, _) = &all[last_moving + 1];
         assert!(t.is_zero());
-        // (The client publishes the twist in force again until then: the last moving message
-        // may be such a copy, so the gap runs from the caller's last Move.)
         let gap = zero.at.duration_since(last_move);
         // The layer fires on the first poll past 100 ms (exactly so in virtual time, in
         // tests/safety.rs); 10 ms polling and scheduling add to it.
@@ -423,8 +421,8 @@ fn a_hung_caller_meets_servos_own_timeout_and_then_the_clients_zero_twist() {
     let mut arm = connected(&fake);
     arm.send(&ArmCommand::Move(up(0.05))).unwrap();
     let sent = Instant::now();
-    // Nothing more from the caller. The client publishes the twist again with its first
-    // stamp, so servo sees it age and halts after its 100 ms.
+    // Nothing more from the caller, and nothing more from the client until its backstop:
+    // servo sees the last stamp age and halts after its 100 ms.
     assert!(fake.wait_for(WAIT, |s| s.events.contains(&Event::StaleHalt(1))));
     let halted = sent.elapsed();
     assert!(halted >= ms(90), "{halted:?}");
@@ -439,15 +437,7 @@ fn a_hung_caller_meets_servos_own_timeout_and_then_the_clients_zero_twist() {
     assert!(sent.elapsed() >= ms(240));
     let all = twists(&fake, 1);
     let moving: Vec<_> = all.iter().filter(|(_, t, _)| !t.is_zero()).collect();
-    assert!(
-        moving.len() >= 3,
-        "published again at 50 Hz: {}",
-        moving.len()
-    );
-    assert!(
-        moving.iter().all(|(_, _, s)| *s == moving[0].2),
-        "every copy carries the caller's stamp"
-    );
+    assert_eq!(moving.len(), 1, "published once, when issued");
 }
 
 #[test]
@@ -844,9 +834,63 @@ fn the_config_refuses_a_watchdog_longer_than_servos_timeout_and_a_bad_ros_table(
         c.ros.interface().unwrap().twist.topic,
         "/my_gen3/in/cartesian_velocity"
     );
+    // The old republishing rate is refused with what to do instead.
+    let e = Config::parse("[ros]\npublish_hz = 50.0\n", path)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("publish_hz") && e.contains("keepalive_hz"),
+        "{e}"
+    );
     // A mistake in [ros] shows whatever the arm, named.
     let e = Config::parse("[ros.pose]\nsource = \"gps\"\n", path)
         .unwrap_err()
         .to_string();
     assert!(e.contains("gps"), "{e}");
+}
+
+/// Each twist goes out once, when the control loop issues it (not again on a timer with the
+/// same stamp); a controller that asks for a keep-alive gets copies with fresh stamps.
+#[test]
+fn each_twist_is_published_once_and_a_keepalive_copy_is_freshly_stamped() {
+    let fake = FakeRosbridge::start("moveit_servo", START);
+    let mut arm = connected(&fake);
+    for _ in 0..20 {
+        arm.send(&ArmCommand::Move(up(0.05))).unwrap();
+        std::thread::sleep(ms(20));
+    }
+    arm.send(&ArmCommand::Stop).unwrap();
+    assert!(fake.wait_for(WAIT, |s| s.arm_state().twist.is_zero()));
+    let moving = twists(&fake, 1)
+        .into_iter()
+        .filter(|(_, t, _)| !t.is_zero())
+        .count();
+    assert_eq!(moving, 20, "one publication per command");
+    drop(arm);
+
+    let fake = FakeRosbridge::start("moveit_servo", START);
+    let mut config = fake.config();
+    config.twist = Some(toml::from_str("keepalive_hz = 50.0").unwrap());
+    let mut arm = RosArm::connect(config, WAIT).unwrap();
+    for _ in 0..3 {
+        arm.send(&ArmCommand::Move(up(0.05))).unwrap();
+        std::thread::sleep(ms(100));
+    }
+    arm.send(&ArmCommand::Stop).unwrap();
+    let moving: Vec<_> = twists(&fake, 1)
+        .into_iter()
+        .filter(|(_, t, _)| !t.is_zero())
+        .collect();
+    assert!(moving.len() >= 8, "kept alive: {}", moving.len());
+    for w in moving.windows(2) {
+        assert!(w[1].2 > w[0].2, "each copy has its own stamp");
+    }
+    for (r, _, stamp) in &moving {
+        let age = r.wall.duration_since(stamp.unwrap()).unwrap_or_default();
+        assert!(age < ms(60), "a fresh stamp: {age:?}");
+    }
+    assert!(
+        !fake.state().events.contains(&Event::StaleHalt(1)),
+        "servo never saw a stale command"
+    );
 }

@@ -24,6 +24,9 @@ type Socket = WebSocketStream<MaybeTlsStream<TcpStream>>;
 
 /// How long the goodbye (zero twist, close) may take at exit.
 const CLOSE_WAIT: Duration = Duration::from_millis(300);
+/// How often the client checks the pose's age and the caller's silence (and the keep-alive's
+/// rate, when faster).
+const CHECK_PERIOD: Duration = Duration::from_millis(20);
 
 /// Why the link went down; shown to the user as the link's state.
 #[derive(Debug, thiserror::Error)]
@@ -101,8 +104,7 @@ struct Conn<'a> {
     gripper: f64,
     /// Why the latest message on a subscribed topic gave no pose, for the staleness report.
     last_error: Option<String>,
-    /// The twist in force as lams last published it, and when the caller issued it (the
-    /// stamp it carries every time it is published again).
+    /// The twist in force as lams last published it, and when it was stamped.
     twist: Twist,
     issued: SystemTime,
     last_motion: Instant,
@@ -111,6 +113,9 @@ struct Conn<'a> {
     /// Calls and goals awaiting their answer: id → what was called. (An answer that never
     /// comes leaves one short entry per gripper change on this connection.)
     calls: HashMap<String, String>,
+    /// The keep-alive's period, if the interface asks for one, and when a twist last went out.
+    keepalive: Option<Duration>,
+    published: Instant,
 }
 
 fn empty_type(ros: u8) -> &'static str {
@@ -183,6 +188,9 @@ impl<'a> Conn<'a> {
             gripper_sent: 0.0,
             next_id: 0,
             calls: HashMap::new(),
+            keepalive: (iface.twist.keepalive_hz > 0.0)
+                .then(|| Duration::from_secs_f64(1.0 / iface.twist.keepalive_hz)),
+            published: now,
         };
         conn.set_up(shared).await?;
         Ok(conn)
@@ -254,6 +262,7 @@ impl<'a> Conn<'a> {
     async fn publish_twist(&mut self, t: Twist) -> Result<(), LinkError> {
         let pose = self.pose.unwrap_or(Pose(nalgebra::Isometry3::identity()));
         let msg = protocol::twist_message(self.iface, &t, &pose, self.issued);
+        self.published = Instant::now();
         self.write(&protocol::publish(&self.iface.twist.topic, msg))
             .await
     }
@@ -297,7 +306,8 @@ impl<'a> Conn<'a> {
         rx: &mut mpsc::UnboundedReceiver<ToClient>,
         shared: &SharedRef,
     ) -> End {
-        let mut tick = interval(Duration::from_secs_f64(1.0 / config.publish_hz));
+        let period = self.keepalive.map_or(CHECK_PERIOD, |k| k.min(CHECK_PERIOD));
+        let mut tick = interval(period);
         tick.set_missed_tick_behavior(MissedTickBehavior::Delay);
         let command_timeout = Duration::from_millis(config.command_timeout_ms);
         let stale = Duration::from_millis(config.stale_ms);
@@ -533,9 +543,14 @@ impl<'a> Conn<'a> {
             set_twist(shared, Twist::ZERO);
             return Ok(false);
         }
-        // Again, with its first stamp: a controller that drops stale commands sees how old
-        // the caller's command really is.
-        self.publish_twist(self.twist).await?;
+        // A controller that needs the twist repeated gets it, freshly stamped, while the
+        // caller renews it (the backstop above ends it when the caller goes quiet).
+        if let Some(k) = self.keepalive
+            && now.duration_since(self.published) >= k
+        {
+            self.issued = SystemTime::now();
+            self.publish_twist(self.twist).await?;
+        }
         Ok(false)
     }
 

@@ -24,8 +24,10 @@ pub struct RosConfig {
     /// rosbridge_server's WebSocket (plain `ws://`).
     pub url: String,
     pub connect_timeout_ms: u64,
-    /// The twist in force is published again at this rate while the caller renews it.
-    pub publish_hz: f64,
+    /// No longer read: each twist goes out once per control period, and a controller that
+    /// needs it repeated says so with `[ros.twist] keepalive_hz`. Refused with that advice.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub publish_hz: Option<toml::Value>,
     /// The client publishes a zero twist itself when the caller sent no motion command for this
     /// long while moving: the backstop for a hung control loop in a live process.
     pub command_timeout_ms: u64,
@@ -52,7 +54,7 @@ impl Default for RosConfig {
             preset: "moveit_servo".into(),
             url: DEFAULT_URL.into(),
             connect_timeout_ms: 2000,
-            publish_hz: 50.0,
+            publish_hz: None,
             command_timeout_ms: 250,
             stale_ms: 500,
             write_timeout_ms: 200,
@@ -97,6 +99,11 @@ pub struct TwistSpec {
     #[serde(default)]
     pub frame_id: String,
     pub angular: AngularUnit,
+    /// A controller that needs the twist in force repeated while it holds (a keep-alive)
+    /// names the rate here; each copy carries a fresh stamp. 0 (the default): each twist goes
+    /// out once, when the control loop issues it.
+    #[serde(default)]
+    pub keepalive_hz: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -328,11 +335,13 @@ impl RosConfig {
                 self.url
             ));
         }
-        if !(self.publish_hz.is_finite() && (10.0..=500.0).contains(&self.publish_hz)) {
-            return bad(format!(
-                "ros.publish_hz is {}: it must be 10 to 500",
-                self.publish_hz
-            ));
+        if self.publish_hz.is_some() {
+            return bad(
+                "ros.publish_hz is no longer read: lams publishes each twist once, when its \
+                 control loop issues it; remove the key (a controller that needs the twist \
+                 repeated gets [ros.twist] keepalive_hz)"
+                    .into(),
+            );
         }
         for (name, v, lo, hi) in [
             ("connect_timeout_ms", self.connect_timeout_ms, 100, 30_000),
@@ -432,6 +441,12 @@ impl Interface {
         }
         for c in &s.on_connect {
             topic("ros.services.on_connect service", &c.service)?;
+        }
+        let k = self.twist.keepalive_hz;
+        if !(k == 0.0 || (k.is_finite() && (1.0..=500.0).contains(&k))) {
+            return bad(format!(
+                "ros.twist.keepalive_hz is {k}: it must be 0 (none) or 1 to 500"
+            ));
         }
         Ok(())
     }
