@@ -849,6 +849,53 @@ fn the_config_refuses_a_watchdog_longer_than_servos_timeout_and_a_bad_ros_table(
     assert!(e.contains("gps"), "{e}");
 }
 
+/// A bridge that comes up late in the start-up window (here 0.7 s into a 1 s window, with a
+/// backoff that has grown to 320 ms) is found; nothing listening gives an error that names
+/// the URL and the attempts.
+#[test]
+fn a_bridge_that_comes_up_late_in_the_start_up_window_is_found() {
+    let free_port = || {
+        std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port()
+    };
+    let port = free_port();
+    let config = lams::arm::ros::RosConfig {
+        preset: "ros2_kortex".into(),
+        url: format!("ws://127.0.0.1:{port}"),
+        reconnect_min_ms: 20,
+        reconnect_max_ms: 640,
+        ..lams::arm::ros::RosConfig::default()
+    };
+    let c = config.clone();
+    let started = Instant::now();
+    let lams = std::thread::spawn(move || RosArm::connect(c, ms(1000)));
+    std::thread::sleep(ms(700).saturating_sub(started.elapsed()));
+    let _fake = FakeRosbridge::start_on("ros2_kortex", START, port);
+    let arm = lams.join().unwrap();
+    assert!(arm.is_ok(), "{:?}", arm.err().map(|e| e.to_string()));
+
+    let url = format!("ws://127.0.0.1:{}", free_port());
+    let e = RosArm::connect(
+        lams::arm::ros::RosConfig {
+            url: url.clone(),
+            ..config
+        },
+        ms(300),
+    )
+    .err()
+    .expect("nothing listens")
+    .to_string();
+    assert!(
+        e.contains(&format!("not connected to rosbridge at {url}")),
+        "{e}"
+    );
+    assert!(e.contains("connection attempts, the last"), "{e}");
+    assert!(e.contains("cannot connect"), "{e}");
+}
+
 /// Each twist goes out once, when the control loop issues it (not again on a timer with the
 /// same stamp); a controller that asks for a keep-alive gets copies with fresh stamps.
 #[test]

@@ -35,6 +35,11 @@ pub(crate) struct Shared {
     /// Latched by `send(EmergencyStop)` itself, before any I/O, where the backend latches it
     /// (see [`Link::new`]); cleared by ClearFaults.
     pub estop: bool,
+    /// Connection attempts so far, when the latest began, and whether it is still under way
+    /// (set by a client that reports them; start-up's wait and its error read them).
+    pub attempts: u32,
+    pub attempt_started: Option<Instant>,
+    pub attempt_open: bool,
 }
 
 impl Shared {
@@ -145,6 +150,9 @@ impl Link {
             twist: Twist::ZERO,
             faults: Vec::new(),
             estop: false,
+            attempts: 0,
+            attempt_started: None,
+            attempt_open: false,
         }));
         let (tx, rx) = mpsc::unbounded_channel();
         let (done_tx, done) = std::sync::mpsc::channel();
@@ -198,6 +206,48 @@ impl Link {
                 }
                 LinkState::Down(_) => std::thread::sleep(Duration::from_millis(10)),
             }
+        }
+    }
+
+    /// Blocks until the link is up, or until `window` has passed and the connection attempt
+    /// begun at or after its end has failed (a client that reports its attempts makes one
+    /// there), but at most `window + grace`. On failure: how long it waited (ms), what was
+    /// tried, and why the link is down.
+    pub fn wait_up_in_window(
+        &self,
+        window: Duration,
+        grace: Duration,
+    ) -> Result<(), (u64, String, String)> {
+        let start = Instant::now();
+        let end = start + window;
+        loop {
+            let (link, attempts, last, open) = {
+                let s = lock(&self.shared);
+                (
+                    s.link.clone(),
+                    s.attempts,
+                    s.attempt_started,
+                    s.attempt_open,
+                )
+            };
+            let reason = match link {
+                LinkState::Up => return Ok(()),
+                LinkState::Down(reason) => reason,
+            };
+            let now = Instant::now();
+            let tried_at_the_end = last.is_some_and(|t| t >= end) && !open;
+            if now >= end + grace || (now >= end && tried_at_the_end) {
+                let tried = match last {
+                    Some(t) => format!(
+                        "{attempts} connection attempt{}, the last {} ms in",
+                        if attempts == 1 { "" } else { "s" },
+                        t.saturating_duration_since(start).as_millis()
+                    ),
+                    None => "no connection attempt made".into(),
+                };
+                return Err((start.elapsed().as_millis() as u64, tried, reason));
+            }
+            std::thread::sleep(Duration::from_millis(10));
         }
     }
 

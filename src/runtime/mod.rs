@@ -98,7 +98,7 @@ pub fn connect_arm(config: &Config, task: &Task) -> Result<Safe<Box<dyn ArmBacke
                 .check_watchdog(config.safety.watchdog_ms)?;
             Box::new(crate::arm::ros::RosArm::connect(
                 config.ros.clone(),
-                Duration::from_secs(5),
+                config.ros.startup_wait(),
             )?)
         }
         _ => Box::new(SimArm::new(config.sim, task.start, task.start_gripper)),

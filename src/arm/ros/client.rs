@@ -62,13 +62,21 @@ enum End {
 pub(super) async fn run(
     config: RosConfig,
     iface: Interface,
+    window: Duration,
     mut rx: mpsc::UnboundedReceiver<ToClient>,
     shared: SharedRef,
 ) {
     let min = Duration::from_millis(config.reconnect_min_ms);
     let max = Duration::from_millis(config.reconnect_max_ms);
+    let window_end = Instant::now() + window;
     let mut backoff = min;
     loop {
+        {
+            let mut s = lock(&shared);
+            s.attempts += 1;
+            s.attempt_started = Some(std::time::Instant::now());
+            s.attempt_open = true;
+        }
         let end = match Conn::open(&config, &iface, &shared).await {
             Ok(conn) => {
                 backoff = min;
@@ -81,10 +89,19 @@ pub(super) async fn run(
             End::Lost(reason) => {
                 tracing::warn!("rosbridge link down: {reason}");
                 mark_down(&shared, reason.to_string());
+                lock(&shared).attempt_open = false;
             }
         }
+        // Inside the start-up window the next attempt never falls past its end: a bridge that
+        // comes up late in the window is found by the attempt made at its end.
+        let now = Instant::now();
+        let wait = if now < window_end {
+            backoff.min(window_end - now)
+        } else {
+            backoff
+        };
         // An e-stop is in `Shared` already; motion is dropped.
-        if !wait_out(&mut rx, backoff, |_| {}).await {
+        if !wait_out(&mut rx, wait, |_| {}).await {
             return;
         }
         backoff = (backoff * 2).min(max);
@@ -497,6 +514,7 @@ impl<'a> Conn<'a> {
                     s.pose = Some(p);
                     s.measured_at = Some(now.into_std());
                     s.link = LinkState::Up;
+                    s.attempt_open = false;
                 }
             }
             Err(e) => {

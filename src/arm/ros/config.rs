@@ -24,6 +24,9 @@ pub struct RosConfig {
     /// rosbridge_server's WebSocket (plain `ws://`).
     pub url: String,
     pub connect_timeout_ms: u64,
+    /// Start-up (`lams run --arm ros`) waits this long for rosbridge: a bridge that comes up
+    /// at any moment inside it is found, however far the backoff has grown.
+    pub startup_window_ms: u64,
     /// No longer read: each twist goes out once per control period, and a controller that
     /// needs it repeated says so with `[ros.twist] keepalive_hz`. Refused with that advice.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -36,6 +39,7 @@ pub struct RosConfig {
     /// A message rosbridge does not take within this long means it stopped reading: the
     /// connection is dropped.
     pub write_timeout_ms: u64,
+    /// The wait between connection attempts starts at the first and doubles up to the second.
     pub reconnect_min_ms: u64,
     pub reconnect_max_ms: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -54,6 +58,7 @@ impl Default for RosConfig {
             preset: "moveit_servo".into(),
             url: DEFAULT_URL.into(),
             connect_timeout_ms: 2000,
+            startup_window_ms: 5000,
             publish_hz: None,
             command_timeout_ms: 250,
             stale_ms: 500,
@@ -261,10 +266,12 @@ pub enum RosError {
     Config(String),
     #[error("cannot start the rosbridge client: {0}")]
     Spawn(String),
-    #[error("not connected to rosbridge at {url} after {waited_ms} ms: {reason}")]
+    #[error("not connected to rosbridge at {url} after {waited_ms} ms ({tried}): {reason}")]
     NotConnected {
         url: String,
         waited_ms: u64,
+        /// The attempts made, e.g. "9 connection attempts, the last 4998 ms in".
+        tried: String,
         reason: String,
     },
 }
@@ -345,6 +352,7 @@ impl RosConfig {
         }
         for (name, v, lo, hi) in [
             ("connect_timeout_ms", self.connect_timeout_ms, 100, 30_000),
+            ("startup_window_ms", self.startup_window_ms, 100, 120_000),
             ("command_timeout_ms", self.command_timeout_ms, 50, 1000),
             ("stale_ms", self.stale_ms, 100, 10_000),
             ("write_timeout_ms", self.write_timeout_ms, 20, 2000),
@@ -364,6 +372,11 @@ impl RosConfig {
             ));
         }
         self.interface()
+    }
+
+    /// The start-up window (`startup_window_ms`).
+    pub fn startup_wait(&self) -> std::time::Duration {
+        std::time::Duration::from_millis(self.startup_window_ms)
     }
 }
 

@@ -40,12 +40,21 @@ pub struct RosArm {
     name: String,
     url: String,
     link: Link,
+    window: Duration,
+    grace: Duration,
 }
 
 impl RosArm {
     /// Starts the client thread, which connects in the background; returns at once. Errors
     /// only for an invalid config or a thread that cannot start.
     pub fn spawn(config: RosConfig) -> Result<RosArm, RosError> {
+        let window = config.startup_wait();
+        RosArm::spawn_with_window(config, window)
+    }
+
+    /// [`spawn`](Self::spawn), with the start-up window `window`: inside it the client never
+    /// lets its backoff carry the next attempt past the window's end.
+    fn spawn_with_window(config: RosConfig, window: Duration) -> Result<RosArm, RosError> {
         let iface = config.validate()?;
         let url = config.url.clone();
         let setup = LinkSetup {
@@ -67,29 +76,47 @@ impl RosArm {
                 &config.preset
             }
         );
+        // A connection begun at the window's end gets this long to bring its first pose.
+        let grace = Duration::from_millis(config.connect_timeout_ms + config.stale_ms);
         let link = Link::spawn(setup, move |rx, shared| {
-            client::run(config, iface, rx, shared)
+            client::run(config, iface, window, rx, shared)
         })
         .map_err(|e| RosError::Spawn(e.to_string()))?;
-        Ok(RosArm { name, url, link })
+        Ok(RosArm {
+            name,
+            url,
+            link,
+            window,
+            grace,
+        })
     }
 
-    /// [`spawn`](Self::spawn), then [`wait_connected`](Self::wait_connected): the start-up
-    /// path of `lams run --arm ros`. On failure the client is dropped (it stops trying).
-    pub fn connect(config: RosConfig, timeout: Duration) -> Result<RosArm, RosError> {
-        let arm = RosArm::spawn(config)?;
-        arm.wait_connected(timeout)?;
+    /// Starts the client with the start-up window `window` and waits for the link: the
+    /// start-up path of `lams run --arm ros` (which passes `[ros] startup_window_ms`). A
+    /// bridge that comes up at any moment inside the window is found. On failure the client
+    /// is dropped (it stops trying) and the error names the URL and the attempts made.
+    pub fn connect(config: RosConfig, window: Duration) -> Result<RosArm, RosError> {
+        let arm = RosArm::spawn_with_window(config, window)?;
+        arm.link.wait_up_in_window(arm.window, arm.grace).map_err(
+            |(waited_ms, tried, reason)| RosError::NotConnected {
+                url: arm.url.clone(),
+                waited_ms,
+                tried,
+                reason,
+            },
+        )?;
         Ok(arm)
     }
 
-    /// Blocks until the link is up (a pose measured) or `timeout` has passed: for start-up,
-    /// so that a wrong address or topic is reported before the TUI opens.
+    /// Blocks until the link is up (a pose measured, the connect calls answered) or `timeout`
+    /// has passed.
     pub fn wait_connected(&self, timeout: Duration) -> Result<(), RosError> {
         self.link
             .wait_up(timeout)
             .map_err(|(waited_ms, reason)| RosError::NotConnected {
                 url: self.url.clone(),
                 waited_ms,
+                tried: "waiting on a running client".into(),
                 reason,
             })
     }
