@@ -470,7 +470,7 @@ fn the_gripper_is_commanded_and_read_through_each_kortex_preset() {
         if preset == "ros_kortex" {
             let speeds: Vec<_> = ops
                 .iter()
-                .filter(|r| r.op_name() == "call_service")
+                .filter(|r| r.op["service"] == json!("/my_gen3/base/send_gripper_command"))
                 .map(|r| r.op["args"]["input"]["gripper"]["finger"][0]["value"].as_f64())
                 .collect();
             assert_eq!(speeds, vec![Some(-1.0), Some(0.0)], "sent on change only");
@@ -847,6 +847,68 @@ fn the_config_refuses_a_watchdog_longer_than_servos_timeout_and_a_bad_ros_table(
         .unwrap_err()
         .to_string();
     assert!(e.contains("gps"), "{e}");
+}
+
+/// moveit_servo's `~/switch_command_type`, called at connect, may not be discovered yet by a
+/// bridge that has just started: rosbridge answers "Service … does not exist". lams asks again
+/// with backoff, refuses motion and says what it waits for until the call succeeds (Enter
+/// does not hide it), and calls again at every reconnection.
+#[test]
+fn the_switch_on_call_is_retried_until_the_service_appears_and_motion_waits_for_it() {
+    const SWITCH: &str = "/servo_node/switch_command_type";
+    let fake = FakeRosbridge::start("moveit_servo", START);
+    fake.hide_service(SWITCH);
+    let mut arm = RosArm::spawn(fake.config()).unwrap();
+    let waiting = |arm: &mut RosArm| {
+        poll_until(arm, "waiting for the switch", |r| match r {
+            Err(ArmError::LinkLost(why)) if why.starts_with("waiting for") => Some(why.clone()),
+            _ => None,
+        })
+    };
+    let why = waiting(&mut arm);
+    assert!(why.contains(SWITCH), "{why}");
+    assert!(
+        fake.wait_for(WAIT, |s| s.on(1).iter().any(|r| r.topic() == "/tf")
+            || s.on(1).iter().any(|r| r.op_name() == "subscribe")),
+        "subscribed"
+    );
+    let why = poll_until(&mut arm, "the bridge's answer", |r| match r {
+        Err(ArmError::LinkLost(why)) if why.contains("does not exist") => Some(why.clone()),
+        _ => None,
+    });
+    assert!(why.starts_with(&format!("waiting for {SWITCH}")), "{why}");
+    // Motion is refused with that reason; Enter (ClearFaults) does not make the link up.
+    match arm.send(&ArmCommand::Move(up(0.05))) {
+        Err(ArmError::LinkLost(r)) => assert!(r.contains(SWITCH), "{r}"),
+        other => panic!("motion while waiting: {other:?}"),
+    }
+    let _ = arm.send(&ArmCommand::ClearFaults);
+    std::thread::sleep(ms(150));
+    assert!(matches!(arm.link(), LinkState::Down(r) if r.contains(SWITCH)));
+    let tries = |fake: &FakeRosbridge, conn: u32| {
+        fake.state()
+            .on(conn)
+            .iter()
+            .filter(|r| r.op["service"] == json!(SWITCH))
+            .count()
+    };
+    assert!(tries(&fake, 1) >= 2, "asked again: {}", tries(&fake, 1));
+    assert_eq!(fake.state().ignored_motion, 0, "no motion sent meanwhile");
+    // The service appears: the next try succeeds, the link is up, the arm moves.
+    fake.discover(SWITCH);
+    arm.wait_connected(WAIT).unwrap();
+    arm.send(&ArmCommand::Move(up(0.05))).unwrap();
+    assert!(fake.wait_for(WAIT, |s| !s.arm_state().twist.is_zero()));
+    arm.send(&ArmCommand::Stop).unwrap();
+    // A restarted bridge has not discovered it either: asked again on the new connection.
+    fake.hide_service(SWITCH);
+    fake.close_connections();
+    let why = waiting(&mut arm);
+    assert!(why.contains(SWITCH), "{why}");
+    fake.discover(SWITCH);
+    arm.wait_connected(WAIT).unwrap();
+    assert!(tries(&fake, 2) >= 1, "called again after the reconnect");
+    assert!(violations(&fake).is_empty(), "{:?}", violations(&fake));
 }
 
 /// A bridge that comes up late in the start-up window (here 0.7 s into a 1 s window, with a

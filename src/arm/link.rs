@@ -60,6 +60,14 @@ impl Shared {
     pub fn fault(&mut self, text: String) {
         self.note(text);
     }
+
+    /// Forgets the faults that begin with `prefix`: what they said is no longer true (a call
+    /// that failed has since succeeded). Tells whether there was one.
+    pub fn clear_faults_about(&mut self, prefix: &str) -> bool {
+        let before = self.faults.len();
+        self.faults.retain(|f| !f.starts_with(prefix));
+        self.faults.len() != before
+    }
 }
 
 pub(crate) type SharedRef = Arc<Mutex<Shared>>;

@@ -5,6 +5,15 @@
 //! publishes the pose (TF, PoseStamped or the Kortex base feedback) and the gripper at 50 Hz,
 //! answers service calls and gripper goals, halts a moveit_servo arm whose last twist's stamp
 //! is older than servo's timeout, and can be told to close, stall, or send garbage.
+//!
+//! Like rosbridge_suite (RobotWebTools/rosbridge_suite, ros2 branch, release 2.1.0:
+//! `rosbridge_library/src/rosbridge_library/capabilities/call_service.py` and
+//! `internal/services.py`), a call to a service the bridge's node has not discovered
+//! (`get_service_names_and_types`) raises `InvalidServiceException`, "Service {name} does not
+//! exist", answered as `{"op": "service_response", "service", "values": "<that text>",
+//! "result": false, "id"}`; here `undiscovered` services answer so until `discover` (the
+//! service can appear later). moveit_servo takes twists only after `~/switch_command_type`
+//! selected TWIST (here: once that call has succeeded).
 
 use lams::arm::ros::RosConfig;
 use lams::arm::ros::config::{
@@ -86,6 +95,12 @@ pub struct State {
     /// Neither read nor write while set: a server that hangs with the socket open.
     pub stalled: bool,
     next_conn: u32,
+    /// Services the bridge has not discovered yet: a call gets rosbridge's "does not exist".
+    pub undiscovered: Vec<String>,
+    /// moveit_servo: a twist is executed only once `~/switch_command_type` selected TWIST.
+    pub accepting: bool,
+    /// Moving twists the controller ignored (moveit_servo before the switch).
+    pub ignored_motion: u32,
 }
 
 impl State {
@@ -250,6 +265,7 @@ impl FakeRosbridge {
         }
         .interface()
         .expect("a built-in preset");
+        let switched = iface.services.on_connect.is_empty();
         let state = Arc::new(Mutex::new(State {
             origin: Instant::now(),
             iface,
@@ -263,6 +279,9 @@ impl FakeRosbridge {
             misbehave: None,
             stalled: false,
             next_conn: 1,
+            undiscovered: vec![],
+            accepting: switched,
+            ignored_motion: 0,
         }));
         let std_listener = std::net::TcpListener::bind(("127.0.0.1", port)).expect("bind loopback");
         std_listener.set_nonblocking(true).unwrap();
@@ -328,6 +347,16 @@ impl FakeRosbridge {
 
     pub fn stall(&self, on: bool) {
         self.state().stalled = on;
+    }
+
+    /// The bridge has not discovered `service` yet.
+    pub fn hide_service(&self, service: &str) {
+        self.state().undiscovered.push(service.to_string());
+    }
+
+    /// The bridge discovers `service`: calls to it reach it from now on.
+    pub fn discover(&self, service: &str) {
+        self.state().undiscovered.retain(|s| s != service);
     }
 
     /// Waits until `cond` holds, checking every 5 ms; false after `max`.
@@ -465,6 +494,11 @@ fn handle(st: &mut State, conn: u32, op: Value, subscribed: &mut Vec<String>) ->
             let s = &iface.services;
             if topic == iface.twist.topic {
                 match st.decode_twist(&op["msg"]) {
+                    Ok((t, _)) if !st.accepting => {
+                        if !t.is_zero() {
+                            st.ignored_motion += 1;
+                        }
+                    }
                     Ok((t, stamp)) => {
                         st.twist = t;
                         st.twist_stamp = stamp;
@@ -490,6 +524,12 @@ fn handle(st: &mut State, conn: u32, op: Value, subscribed: &mut Vec<String>) ->
         }
         "call_service" => {
             let service = op["service"].as_str().unwrap_or("").to_string();
+            if st.undiscovered.contains(&service) {
+                return vec![
+                    json!({"op": "service_response", "id": op["id"], "service": service,
+                    "values": format!("Service {service} does not exist"), "result": false}),
+                ];
+            }
             let g = &iface.gripper;
             let mut values = json!({});
             if g.command == GripperCommandKind::KortexService && service == g.name {
@@ -510,6 +550,9 @@ fn handle(st: &mut State, conn: u32, op: Value, subscribed: &mut Vec<String>) ->
                 .iter()
                 .any(|c| c.service == service)
             {
+                if op.pointer("/args/command_type") == Some(&json!(1)) {
+                    st.accepting = true;
+                }
                 values = json!({"success": true});
             } else {
                 violation(

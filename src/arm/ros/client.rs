@@ -2,8 +2,15 @@
 //! interface's calls, a zero twist first), then commands out and feedback in, with the
 //! caller-silence backstop, the pose-staleness check, and reconnects with backoff. It runs on
 //! the `RosArm`'s own thread and talks to it through `Shared` and a command channel.
+//!
+//! A call to a service the bridge's node has not discovered yet is answered at once with
+//! `result: false` and "Service … does not exist" (rosbridge_library's
+//! `capabilities/call_service.py`, `internal/services.py`): the connect calls are made again
+//! with backoff until they succeed, and the link is not up (motion is refused) until then.
 
-use super::config::{GripperCommandKind, GripperFeedbackKind, Interface, PoseSource, RosConfig};
+use super::config::{
+    GripperCommandKind, GripperFeedbackKind, Interface, PoseSource, RosConfig, ServiceCall,
+};
 use super::frames::TfTree;
 use super::protocol::{self, Incoming, MessageError};
 use super::{LinkState, SharedRef, ToClient, lock};
@@ -27,6 +34,8 @@ const CLOSE_WAIT: Duration = Duration::from_millis(300);
 /// How often the client checks the pose's age and the caller's silence (and the keep-alive's
 /// rate, when faster).
 const CHECK_PERIOD: Duration = Duration::from_millis(20);
+/// The beginning of the fault a message of the wrong shape shows; cleared by a good one.
+const UNREADABLE: &str = "unreadable message";
 
 /// Why the link went down; shown to the user as the link's state.
 #[derive(Debug, thiserror::Error)]
@@ -108,6 +117,18 @@ pub(super) async fn run(
     }
 }
 
+/// A connect call and where it stands.
+struct Required {
+    call: ServiceCall,
+    /// The id of the try awaiting its answer.
+    pending: Option<String>,
+    done: bool,
+    /// Why the last try failed, and when to try again.
+    failed: Option<String>,
+    retry_at: Option<Instant>,
+    backoff: Duration,
+}
+
 /// One live connection.
 struct Conn<'a> {
     ws: Socket,
@@ -130,6 +151,10 @@ struct Conn<'a> {
     /// Calls and goals awaiting their answer: id → what was called. (An answer that never
     /// comes leaves one short entry per gripper change on this connection.)
     calls: HashMap<String, String>,
+    url: String,
+    /// The connect calls: the link is up only once each has succeeded.
+    required: Vec<Required>,
+    retry_max: Duration,
     /// The keep-alive's period, if the interface asks for one, and when a twist last went out.
     keepalive: Option<Duration>,
     published: Instant,
@@ -182,11 +207,12 @@ impl<'a> Conn<'a> {
             let mut s = lock(shared);
             s.epoch += 1;
             s.link = LinkState::Down(format!(
-                "connected to {}; waiting for the pose on {}",
+                "rosbridge at {} answered; waiting for the pose on {}",
                 config.url, iface.pose.topic
             ));
             s.epoch
         };
+        let retry_min = Duration::from_millis(config.reconnect_min_ms);
         let now = Instant::now();
         let mut conn = Conn {
             ws,
@@ -205,6 +231,21 @@ impl<'a> Conn<'a> {
             gripper_sent: 0.0,
             next_id: 0,
             calls: HashMap::new(),
+            url: config.url.clone(),
+            required: iface
+                .services
+                .on_connect
+                .iter()
+                .map(|call| Required {
+                    call: call.clone(),
+                    pending: None,
+                    done: false,
+                    failed: None,
+                    retry_at: None,
+                    backoff: retry_min,
+                })
+                .collect(),
+            retry_max: Duration::from_millis(config.reconnect_max_ms),
             keepalive: (iface.twist.keepalive_hz > 0.0)
                 .then(|| Duration::from_secs_f64(1.0 / iface.twist.keepalive_hz)),
             published: now,
@@ -237,16 +278,54 @@ impl<'a> Conn<'a> {
         for op in ops {
             self.write(&op).await?;
         }
-        for call in &i.services.on_connect {
-            let id = self.call_id(&call.service);
-            self.write(&protocol::call_service(&id, call)).await?;
+        for r in 0..self.required.len() {
+            self.try_required(r).await?;
         }
         self.stop().await?;
         // An e-stop pressed while the link was down (or before it came up) goes out first.
         if lock(shared).estop {
             self.estop().await?;
         }
+        self.show_link(shared);
         Ok(())
+    }
+
+    /// Sends connect call `r` (again).
+    async fn try_required(&mut self, r: usize) -> Result<(), LinkError> {
+        let call = self.required[r].call.clone();
+        let id = self.call_id(&call.service);
+        self.required[r].pending = Some(id.clone());
+        self.required[r].retry_at = None;
+        self.write(&protocol::call_service(&id, &call)).await
+    }
+
+    /// The link's state as this connection sees it: up once a pose is measured and every
+    /// connect call has succeeded; otherwise what it waits for, in words.
+    fn show_link(&self, shared: &SharedRef) {
+        let state = if let Some(r) = self.required.iter().find(|r| !r.done) {
+            LinkState::Down(match &r.failed {
+                Some(why) => format!("waiting for {} ({why}); lams keeps asking", r.call.service),
+                None => format!("waiting for {} (no answer yet)", r.call.service),
+            })
+        } else if self.pose.is_none() {
+            LinkState::Down(format!(
+                "rosbridge at {} answered; waiting for the pose on {}",
+                self.url, self.iface.pose.topic
+            ))
+        } else {
+            LinkState::Up
+        };
+        let mut s = lock(shared);
+        if s.link != state {
+            match &state {
+                LinkState::Up => tracing::info!("rosbridge link up at {}", self.url),
+                LinkState::Down(why) => tracing::info!("rosbridge link not ready: {why}"),
+            }
+            if state == LinkState::Up {
+                s.attempt_open = false;
+            }
+            s.link = state;
+        }
     }
 
     fn call_id(&mut self, what: &str) -> String {
@@ -477,8 +556,41 @@ impl<'a> Conn<'a> {
                 let what = self.calls.remove(&id).unwrap_or(service);
                 // A service may answer and still say no (ServiceCommandType's `success`).
                 let refused = values.get("success").and_then(Value::as_bool) == Some(false);
-                if !result || refused {
-                    note(shared, &format!("{what} refused: {values}"));
+                let ok = result && !refused;
+                // rosbridge's failure answer carries the error as a string.
+                let why = match &values {
+                    Value::String(text) => text.clone(),
+                    other => other.to_string(),
+                };
+                let refusal = format!("{what} refused");
+                if let Some(r) = self
+                    .required
+                    .iter_mut()
+                    .find(|r| r.pending.as_deref() == Some(id.as_str()))
+                {
+                    r.pending = None;
+                    if ok {
+                        r.done = true;
+                        r.failed = None;
+                        tracing::info!("{what} answered: {values}");
+                    } else {
+                        let again = r.backoff;
+                        r.backoff = (r.backoff * 2).min(self.retry_max);
+                        r.retry_at = Some(Instant::now() + again);
+                        if r.failed.as_deref() != Some(why.as_str()) {
+                            tracing::warn!(
+                                "{what} failed ({why}); trying again every {} ms at most",
+                                self.retry_max.as_millis()
+                            );
+                        }
+                        r.failed = Some(why);
+                    }
+                    self.show_link(shared);
+                } else if ok {
+                    // What a failed call said is no longer true.
+                    lock(shared).clear_faults_about(&refusal);
+                } else {
+                    note(shared, &format!("{refusal}: {why}"));
                 }
             }
             Incoming::ActionResult { id, action, result } => {
@@ -506,20 +618,27 @@ impl<'a> Conn<'a> {
                     lock(shared).gripper = g;
                 }
                 if let Some(p) = r.pose {
+                    let first = self.pose.is_none();
                     self.pose = Some(p);
                     let now = Instant::now();
                     self.measured = Some(now);
-                    self.last_error = None;
-                    let mut s = lock(shared);
-                    s.pose = Some(p);
-                    s.measured_at = Some(now.into_std());
-                    s.link = LinkState::Up;
-                    s.attempt_open = false;
+                    {
+                        let mut s = lock(shared);
+                        s.pose = Some(p);
+                        s.measured_at = Some(now.into_std());
+                        if self.last_error.take().is_some() {
+                            // The pose reads again: the complaint about it is over.
+                            s.clear_faults_about(UNREADABLE);
+                        }
+                    }
+                    if first {
+                        self.show_link(shared);
+                    }
                 }
             }
             Err(e) => {
                 let text = e.to_string();
-                note(shared, &format!("unreadable message: {text}"));
+                note(shared, &format!("{UNREADABLE}: {text}"));
                 self.last_error = Some(text);
             }
         }
@@ -547,6 +666,11 @@ impl<'a> Conn<'a> {
                 ms: now.duration_since(since).as_millis(),
                 why,
             });
+        }
+        for r in 0..self.required.len() {
+            if self.required[r].retry_at.is_some_and(|at| now >= at) {
+                self.try_required(r).await?;
+            }
         }
         if self.twist.is_zero() {
             return Ok(false);
