@@ -911,6 +911,71 @@ fn the_switch_on_call_is_retried_until_the_service_appears_and_motion_waits_for_
     assert!(violations(&fake).is_empty(), "{:?}", violations(&fake));
 }
 
+/// The status line, the notice and the log say one thing: once the link is back the notice
+/// says so (not "link lost … waiting for the pose"), and a fault about a call that failed
+/// goes when a later call succeeds.
+#[test]
+fn a_recovered_link_replaces_its_notice_and_a_later_success_clears_an_old_fault() {
+    let fake = FakeRosbridge::start("moveit_servo", task_start());
+    let mut rig = trial(&fake);
+    fake.close_connections();
+    let t = Instant::now();
+    while t.elapsed() < WAIT && fake.state().connections().len() < 2 {
+        paced(&mut rig, None, ms(20));
+    }
+    let t = Instant::now();
+    while t.elapsed() < WAIT
+        && rig.session.view().link != lams::session::view::LinkStatus::Connected
+    {
+        paced(&mut rig, None, ms(20));
+    }
+    paced(&mut rig, None, ms(100));
+    let notices: Vec<String> = rig
+        .logs
+        .iter()
+        .filter_map(|l| match l {
+            LogRecord::Notice { message, .. } => Some(message.clone()),
+            _ => None,
+        })
+        .collect();
+    let lost = notices
+        .iter()
+        .rposition(|m| m.starts_with("Arm link lost"))
+        .expect("the loss was told");
+    assert!(
+        notices[lost..]
+            .iter()
+            .any(|m| m.starts_with("Arm link back")),
+        "{notices:?}"
+    );
+    let view = rig.session.view();
+    assert_eq!(view.link, lams::session::view::LinkStatus::Connected);
+    let shown = view.message.map(|n| n.text).unwrap_or_default();
+    assert!(!shown.contains("lost"), "the notice line: {shown}");
+
+    // A gripper call that failed, then one that succeeds: the old FAULT goes.
+    const GRIP: &str = "/my_gen3/base/send_gripper_command";
+    let fake = FakeRosbridge::start("ros_kortex", START);
+    let mut arm = connected(&fake);
+    fake.hide_service(GRIP);
+    let close = Twist {
+        gripper: -1.0,
+        ..Twist::ZERO
+    };
+    arm.send(&ArmCommand::Move(close)).unwrap();
+    let fault = poll_until(&mut arm, "the failed call", |r| {
+        r.as_ref()
+            .ok()
+            .and_then(|s| s.faults.iter().find(|f| f.contains(GRIP)).cloned())
+    });
+    assert!(fault.contains("does not exist"), "{fault}");
+    fake.discover(GRIP);
+    arm.send(&ArmCommand::Stop).unwrap();
+    poll_until(&mut arm, "the fault cleared", |r| {
+        r.as_ref().ok().filter(|s| s.faults.is_empty()).map(|_| ())
+    });
+}
+
 /// A bridge that comes up late in the start-up window (here 0.7 s into a 1 s window, with a
 /// backoff that has grown to 320 ms) is found; nothing listening gives an error that names
 /// the URL and the attempts.

@@ -332,7 +332,16 @@ impl Session {
 
     fn on_arm(&mut self, state: ArmState, fx: &mut Vec<Effect>) {
         if self.link != LinkStatus::Connected {
+            let was_lost = matches!(self.link, LinkStatus::Lost(_));
             self.link = LinkStatus::Connected;
+            if was_lost {
+                // The "link lost" notice is no longer true: say so where it was said.
+                self.notice(
+                    NoticeKind::Safety,
+                    "Arm link back: let go of the stick, then push it to move",
+                    fx,
+                );
+            }
             fx.push(Effect::Redraw);
         }
         if state.faults.iter().any(|f| f.contains("emergency")) && !self.estop {
