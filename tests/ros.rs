@@ -618,7 +618,18 @@ fn on_a_stalled_socket_the_e_stop_latches_at_once_and_the_link_is_dropped() {
         let estop_zero = 1 + on1[1..]
             .iter()
             .position(|(_, t, _)| t.is_zero())
-            .expect("the e-stop's zero twist came through once the socket moved");
+            .unwrap_or_else(|| {
+                panic!(
+                    "{preset}: the e-stop's zero twist came through once the socket moved: {:?} \
+                     dropped {:?}",
+                    on1.iter().map(|(_, t, _)| t.linear.z).collect::<Vec<_>>(),
+                    fake.state()
+                        .dropped
+                        .iter()
+                        .map(|r| r.op.to_string())
+                        .collect::<Vec<_>>()
+                )
+            });
         assert!(
             on1[estop_zero..].iter().all(|(_, t, _)| t.is_zero()),
             "{preset}: nothing moving after the e-stop"
@@ -847,6 +858,113 @@ fn the_config_refuses_a_watchdog_longer_than_servos_timeout_and_a_bad_ros_table(
         .unwrap_err()
         .to_string();
     assert!(e.contains("gps"), "{e}");
+}
+
+/// Moves the fake arm up on `arm` for about 200 ms, until the fake's controller executes it.
+fn keep_moving(fake: &FakeRosbridge, arm: &mut impl ArmBackend) {
+    poll_until(arm, "the pose", |r| r.as_ref().ok().map(|_| ()));
+    for _ in 0..10 {
+        arm.send(&ArmCommand::Move(up(0.05))).unwrap();
+        std::thread::sleep(ms(20));
+        let _ = arm.poll(Duration::ZERO);
+    }
+    assert!(fake.wait_for(WAIT, |s| !s.arm_state().twist.is_zero()));
+}
+
+/// rosbridge handles a client's messages one after the other and drops what it has not yet
+/// handled when the client disconnects. A busy bridge (each message handled 80 ms after it
+/// arrived) still hears the stop at quit: lams keeps the connection until the answer to the
+/// call it sent after the zero twist proves the bridge got that far. With the controllers that
+/// keep the last twist, anything else leaves the arm moving after lams has gone.
+#[test]
+fn at_quit_the_last_twist_a_busy_bridge_hands_the_arm_is_zero() {
+    for preset in ["ros2_kortex", "ros_kortex"] {
+        let fake = FakeRosbridge::start(preset, START);
+        fake.lag(ms(80));
+        let mut safe = Safe::new(connected(&fake), SafetyConfig::default()).unwrap();
+        keep_moving(&fake, &mut safe);
+        // `q`: the session's Stop, then the arm is dropped.
+        safe.send(&ArmCommand::Stop).unwrap();
+        let quit = Instant::now();
+        drop(safe);
+        let took = quit.elapsed();
+        assert!(fake.wait_for(WAIT, |s| s.events.contains(&Event::ClosedByClient(1))));
+        let mut st = fake.state();
+        assert!(
+            st.arm_state().twist.is_zero(),
+            "{preset}: the arm stopped; dropped unhandled: {:?}",
+            st.dropped
+                .iter()
+                .map(|r| r.op.to_string())
+                .collect::<Vec<_>>()
+        );
+        drop(st);
+        let all = twists(&fake, 1);
+        assert!(
+            all.last().unwrap().1.is_zero(),
+            "{preset}: the last twist heard"
+        );
+        let calls: Vec<String> = fake
+            .state()
+            .on(1)
+            .iter()
+            .filter(|r| r.op_name() == "call_service")
+            .map(|r| r.op["service"].as_str().unwrap_or("").to_string())
+            .collect();
+        let confirm = if preset == "ros_kortex" {
+            "/my_gen3/base/stop"
+        } else {
+            "/rosapi/get_time"
+        };
+        assert_eq!(
+            calls.last().map(String::as_str),
+            Some(confirm),
+            "{preset}: the stop's call was handled last: {calls:?}"
+        );
+        // The wait is the bridge's lag, not a fixed sleep, and bounded.
+        assert!(took >= ms(80) && took < ms(1500), "{preset}: {took:?}");
+        assert!(violations(&fake).is_empty(), "{:?}", violations(&fake));
+    }
+}
+
+/// A stop rosbridge does not confirm within `stop_confirm_ms` shows among the arm's faults
+/// (the screen's FAULT line) until the answer comes; at exit lams keeps the connection no
+/// longer than that and says it could not confirm the stop.
+#[test]
+fn a_stop_the_bridge_does_not_confirm_is_said_while_running_and_at_exit() {
+    let fake = FakeRosbridge::start("ros2_kortex", START);
+    let config = lams::arm::ros::RosConfig {
+        stop_confirm_ms: 150,
+        ..fake.config()
+    };
+    let mut arm = RosArm::connect(config, WAIT).unwrap();
+    keep_moving(&fake, &mut arm);
+    fake.stall(true);
+    arm.send(&ArmCommand::Stop).unwrap();
+    let fault = poll_until(&mut arm, "the unconfirmed stop", |r| {
+        r.as_ref().ok().and_then(|s| {
+            s.faults
+                .iter()
+                .find(|f| f.contains("not confirmed"))
+                .cloned()
+        })
+    });
+    assert!(fault.contains("150 ms"), "{fault}");
+    // The bridge reads again: the answer comes, and the fault is gone.
+    fake.stall(false);
+    poll_until(&mut arm, "the late confirmation", |r| {
+        r.as_ref().ok().filter(|s| s.faults.is_empty()).map(|_| ())
+    });
+    // It hangs again, and lams quits.
+    fake.stall(true);
+    let quit = Instant::now();
+    let why = arm.close().unwrap_err();
+    let took = quit.elapsed();
+    assert!(
+        why.contains("did not confirm the stop at exit within 150 ms"),
+        "{why}"
+    );
+    assert!(took >= ms(140) && took < ms(1500), "{took:?}");
 }
 
 /// moveit_servo's `~/switch_command_type`, called at connect, may not be discovered yet by a

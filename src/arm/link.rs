@@ -40,6 +40,9 @@ pub(crate) struct Shared {
     pub attempts: u32,
     pub attempt_started: Option<Instant>,
     pub attempt_open: bool,
+    /// Why the latest stop is not known to have reached the arm's side, if it is not (set by
+    /// a client that confirms its stops).
+    pub unconfirmed_stop: Option<String>,
 }
 
 impl Shared {
@@ -111,7 +114,7 @@ pub(crate) async fn wait_out(
 }
 
 /// The caller's half of a backend: the shared state, the command queue and the client thread.
-/// Dropping it asks the client to shut down and waits at most 1.5 s for it.
+/// Dropping it asks the client to shut down and waits a bounded while for it.
 pub(crate) struct Link {
     shared: SharedRef,
     /// A measurement older than this means the client is not getting answers.
@@ -123,6 +126,7 @@ pub(crate) struct Link {
     latch_estop: Option<&'static str>,
     /// What a closed queue means ("the arm client has stopped").
     stopped: &'static str,
+    shutdown_wait: Duration,
     tx: mpsc::UnboundedSender<ToClient>,
     done: Option<std::sync::mpsc::Receiver<()>>,
 }
@@ -140,6 +144,10 @@ pub(crate) struct LinkSetup {
     pub failed: &'static str,
     pub stopped: &'static str,
 }
+
+/// How long dropping a link waits for the client's goodbye (its stop and close), unless the
+/// backend sets another ([`Link::with_shutdown_wait`]).
+const SHUTDOWN_WAIT: Duration = Duration::from_millis(1500);
 
 impl Link {
     /// Starts the client thread, which runs `client(commands, shared)` on a current-thread
@@ -161,6 +169,7 @@ impl Link {
             attempts: 0,
             attempt_started: None,
             attempt_open: false,
+            unconfirmed_stop: None,
         }));
         let (tx, rx) = mpsc::unbounded_channel();
         let (done_tx, done) = std::sync::mpsc::channel();
@@ -193,9 +202,16 @@ impl Link {
             stale_what: setup.stale_what,
             latch_estop: setup.latch_estop,
             stopped: setup.stopped,
+            shutdown_wait: SHUTDOWN_WAIT,
             tx,
             done: Some(done),
         })
+    }
+
+    /// How long dropping the link waits for the client's goodbye.
+    pub fn with_shutdown_wait(mut self, wait: Duration) -> Link {
+        self.shutdown_wait = wait;
+        self
     }
 
     pub fn state(&self) -> LinkState {
@@ -256,6 +272,27 @@ impl Link {
                 return Err((start.elapsed().as_millis() as u64, tried, reason));
             }
             std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// Why the latest stop is not known to have arrived, if it is not.
+    pub fn unconfirmed_stop(&self) -> Option<String> {
+        lock(&self.shared).unconfirmed_stop.clone()
+    }
+
+    /// Whether [`shut_down`](Self::shut_down) has run.
+    pub fn is_shut_down(&self) -> bool {
+        self.done.is_none()
+    }
+
+    /// Asks the client to shut down and waits at most `shutdown_wait` for it (Drop does the
+    /// same; a second call returns at once).
+    pub fn shut_down(&mut self) {
+        let _ = self.tx.send(ToClient::Shutdown);
+        if let Some(done) = self.done.take() {
+            // Bounded: the client's stop and close get their chance, but exiting never hangs
+            // on a dead link.
+            let _ = done.recv_timeout(self.shutdown_wait);
         }
     }
 
@@ -332,11 +369,6 @@ impl Link {
 
 impl Drop for Link {
     fn drop(&mut self) {
-        let _ = self.tx.send(ToClient::Shutdown);
-        if let Some(done) = self.done.take() {
-            // Bounded: the client's stop and close get their chance, but exiting never hangs
-            // on a dead link.
-            let _ = done.recv_timeout(Duration::from_millis(1500));
-        }
+        self.shut_down();
     }
 }

@@ -6,14 +6,30 @@
 //! answers service calls and gripper goals, halts a moveit_servo arm whose last twist's stamp
 //! is older than servo's timeout, and can be told to close, stall, or send garbage.
 //!
-//! Like rosbridge_suite (RobotWebTools/rosbridge_suite, ros2 branch, release 2.1.0:
-//! `rosbridge_library/src/rosbridge_library/capabilities/call_service.py` and
-//! `internal/services.py`), a call to a service the bridge's node has not discovered
-//! (`get_service_names_and_types`) raises `InvalidServiceException`, "Service {name} does not
-//! exist", answered as `{"op": "service_response", "service", "values": "<that text>",
-//! "result": false, "id"}`; here `undiscovered` services answer so until `discover` (the
-//! service can appear later). moveit_servo takes twists only after `~/switch_command_type`
-//! selected TWIST (here: once that call has succeeded).
+//! Where it matters, it behaves as rosbridge_suite does (RobotWebTools/rosbridge_suite, ros2
+//! branch, release 2.1.0; the ros1 branch agrees on each point):
+//! - `rosbridge_server/src/rosbridge_server/websocket_handler.py`: `on_message` pushes each
+//!   message onto the client's `IncomingQueue`, one thread handles them in order, and
+//!   `on_close` calls `IncomingQueue.finish()`, which clears the queue: what a client sent
+//!   but rosbridge had not handled when it disconnected is dropped. Here every op is handled
+//!   `lag` after it arrived (a busy bridge), in order; at a close what is still queued goes to
+//!   `dropped`, never to the controller.
+//! - `rosbridge_library/src/rosbridge_library/capabilities/call_service.py` and
+//!   `internal/services.py`: a call is made when the queue reaches it (in the queue's thread
+//!   unless `call_services_in_new_thread`), so its answer follows everything sent before it;
+//!   a service the bridge's node has not discovered (`get_service_names_and_types`) raises
+//!   `InvalidServiceException`, "Service {name} does not exist", answered as
+//!   `{"op": "service_response", "service", "values": "<that text>", "result": false, "id"}`.
+//!   Here `undiscovered` services answer so until `discover` (the service can appear later).
+//!   Nothing else is acknowledged: a publish gets no answer.
+//! - `rosbridge_server/launch/rosbridge_websocket_launch.xml` starts `rosapi_node`, so
+//!   `/rosapi/get_time` answers (`rosapi_msgs/srv/GetTime`: `time`).
+//! - The bridge may start after lams: `start_on` a port lams already tries.
+//!
+//! The controllers behind it: moveit_servo takes twists only after `~/switch_command_type`
+//! selected TWIST (here: once that call has succeeded) and halts when the last stamp is older
+//! than its timeout; ros2_kortex's and ros_kortex's keep the last twist; ros_kortex's
+//! `base/stop` service stops the arm (kortex_driver's `Stop`, Empty in and out).
 
 use lams::arm::ros::RosConfig;
 use lams::arm::ros::config::{
@@ -25,6 +41,7 @@ use lams::arm::{ArmBackend, ArmCommand, ArmState};
 use lams::core::{Pose, Twist};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde_json::{Value, json};
+use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant, SystemTime};
 use tokio::net::{TcpListener, TcpStream};
@@ -95,6 +112,10 @@ pub struct State {
     /// Neither read nor write while set: a server that hangs with the socket open.
     pub stalled: bool,
     next_conn: u32,
+    /// How long after its arrival an op is handled (0: at once).
+    pub lag: Duration,
+    /// Ops that arrived but were dropped, unhandled, when their client disconnected.
+    pub dropped: Vec<Received>,
     /// Services the bridge has not discovered yet: a call gets rosbridge's "does not exist".
     pub undiscovered: Vec<String>,
     /// moveit_servo: a twist is executed only once `~/switch_command_type` selected TWIST.
@@ -279,6 +300,8 @@ impl FakeRosbridge {
             misbehave: None,
             stalled: false,
             next_conn: 1,
+            lag: Duration::ZERO,
+            dropped: vec![],
             undiscovered: vec![],
             accepting: switched,
             ignored_motion: 0,
@@ -347,6 +370,11 @@ impl FakeRosbridge {
 
     pub fn stall(&self, on: bool) {
         self.state().stalled = on;
+    }
+
+    /// Ops are handled `lag` after they arrive; a disconnect drops what is still queued.
+    pub fn lag(&self, lag: Duration) {
+        self.state().lag = lag;
     }
 
     /// The bridge has not discovered `service` yet.
@@ -531,6 +559,10 @@ fn handle(st: &mut State, conn: u32, op: Value, subscribed: &mut Vec<String>) ->
                 ];
             }
             let g = &iface.gripper;
+            let s = &iface.services;
+            let named = |c: &Option<lams::arm::ros::config::ServiceCall>| {
+                c.as_ref().is_some_and(|c| c.service == service)
+            };
             let mut values = json!({});
             if g.command == GripperCommandKind::KortexService && service == g.name {
                 let v = op
@@ -544,16 +576,18 @@ fn handle(st: &mut State, conn: u32, op: Value, subscribed: &mut Vec<String>) ->
                     }
                     _ => violation(st, format!("a gripper command that is not a speed: {op}")),
                 }
-            } else if iface
-                .services
-                .on_connect
-                .iter()
-                .any(|c| c.service == service)
-            {
+            } else if s.on_connect.iter().any(|c| c.service == service) {
                 if op.pointer("/args/command_type") == Some(&json!(1)) {
                     st.accepting = true;
                 }
                 values = json!({"success": true});
+            } else if named(&s.stop_service) {
+                st.twist = Twist::ZERO;
+                st.gripper_speed = 0.0;
+                st.apply();
+                values = json!({"output": {}});
+            } else if service == "/rosapi/get_time" {
+                values = json!({"time": time(SystemTime::now(), 2)});
             } else {
                 violation(
                     st,
@@ -609,6 +643,15 @@ fn controller_tick(st: &mut State, conn: u32) {
     }
 }
 
+/// A disconnect: what is still queued is dropped unhandled, as rosbridge's
+/// `IncomingQueue.finish()` does.
+fn drop_queue(st: &mut State, conn: u32, queue: &mut VecDeque<(Instant, SystemTime, String)>) {
+    for (at, wall, text) in queue.drain(..) {
+        let op = serde_json::from_str(&text).unwrap_or(Value::String(text));
+        st.dropped.push(Received { at, wall, conn, op });
+    }
+}
+
 async fn serve(stream: TcpStream, st: Arc<Mutex<State>>, mut close_rx: watch::Receiver<u64>) {
     use futures_util::{SinkExt, StreamExt};
     let Ok(mut ws) = tokio_tungstenite::accept_async(stream).await else {
@@ -625,38 +668,68 @@ async fn serve(stream: TcpStream, st: Arc<Mutex<State>>, mut close_rx: watch::Re
     let mut subscribed: Vec<String> = vec![];
     let mut static_sent = false;
     let mut tick = tokio::time::interval(FEEDBACK_PERIOD);
+    // rosbridge's IncomingQueue: what arrived, handled in order `lag` after its arrival.
+    let mut queue: VecDeque<(Instant, SystemTime, String)> = VecDeque::new();
     loop {
-        let stalled = lock(&st).stalled;
+        let (stalled, lag) = {
+            let s = lock(&st);
+            (s.stalled, s.lag)
+        };
+        // What is due is handled first, in order (a timer would let a close overtake it).
+        while !stalled
+            && queue
+                .front()
+                .is_some_and(|(at, _, _)| *at + lag <= Instant::now())
+        {
+            let Some((_, _, text)) = queue.pop_front() else {
+                break;
+            };
+            let replies = match serde_json::from_str::<Value>(&text) {
+                Ok(op) => handle(&mut lock(&st), conn, op, &mut subscribed),
+                Err(e) => {
+                    lock(&st)
+                        .events
+                        .push(Event::Violation(conn, format!("not JSON: {e}")));
+                    vec![]
+                }
+            };
+            for r in replies {
+                if ws.send(Message::text(r.to_string())).await.is_err() {
+                    let mut s = lock(&st);
+                    drop_queue(&mut s, conn, &mut queue);
+                    s.events.push(Event::ClosedByClient(conn));
+                    return;
+                }
+            }
+        }
+        let due = queue.front().map(|(at, _, _)| *at + lag);
         tokio::select! {
-            // What lams sent is read before anything is sent back: after a stall, the
+            // What lams sent is handled before anything is sent back: after a stall, the
             // messages buffered meanwhile are recorded before a write finds the socket closed.
             biased;
             _ = close_rx.changed() => {
                 let _ = ws.close(None).await;
-                lock(&st).events.push(Event::ClosedByFake(conn));
+                let mut s = lock(&st);
+                drop_queue(&mut s, conn, &mut queue);
+                s.events.push(Event::ClosedByFake(conn));
                 return;
             }
+            // The next op falls due: handled at the top of the loop.
+            _ = tokio::time::sleep_until(due.unwrap_or_else(Instant::now).into()),
+                if due.is_some() && !stalled => {}
             msg = ws.next(), if !stalled => {
-                let text = match msg {
-                    Some(Ok(Message::Text(t))) => t.to_string(),
+                match msg {
+                    Some(Ok(Message::Text(t))) => {
+                        queue.push_back((Instant::now(), SystemTime::now(), t.to_string()));
+                    }
                     Some(Ok(Message::Close(_))) | None | Some(Err(_)) => {
-                        lock(&st).events.push(Event::ClosedByClient(conn));
+                        // IncomingQueue.finish(): what was not handled yet is dropped.
+                        let mut s = lock(&st);
+                        drop_queue(&mut s, conn, &mut queue);
+                        s.events.push(Event::ClosedByClient(conn));
                         return;
                     }
                     Some(Ok(_)) => continue,
-                };
-                let replies = match serde_json::from_str::<Value>(&text) {
-                    Ok(op) => handle(&mut lock(&st), conn, op, &mut subscribed),
-                    Err(e) => {
-                        lock(&st).events.push(Event::Violation(conn, format!("not JSON: {e}")));
-                        vec![]
-                    }
-                };
-                for r in replies {
-                    if ws.send(Message::text(r.to_string())).await.is_err() {
-                        lock(&st).events.push(Event::ClosedByClient(conn));
-                        return;
-                    }
                 }
             }
             _ = tick.tick() => {

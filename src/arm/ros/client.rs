@@ -3,10 +3,18 @@
 //! caller-silence backstop, the pose-staleness check, and reconnects with backoff. It runs on
 //! the `RosArm`'s own thread and talks to it through `Shared` and a command channel.
 //!
-//! A call to a service the bridge's node has not discovered yet is answered at once with
-//! `result: false` and "Service … does not exist" (rosbridge_library's
-//! `capabilities/call_service.py`, `internal/services.py`): the connect calls are made again
-//! with backoff until they succeed, and the link is not up (motion is refused) until then.
+//! Three things rosbridge does shape it (rosbridge_server's `websocket_handler.py`,
+//! rosbridge_library's `capabilities/call_service.py` and `internal/services.py`):
+//! - It handles one client's messages in order, one at a time, and answers a `call_service`
+//!   only once it has handled it; so the answer to a call sent after a zero twist proves that
+//!   the zero twist was published. Every stop is followed by such a call (the controller's
+//!   own stop service, or a confirming call), and at exit the connection is kept until it is
+//!   answered, at most `stop_confirm_ms`: rosbridge drops what it has not yet handled of a
+//!   client that disconnects.
+//! - A call to a service its node has not discovered yet is answered at once with
+//!   `result: false` and "Service … does not exist"; the connect calls are made again with
+//!   backoff until they succeed, and the link is not up (motion is refused) until then.
+//! - Nothing is acknowledged but calls: a publish is never answered.
 
 use super::config::{
     GripperCommandKind, GripperFeedbackKind, Interface, PoseSource, RosConfig, ServiceCall,
@@ -29,13 +37,17 @@ use tokio_tungstenite::{MaybeTlsStream, WebSocketStream, connect_async};
 
 type Socket = WebSocketStream<MaybeTlsStream<TcpStream>>;
 
-/// How long the goodbye (zero twist, close) may take at exit.
+/// How long each part of the goodbye (the stop's messages, the close) may take at exit.
 const CLOSE_WAIT: Duration = Duration::from_millis(300);
-/// How often the client checks the pose's age and the caller's silence (and the keep-alive's
-/// rate, when faster).
+/// How often the client checks the pose's age, the caller's silence, calls to retry and the
+/// stop's confirmation (and the keep-alive's rate, when faster).
 const CHECK_PERIOD: Duration = Duration::from_millis(20);
+/// The beginning of the fault an unconfirmed stop shows; cleared when the answer comes.
+const UNCONFIRMED: &str = "stop not confirmed";
 /// The beginning of the fault a message of the wrong shape shows; cleared by a good one.
 const UNREADABLE: &str = "unreadable message";
+/// What an unconfirmed stop's report gains when the link is lost before the answer came.
+const LOST_AFTER: &str = "; then the link was lost";
 
 /// Why the link went down; shown to the user as the link's state.
 #[derive(Debug, thiserror::Error)]
@@ -98,7 +110,13 @@ pub(super) async fn run(
             End::Lost(reason) => {
                 tracing::warn!("rosbridge link down: {reason}");
                 mark_down(&shared, reason.to_string());
-                lock(&shared).attempt_open = false;
+                let mut s = lock(&shared);
+                s.attempt_open = false;
+                if let Some(why) = &s.unconfirmed_stop
+                    && !why.ends_with(LOST_AFTER)
+                {
+                    s.unconfirmed_stop = Some(format!("{why}{LOST_AFTER}"));
+                }
             }
         }
         // Inside the start-up window the next attempt never falls past its end: a bridge that
@@ -111,6 +129,13 @@ pub(super) async fn run(
         };
         // An e-stop is in `Shared` already; motion is dropped.
         if !wait_out(&mut rx, wait, |_| {}).await {
+            let mut s = lock(&shared);
+            // (A link that never came up had no arm to stop.)
+            if let (LinkState::Down(why), true) = (&s.link, s.epoch > 0) {
+                s.unconfirmed_stop = Some(format!(
+                    "no stop could be sent at exit: the link to rosbridge is down ({why})"
+                ));
+            }
             return;
         }
         backoff = (backoff * 2).min(max);
@@ -129,6 +154,14 @@ struct Required {
     backoff: Duration,
 }
 
+/// The call sent after the latest stop, awaiting the answer that confirms it.
+struct Probe {
+    id: String,
+    sent: Instant,
+    /// Reported as unconfirmed (its timeout passed).
+    late: bool,
+}
+
 /// One live connection.
 struct Conn<'a> {
     ws: Socket,
@@ -142,7 +175,8 @@ struct Conn<'a> {
     gripper: f64,
     /// Why the latest message on a subscribed topic gave no pose, for the staleness report.
     last_error: Option<String>,
-    /// The twist in force as lams last published it, and when it was stamped.
+    /// The twist in force as lams last published it, and when the caller issued it (the
+    /// stamp it carries every time it is published again).
     twist: Twist,
     issued: SystemTime,
     last_motion: Instant,
@@ -155,6 +189,8 @@ struct Conn<'a> {
     /// The connect calls: the link is up only once each has succeeded.
     required: Vec<Required>,
     retry_max: Duration,
+    probe: Option<Probe>,
+    confirm_timeout: Duration,
     /// The keep-alive's period, if the interface asks for one, and when a twist last went out.
     keepalive: Option<Duration>,
     published: Instant,
@@ -246,6 +282,8 @@ impl<'a> Conn<'a> {
                 })
                 .collect(),
             retry_max: Duration::from_millis(config.reconnect_max_ms),
+            probe: None,
+            confirm_timeout: Duration::from_millis(config.stop_confirm_ms),
             keepalive: (iface.twist.keepalive_hz > 0.0)
                 .then(|| Duration::from_secs_f64(1.0 / iface.twist.keepalive_hz)),
             published: now,
@@ -281,10 +319,11 @@ impl<'a> Conn<'a> {
         for r in 0..self.required.len() {
             self.try_required(r).await?;
         }
-        self.stop().await?;
         // An e-stop pressed while the link was down (or before it came up) goes out first.
         if lock(shared).estop {
             self.estop().await?;
+        } else {
+            self.stop().await?;
         }
         self.show_link(shared);
         Ok(())
@@ -378,7 +417,8 @@ impl<'a> Conn<'a> {
         Ok(())
     }
 
-    async fn stop(&mut self) -> Result<(), LinkError> {
+    /// The stop's messages: a zero twist, the interface's Stop topic, a still gripper.
+    async fn stop_messages(&mut self) -> Result<(), LinkError> {
         self.twist = Twist::ZERO;
         self.issued = SystemTime::now();
         self.publish_twist(Twist::ZERO).await?;
@@ -390,10 +430,53 @@ impl<'a> Conn<'a> {
         Ok(())
     }
 
+    /// The call after a stop (the controller's own stop, or the confirming call): its answer
+    /// confirms that rosbridge handled everything sent before it.
+    async fn confirm(&mut self) -> Result<(), LinkError> {
+        let call = self.iface.stop_call();
+        let id = self.call_id(&call.service);
+        self.write(&protocol::call_service(&id, &call)).await?;
+        // An answer to an earlier call confirms nothing sent after it.
+        if let Some(old) = self.probe.replace(Probe {
+            id,
+            sent: Instant::now(),
+            late: false,
+        }) && old.late
+        {
+            // Still reported: the fault stays until an answer comes.
+            self.probe.as_mut().expect("just set").late = true;
+        }
+        Ok(())
+    }
+
+    async fn stop(&mut self) -> Result<(), LinkError> {
+        self.stop_messages().await?;
+        self.confirm().await
+    }
+
     async fn estop(&mut self) -> Result<(), LinkError> {
-        self.stop().await?;
+        self.stop_messages().await?;
         let topic = self.iface.services.estop_topic.clone();
-        self.publish_empty(&topic).await
+        self.publish_empty(&topic).await?;
+        self.confirm().await
+    }
+
+    /// The answer to the latest stop's call came: the stop is known to have arrived.
+    fn confirmed(&mut self, shared: &SharedRef) {
+        let Some(p) = self.probe.take() else { return };
+        let mut s = lock(shared);
+        s.unconfirmed_stop = None;
+        if s.clear_faults_about(UNCONFIRMED) || p.late {
+            tracing::info!(
+                "rosbridge confirmed the stop after all ({} ms)",
+                p.sent.elapsed().as_millis()
+            );
+        } else {
+            tracing::debug!(
+                "rosbridge confirmed the stop in {} ms",
+                p.sent.elapsed().as_millis()
+            );
+        }
     }
 
     async fn serve(
@@ -413,7 +496,7 @@ impl<'a> Conn<'a> {
                 biased;
                 msg = rx.recv() => match msg {
                     None | Some(ToClient::Shutdown) => {
-                        self.close().await;
+                        self.close(shared).await;
                         return End::Shutdown;
                     }
                     Some(first) => {
@@ -433,7 +516,7 @@ impl<'a> Conn<'a> {
             };
             match step {
                 Ok(true) => {
-                    self.close().await;
+                    self.close(shared).await;
                     return End::Shutdown;
                 }
                 Ok(false) => {}
@@ -563,6 +646,10 @@ impl<'a> Conn<'a> {
                     other => other.to_string(),
                 };
                 let refusal = format!("{what} refused");
+                if self.probe.as_ref().is_some_and(|p| p.id == id) {
+                    // Any answer confirms the order; a stop service that failed says so too.
+                    self.confirmed(shared);
+                }
                 if let Some(r) = self
                     .required
                     .iter_mut()
@@ -667,6 +754,22 @@ impl<'a> Conn<'a> {
                 why,
             });
         }
+        if let Some(p) = &mut self.probe
+            && !p.late
+            && now.duration_since(p.sent) > self.confirm_timeout
+        {
+            p.late = true;
+            let text = format!(
+                "{UNCONFIRMED}: rosbridge has not answered the call sent after the zero twist \
+                 within {} ms; the arm may not have heard the stop",
+                self.confirm_timeout.as_millis()
+            );
+            let mut s = lock(shared);
+            s.unconfirmed_stop = Some(text.clone());
+            if s.note(text.clone()) {
+                tracing::error!("{text}");
+            }
+        }
         for r in 0..self.required.len() {
             if self.required[r].retry_at.is_some_and(|at| now >= at) {
                 self.try_required(r).await?;
@@ -696,10 +799,75 @@ impl<'a> Conn<'a> {
         Ok(false)
     }
 
-    /// A zero twist, then the close, each given a short while.
-    async fn close(&mut self) {
-        let _ = timeout(CLOSE_WAIT, self.stop()).await;
+    /// The goodbye: the stop (a zero twist and its call), then the connection is kept, still
+    /// read, until the call's answer confirms the stop or `stop_confirm_ms` has passed, then
+    /// closed. rosbridge drops what it has not handled of a client that closes, so closing
+    /// at once could lose the zero twist. What came of it is logged and left in `Shared`.
+    async fn close(&mut self, shared: &SharedRef) {
+        let sent = timeout(CLOSE_WAIT, self.stop()).await;
+        let outcome = match sent {
+            Err(_) => Err(format!(
+                "the stop could not be sent at exit: rosbridge took no message for {} ms",
+                CLOSE_WAIT.as_millis()
+            )),
+            Ok(Err(e)) => Err(format!("the stop could not be sent at exit: {e}")),
+            Ok(Ok(())) => self.await_confirmation().await,
+        };
+        {
+            let mut s = lock(shared);
+            match outcome {
+                Ok(ms) => {
+                    tracing::info!("rosbridge confirmed the stop at exit in {ms} ms");
+                    s.unconfirmed_stop = None;
+                }
+                Err(why) => {
+                    tracing::error!("{why}");
+                    s.unconfirmed_stop = Some(why);
+                }
+            }
+        }
         let _ = timeout(CLOSE_WAIT, self.ws.close(None)).await;
+    }
+
+    /// Reads the socket until the latest stop's call is answered (its time in ms) or the
+    /// confirmation's timeout has passed.
+    async fn await_confirmation(&mut self) -> Result<u128, String> {
+        let Some(p) = &self.probe else {
+            return Ok(0);
+        };
+        let (id, sent) = (p.id.clone(), p.sent);
+        let deadline = sent + self.confirm_timeout;
+        let answered = tokio::time::timeout_at(deadline, async {
+            while let Some(frame) = self.ws.next().await {
+                let Ok(Message::Text(text)) = frame else {
+                    match frame {
+                        Ok(Message::Close(_)) | Err(_) => return false,
+                        _ => continue,
+                    }
+                };
+                if let Ok(Incoming::ServiceResponse { id: got, .. }) =
+                    protocol::parse(text.as_str())
+                    && got == id
+                {
+                    return true;
+                }
+            }
+            false
+        })
+        .await;
+        match answered {
+            Ok(true) => Ok(sent.elapsed().as_millis()),
+            Ok(false) => Err(
+                "rosbridge closed the connection before it confirmed the stop at exit: the arm \
+                 may not have heard it"
+                    .into(),
+            ),
+            Err(_) => Err(format!(
+                "rosbridge did not confirm the stop at exit within {} ms (no answer to the call \
+                 sent after the zero twist): the arm may not have heard it",
+                self.confirm_timeout.as_millis()
+            )),
+        }
     }
 }
 

@@ -27,6 +27,10 @@ pub struct RosConfig {
     /// Start-up (`lams run --arm ros`) waits this long for rosbridge: a bridge that comes up
     /// at any moment inside it is found, however far the backoff has grown.
     pub startup_window_ms: u64,
+    /// How long lams waits for rosbridge to confirm that it handled a stop (the answer to the
+    /// call lams sends right after the zero twist); at exit the connection is kept open that
+    /// long at most.
+    pub stop_confirm_ms: u64,
     /// No longer read: each twist goes out once per control period, and a controller that
     /// needs it repeated says so with `[ros.twist] keepalive_hz`. Refused with that advice.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -39,7 +43,8 @@ pub struct RosConfig {
     /// A message rosbridge does not take within this long means it stopped reading: the
     /// connection is dropped.
     pub write_timeout_ms: u64,
-    /// The wait between connection attempts starts at the first and doubles up to the second.
+    /// The wait between connection attempts (and between tries of a connect call that
+    /// failed) starts at the first and doubles up to the second.
     pub reconnect_min_ms: u64,
     pub reconnect_max_ms: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -59,6 +64,7 @@ impl Default for RosConfig {
             url: DEFAULT_URL.into(),
             connect_timeout_ms: 2000,
             startup_window_ms: 5000,
+            stop_confirm_ms: 500,
             publish_hz: None,
             command_timeout_ms: 250,
             stale_ms: 500,
@@ -246,8 +252,16 @@ pub struct Services {
     pub stop_topic: String,
     pub estop_topic: String,
     pub clear_faults_topic: String,
-    /// Services called after every (re)connect, before the first Stop.
+    /// Services called after every (re)connect, before the first Stop, and again with backoff
+    /// until each succeeds: motion is refused until then.
     pub on_connect: Vec<ServiceCall>,
+    /// The controller's own stop, called after every zero twist lams sends to stop the arm;
+    /// its answer confirms that rosbridge handled the zero twist before it.
+    pub stop_service: Option<ServiceCall>,
+    /// Without a `stop_service`: the call whose answer confirms a stop (rosapi's get_time by
+    /// default). Any answer does, "does not exist" too: rosbridge handles one client's
+    /// messages in order, so it answers only after it has published the zero twist.
+    pub confirm_service: Option<ServiceCall>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -353,6 +367,7 @@ impl RosConfig {
         for (name, v, lo, hi) in [
             ("connect_timeout_ms", self.connect_timeout_ms, 100, 30_000),
             ("startup_window_ms", self.startup_window_ms, 100, 120_000),
+            ("stop_confirm_ms", self.stop_confirm_ms, 20, 1000),
             ("command_timeout_ms", self.command_timeout_ms, 50, 1000),
             ("stale_ms", self.stale_ms, 100, 10_000),
             ("write_timeout_ms", self.write_timeout_ms, 20, 2000),
@@ -455,6 +470,14 @@ impl Interface {
         for c in &s.on_connect {
             topic("ros.services.on_connect service", &c.service)?;
         }
+        for (name, c) in [
+            ("stop_service", &s.stop_service),
+            ("confirm_service", &s.confirm_service),
+        ] {
+            if let Some(c) = c {
+                topic(&format!("ros.services.{name} service"), &c.service)?;
+            }
+        }
         let k = self.twist.keepalive_hz;
         if !(k == 0.0 || (k.is_finite() && (1.0..=500.0).contains(&k))) {
             return bad(format!(
@@ -462,6 +485,24 @@ impl Interface {
             ));
         }
         Ok(())
+    }
+
+    /// The call lams makes after each stop: the controller's own stop where it has one, else
+    /// the confirming call (rosapi's get_time unless the interface names another).
+    pub fn stop_call(&self) -> ServiceCall {
+        let s = &self.services;
+        s.stop_service
+            .clone()
+            .or_else(|| s.confirm_service.clone())
+            .unwrap_or_else(|| ServiceCall {
+                service: "/rosapi/get_time".into(),
+                service_type: if self.ros == 1 {
+                    "rosapi/GetTime".into()
+                } else {
+                    "rosapi_msgs/srv/GetTime".into()
+                },
+                args: toml::Table::new(),
+            })
     }
 
     /// A controller that halts on its own timeout must not halt before lams' watchdog has sent

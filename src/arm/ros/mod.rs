@@ -10,12 +10,20 @@
 //! across a reconnect, publishes a zero twist (and Stop where the interface has one) after
 //! every (re)connect, and stops the arm itself when the caller goes quiet.
 //!
+//! Every stop is confirmed: right after the zero twist the client calls the controller's own
+//! stop service, or a confirming service (rosapi's get_time), and rosbridge answers it only
+//! after it has handled everything sent before it. A stop not confirmed within
+//! `stop_confirm_ms` shows among the faults until the answer comes; at exit the connection is
+//! kept until the answer (rosbridge drops what it has not yet handled of a client that
+//! disconnects), at most that long, and a stop that could not be confirmed is said.
+//!
 //! The e-stop latches at once in the caller's half (`arm::link`), before anything is written:
 //! motion is refused from then on, whatever the socket does. The client then publishes a
 //! zero twist (and the interface's e-stop topic, if any); a socket that does not take it
 //! within `write_timeout_ms` is closed, so that the controller hears nothing more from lams
-//! and its own timeout (moveit_servo's incoming_command_timeout) halts the arm. A controller without such a timeout keeps the last
-//! twist it received: there, only the arm's own e-stop stops a stalled link's arm.
+//! and its own timeout (moveit_servo's incoming_command_timeout) halts the arm. A controller
+//! without such a timeout keeps the last twist it received: there, only the arm's own e-stop
+//! stops a stalled link's arm.
 
 mod client;
 pub mod config;
@@ -34,8 +42,9 @@ pub const ESTOP_FAULT: &str = "emergency stop (latched by lams)";
 pub use crate::arm::link::LinkState;
 use crate::arm::link::{Link, LinkSetup, SharedRef, ToClient, lock};
 
-/// The rosbridge backend. Dropping it publishes a zero twist, closes the WebSocket and ends
-/// the client thread (waiting at most about a second).
+/// The rosbridge backend. Dropping it publishes a zero twist, waits for rosbridge to confirm
+/// it (at most `stop_confirm_ms`), closes the WebSocket and ends the client thread; a stop it
+/// could not confirm is said on stderr and in the log.
 pub struct RosArm {
     name: String,
     url: String,
@@ -76,12 +85,16 @@ impl RosArm {
                 &config.preset
             }
         );
+        // The goodbye: the stop's messages, the wait for its confirmation, the close.
+        let goodbye = Duration::from_millis(3 * config.write_timeout_ms + config.stop_confirm_ms)
+            + Duration::from_millis(500);
         // A connection begun at the window's end gets this long to bring its first pose.
         let grace = Duration::from_millis(config.connect_timeout_ms + config.stale_ms);
         let link = Link::spawn(setup, move |rx, shared| {
             client::run(config, iface, window, rx, shared)
         })
-        .map_err(|e| RosError::Spawn(e.to_string()))?;
+        .map_err(|e| RosError::Spawn(e.to_string()))?
+        .with_shutdown_wait(goodbye);
         Ok(RosArm {
             name,
             url,
@@ -123,6 +136,32 @@ impl RosArm {
 
     pub fn link(&self) -> LinkState {
         self.link.state()
+    }
+
+    /// Stops the arm and closes the connection, keeping it until rosbridge has confirmed the
+    /// stop (at most `stop_confirm_ms`). `Err` says why the last stop is not known to have
+    /// arrived. Dropping the arm does the same and prints that reason.
+    pub fn close(mut self) -> Result<(), String> {
+        self.link.shut_down();
+        match self.link.unconfirmed_stop() {
+            Some(why) => Err(why),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for RosArm {
+    fn drop(&mut self) {
+        if self.link.is_shut_down() {
+            return;
+        }
+        self.link.shut_down();
+        if let Some(why) = self.link.unconfirmed_stop() {
+            // The screen is gone by now (the terminal is restored before the arm is dropped):
+            // the experimenter reads it below lams' last screen, and in the log.
+            tracing::error!("{}: {why}", self.name);
+            eprintln!("lams: {}: {why}", self.name);
+        }
     }
 }
 
