@@ -393,8 +393,6 @@ fn when_the_stick_stops_a_zero_twist_follows_within_the_watchdog() {
         let last_moving = all.iter().rposition(|(_, t, _)| !t.is_zero()).unwrap();
         let (zero, t, _) = &all[last_moving + 1];
         assert!(t.is_zero());
-        // (The client publishes the twist in force again until then: the last moving message
-        // may be such a copy, so the gap runs from the caller's last Move.)
         let gap = zero.at.duration_since(last_move);
         // The layer fires on the first poll past 100 ms (exactly so in virtual time, in
         // tests/safety.rs); 10 ms polling and scheduling add to it.
@@ -423,8 +421,8 @@ fn a_hung_caller_meets_servos_own_timeout_and_then_the_clients_zero_twist() {
     let mut arm = connected(&fake);
     arm.send(&ArmCommand::Move(up(0.05))).unwrap();
     let sent = Instant::now();
-    // Nothing more from the caller. The client publishes the twist again with its first
-    // stamp, so servo sees it age and halts after its 100 ms.
+    // Nothing more from the caller, and nothing more from the client until its backstop:
+    // servo sees the last stamp age and halts after its 100 ms.
     assert!(fake.wait_for(WAIT, |s| s.events.contains(&Event::StaleHalt(1))));
     let halted = sent.elapsed();
     assert!(halted >= ms(90), "{halted:?}");
@@ -439,15 +437,7 @@ fn a_hung_caller_meets_servos_own_timeout_and_then_the_clients_zero_twist() {
     assert!(sent.elapsed() >= ms(240));
     let all = twists(&fake, 1);
     let moving: Vec<_> = all.iter().filter(|(_, t, _)| !t.is_zero()).collect();
-    assert!(
-        moving.len() >= 3,
-        "published again at 50 Hz: {}",
-        moving.len()
-    );
-    assert!(
-        moving.iter().all(|(_, _, s)| *s == moving[0].2),
-        "every copy carries the caller's stamp"
-    );
+    assert_eq!(moving.len(), 1, "published once, when issued");
 }
 
 #[test]
@@ -480,7 +470,7 @@ fn the_gripper_is_commanded_and_read_through_each_kortex_preset() {
         if preset == "ros_kortex" {
             let speeds: Vec<_> = ops
                 .iter()
-                .filter(|r| r.op_name() == "call_service")
+                .filter(|r| r.op["service"] == json!("/my_gen3/base/send_gripper_command"))
                 .map(|r| r.op["args"]["input"]["gripper"]["finger"][0]["value"].as_f64())
                 .collect();
             assert_eq!(speeds, vec![Some(-1.0), Some(0.0)], "sent on change only");
@@ -629,7 +619,18 @@ fn on_a_stalled_socket_the_e_stop_latches_at_once_and_the_link_is_dropped() {
         let estop_zero = 1 + on1[1..]
             .iter()
             .position(|(_, t, _)| t.is_zero())
-            .expect("the e-stop's zero twist came through once the socket moved");
+            .unwrap_or_else(|| {
+                panic!(
+                    "{preset}: the e-stop's zero twist came through once the socket moved: {:?} \
+                     dropped {:?}",
+                    on1.iter().map(|(_, t, _)| t.linear.z).collect::<Vec<_>>(),
+                    fake.state()
+                        .dropped
+                        .iter()
+                        .map(|r| r.op.to_string())
+                        .collect::<Vec<_>>()
+                )
+            });
         assert!(
             on1[estop_zero..].iter().all(|(_, t, _)| t.is_zero()),
             "{preset}: nothing moving after the e-stop"
@@ -845,9 +846,345 @@ fn the_config_refuses_a_watchdog_longer_than_servos_timeout_and_a_bad_ros_table(
         c.ros.interface().unwrap().twist.topic,
         "/my_gen3/in/cartesian_velocity"
     );
+    // The old republishing rate is refused with what to do instead.
+    let e = Config::parse("[ros]\npublish_hz = 50.0\n", path)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("publish_hz") && e.contains("keepalive_hz"),
+        "{e}"
+    );
     // A mistake in [ros] shows whatever the arm, named.
     let e = Config::parse("[ros.pose]\nsource = \"gps\"\n", path)
         .unwrap_err()
         .to_string();
     assert!(e.contains("gps"), "{e}");
+}
+
+/// Moves the fake arm up on `arm` for about 200 ms, until the fake's controller executes it.
+fn keep_moving(fake: &FakeRosbridge, arm: &mut impl ArmBackend) {
+    poll_until(arm, "the pose", |r| r.as_ref().ok().map(|_| ()));
+    for _ in 0..10 {
+        arm.send(&ArmCommand::Move(up(0.05))).unwrap();
+        std::thread::sleep(ms(20));
+        let _ = arm.poll(Duration::ZERO);
+    }
+    assert!(fake.wait_for(WAIT, |s| !s.arm_state().twist.is_zero()));
+}
+
+/// rosbridge handles a client's messages one after the other and drops what it has not yet
+/// handled when the client disconnects. A busy bridge (each message handled 80 ms after it
+/// arrived) still hears the stop at quit: lams keeps the connection until the answer to the
+/// call it sent after the zero twist proves the bridge got that far. With the controllers that
+/// keep the last twist, anything else leaves the arm moving after lams has gone.
+#[test]
+fn at_quit_the_last_twist_a_busy_bridge_hands_the_arm_is_zero() {
+    for preset in ["ros2_kortex", "ros_kortex"] {
+        let fake = FakeRosbridge::start(preset, START);
+        fake.lag(ms(80));
+        let mut safe = Safe::new(connected(&fake), SafetyConfig::default()).unwrap();
+        keep_moving(&fake, &mut safe);
+        // `q`: the session's Stop, then the arm is dropped.
+        safe.send(&ArmCommand::Stop).unwrap();
+        let quit = Instant::now();
+        drop(safe);
+        let took = quit.elapsed();
+        assert!(fake.wait_for(WAIT, |s| s.events.contains(&Event::ClosedByClient(1))));
+        let mut st = fake.state();
+        assert!(
+            st.arm_state().twist.is_zero(),
+            "{preset}: the arm stopped; dropped unhandled: {:?}",
+            st.dropped
+                .iter()
+                .map(|r| r.op.to_string())
+                .collect::<Vec<_>>()
+        );
+        drop(st);
+        let all = twists(&fake, 1);
+        assert!(
+            all.last().unwrap().1.is_zero(),
+            "{preset}: the last twist heard"
+        );
+        let calls: Vec<String> = fake
+            .state()
+            .on(1)
+            .iter()
+            .filter(|r| r.op_name() == "call_service")
+            .map(|r| r.op["service"].as_str().unwrap_or("").to_string())
+            .collect();
+        let confirm = if preset == "ros_kortex" {
+            "/my_gen3/base/stop"
+        } else {
+            "/rosapi/get_time"
+        };
+        assert_eq!(
+            calls.last().map(String::as_str),
+            Some(confirm),
+            "{preset}: the stop's call was handled last: {calls:?}"
+        );
+        // The wait is the bridge's lag, not a fixed sleep, and bounded.
+        assert!(took >= ms(80) && took < ms(1500), "{preset}: {took:?}");
+        assert!(violations(&fake).is_empty(), "{:?}", violations(&fake));
+    }
+}
+
+/// A stop rosbridge does not confirm within `stop_confirm_ms` shows among the arm's faults
+/// (the screen's FAULT line) until the answer comes; at exit lams keeps the connection no
+/// longer than that and says it could not confirm the stop.
+#[test]
+fn a_stop_the_bridge_does_not_confirm_is_said_while_running_and_at_exit() {
+    let fake = FakeRosbridge::start("ros2_kortex", START);
+    let config = lams::arm::ros::RosConfig {
+        stop_confirm_ms: 150,
+        ..fake.config()
+    };
+    let mut arm = RosArm::connect(config, WAIT).unwrap();
+    keep_moving(&fake, &mut arm);
+    fake.stall(true);
+    arm.send(&ArmCommand::Stop).unwrap();
+    let fault = poll_until(&mut arm, "the unconfirmed stop", |r| {
+        r.as_ref().ok().and_then(|s| {
+            s.faults
+                .iter()
+                .find(|f| f.contains("not confirmed"))
+                .cloned()
+        })
+    });
+    assert!(fault.contains("150 ms"), "{fault}");
+    // The bridge reads again: the answer comes, and the fault is gone.
+    fake.stall(false);
+    poll_until(&mut arm, "the late confirmation", |r| {
+        r.as_ref().ok().filter(|s| s.faults.is_empty()).map(|_| ())
+    });
+    // It hangs again, and lams quits.
+    fake.stall(true);
+    let quit = Instant::now();
+    let why = arm.close().unwrap_err();
+    let took = quit.elapsed();
+    assert!(
+        why.contains("did not confirm the stop at exit within 150 ms"),
+        "{why}"
+    );
+    assert!(took >= ms(140) && took < ms(1500), "{took:?}");
+}
+
+/// moveit_servo's `~/switch_command_type`, called at connect, may not be discovered yet by a
+/// bridge that has just started: rosbridge answers "Service … does not exist". lams asks again
+/// with backoff, refuses motion and says what it waits for until the call succeeds (Enter
+/// does not hide it), and calls again at every reconnection.
+#[test]
+fn the_switch_on_call_is_retried_until_the_service_appears_and_motion_waits_for_it() {
+    const SWITCH: &str = "/servo_node/switch_command_type";
+    let fake = FakeRosbridge::start("moveit_servo", START);
+    fake.hide_service(SWITCH);
+    let mut arm = RosArm::spawn(fake.config()).unwrap();
+    let waiting = |arm: &mut RosArm| {
+        poll_until(arm, "waiting for the switch", |r| match r {
+            Err(ArmError::LinkLost(why)) if why.starts_with("waiting for") => Some(why.clone()),
+            _ => None,
+        })
+    };
+    let why = waiting(&mut arm);
+    assert!(why.contains(SWITCH), "{why}");
+    assert!(
+        fake.wait_for(WAIT, |s| s.on(1).iter().any(|r| r.topic() == "/tf")
+            || s.on(1).iter().any(|r| r.op_name() == "subscribe")),
+        "subscribed"
+    );
+    let why = poll_until(&mut arm, "the bridge's answer", |r| match r {
+        Err(ArmError::LinkLost(why)) if why.contains("does not exist") => Some(why.clone()),
+        _ => None,
+    });
+    assert!(why.starts_with(&format!("waiting for {SWITCH}")), "{why}");
+    // Motion is refused with that reason; Enter (ClearFaults) does not make the link up.
+    match arm.send(&ArmCommand::Move(up(0.05))) {
+        Err(ArmError::LinkLost(r)) => assert!(r.contains(SWITCH), "{r}"),
+        other => panic!("motion while waiting: {other:?}"),
+    }
+    let _ = arm.send(&ArmCommand::ClearFaults);
+    std::thread::sleep(ms(150));
+    assert!(matches!(arm.link(), LinkState::Down(r) if r.contains(SWITCH)));
+    let tries = |fake: &FakeRosbridge, conn: u32| {
+        fake.state()
+            .on(conn)
+            .iter()
+            .filter(|r| r.op["service"] == json!(SWITCH))
+            .count()
+    };
+    assert!(tries(&fake, 1) >= 2, "asked again: {}", tries(&fake, 1));
+    assert_eq!(fake.state().ignored_motion, 0, "no motion sent meanwhile");
+    // The service appears: the next try succeeds, the link is up, the arm moves.
+    fake.discover(SWITCH);
+    arm.wait_connected(WAIT).unwrap();
+    arm.send(&ArmCommand::Move(up(0.05))).unwrap();
+    assert!(fake.wait_for(WAIT, |s| !s.arm_state().twist.is_zero()));
+    arm.send(&ArmCommand::Stop).unwrap();
+    // A restarted bridge has not discovered it either: asked again on the new connection.
+    fake.hide_service(SWITCH);
+    fake.close_connections();
+    let why = waiting(&mut arm);
+    assert!(why.contains(SWITCH), "{why}");
+    fake.discover(SWITCH);
+    arm.wait_connected(WAIT).unwrap();
+    assert!(tries(&fake, 2) >= 1, "called again after the reconnect");
+    assert!(violations(&fake).is_empty(), "{:?}", violations(&fake));
+}
+
+/// The status line, the notice and the log say one thing: once the link is back the notice
+/// says so (not "link lost … waiting for the pose"), and a fault about a call that failed
+/// goes when a later call succeeds.
+#[test]
+fn a_recovered_link_replaces_its_notice_and_a_later_success_clears_an_old_fault() {
+    let fake = FakeRosbridge::start("moveit_servo", task_start());
+    let mut rig = trial(&fake);
+    fake.close_connections();
+    let t = Instant::now();
+    while t.elapsed() < WAIT && fake.state().connections().len() < 2 {
+        paced(&mut rig, None, ms(20));
+    }
+    let t = Instant::now();
+    while t.elapsed() < WAIT
+        && rig.session.view().link != lams::session::view::LinkStatus::Connected
+    {
+        paced(&mut rig, None, ms(20));
+    }
+    paced(&mut rig, None, ms(100));
+    let notices: Vec<String> = rig
+        .io
+        .logs
+        .iter()
+        .filter_map(|l| match l {
+            LogRecord::Notice { message, .. } => Some(message.clone()),
+            _ => None,
+        })
+        .collect();
+    let lost = notices
+        .iter()
+        .rposition(|m| m.starts_with("Arm link lost"))
+        .expect("the loss was told");
+    assert!(
+        notices[lost..]
+            .iter()
+            .any(|m| m.starts_with("Arm link back")),
+        "{notices:?}"
+    );
+    let view = rig.session.view();
+    assert_eq!(view.link, lams::session::view::LinkStatus::Connected);
+    let shown = view.message.map(|n| n.text).unwrap_or_default();
+    assert!(!shown.contains("lost"), "the notice line: {shown}");
+
+    // A gripper call that failed, then one that succeeds: the old FAULT goes.
+    const GRIP: &str = "/my_gen3/base/send_gripper_command";
+    let fake = FakeRosbridge::start("ros_kortex", START);
+    let mut arm = connected(&fake);
+    fake.hide_service(GRIP);
+    let close = Twist {
+        gripper: -1.0,
+        ..Twist::ZERO
+    };
+    arm.send(&ArmCommand::Move(close)).unwrap();
+    let fault = poll_until(&mut arm, "the failed call", |r| {
+        r.as_ref()
+            .ok()
+            .and_then(|s| s.faults.iter().find(|f| f.contains(GRIP)).cloned())
+    });
+    assert!(fault.contains("does not exist"), "{fault}");
+    fake.discover(GRIP);
+    arm.send(&ArmCommand::Stop).unwrap();
+    poll_until(&mut arm, "the fault cleared", |r| {
+        r.as_ref().ok().filter(|s| s.faults.is_empty()).map(|_| ())
+    });
+}
+
+/// A bridge that comes up late in the start-up window (here 0.7 s into a 1 s window, with a
+/// backoff that has grown to 320 ms) is found; nothing listening gives an error that names
+/// the URL and the attempts.
+#[test]
+fn a_bridge_that_comes_up_late_in_the_start_up_window_is_found() {
+    let free_port = || {
+        std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port()
+    };
+    let port = free_port();
+    let config = lams::arm::ros::RosConfig {
+        preset: "ros2_kortex".into(),
+        url: format!("ws://127.0.0.1:{port}"),
+        reconnect_min_ms: 20,
+        reconnect_max_ms: 640,
+        ..lams::arm::ros::RosConfig::default()
+    };
+    let c = config.clone();
+    let started = Instant::now();
+    let lams = std::thread::spawn(move || RosArm::connect(c, ms(1000)));
+    std::thread::sleep(ms(700).saturating_sub(started.elapsed()));
+    let _fake = FakeRosbridge::start_on("ros2_kortex", START, port);
+    let arm = lams.join().unwrap();
+    assert!(arm.is_ok(), "{:?}", arm.err().map(|e| e.to_string()));
+
+    let url = format!("ws://127.0.0.1:{}", free_port());
+    let e = RosArm::connect(
+        lams::arm::ros::RosConfig {
+            url: url.clone(),
+            ..config
+        },
+        ms(300),
+    )
+    .err()
+    .expect("nothing listens")
+    .to_string();
+    assert!(
+        e.contains(&format!("not connected to rosbridge at {url}")),
+        "{e}"
+    );
+    assert!(e.contains("connection attempts, the last"), "{e}");
+    assert!(e.contains("cannot connect"), "{e}");
+}
+
+/// Each twist goes out once, when the control loop issues it (not again on a timer with the
+/// same stamp); a controller that asks for a keep-alive gets copies with fresh stamps.
+#[test]
+fn each_twist_is_published_once_and_a_keepalive_copy_is_freshly_stamped() {
+    let fake = FakeRosbridge::start("moveit_servo", START);
+    let mut arm = connected(&fake);
+    for _ in 0..20 {
+        arm.send(&ArmCommand::Move(up(0.05))).unwrap();
+        std::thread::sleep(ms(20));
+    }
+    arm.send(&ArmCommand::Stop).unwrap();
+    assert!(fake.wait_for(WAIT, |s| s.arm_state().twist.is_zero()));
+    let moving = twists(&fake, 1)
+        .into_iter()
+        .filter(|(_, t, _)| !t.is_zero())
+        .count();
+    assert_eq!(moving, 20, "one publication per command");
+    drop(arm);
+
+    let fake = FakeRosbridge::start("moveit_servo", START);
+    let mut config = fake.config();
+    config.twist = Some(toml::from_str("keepalive_hz = 50.0").unwrap());
+    let mut arm = RosArm::connect(config, WAIT).unwrap();
+    for _ in 0..3 {
+        arm.send(&ArmCommand::Move(up(0.05))).unwrap();
+        std::thread::sleep(ms(100));
+    }
+    arm.send(&ArmCommand::Stop).unwrap();
+    let moving: Vec<_> = twists(&fake, 1)
+        .into_iter()
+        .filter(|(_, t, _)| !t.is_zero())
+        .collect();
+    assert!(moving.len() >= 8, "kept alive: {}", moving.len());
+    for w in moving.windows(2) {
+        assert!(w[1].2 > w[0].2, "each copy has its own stamp");
+    }
+    for (r, _, stamp) in &moving {
+        let age = r.wall.duration_since(stamp.unwrap()).unwrap_or_default();
+        assert!(age < ms(60), "a fresh stamp: {age:?}");
+    }
+    assert!(
+        !fake.state().events.contains(&Event::StaleHalt(1)),
+        "servo never saw a stale command"
+    );
 }

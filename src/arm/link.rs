@@ -35,6 +35,14 @@ pub(crate) struct Shared {
     /// Latched by `send(EmergencyStop)` itself, before any I/O, where the backend latches it
     /// (see [`Link::new`]); cleared by ClearFaults.
     pub estop: bool,
+    /// Connection attempts so far, when the latest began, and whether it is still under way
+    /// (set by a client that reports them; start-up's wait and its error read them).
+    pub attempts: u32,
+    pub attempt_started: Option<Instant>,
+    pub attempt_open: bool,
+    /// Why the latest stop is not known to have reached the arm's side, if it is not (set by
+    /// a client that confirms its stops).
+    pub unconfirmed_stop: Option<String>,
 }
 
 impl Shared {
@@ -54,6 +62,14 @@ impl Shared {
     /// [`note`](Self::note), where it does not matter whether the fault is new.
     pub fn fault(&mut self, text: String) {
         self.note(text);
+    }
+
+    /// Forgets the faults that begin with `prefix`: what they said is no longer true (a call
+    /// that failed has since succeeded). Tells whether there was one.
+    pub fn clear_faults_about(&mut self, prefix: &str) -> bool {
+        let before = self.faults.len();
+        self.faults.retain(|f| !f.starts_with(prefix));
+        self.faults.len() != before
     }
 }
 
@@ -98,7 +114,7 @@ pub(crate) async fn wait_out(
 }
 
 /// The caller's half of a backend: the shared state, the command queue and the client thread.
-/// Dropping it asks the client to shut down and waits at most 1.5 s for it.
+/// Dropping it asks the client to shut down and waits a bounded while for it.
 pub(crate) struct Link {
     shared: SharedRef,
     /// A measurement older than this means the client is not getting answers.
@@ -110,6 +126,7 @@ pub(crate) struct Link {
     latch_estop: Option<&'static str>,
     /// What a closed queue means ("the arm client has stopped").
     stopped: &'static str,
+    shutdown_wait: Duration,
     tx: mpsc::UnboundedSender<ToClient>,
     done: Option<std::sync::mpsc::Receiver<()>>,
 }
@@ -128,6 +145,10 @@ pub(crate) struct LinkSetup {
     pub stopped: &'static str,
 }
 
+/// How long dropping a link waits for the client's goodbye (its stop and close), unless the
+/// backend sets another ([`Link::with_shutdown_wait`]).
+const SHUTDOWN_WAIT: Duration = Duration::from_millis(1500);
+
 impl Link {
     /// Starts the client thread, which runs `client(commands, shared)` on a current-thread
     /// tokio runtime; returns at once. Errors only for a thread that cannot start.
@@ -145,6 +166,10 @@ impl Link {
             twist: Twist::ZERO,
             faults: Vec::new(),
             estop: false,
+            attempts: 0,
+            attempt_started: None,
+            attempt_open: false,
+            unconfirmed_stop: None,
         }));
         let (tx, rx) = mpsc::unbounded_channel();
         let (done_tx, done) = std::sync::mpsc::channel();
@@ -177,9 +202,16 @@ impl Link {
             stale_what: setup.stale_what,
             latch_estop: setup.latch_estop,
             stopped: setup.stopped,
+            shutdown_wait: SHUTDOWN_WAIT,
             tx,
             done: Some(done),
         })
+    }
+
+    /// How long dropping the link waits for the client's goodbye.
+    pub fn with_shutdown_wait(mut self, wait: Duration) -> Link {
+        self.shutdown_wait = wait;
+        self
     }
 
     pub fn state(&self) -> LinkState {
@@ -198,6 +230,69 @@ impl Link {
                 }
                 LinkState::Down(_) => std::thread::sleep(Duration::from_millis(10)),
             }
+        }
+    }
+
+    /// Blocks until the link is up, or until `window` has passed and the connection attempt
+    /// begun at or after its end has failed (a client that reports its attempts makes one
+    /// there), but at most `window + grace`. On failure: how long it waited (ms), what was
+    /// tried, and why the link is down.
+    pub fn wait_up_in_window(
+        &self,
+        window: Duration,
+        grace: Duration,
+    ) -> Result<(), (u64, String, String)> {
+        let start = Instant::now();
+        let end = start + window;
+        loop {
+            let (link, attempts, last, open) = {
+                let s = lock(&self.shared);
+                (
+                    s.link.clone(),
+                    s.attempts,
+                    s.attempt_started,
+                    s.attempt_open,
+                )
+            };
+            let reason = match link {
+                LinkState::Up => return Ok(()),
+                LinkState::Down(reason) => reason,
+            };
+            let now = Instant::now();
+            let tried_at_the_end = last.is_some_and(|t| t >= end) && !open;
+            if now >= end + grace || (now >= end && tried_at_the_end) {
+                let tried = match last {
+                    Some(t) => format!(
+                        "{attempts} connection attempt{}, the last {} ms in",
+                        if attempts == 1 { "" } else { "s" },
+                        t.saturating_duration_since(start).as_millis()
+                    ),
+                    None => "no connection attempt made".into(),
+                };
+                return Err((start.elapsed().as_millis() as u64, tried, reason));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// Why the latest stop is not known to have arrived, if it is not.
+    pub fn unconfirmed_stop(&self) -> Option<String> {
+        lock(&self.shared).unconfirmed_stop.clone()
+    }
+
+    /// Whether [`shut_down`](Self::shut_down) has run.
+    pub fn is_shut_down(&self) -> bool {
+        self.done.is_none()
+    }
+
+    /// Asks the client to shut down and waits at most `shutdown_wait` for it (Drop does the
+    /// same; a second call returns at once).
+    pub fn shut_down(&mut self) {
+        let _ = self.tx.send(ToClient::Shutdown);
+        if let Some(done) = self.done.take() {
+            // Bounded: the client's stop and close get their chance, but exiting never hangs
+            // on a dead link.
+            let _ = done.recv_timeout(self.shutdown_wait);
         }
     }
 
@@ -274,11 +369,6 @@ impl Link {
 
 impl Drop for Link {
     fn drop(&mut self) {
-        let _ = self.tx.send(ToClient::Shutdown);
-        if let Some(done) = self.done.take() {
-            // Bounded: the client's stop and close get their chance, but exiting never hangs
-            // on a dead link.
-            let _ = done.recv_timeout(Duration::from_millis(1500));
-        }
+        self.shut_down();
     }
 }

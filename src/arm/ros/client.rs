@@ -2,8 +2,23 @@
 //! interface's calls, a zero twist first), then commands out and feedback in, with the
 //! caller-silence backstop, the pose-staleness check, and reconnects with backoff. It runs on
 //! the `RosArm`'s own thread and talks to it through `Shared` and a command channel.
+//!
+//! Three things rosbridge does shape it (rosbridge_server's `websocket_handler.py`,
+//! rosbridge_library's `capabilities/call_service.py` and `internal/services.py`):
+//! - It handles one client's messages in order, one at a time, and answers a `call_service`
+//!   only once it has handled it; so the answer to a call sent after a zero twist proves that
+//!   the zero twist was published. Every stop is followed by such a call (the controller's
+//!   own stop service, or a confirming call), and at exit the connection is kept until it is
+//!   answered, at most `stop_confirm_ms`: rosbridge drops what it has not yet handled of a
+//!   client that disconnects.
+//! - A call to a service its node has not discovered yet is answered at once with
+//!   `result: false` and "Service … does not exist"; the connect calls are made again with
+//!   backoff until they succeed, and the link is not up (motion is refused) until then.
+//! - Nothing is acknowledged but calls: a publish is never answered.
 
-use super::config::{GripperCommandKind, GripperFeedbackKind, Interface, PoseSource, RosConfig};
+use super::config::{
+    GripperCommandKind, GripperFeedbackKind, Interface, PoseSource, RosConfig, ServiceCall,
+};
 use super::frames::TfTree;
 use super::protocol::{self, Incoming, MessageError};
 use super::{LinkState, SharedRef, ToClient, lock};
@@ -22,8 +37,17 @@ use tokio_tungstenite::{MaybeTlsStream, WebSocketStream, connect_async};
 
 type Socket = WebSocketStream<MaybeTlsStream<TcpStream>>;
 
-/// How long the goodbye (zero twist, close) may take at exit.
+/// How long each part of the goodbye (the stop's messages, the close) may take at exit.
 const CLOSE_WAIT: Duration = Duration::from_millis(300);
+/// How often the client checks the pose's age, the caller's silence, calls to retry and the
+/// stop's confirmation (and the keep-alive's rate, when faster).
+const CHECK_PERIOD: Duration = Duration::from_millis(20);
+/// The beginning of the fault an unconfirmed stop shows; cleared when the answer comes.
+const UNCONFIRMED: &str = "stop not confirmed";
+/// The beginning of the fault a message of the wrong shape shows; cleared by a good one.
+const UNREADABLE: &str = "unreadable message";
+/// What an unconfirmed stop's report gains when the link is lost before the answer came.
+const LOST_AFTER: &str = "; then the link was lost";
 
 /// Why the link went down; shown to the user as the link's state.
 #[derive(Debug, thiserror::Error)]
@@ -59,13 +83,21 @@ enum End {
 pub(super) async fn run(
     config: RosConfig,
     iface: Interface,
+    window: Duration,
     mut rx: mpsc::UnboundedReceiver<ToClient>,
     shared: SharedRef,
 ) {
     let min = Duration::from_millis(config.reconnect_min_ms);
     let max = Duration::from_millis(config.reconnect_max_ms);
+    let window_end = Instant::now() + window;
     let mut backoff = min;
     loop {
+        {
+            let mut s = lock(&shared);
+            s.attempts += 1;
+            s.attempt_started = Some(std::time::Instant::now());
+            s.attempt_open = true;
+        }
         let end = match Conn::open(&config, &iface, &shared).await {
             Ok(conn) => {
                 backoff = min;
@@ -78,14 +110,56 @@ pub(super) async fn run(
             End::Lost(reason) => {
                 tracing::warn!("rosbridge link down: {reason}");
                 mark_down(&shared, reason.to_string());
+                let mut s = lock(&shared);
+                s.attempt_open = false;
+                if let Some(why) = &s.unconfirmed_stop
+                    && !why.ends_with(LOST_AFTER)
+                {
+                    s.unconfirmed_stop = Some(format!("{why}{LOST_AFTER}"));
+                }
             }
         }
+        // Inside the start-up window the next attempt never falls past its end: a bridge that
+        // comes up late in the window is found by the attempt made at its end.
+        let now = Instant::now();
+        let wait = if now < window_end {
+            backoff.min(window_end - now)
+        } else {
+            backoff
+        };
         // An e-stop is in `Shared` already; motion is dropped.
-        if !wait_out(&mut rx, backoff, |_| {}).await {
+        if !wait_out(&mut rx, wait, |_| {}).await {
+            let mut s = lock(&shared);
+            // (A link that never came up had no arm to stop.)
+            if let (LinkState::Down(why), true) = (&s.link, s.epoch > 0) {
+                s.unconfirmed_stop = Some(format!(
+                    "no stop could be sent at exit: the link to rosbridge is down ({why})"
+                ));
+            }
             return;
         }
         backoff = (backoff * 2).min(max);
     }
+}
+
+/// A connect call and where it stands.
+struct Required {
+    call: ServiceCall,
+    /// The id of the try awaiting its answer.
+    pending: Option<String>,
+    done: bool,
+    /// Why the last try failed, and when to try again.
+    failed: Option<String>,
+    retry_at: Option<Instant>,
+    backoff: Duration,
+}
+
+/// The call sent after the latest stop, awaiting the answer that confirms it.
+struct Probe {
+    id: String,
+    sent: Instant,
+    /// Reported as unconfirmed (its timeout passed).
+    late: bool,
 }
 
 /// One live connection.
@@ -111,6 +185,15 @@ struct Conn<'a> {
     /// Calls and goals awaiting their answer: id → what was called. (An answer that never
     /// comes leaves one short entry per gripper change on this connection.)
     calls: HashMap<String, String>,
+    url: String,
+    /// The connect calls: the link is up only once each has succeeded.
+    required: Vec<Required>,
+    retry_max: Duration,
+    probe: Option<Probe>,
+    confirm_timeout: Duration,
+    /// The keep-alive's period, if the interface asks for one, and when a twist last went out.
+    keepalive: Option<Duration>,
+    published: Instant,
 }
 
 fn empty_type(ros: u8) -> &'static str {
@@ -160,11 +243,12 @@ impl<'a> Conn<'a> {
             let mut s = lock(shared);
             s.epoch += 1;
             s.link = LinkState::Down(format!(
-                "connected to {}; waiting for the pose on {}",
+                "rosbridge at {} answered; waiting for the pose on {}",
                 config.url, iface.pose.topic
             ));
             s.epoch
         };
+        let retry_min = Duration::from_millis(config.reconnect_min_ms);
         let now = Instant::now();
         let mut conn = Conn {
             ws,
@@ -183,6 +267,26 @@ impl<'a> Conn<'a> {
             gripper_sent: 0.0,
             next_id: 0,
             calls: HashMap::new(),
+            url: config.url.clone(),
+            required: iface
+                .services
+                .on_connect
+                .iter()
+                .map(|call| Required {
+                    call: call.clone(),
+                    pending: None,
+                    done: false,
+                    failed: None,
+                    retry_at: None,
+                    backoff: retry_min,
+                })
+                .collect(),
+            retry_max: Duration::from_millis(config.reconnect_max_ms),
+            probe: None,
+            confirm_timeout: Duration::from_millis(config.stop_confirm_ms),
+            keepalive: (iface.twist.keepalive_hz > 0.0)
+                .then(|| Duration::from_secs_f64(1.0 / iface.twist.keepalive_hz)),
+            published: now,
         };
         conn.set_up(shared).await?;
         Ok(conn)
@@ -212,16 +316,55 @@ impl<'a> Conn<'a> {
         for op in ops {
             self.write(&op).await?;
         }
-        for call in &i.services.on_connect {
-            let id = self.call_id(&call.service);
-            self.write(&protocol::call_service(&id, call)).await?;
+        for r in 0..self.required.len() {
+            self.try_required(r).await?;
         }
-        self.stop().await?;
         // An e-stop pressed while the link was down (or before it came up) goes out first.
         if lock(shared).estop {
             self.estop().await?;
+        } else {
+            self.stop().await?;
         }
+        self.show_link(shared);
         Ok(())
+    }
+
+    /// Sends connect call `r` (again).
+    async fn try_required(&mut self, r: usize) -> Result<(), LinkError> {
+        let call = self.required[r].call.clone();
+        let id = self.call_id(&call.service);
+        self.required[r].pending = Some(id.clone());
+        self.required[r].retry_at = None;
+        self.write(&protocol::call_service(&id, &call)).await
+    }
+
+    /// The link's state as this connection sees it: up once a pose is measured and every
+    /// connect call has succeeded; otherwise what it waits for, in words.
+    fn show_link(&self, shared: &SharedRef) {
+        let state = if let Some(r) = self.required.iter().find(|r| !r.done) {
+            LinkState::Down(match &r.failed {
+                Some(why) => format!("waiting for {} ({why}); lams keeps asking", r.call.service),
+                None => format!("waiting for {} (no answer yet)", r.call.service),
+            })
+        } else if self.pose.is_none() {
+            LinkState::Down(format!(
+                "rosbridge at {} answered; waiting for the pose on {}",
+                self.url, self.iface.pose.topic
+            ))
+        } else {
+            LinkState::Up
+        };
+        let mut s = lock(shared);
+        if s.link != state {
+            match &state {
+                LinkState::Up => tracing::info!("rosbridge link up at {}", self.url),
+                LinkState::Down(why) => tracing::info!("rosbridge link not ready: {why}"),
+            }
+            if state == LinkState::Up {
+                s.attempt_open = false;
+            }
+            s.link = state;
+        }
     }
 
     fn call_id(&mut self, what: &str) -> String {
@@ -254,6 +397,7 @@ impl<'a> Conn<'a> {
     async fn publish_twist(&mut self, t: Twist) -> Result<(), LinkError> {
         let pose = self.pose.unwrap_or(Pose(nalgebra::Isometry3::identity()));
         let msg = protocol::twist_message(self.iface, &t, &pose, self.issued);
+        self.published = Instant::now();
         self.write(&protocol::publish(&self.iface.twist.topic, msg))
             .await
     }
@@ -273,7 +417,8 @@ impl<'a> Conn<'a> {
         Ok(())
     }
 
-    async fn stop(&mut self) -> Result<(), LinkError> {
+    /// The stop's messages: a zero twist, the interface's Stop topic, a still gripper.
+    async fn stop_messages(&mut self) -> Result<(), LinkError> {
         self.twist = Twist::ZERO;
         self.issued = SystemTime::now();
         self.publish_twist(Twist::ZERO).await?;
@@ -285,10 +430,53 @@ impl<'a> Conn<'a> {
         Ok(())
     }
 
+    /// The call after a stop (the controller's own stop, or the confirming call): its answer
+    /// confirms that rosbridge handled everything sent before it.
+    async fn confirm(&mut self) -> Result<(), LinkError> {
+        let call = self.iface.stop_call();
+        let id = self.call_id(&call.service);
+        self.write(&protocol::call_service(&id, &call)).await?;
+        // An answer to an earlier call confirms nothing sent after it.
+        if let Some(old) = self.probe.replace(Probe {
+            id,
+            sent: Instant::now(),
+            late: false,
+        }) && old.late
+        {
+            // Still reported: the fault stays until an answer comes.
+            self.probe.as_mut().expect("just set").late = true;
+        }
+        Ok(())
+    }
+
+    async fn stop(&mut self) -> Result<(), LinkError> {
+        self.stop_messages().await?;
+        self.confirm().await
+    }
+
     async fn estop(&mut self) -> Result<(), LinkError> {
-        self.stop().await?;
+        self.stop_messages().await?;
         let topic = self.iface.services.estop_topic.clone();
-        self.publish_empty(&topic).await
+        self.publish_empty(&topic).await?;
+        self.confirm().await
+    }
+
+    /// The answer to the latest stop's call came: the stop is known to have arrived.
+    fn confirmed(&mut self, shared: &SharedRef) {
+        let Some(p) = self.probe.take() else { return };
+        let mut s = lock(shared);
+        s.unconfirmed_stop = None;
+        if s.clear_faults_about(UNCONFIRMED) || p.late {
+            tracing::info!(
+                "rosbridge confirmed the stop after all ({} ms)",
+                p.sent.elapsed().as_millis()
+            );
+        } else {
+            tracing::debug!(
+                "rosbridge confirmed the stop in {} ms",
+                p.sent.elapsed().as_millis()
+            );
+        }
     }
 
     async fn serve(
@@ -297,7 +485,8 @@ impl<'a> Conn<'a> {
         rx: &mut mpsc::UnboundedReceiver<ToClient>,
         shared: &SharedRef,
     ) -> End {
-        let mut tick = interval(Duration::from_secs_f64(1.0 / config.publish_hz));
+        let period = self.keepalive.map_or(CHECK_PERIOD, |k| k.min(CHECK_PERIOD));
+        let mut tick = interval(period);
         tick.set_missed_tick_behavior(MissedTickBehavior::Delay);
         let command_timeout = Duration::from_millis(config.command_timeout_ms);
         let stale = Duration::from_millis(config.stale_ms);
@@ -307,7 +496,7 @@ impl<'a> Conn<'a> {
                 biased;
                 msg = rx.recv() => match msg {
                     None | Some(ToClient::Shutdown) => {
-                        self.close().await;
+                        self.close(shared).await;
                         return End::Shutdown;
                     }
                     Some(first) => {
@@ -327,7 +516,7 @@ impl<'a> Conn<'a> {
             };
             match step {
                 Ok(true) => {
-                    self.close().await;
+                    self.close(shared).await;
                     return End::Shutdown;
                 }
                 Ok(false) => {}
@@ -450,8 +639,45 @@ impl<'a> Conn<'a> {
                 let what = self.calls.remove(&id).unwrap_or(service);
                 // A service may answer and still say no (ServiceCommandType's `success`).
                 let refused = values.get("success").and_then(Value::as_bool) == Some(false);
-                if !result || refused {
-                    note(shared, &format!("{what} refused: {values}"));
+                let ok = result && !refused;
+                // rosbridge's failure answer carries the error as a string.
+                let why = match &values {
+                    Value::String(text) => text.clone(),
+                    other => other.to_string(),
+                };
+                let refusal = format!("{what} refused");
+                if self.probe.as_ref().is_some_and(|p| p.id == id) {
+                    // Any answer confirms the order; a stop service that failed says so too.
+                    self.confirmed(shared);
+                }
+                if let Some(r) = self
+                    .required
+                    .iter_mut()
+                    .find(|r| r.pending.as_deref() == Some(id.as_str()))
+                {
+                    r.pending = None;
+                    if ok {
+                        r.done = true;
+                        r.failed = None;
+                        tracing::info!("{what} answered: {values}");
+                    } else {
+                        let again = r.backoff;
+                        r.backoff = (r.backoff * 2).min(self.retry_max);
+                        r.retry_at = Some(Instant::now() + again);
+                        if r.failed.as_deref() != Some(why.as_str()) {
+                            tracing::warn!(
+                                "{what} failed ({why}); trying again every {} ms at most",
+                                self.retry_max.as_millis()
+                            );
+                        }
+                        r.failed = Some(why);
+                    }
+                    self.show_link(shared);
+                } else if ok {
+                    // What a failed call said is no longer true.
+                    lock(shared).clear_faults_about(&refusal);
+                } else {
+                    note(shared, &format!("{refusal}: {why}"));
                 }
             }
             Incoming::ActionResult { id, action, result } => {
@@ -479,19 +705,27 @@ impl<'a> Conn<'a> {
                     lock(shared).gripper = g;
                 }
                 if let Some(p) = r.pose {
+                    let first = self.pose.is_none();
                     self.pose = Some(p);
                     let now = Instant::now();
                     self.measured = Some(now);
-                    self.last_error = None;
-                    let mut s = lock(shared);
-                    s.pose = Some(p);
-                    s.measured_at = Some(now.into_std());
-                    s.link = LinkState::Up;
+                    {
+                        let mut s = lock(shared);
+                        s.pose = Some(p);
+                        s.measured_at = Some(now.into_std());
+                        if self.last_error.take().is_some() {
+                            // The pose reads again: the complaint about it is over.
+                            s.clear_faults_about(UNREADABLE);
+                        }
+                    }
+                    if first {
+                        self.show_link(shared);
+                    }
                 }
             }
             Err(e) => {
                 let text = e.to_string();
-                note(shared, &format!("unreadable message: {text}"));
+                note(shared, &format!("{UNREADABLE}: {text}"));
                 self.last_error = Some(text);
             }
         }
@@ -520,6 +754,27 @@ impl<'a> Conn<'a> {
                 why,
             });
         }
+        if let Some(p) = &mut self.probe
+            && !p.late
+            && now.duration_since(p.sent) > self.confirm_timeout
+        {
+            p.late = true;
+            let text = format!(
+                "{UNCONFIRMED}: rosbridge has not answered the call sent after the zero twist \
+                 within {} ms; the arm may not have heard the stop",
+                self.confirm_timeout.as_millis()
+            );
+            let mut s = lock(shared);
+            s.unconfirmed_stop = Some(text.clone());
+            if s.note(text.clone()) {
+                tracing::error!("{text}");
+            }
+        }
+        for r in 0..self.required.len() {
+            if self.required[r].retry_at.is_some_and(|at| now >= at) {
+                self.try_required(r).await?;
+            }
+        }
         if self.twist.is_zero() {
             return Ok(false);
         }
@@ -533,16 +788,86 @@ impl<'a> Conn<'a> {
             set_twist(shared, Twist::ZERO);
             return Ok(false);
         }
-        // Again, with its first stamp: a controller that drops stale commands sees how old
-        // the caller's command really is.
-        self.publish_twist(self.twist).await?;
+        // A controller that needs the twist repeated gets it, freshly stamped, while the
+        // caller renews it (the backstop above ends it when the caller goes quiet).
+        if let Some(k) = self.keepalive
+            && now.duration_since(self.published) >= k
+        {
+            self.issued = SystemTime::now();
+            self.publish_twist(self.twist).await?;
+        }
         Ok(false)
     }
 
-    /// A zero twist, then the close, each given a short while.
-    async fn close(&mut self) {
-        let _ = timeout(CLOSE_WAIT, self.stop()).await;
+    /// The goodbye: the stop (a zero twist and its call), then the connection is kept, still
+    /// read, until the call's answer confirms the stop or `stop_confirm_ms` has passed, then
+    /// closed. rosbridge drops what it has not handled of a client that closes, so closing
+    /// at once could lose the zero twist. What came of it is logged and left in `Shared`.
+    async fn close(&mut self, shared: &SharedRef) {
+        let sent = timeout(CLOSE_WAIT, self.stop()).await;
+        let outcome = match sent {
+            Err(_) => Err(format!(
+                "the stop could not be sent at exit: rosbridge took no message for {} ms",
+                CLOSE_WAIT.as_millis()
+            )),
+            Ok(Err(e)) => Err(format!("the stop could not be sent at exit: {e}")),
+            Ok(Ok(())) => self.await_confirmation().await,
+        };
+        {
+            let mut s = lock(shared);
+            match outcome {
+                Ok(ms) => {
+                    tracing::info!("rosbridge confirmed the stop at exit in {ms} ms");
+                    s.unconfirmed_stop = None;
+                }
+                Err(why) => {
+                    tracing::error!("{why}");
+                    s.unconfirmed_stop = Some(why);
+                }
+            }
+        }
         let _ = timeout(CLOSE_WAIT, self.ws.close(None)).await;
+    }
+
+    /// Reads the socket until the latest stop's call is answered (its time in ms) or the
+    /// confirmation's timeout has passed.
+    async fn await_confirmation(&mut self) -> Result<u128, String> {
+        let Some(p) = &self.probe else {
+            return Ok(0);
+        };
+        let (id, sent) = (p.id.clone(), p.sent);
+        let deadline = sent + self.confirm_timeout;
+        let answered = tokio::time::timeout_at(deadline, async {
+            while let Some(frame) = self.ws.next().await {
+                let Ok(Message::Text(text)) = frame else {
+                    match frame {
+                        Ok(Message::Close(_)) | Err(_) => return false,
+                        _ => continue,
+                    }
+                };
+                if let Ok(Incoming::ServiceResponse { id: got, .. }) =
+                    protocol::parse(text.as_str())
+                    && got == id
+                {
+                    return true;
+                }
+            }
+            false
+        })
+        .await;
+        match answered {
+            Ok(true) => Ok(sent.elapsed().as_millis()),
+            Ok(false) => Err(
+                "rosbridge closed the connection before it confirmed the stop at exit: the arm \
+                 may not have heard it"
+                    .into(),
+            ),
+            Err(_) => Err(format!(
+                "rosbridge did not confirm the stop at exit within {} ms (no answer to the call \
+                 sent after the zero twist): the arm may not have heard it",
+                self.confirm_timeout.as_millis()
+            )),
+        }
     }
 }
 

@@ -24,8 +24,17 @@ pub struct RosConfig {
     /// rosbridge_server's WebSocket (plain `ws://`).
     pub url: String,
     pub connect_timeout_ms: u64,
-    /// The twist in force is published again at this rate while the caller renews it.
-    pub publish_hz: f64,
+    /// Start-up (`lams run --arm ros`) waits this long for rosbridge: a bridge that comes up
+    /// at any moment inside it is found, however far the backoff has grown.
+    pub startup_window_ms: u64,
+    /// How long lams waits for rosbridge to confirm that it handled a stop (the answer to the
+    /// call lams sends right after the zero twist); at exit the connection is kept open that
+    /// long at most.
+    pub stop_confirm_ms: u64,
+    /// No longer read: each twist goes out once per control period, and a controller that
+    /// needs it repeated says so with `[ros.twist] keepalive_hz`. Refused with that advice.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub publish_hz: Option<toml::Value>,
     /// The client publishes a zero twist itself when the caller sent no motion command for this
     /// long while moving: the backstop for a hung control loop in a live process.
     pub command_timeout_ms: u64,
@@ -34,6 +43,8 @@ pub struct RosConfig {
     /// A message rosbridge does not take within this long means it stopped reading: the
     /// connection is dropped.
     pub write_timeout_ms: u64,
+    /// The wait between connection attempts (and between tries of a connect call that
+    /// failed) starts at the first and doubles up to the second.
     pub reconnect_min_ms: u64,
     pub reconnect_max_ms: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -52,7 +63,9 @@ impl Default for RosConfig {
             preset: "moveit_servo".into(),
             url: DEFAULT_URL.into(),
             connect_timeout_ms: 2000,
-            publish_hz: 50.0,
+            startup_window_ms: 5000,
+            stop_confirm_ms: 500,
+            publish_hz: None,
             command_timeout_ms: 250,
             stale_ms: 500,
             write_timeout_ms: 200,
@@ -97,6 +110,11 @@ pub struct TwistSpec {
     #[serde(default)]
     pub frame_id: String,
     pub angular: AngularUnit,
+    /// A controller that needs the twist in force repeated while it holds (a keep-alive)
+    /// names the rate here; each copy carries a fresh stamp. 0 (the default): each twist goes
+    /// out once, when the control loop issues it.
+    #[serde(default)]
+    pub keepalive_hz: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -234,8 +252,16 @@ pub struct Services {
     pub stop_topic: String,
     pub estop_topic: String,
     pub clear_faults_topic: String,
-    /// Services called after every (re)connect, before the first Stop.
+    /// Services called after every (re)connect, before the first Stop, and again with backoff
+    /// until each succeeds: motion is refused until then.
     pub on_connect: Vec<ServiceCall>,
+    /// The controller's own stop, called after every zero twist lams sends to stop the arm;
+    /// its answer confirms that rosbridge handled the zero twist before it.
+    pub stop_service: Option<ServiceCall>,
+    /// Without a `stop_service`: the call whose answer confirms a stop (rosapi's get_time by
+    /// default). Any answer does, "does not exist" too: rosbridge handles one client's
+    /// messages in order, so it answers only after it has published the zero twist.
+    pub confirm_service: Option<ServiceCall>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -254,10 +280,12 @@ pub enum RosError {
     Config(String),
     #[error("cannot start the rosbridge client: {0}")]
     Spawn(String),
-    #[error("not connected to rosbridge at {url} after {waited_ms} ms: {reason}")]
+    #[error("not connected to rosbridge at {url} after {waited_ms} ms ({tried}): {reason}")]
     NotConnected {
         url: String,
         waited_ms: u64,
+        /// The attempts made, e.g. "9 connection attempts, the last 4998 ms in".
+        tried: String,
         reason: String,
     },
 }
@@ -328,14 +356,18 @@ impl RosConfig {
                 self.url
             ));
         }
-        if !(self.publish_hz.is_finite() && (10.0..=500.0).contains(&self.publish_hz)) {
-            return bad(format!(
-                "ros.publish_hz is {}: it must be 10 to 500",
-                self.publish_hz
-            ));
+        if self.publish_hz.is_some() {
+            return bad(
+                "ros.publish_hz is no longer read: lams publishes each twist once, when its \
+                 control loop issues it; remove the key (a controller that needs the twist \
+                 repeated gets [ros.twist] keepalive_hz)"
+                    .into(),
+            );
         }
         for (name, v, lo, hi) in [
             ("connect_timeout_ms", self.connect_timeout_ms, 100, 30_000),
+            ("startup_window_ms", self.startup_window_ms, 100, 120_000),
+            ("stop_confirm_ms", self.stop_confirm_ms, 20, 1000),
             ("command_timeout_ms", self.command_timeout_ms, 50, 1000),
             ("stale_ms", self.stale_ms, 100, 10_000),
             ("write_timeout_ms", self.write_timeout_ms, 20, 2000),
@@ -355,6 +387,11 @@ impl RosConfig {
             ));
         }
         self.interface()
+    }
+
+    /// The start-up window (`startup_window_ms`).
+    pub fn startup_wait(&self) -> std::time::Duration {
+        std::time::Duration::from_millis(self.startup_window_ms)
     }
 }
 
@@ -433,7 +470,39 @@ impl Interface {
         for c in &s.on_connect {
             topic("ros.services.on_connect service", &c.service)?;
         }
+        for (name, c) in [
+            ("stop_service", &s.stop_service),
+            ("confirm_service", &s.confirm_service),
+        ] {
+            if let Some(c) = c {
+                topic(&format!("ros.services.{name} service"), &c.service)?;
+            }
+        }
+        let k = self.twist.keepalive_hz;
+        if !(k == 0.0 || (k.is_finite() && (1.0..=500.0).contains(&k))) {
+            return bad(format!(
+                "ros.twist.keepalive_hz is {k}: it must be 0 (none) or 1 to 500"
+            ));
+        }
         Ok(())
+    }
+
+    /// The call lams makes after each stop: the controller's own stop where it has one, else
+    /// the confirming call (rosapi's get_time unless the interface names another).
+    pub fn stop_call(&self) -> ServiceCall {
+        let s = &self.services;
+        s.stop_service
+            .clone()
+            .or_else(|| s.confirm_service.clone())
+            .unwrap_or_else(|| ServiceCall {
+                service: "/rosapi/get_time".into(),
+                service_type: if self.ros == 1 {
+                    "rosapi/GetTime".into()
+                } else {
+                    "rosapi_msgs/srv/GetTime".into()
+                },
+                args: toml::Table::new(),
+            })
     }
 
     /// A controller that halts on its own timeout must not halt before lams' watchdog has sent
