@@ -172,6 +172,116 @@ async fn next_term_event(terminal: &mut Option<Terminal>) -> Option<std::io::Res
     }
 }
 
+/// The signals that end a run: SIGTERM, SIGHUP (the terminal went away) and SIGINT.
+struct Signals {
+    term: tokio::signal::unix::Signal,
+    hup: tokio::signal::unix::Signal,
+    int: tokio::signal::unix::Signal,
+}
+
+impl Signals {
+    fn listen() -> std::io::Result<Signals> {
+        Ok(Signals {
+            term: signal(SignalKind::terminate())?,
+            hup: signal(SignalKind::hangup())?,
+            int: signal(SignalKind::interrupt())?,
+        })
+    }
+
+    /// The next of them, said in the log.
+    async fn next(&mut self) {
+        tokio::select! {
+            _ = self.term.recv() => tracing::info!("SIGTERM"),
+            _ = self.hup.recv() => tracing::info!("SIGHUP: the terminal went away"),
+            _ = self.int.recv() => tracing::info!("SIGINT"),
+        }
+    }
+}
+
+/// The gamepad's thread and the channel it reports on (closed at once without gamepad
+/// support).
+#[cfg(feature = "gamepad")]
+fn spawn_gamepad() -> tokio::sync::mpsc::UnboundedReceiver<gamepad::PadEvent> {
+    let (pad_tx, pad_rx) = tokio::sync::mpsc::unbounded_channel();
+    if let Err(e) = gamepad::spawn(pad_tx) {
+        tracing::warn!("no gamepad thread: {e}");
+    }
+    pad_rx
+}
+
+#[cfg(not(feature = "gamepad"))]
+fn spawn_gamepad() -> tokio::sync::mpsc::UnboundedReceiver<std::convert::Infallible> {
+    tokio::sync::mpsc::unbounded_channel().1
+}
+
+/// The session's first events: the clock, the keyboard as an input (with a terminal), the start
+/// (unless the experimenter starts it), the notices, and what the experimenter is waited for.
+fn begin(
+    engine: &mut Engine,
+    now: Duration,
+    keyboard: bool,
+    wait_start: bool,
+    notices: Vec<String>,
+) {
+    engine.feed(Event::Tick(now));
+    if keyboard {
+        engine.feed(Event::InputConnected(
+            InputSource::Keyboard,
+            "keyboard".into(),
+        ));
+    }
+    if !wait_start {
+        engine.feed(Event::Start);
+    }
+    for n in notices {
+        engine.feed(Event::Notice(n));
+    }
+    // After the notices, so that it is the line the experimenter reads.
+    if wait_start {
+        engine.feed(Event::Notice("Waiting: press t to start the trial".into()));
+    }
+}
+
+/// A key press or another terminal event, for the participant's app and the session. A terminal
+/// that fails or is gone quits.
+fn on_terminal(
+    engine: &mut Engine,
+    screens: &mut attach::Screens<'_>,
+    ev: Option<std::io::Result<TermEvent>>,
+    now: Duration,
+) {
+    match ev {
+        Some(Ok(TermEvent::Key(key))) => {
+            let (app, facts) = screens.participant(&engine.session);
+            let reaction = app.key(key, now, &facts);
+            for event in reaction.events {
+                engine.feed(event);
+            }
+            engine.io.dirty |= reaction.redraw;
+        }
+        Some(Ok(TermEvent::Resize(..))) => engine.io.dirty = true,
+        Some(Ok(TermEvent::FocusLost)) => screens.participant.focus_lost(),
+        Some(Ok(_)) => {}
+        Some(Err(e)) => {
+            tracing::error!("terminal input failed: {e}");
+            engine.feed(Event::Quit);
+        }
+        None => engine.feed(Event::Quit),
+    }
+}
+
+/// One control period: the arm's reading, the keyboard's stick (with a terminal), the tick.
+fn on_tick(engine: &mut Engine, screens: &mut attach::Screens<'_>, keyboard: bool, t: Duration) {
+    engine.poll_arm(t);
+    if keyboard {
+        let stick = screens.participant.stick(t);
+        engine.feed(Event::Stick(InputSource::Keyboard, stick));
+    }
+    engine.feed(Event::Tick(t));
+}
+
+/// The trial's event loop: the session, its screens and inputs, until quit (or, in a study,
+/// the trial's end).
 async fn run_async(
     opts: RunOptions,
     arm: Box<dyn ArmBackend>,
@@ -196,44 +306,16 @@ async fn run_async(
         study: opts.study,
         server,
     };
-
-    let mut sigterm = signal(SignalKind::terminate())?;
-    let mut sighup = signal(SignalKind::hangup())?;
-    let mut sigint = signal(SignalKind::interrupt())?;
-
+    let mut signals = Signals::listen()?;
     let mut terminal = if opts.headless {
         None
     } else {
         Some(Terminal::take()?)
     };
-
-    #[cfg_attr(not(feature = "gamepad"), allow(unused_mut))]
-    let (pad_tx, mut pad_rx) = tokio::sync::mpsc::unbounded_channel();
-    #[cfg(feature = "gamepad")]
-    if let Err(e) = gamepad::spawn(pad_tx) {
-        tracing::warn!("no gamepad thread: {e}");
-    }
-    #[cfg(not(feature = "gamepad"))]
-    drop(pad_tx);
+    let keyboard = terminal.is_some();
+    let mut pad_rx = spawn_gamepad();
     let mut pad_open = cfg!(feature = "gamepad");
-
-    engine.feed(Event::Tick(now()));
-    if terminal.is_some() {
-        engine.feed(Event::InputConnected(
-            InputSource::Keyboard,
-            "keyboard".into(),
-        ));
-    }
-    if !opts.wait_start {
-        engine.feed(Event::Start);
-    }
-    for n in opts.notices {
-        engine.feed(Event::Notice(n));
-    }
-    // After the notices, so that it is the line the experimenter reads.
-    if opts.wait_start {
-        engine.feed(Event::Notice("Waiting: press t to start the trial".into()));
-    }
+    begin(&mut engine, now(), keyboard, opts.wait_start, opts.notices);
 
     let period = Duration::from_secs_f64(1.0 / config.control.rate_hz);
     let mut tick = tokio::time::interval(period);
@@ -244,13 +326,7 @@ async fn run_async(
     while !(engine.io.quit || trial_over(&engine)) {
         tokio::select! {
             _ = tick.tick() => {
-                let t = now();
-                engine.poll_arm(t);
-                if terminal.is_some() {
-                    let stick = screens.participant.stick(t);
-                    engine.feed(Event::Stick(InputSource::Keyboard, stick));
-                }
-                engine.feed(Event::Tick(t));
+                on_tick(&mut engine, &mut screens, keyboard, now());
                 if engine.io.dirty && last_draw.is_none_or(|d| d.elapsed() >= FRAME) {
                     draw(&mut terminal, &mut screens, &engine, &opts.theme)?;
                     engine.io.dirty = false;
@@ -258,32 +334,13 @@ async fn run_async(
                 }
             }
             message = screens.next() => screens.take(&mut engine, message),
-            ev = next_term_event(&mut terminal) => match ev {
-                Some(Ok(TermEvent::Key(key))) => {
-                    let (app, facts) = screens.participant(&engine.session);
-                    let reaction = app.key(key, now(), &facts);
-                    for event in reaction.events {
-                        engine.feed(event);
-                    }
-                    engine.io.dirty |= reaction.redraw;
-                }
-                Some(Ok(TermEvent::Resize(..))) => engine.io.dirty = true,
-                Some(Ok(TermEvent::FocusLost)) => screens.participant.focus_lost(),
-                Some(Ok(_)) => {}
-                Some(Err(e)) => {
-                    tracing::error!("terminal input failed: {e}");
-                    engine.feed(Event::Quit);
-                }
-                None => engine.feed(Event::Quit),
-            },
+            ev = next_term_event(&mut terminal) => on_terminal(&mut engine, &mut screens, ev, now()),
             Some(answer) = answers_rx.recv() => engine.feed(answer),
             pad = pad_rx.recv(), if pad_open => match pad {
                 Some(ev) => feed_pad(&mut engine, ev),
                 None => pad_open = false,
             },
-            _ = sigterm.recv() => { tracing::info!("SIGTERM"); engine.feed(Event::Quit) }
-            _ = sighup.recv() => { tracing::info!("SIGHUP: the terminal went away"); engine.feed(Event::Quit) }
-            _ = sigint.recv() => { tracing::info!("SIGINT"); engine.feed(Event::Quit) }
+            _ = signals.next() => engine.feed(Event::Quit),
         }
     }
     // The consoles see how the trial ended.

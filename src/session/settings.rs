@@ -111,3 +111,56 @@ impl Setup {
         }
     }
 }
+
+/// `[control]`'s timing: a rate the loop can keep, a watchdog the loop can feed, an early
+/// switch that comes before the pause.
+impl Control {
+    /// Checks each timing is in range and that they agree with each other.
+    pub fn validate(&self) -> Result<(), ControlError> {
+        let c = self;
+        if !(c.rate_hz.is_finite() && (10.0..=1000.0).contains(&c.rate_hz)) {
+            return Err(ControlError::RateHz(c.rate_hz));
+        }
+        let period_ms = 1000.0 / c.rate_hz;
+        let two_periods_ms = 2.0 * period_ms;
+        if (c.watchdog_ms as f64) < two_periods_ms || c.watchdog_ms > 1000 {
+            return Err(ControlError::WatchdogMs {
+                watchdog_ms: c.watchdog_ms,
+                two_periods_ms,
+            });
+        }
+        if c.early_settle_ms > c.pause_ms {
+            return Err(ControlError::EarlySettle {
+                early_settle_ms: c.early_settle_ms,
+                pause_ms: c.pause_ms,
+            });
+        }
+        for (name, value) in [
+            ("early_min_probability", c.early_min_probability),
+            ("early_min_margin", c.early_min_margin),
+        ] {
+            if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
+                return Err(ControlError::NotAProbability { name, value });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A `[control]` setting out of range (named as under `[control]`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ControlError {
+    #[error("rate_hz = {0} must be between 10 and 1000")]
+    RateHz(f64),
+    #[error(
+        "watchdog_ms = {watchdog_ms} must be at least two control periods ({two_periods_ms:.0} ms) and at most 1000"
+    )]
+    WatchdogMs {
+        watchdog_ms: u64,
+        two_periods_ms: f64,
+    },
+    #[error("early_settle_ms = {early_settle_ms} must be at most control.pause_ms ({pause_ms})")]
+    EarlySettle { early_settle_ms: u64, pause_ms: u64 },
+    #[error("{name} = {value} must be between 0 and 1")]
+    NotAProbability { name: &'static str, value: f64 },
+}

@@ -448,7 +448,7 @@ impl Config {
     fn validate(&self) -> Result<(), InvalidConfig> {
         self.speeds.validate()?;
         self.stick.validate()?;
-        validate_control(&self.control)?;
+        self.control.validate()?;
         self.keyboard.validate()?;
         self.sim.validate()?;
         self.llm.validate()?;
@@ -554,56 +554,6 @@ impl Config {
     }
 }
 
-/// `[control]`'s timing: a rate the loop can keep, a watchdog the loop can feed, an early
-/// switch that comes before the pause. (The section's type is the session's; its check is
-/// here until the session's settings have a home of their own.)
-fn validate_control(c: &Control) -> Result<(), ControlError> {
-    if !(c.rate_hz.is_finite() && (10.0..=1000.0).contains(&c.rate_hz)) {
-        return Err(ControlError::RateHz(c.rate_hz));
-    }
-    let period_ms = 1000.0 / c.rate_hz;
-    let two_periods_ms = 2.0 * period_ms;
-    if (c.watchdog_ms as f64) < two_periods_ms || c.watchdog_ms > 1000 {
-        return Err(ControlError::WatchdogMs {
-            watchdog_ms: c.watchdog_ms,
-            two_periods_ms,
-        });
-    }
-    if c.early_settle_ms > c.pause_ms {
-        return Err(ControlError::EarlySettle {
-            early_settle_ms: c.early_settle_ms,
-            pause_ms: c.pause_ms,
-        });
-    }
-    for (name, value) in [
-        ("early_min_probability", c.early_min_probability),
-        ("early_min_margin", c.early_min_margin),
-    ] {
-        if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
-            return Err(ControlError::NotAProbability { name, value });
-        }
-    }
-    Ok(())
-}
-
-/// A `[control]` setting out of range (named as under `[control]`).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ControlError {
-    #[error("rate_hz = {0} must be between 10 and 1000")]
-    RateHz(f64),
-    #[error(
-        "watchdog_ms = {watchdog_ms} must be at least two control periods ({two_periods_ms:.0} ms) and at most 1000"
-    )]
-    WatchdogMs {
-        watchdog_ms: u64,
-        two_periods_ms: f64,
-    },
-    #[error("early_settle_ms = {early_settle_ms} must be at most control.pause_ms ({pause_ms})")]
-    EarlySettle { early_settle_ms: u64, pause_ms: u64 },
-    #[error("{name} = {value} must be between 0 and 1")]
-    NotAProbability { name: &'static str, value: f64 },
-}
-
 /// Why a config (a file over its profile, or a profile alone) cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum InvalidConfig {
@@ -615,7 +565,7 @@ pub enum InvalidConfig {
     #[error("stick.{0}")]
     Stick(#[from] crate::core::twist::DeadzoneError),
     #[error("control.{0}")]
-    Control(#[from] ControlError),
+    Control(#[from] crate::session::settings::ControlError),
     #[error("keyboard.{0}")]
     Keyboard(#[from] DeflectionError),
     #[error("sim.{0}")]
