@@ -332,11 +332,11 @@ fn no_motion_before_the_arm_has_reported_its_pose() {
     s.send(&mv(linear(0.0, 0.0, 0.05))).unwrap();
 }
 
-#[test]
-fn a_whole_session_runs_through_the_layer() {
+/// A Manual water-pouring trial on the simulated Gen3 under the safety layer with `safety`,
+/// started, one control period in.
+fn manual_trial_under(safety: SafetyConfig) -> lams::sim::lockstep::Lockstep {
     use lams::core::task::Task;
-    use lams::session::{Event, InputSource, Method, Session, Setup, methods};
-    use lams::sim::lockstep::Lockstep;
+    use lams::session::{Event, Method, Session, Setup, methods};
     use lams::store::config::Config;
 
     let config = Config::default();
@@ -351,10 +351,18 @@ fn a_whole_session_runs_through_the_layer() {
         methods::method(Method::Manual, &Default::default()).unwrap(),
     )
     .unwrap();
-    let safe: Box<dyn ArmBackend> = Box::new(Safe::new(arm, SafetyConfig::default()).unwrap());
-    let mut rig = Lockstep::new(session, safe, config.control.rate_hz);
+    let safe: Box<dyn ArmBackend> = Box::new(Safe::new(arm, safety).unwrap());
+    let mut rig = lams::sim::lockstep::Lockstep::new(session, safe, config.control.rate_hz);
     rig.send(Event::Start);
     rig.advance(ms(20));
+    rig
+}
+
+#[test]
+fn a_whole_session_runs_through_the_layer() {
+    use lams::session::InputSource;
+
+    let mut rig = manual_trial_under(SafetyConfig::default());
     let p0 = rig.session.arm_state().unwrap().pose.position_cm();
     // Manual's start mode: up moves forward. Hold it half a second, then let go.
     rig.hold(InputSource::Gamepad, Stick::new(0.0, 1.0), ms(500));
@@ -412,31 +420,12 @@ fn a_config_that_would_disable_a_rule_is_refused() {
 
 #[test]
 fn the_dead_man_goes_through_the_session_and_letting_it_go_stops_the_arm() {
-    use lams::core::task::Task;
-    use lams::session::{Effect, Event, InputSource, Method, Session, Setup, methods};
-    use lams::sim::lockstep::Lockstep;
-    use lams::store::config::Config;
+    use lams::session::{Effect, Event, InputSource};
 
-    let config = Config::default();
-    let task = Task::load("water-pouring", None).unwrap();
-    let arm = SimArm::new(SimConfig::default(), task.start, task.start_gripper);
-    let setup = Setup {
-        trial: Some(1),
-        ..Setup::new(task, 0, &config)
-    };
-    let session = Session::new(
-        setup,
-        methods::method(Method::Manual, &Default::default()).unwrap(),
-    )
-    .unwrap();
-    let required = SafetyConfig {
+    let mut rig = manual_trial_under(SafetyConfig {
         deadman: true,
         ..SafetyConfig::default()
-    };
-    let safe: Box<dyn ArmBackend> = Box::new(Safe::new(arm, required).unwrap());
-    let mut rig = Lockstep::new(session, safe, config.control.rate_hz);
-    rig.send(Event::Start);
-    rig.advance(ms(20));
+    });
     let pad = InputSource::Gamepad;
     let up = Stick::new(0.0, 1.0);
     // Held: the stick drives the arm.
