@@ -290,6 +290,42 @@ impl Session {
         }
     }
 
+    /// The stick drives the arm as far as the gate lets it, and what follows in the other parts,
+    /// in order: a movement that begins leaves the state a request was about (the live and the
+    /// shadow methods') and commits the corrections made at rest; each stick record is what the
+    /// shadow methods count their corrections on (so a replay of the log counts as the live run
+    /// did); a movement that ends warms the prompt of the state it ends in. On ticks a moving
+    /// arm gets its command again, so the arm side always has a fresh one; on readings only
+    /// starts, changes and stops are sent.
+    fn drive(&mut self, fx: &mut Vec<Effect>, on_tick: bool) {
+        let (stick, starting, changed) = match self.gate.drive(self.phase.started()) {
+            motion::Drive::Rests => return,
+            motion::Drive::Stops => {
+                self.halt(StopReason::Neutral, fx);
+                self.warm_state(fx);
+                return;
+            }
+            motion::Drive::Starts(stick) => {
+                self.drop_pending_mode(fx);
+                self.shadows_leave_state(fx);
+                self.commit_corrections(fx);
+                self.gate.begin();
+                self.book.adjusting = false;
+                (stick, true, true)
+            }
+            motion::Drive::Goes { stick, changed } => (stick, false, changed),
+        };
+        if self.record_push(stick, fx) {
+            self.shadows_moved(stick, fx);
+        }
+        if on_tick || starting || changed {
+            self.send_twist(fx);
+        }
+        if starting || changed {
+            fx.push(Effect::Redraw);
+        }
+    }
+
     /// How long the predictor has been asking, in the tenths of a second the status line
     /// shows (`LLM asking 1.3 s`): while it waits, each new tenth is a redraw, so the clock
     /// counts up live.

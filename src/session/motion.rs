@@ -44,6 +44,19 @@ pub(super) struct Gate {
     pub(super) deadman: Option<InputSource>,
 }
 
+/// What the stick does to the arm, as the gate sees it on a reading or a tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Drive {
+    /// At rest, as it was.
+    Rests,
+    /// It came to rest: the movement ends.
+    Stops,
+    /// A movement begins, with this stick.
+    Starts(Stick),
+    /// The movement goes on with this stick, changed since the last reading or not.
+    Goes { stick: Stick, changed: bool },
+}
+
 impl Gate {
     /// Remembers `source`'s shaped reading, arrived at `now`; a real neutral reading re-arms
     /// motion after a safety stop (a source that fell silent is not a stick let go).
@@ -81,6 +94,38 @@ impl Gate {
             .iter()
             .fold((0.0, 0.0), |(x, y), (_, s, _)| (x + s.x, y + s.y));
         Stick::new(x, y)
+    }
+
+    /// What the stick, as far as it may, does to the arm now.
+    pub(super) fn drive(&self, started: bool) -> Drive {
+        let effective = if self.inhibited(started) {
+            Stick::NEUTRAL
+        } else {
+            self.combined()
+        };
+        if effective.is_neutral() {
+            return if self.moving {
+                Drive::Stops
+            } else {
+                Drive::Rests
+            };
+        }
+        if !self.moving {
+            return Drive::Starts(effective);
+        }
+        Drive::Goes {
+            stick: effective,
+            changed: effective != self.effective,
+        }
+    }
+
+    /// A movement begins: whatever was refused is forgotten, and no direction is driven yet.
+    pub(super) fn begin(&mut self) {
+        self.last_refusal = None;
+        self.moving = true;
+        self.neutral_since = None;
+        self.state = MotionState::Moving;
+        self.driven = [false; 4];
     }
 
     /// Whether motion is held back: the e-stop, a re-arm pending, or a trial not started.
@@ -227,61 +272,31 @@ impl Session {
         }
     }
 
-    /// Turns the current stick into arm commands. On ticks a moving arm gets its command again,
-    /// so the arm side always has a fresh one; on readings only starts and stops are sent.
-    pub(super) fn drive(&mut self, fx: &mut Vec<Effect>, on_tick: bool) {
-        let stick = self.gate.combined();
-        let inhibited = self.gate.inhibited(self.phase.started());
-        let effective = if inhibited { Stick::NEUTRAL } else { stick };
-        let was_moving = self.gate.moving;
-        if effective.is_neutral() {
-            if was_moving {
-                self.halt(StopReason::Neutral, fx);
-            }
-            self.gate.effective = effective;
-            return;
-        }
-        if !was_moving {
-            self.gate.last_refusal = None;
-            // Moving leaves the state a request was about.
-            self.drop_pending_mode(fx);
-            self.shadows_leave_state(fx);
-            self.commit_corrections(fx);
-            self.gate.moving = true;
-            self.gate.neutral_since = None;
-            self.book.adjusting = false;
-            self.gate.state = MotionState::Moving;
-            self.gate.driven = [false; 4];
-        }
+    /// The stick has moved on while the arm moves: the directions it pushes are driven (and
+    /// what the mode has there is what the user executed), and a stick record is written at
+    /// most every [`STICK_LOG_PERIOD`]. Returns whether it was.
+    pub(super) fn record_push(&mut self, effective: Stick, fx: &mut Vec<Effect>) -> bool {
         for (d, _) in effective.pushed() {
             self.gate.driven[d.index()] = true;
             if let Some(a) = self.book.mode.get(d) {
                 self.book.last_executed[d.index()] = Some(a);
             }
         }
-        let changed = effective != self.gate.effective;
         self.gate.effective = effective;
-        if self
+        let due = self
             .gate
             .last_stick_log
-            .is_none_or(|t| self.now.saturating_sub(t) >= STICK_LOG_PERIOD)
-        {
-            self.gate.last_stick_log = Some(self.now);
-            fx.push(Effect::Log(LogRecord::Stick {
-                at_ms: ms(self.now),
-                x: effective.x,
-                y: effective.y,
-            }));
-            // The shadow methods' corrections are counted on the stick as the log has it, so
-            // a replay of the log (`lams shadow`) counts as the live run did.
-            self.shadows_moved(effective, fx);
+            .is_none_or(|t| self.now.saturating_sub(t) >= STICK_LOG_PERIOD);
+        if !due {
+            return false;
         }
-        if on_tick || !was_moving || changed {
-            self.send_twist(fx);
-        }
-        if !was_moving || changed {
-            fx.push(Effect::Redraw);
-        }
+        self.gate.last_stick_log = Some(self.now);
+        fx.push(Effect::Log(LogRecord::Stick {
+            at_ms: ms(self.now),
+            x: effective.x,
+            y: effective.y,
+        }));
+        true
     }
 
     /// The twist of the current stick through the current mode, for the arm.
@@ -309,7 +324,6 @@ impl Session {
         }
         if was_moving && reason == StopReason::Neutral {
             self.gate.neutral_since = Some(self.now);
-            self.warm_state(fx);
         }
         self.gate.state = match reason {
             StopReason::Neutral | StopReason::Quit | StopReason::ArmLost | StopReason::Refused => {
@@ -378,5 +392,39 @@ mod tests {
         g.read(InputSource::Gamepad, Stick::NEUTRAL, ms(20));
         assert!(!g.inhibited(true));
         assert!(g.inhibited(false), "no motion before the trial starts");
+    }
+
+    #[test]
+    fn the_gate_says_when_a_movement_starts_goes_on_and_stops() {
+        let mut g = Gate::default();
+        let up = Stick::new(0.0, 1.0);
+        assert_eq!(g.drive(true), Drive::Rests);
+        g.read(InputSource::Gamepad, up, ms(0));
+        assert_eq!(g.drive(false), Drive::Rests, "not before the trial starts");
+        assert_eq!(g.drive(true), Drive::Starts(up));
+        g.begin();
+        g.effective = up;
+        assert_eq!(
+            g.drive(true),
+            Drive::Goes {
+                stick: up,
+                changed: false
+            }
+        );
+        let half = Stick::new(0.0, 0.5);
+        g.read(InputSource::Gamepad, half, ms(20));
+        assert_eq!(
+            g.drive(true),
+            Drive::Goes {
+                stick: half,
+                changed: true
+            }
+        );
+        g.estop = true;
+        assert_eq!(
+            g.drive(true),
+            Drive::Stops,
+            "the e-stop holds the stick neutral"
+        );
     }
 }
