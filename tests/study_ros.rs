@@ -83,8 +83,21 @@ fn a_study_on_a_ros_arm_brings_it_home_while_h_is_held() {
     assert!(!screen.contains("simulated"), "{screen}");
     // The terminal carries lams' stderr too.
     assert!(screen.contains("study paused at 0 of 4 trials"), "{screen}");
-    // Nothing was run, skipped or marked.
-    assert!(!logs.join("P01").exists());
+    // Nothing was run, skipped or marked: the participant's folder holds only the pre-flight
+    // record, which found the arm 6 cm from the start (and no LLM: no key, no --llm).
+    let files: Vec<_> = std::fs::read_dir(logs.join("P01"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(files, ["preflight.jsonl"]);
+    let text = std::fs::read_to_string(logs.join("P01").join("preflight.jsonl")).unwrap();
+    let record: lams::study::preflight::PreflightRecord =
+        serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    use lams::study::preflight::{Item, Outcome};
+    assert_eq!(record.outcome, Outcome::Failed);
+    assert!(record.failed.contains(&Item::Arm), "{record:?}");
+    let arm = record.checks.iter().find(|c| c.item == Item::Arm).unwrap();
+    assert!(arm.detail.contains("6.0 cm"), "{}", arm.detail);
 }
 
 /// What the study screen does while h is held, on each preset's interface: every ROS arm

@@ -111,6 +111,10 @@ fn run(
                 }
             }
             Step::Quit(why) => return (done, Some(why)),
+            // This workflow runs without the pre-flight (tests/study_preflight.rs has it).
+            Step::PreFlight { .. } | Step::LogPreflight { .. } => {
+                panic!("a pre-flight step without the pre-flight: {step:?}")
+            }
         };
         todo.extend(w.handle(input));
     }

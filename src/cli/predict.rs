@@ -101,6 +101,30 @@ impl Situation {
     }
 }
 
+/// The prompt the method sends at the task-start trigger in `situation`, or `None` when it asks
+/// no LLM there (the pre-flight's test prediction asks this).
+pub fn start_prompt(
+    situation: &Situation,
+    method_name: Method,
+    setup: &MethodSetup,
+) -> Result<Option<Prompt>, PredictError> {
+    let (scene, arm) = situation.build()?;
+    let mut switcher = method(method_name, setup).map_err(PredictError::Method)?;
+    let start = switcher.start_mode();
+    let context = Context {
+        now: Duration::ZERO,
+        task: &situation.task,
+        scene: &scene,
+        arm: Some(&arm),
+        mode: &start,
+        last_executed: &[None; 4],
+    };
+    Ok(match switcher.on_trigger(&context, &Trigger::TaskStart) {
+        Decision::Ask(prompt) => Some(prompt),
+        _ => None,
+    })
+}
+
 /// Runs the method once and returns the JSON shape `lams predict` prints:
 /// `{"mode": {...}, "probabilities": {...}, "latency_ms": …, "errors": [...]}`.
 pub async fn predict(

@@ -11,6 +11,7 @@ use crate::session::Method;
 use crate::session::Setup;
 use crate::store::config;
 use crate::study::plan;
+use crate::study::preflight::{self, Check};
 use crate::study::runner::Study;
 use crate::study::schedule::{ScheduledTrial, StudyTask, schedule};
 use crate::tui::theme::Theme;
@@ -207,7 +208,62 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
             blind: !a.not_blind,
         },
         consoles.server.as_mut(),
+        |trial| llm_check(&a, &study, trial),
         |trial, task, blind, server| trials.run(trial, task, blind, server),
+    )
+}
+
+/// The pre-flight's LLM check before `trial`: `None` when no trial of the participant's asks an
+/// LLM; else the server and model the flags, the environment and the config name, and one test
+/// prediction at the start of `trial`'s task and layout, by `trial`'s method if it asks an LLM,
+/// else by the first of the schedule's methods that does (with its learned rules).
+fn llm_check(a: &StudyRunArgs, study: &Study, trial: &ScheduledTrial) -> Option<Check> {
+    let method = if trial.method.uses_llm() {
+        trial.method
+    } else {
+        study
+            .schedule
+            .iter()
+            .map(|t| t.method)
+            .find(|m| m.uses_llm())?
+    };
+    let common = CommonArgs {
+        config: a.config.clone(),
+        task: Some(trial.task.clone()),
+        layout: Some(trial.layout),
+        method: Some(method),
+        participant: trial.participant.clone(),
+        profile: a.profile.clone(),
+        llm: a.llm.clone(),
+    };
+    let r = match resolve_with(&common, |data, task, method| {
+        Study::learning_path(data, &trial.participant, &task.name, method)
+    }) {
+        Ok(r) => r,
+        Err(e) => return Some(preflight::no_llm(&format!("{e:#}"))),
+    };
+    let client = match &r.llm {
+        Ok(client) => client,
+        Err(why) => return Some(preflight::no_llm(&why.to_string())),
+    };
+    let situation = super::predict::Situation {
+        task: r.task,
+        layout: r.layout,
+        pose: None,
+        gripper: None,
+        held: None,
+    };
+    let c = client.config();
+    Some(
+        match super::predict::start_prompt(&situation, method, &r.method_setup) {
+            Ok(Some(prompt)) => runtime::preflight::llm(client, &prompt),
+            Ok(None) => preflight::llm(
+                &c.base_url,
+                &c.model,
+                &Err(format!("{method} asks nothing at the task's start")),
+            ),
+            Err(e) => preflight::llm(&c.base_url, &c.model, &Err(e.to_string())),
+        },
     )
 }
 

@@ -244,6 +244,8 @@ enum LogKind {
     Skipped,
     /// A preference questionnaire.
     Questionnaire,
+    /// A study's pre-flight checks (`preflight.jsonl`): no trial in it.
+    Preflight,
 }
 
 /// Classifies a file by its first line and its study marks.
@@ -252,8 +254,11 @@ fn log_kind(text: &str) -> LogKind {
         .lines()
         .next()
         .and_then(|l| serde_json::from_str::<serde_json::Value>(l).ok());
-    if first.is_some_and(|v| v["event"] == "questionnaire-start") {
-        return LogKind::Questionnaire;
+    match first.as_ref().map(|v| &v["event"]) {
+        Some(e) if e == "questionnaire-start" => return LogKind::Questionnaire,
+        // `study run`'s pre-flight file (`study::preflight`).
+        Some(e) if e == "preflight" => return LogKind::Preflight,
+        _ => {}
     }
     let marks = LogMarks::of(text);
     if marks.skipped.is_some() {
@@ -320,7 +325,7 @@ pub fn read_logs(dir: &Path) -> Result<LogsRead, ReportError> {
                         }
                         Ok(None)
                     }
-                    LogKind::Skipped => Ok(None),
+                    LogKind::Skipped | LogKind::Preflight => Ok(None),
                 }
             });
         match parsed {

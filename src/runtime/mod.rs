@@ -13,6 +13,7 @@ pub mod engine;
 #[cfg(feature = "gamepad")]
 pub mod gamepad;
 pub mod headless;
+pub mod preflight;
 pub mod study;
 
 use crate::arm::ArmBackend;

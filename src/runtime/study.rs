@@ -1,7 +1,8 @@
 //! `lams study run` on the terminal: [`run`] drives the study's workflow (`study::workflow`,
 //! which says what comes next), performing its steps — the files read and marked through
-//! `study::runner`, the experimenter's screen between trials (next trial, progress, start /
-//! repeat / skip / pause), the hold-to-run key that brings a real arm back to the start pose,
+//! `study::runner`, the pre-flight check before a run's first trial (measured by
+//! `runtime::preflight`, shown on the study screen), the experimenter's screen between trials
+//! (next trial, progress, start / repeat / skip / pause), the hold-to-run key that brings a real arm back to the start pose,
 //! the preference questionnaire, and the trials themselves, run by the caller (through
 //! `runtime::run`). The experimenter's consoles see the study screen too and may choose on it
 //! (start, repeat, skip, blind, the e-stop); while the participant answers the questionnaire
@@ -15,6 +16,7 @@ use crate::core::questionnaire::{Label, QuestionnaireRecord};
 use crate::core::task::Task;
 use crate::core::{Direction, Pose, Time};
 use crate::store::config::{Config, Keyboard};
+use crate::study::preflight::{self, ArmReading, Check, Checklist, PreflightRecord};
 use crate::study::runner::Study;
 use crate::study::schedule::ScheduledTrial;
 use crate::study::workflow::{self, Decision, Stop, Workflow};
@@ -59,14 +61,62 @@ impl StudyRun<'_> {
     }
 }
 
-/// Runs the study until it pauses: the study's workflow, its steps performed here, each trial
-/// by `run_trial` (the trial, its task, blind or not, and the consoles).
+/// The pre-flight's checks before `trial`: the arm (connected and read once; the study screen
+/// follows it live while it brings the arm home), the LLM (`llm_check`: `None` when the plan
+/// asks no LLM), the log folder, the consoles' socket and the plan.
+pub fn checks(
+    s: &StudyRun<'_>,
+    trial: &ScheduledTrial,
+    server: Option<&Server>,
+    llm_check: &mut dyn FnMut(&ScheduledTrial) -> Option<Check>,
+) -> Checklist {
+    let arm = if !s.config.arm.is_real() {
+        ArmReading::Simulated
+    } else {
+        match s
+            .task(&trial.task)
+            .and_then(|task| Ok((super::connect_arm(s.config, task)?, task)))
+        {
+            Err(e) => ArmReading::Unreachable(format!("{e:#}")),
+            Ok((mut arm, task)) => {
+                let reading = super::preflight::arm_reading(
+                    &mut arm,
+                    &task.start,
+                    task.start_gripper,
+                    &Homing::default(),
+                    Duration::ZERO,
+                );
+                let _ = arm.send(&ArmCommand::Stop);
+                reading
+            }
+        }
+    };
+    let (status, _) = s.study.state();
+    let settled = status.iter().filter(|t| t.is_settled()).count();
+    let mut list = vec![preflight::arm(&arm)];
+    list.extend(llm_check(trial));
+    list.push(super::preflight::logs(&s.study.log_dir));
+    list.push(super::preflight::consoles(server));
+    list.push(preflight::plan(
+        &s.study.participant,
+        &s.study.schedule,
+        settled,
+        Some(trial),
+    ));
+    Checklist::new(list)
+}
+
+/// Runs the study until it pauses: the study's workflow, its steps performed here, the
+/// pre-flight's LLM check by `llm_check`, each trial by `run_trial` (the trial, its task, blind
+/// or not, and the consoles).
 pub fn run(
     s: StudyRun<'_>,
     mut server: Option<&mut Server>,
+    mut llm_check: impl FnMut(&ScheduledTrial) -> Option<Check>,
     mut run_trial: impl FnMut(&ScheduledTrial, &Task, bool, Option<&mut Server>) -> Result<Ending>,
 ) -> Result<()> {
-    let (mut workflow, steps) = Workflow::new(s.blind, s.config.arm.is_real());
+    let (workflow, steps) = Workflow::new(s.blind, s.config.arm.is_real());
+    let mut workflow = workflow.with_preflight();
     let mut todo = std::collections::VecDeque::from(steps);
     while let Some(step) = todo.pop_front() {
         let input = match step {
@@ -74,12 +124,42 @@ pub fn run(
                 let (status, next) = s.study.state();
                 workflow::Input::Read { status, next }
             }
+            workflow::Step::PreFlight { trial } => {
+                if let Some(server) = server.as_deref() {
+                    server.publish(Screen::Waiting("Pre-flight check…".into()));
+                }
+                eprintln!("lams: pre-flight check before trial {}…", trial.number);
+                let list = checks(&s, &trial, server.as_deref(), &mut llm_check);
+                workflow::Input::Checked(list)
+            }
+            workflow::Step::LogPreflight {
+                trial,
+                checklist,
+                overridden,
+            } => {
+                let record = PreflightRecord::new(
+                    crate::store::session_log::now_rfc3339(),
+                    &s.study.participant,
+                    trial,
+                    &checklist,
+                    overridden,
+                );
+                tracing::info!(
+                    "pre-flight before trial {trial}: {:?}, failed {:?}",
+                    record.outcome,
+                    record.failed
+                );
+                s.study.record_preflight(&record)?;
+                continue;
+            }
             workflow::Step::ShowScreen {
                 status,
                 blind,
                 home,
+                checklist,
             } => {
                 let mut screen = StudyScreen::new(s.study.schedule.clone(), status, blind);
+                screen.checklist = checklist;
                 if !s.config.arm.is_real() {
                     screen.arm = "simulated: every trial starts at the start pose".into();
                 }
@@ -170,6 +250,8 @@ pub fn run(
 pub struct HomeKey {
     held: KeyStick,
     moving: bool,
+    /// Where the arm was at the last step, for the pre-flight's arm check.
+    pub reading: Option<ArmReading>,
 }
 
 impl HomeKey {
@@ -177,6 +259,7 @@ impl HomeKey {
         HomeKey {
             held: KeyStick::new(keyboard),
             moving: false,
+            reading: None,
         }
     }
 
@@ -198,12 +281,18 @@ impl HomeKey {
             Ok(state) => state,
             Err(e) => {
                 self.moving = false;
+                self.reading = Some(ArmReading::Unreachable(e.to_string()));
                 return format!("no arm: {e}");
             }
         };
         let arrived = h
             .homing
             .arrived(&state.pose, state.gripper, &h.target, h.gripper);
+        self.reading = Some(ArmReading::At {
+            cm: state.pose.distance_cm(&h.target),
+            deg: state.pose.angle_to_deg(&h.target),
+            arrived,
+        });
         if !self.held.stick(now).is_neutral() && !arrived {
             let twist = h
                 .homing
@@ -268,6 +357,10 @@ pub fn choose(
     loop {
         if let Some(h) = home.as_mut() {
             screen.arm = key_h.step(h, t0.elapsed());
+            // The checklist follows the arm as it is brought home.
+            if let (Some(list), Some(reading)) = (screen.checklist.as_mut(), &key_h.reading) {
+                list.set(preflight::arm(reading));
+            }
         }
         if let Some(server) = server.as_deref_mut() {
             while let Some(message) = server.try_recv() {
@@ -323,6 +416,7 @@ pub fn choose(
             StudyChoice::RepeatLast => Decision::RepeatLast,
             StudyChoice::Skip(reason) => Decision::Skip(reason),
             StudyChoice::Pause => Decision::Pause,
+            StudyChoice::Override => Decision::Override,
         };
         stop_home(&mut home);
         return Ok(decision);

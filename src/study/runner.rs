@@ -312,6 +312,32 @@ impl Study {
         .map_err(|source| StudyError::Write { path: dir, source })
     }
 
+    /// Appends a pre-flight's record to the participant's pre-flight file
+    /// (`<log dir>/<participant>/preflight.jsonl`, beside the task folders; neither a session
+    /// log nor a questionnaire, so what comes next is read as before).
+    pub fn record_preflight(
+        &self,
+        record: &super::preflight::PreflightRecord,
+    ) -> Result<PathBuf, StudyError> {
+        let folder = self.folder();
+        let path = folder.join(super::preflight::FILE);
+        let err = |source| StudyError::Write {
+            path: path.clone(),
+            source,
+        };
+        std::fs::create_dir_all(&folder).map_err(err)?;
+        if !path.exists() {
+            std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&path)
+                .map_err(err)?;
+        }
+        let line = serde_json::to_string(record).unwrap_or_default();
+        append_line(&path, &line)?;
+        Ok(path)
+    }
+
     /// Where a method's learning for a task is kept in a study: LAMS in the file `lams run`
     /// and `lams rules` use; any other learning method in one of its own, so nothing a method
     /// learns reaches another (the paper's protocol).

@@ -10,7 +10,14 @@
 //! experimenter starts the next trial, repeats the last one, skips the next one or pauses;
 //! after every act on the files, read them again. Nothing is kept between rounds but whether
 //! the screens are blind: a quit, a crash or a power cut loses at most the trial in progress.
+//!
+//! With the pre-flight check ([`Workflow::with_preflight`], as `lams study run` runs it), the
+//! first trial of a run does not start until the checks pass (`study::preflight`): the study
+//! screen shows the checklist, Start checks again and starts once every check passes, and only
+//! the experimenter's confirmed override starts it while one fails. Every check and the
+//! override are logged. A resume checks again.
 
+use super::preflight::Checklist;
 use super::runner::Next;
 use super::schedule::{ScheduledTrial, TrialStatus};
 use crate::core::questionnaire::Label;
@@ -27,6 +34,9 @@ pub enum Decision {
     Skip(String),
     /// Stop here; the same command resumes.
     Pause,
+    /// Start the next trial although a pre-flight check failed (the experimenter confirmed it;
+    /// it is logged).
+    Override,
 }
 
 /// What the workflow is told.
@@ -48,6 +58,8 @@ pub enum Input {
     QuestionnaireEnded { complete: bool },
     /// Go on with a paused study: as running the same command again.
     Resume,
+    /// The pre-flight's checks (the answer to [`Step::PreFlight`]).
+    Checked(Checklist),
 }
 
 /// Why the study stopped.
@@ -73,6 +85,18 @@ pub enum Step {
         status: Vec<TrialStatus>,
         blind: bool,
         home: Option<ScheduledTrial>,
+        /// The pre-flight's checks, until the run's first trial starts.
+        checklist: Option<Checklist>,
+    },
+    /// Check what the study depends on before `trial`, the run's first; answer with
+    /// [`Input::Checked`].
+    PreFlight { trial: ScheduledTrial },
+    /// Append the pre-flight's checks before trial `trial` (its number) to the participant's
+    /// pre-flight file, `overridden` when the experimenter started despite a failed check.
+    LogPreflight {
+        trial: usize,
+        checklist: Checklist,
+        overridden: bool,
     },
     /// Ask `task`'s questionnaire; answer with [`Input::QuestionnaireEnded`].
     AskQuestionnaire { task: String, labels: Vec<Label> },
@@ -106,6 +130,11 @@ pub enum State {
         settled: usize,
         total: usize,
     },
+    /// The pre-flight's checks run before `next`, a trial.
+    Checking {
+        status: Vec<TrialStatus>,
+        next: Next,
+    },
     /// A trial runs.
     Running { trial: ScheduledTrial },
     /// The participant answers a task's questionnaire.
@@ -122,6 +151,14 @@ pub struct Workflow {
     blind: bool,
     /// The arm stays where a trial left it, so the study screen brings it home.
     real_arm: bool,
+    /// A run's first trial waits for the pre-flight check.
+    preflight: bool,
+    /// The pre-flight is behind this run (passed or overridden, and a trial started), or off.
+    cleared: bool,
+    /// The latest pre-flight's checks, while not cleared.
+    checklist: Option<Checklist>,
+    /// Start was pressed on a failed checklist: start once the checks run again and pass.
+    start_when_passed: bool,
 }
 
 impl Workflow {
@@ -132,8 +169,64 @@ impl Workflow {
             state: State::Reading,
             blind,
             real_arm,
+            preflight: false,
+            cleared: true,
+            checklist: None,
+            start_when_passed: false,
         };
         (w, vec![Step::ReadFiles])
+    }
+
+    /// The same workflow with the pre-flight check before the first trial of each run.
+    pub fn with_preflight(mut self) -> Workflow {
+        self.preflight = true;
+        self.cleared = false;
+        self
+    }
+
+    /// The latest pre-flight's checks, while the run's first trial has not started.
+    pub fn checklist(&self) -> Option<&Checklist> {
+        self.checklist.as_ref()
+    }
+
+    /// The study screen over `status`, with `next` on Start.
+    fn choose(&mut self, status: Vec<TrialStatus>, next: Next) -> Vec<Step> {
+        let home = match &next {
+            Next::Trial { trial, .. } if self.real_arm => Some(trial.clone()),
+            _ => None,
+        };
+        self.state = State::Choosing {
+            next,
+            settled: status.iter().filter(|s| s.is_settled()).count(),
+            total: status.len(),
+        };
+        vec![Step::ShowScreen {
+            status,
+            blind: self.blind,
+            home,
+            checklist: self.checklist.clone(),
+        }]
+    }
+
+    /// Runs the trial of `next` (marking an interrupted earlier run first); the pre-flight is
+    /// behind this run then.
+    fn start(&mut self, next: Next, mut steps: Vec<Step>) -> Vec<Step> {
+        let Next::Trial {
+            trial, interrupted, ..
+        } = next
+        else {
+            return self.reread(steps);
+        };
+        self.cleared = true;
+        self.checklist = None;
+        self.start_when_passed = false;
+        steps.extend(interrupted.map(|file| Step::MarkInterrupted { file }));
+        steps.push(Step::RunTrial {
+            trial: trial.clone(),
+            blind: self.blind,
+        });
+        self.state = State::Running { trial };
+        steps
     }
 
     pub fn state(&self) -> &State {
@@ -167,23 +260,34 @@ impl Workflow {
                     self.state = State::Questionnaire { task: task.clone() };
                     vec![Step::AskQuestionnaire { task, labels }]
                 }
-                next => {
-                    let home = match &next {
-                        Next::Trial { trial, .. } if self.real_arm => Some(trial.clone()),
-                        _ => None,
-                    };
-                    self.state = State::Choosing {
-                        next,
-                        settled: status.iter().filter(|s| s.is_settled()).count(),
-                        total: status.len(),
-                    };
-                    vec![Step::ShowScreen {
-                        status,
-                        blind: self.blind,
-                        home,
-                    }]
+                Next::Trial { ref trial, .. } if !self.cleared => {
+                    let trial = trial.clone();
+                    self.state = State::Checking { status, next };
+                    vec![Step::PreFlight { trial }]
                 }
+                next => self.choose(status, next),
             },
+            (State::Checking { status, next }, Input::Checked(checklist)) => {
+                let number = match &next {
+                    Next::Trial { trial, .. } => trial.number,
+                    _ => 0,
+                };
+                let passed = checklist.passed();
+                let steps = vec![Step::LogPreflight {
+                    trial: number,
+                    checklist: checklist.clone(),
+                    overridden: false,
+                }];
+                self.checklist = Some(checklist);
+                if passed && std::mem::take(&mut self.start_when_passed) {
+                    self.start(next, steps)
+                } else {
+                    self.start_when_passed = false;
+                    let mut steps = steps;
+                    steps.extend(self.choose(status, next));
+                    steps
+                }
+            }
             (
                 State::Choosing {
                     next,
@@ -199,25 +303,31 @@ impl Workflow {
                     (Decision::Skip(reason), Next::Trial { trial, .. }) => {
                         self.reread(vec![Step::Skip { trial, reason }])
                     }
-                    (
-                        Decision::Start,
-                        Next::Trial {
-                            trial, interrupted, ..
-                        },
-                    ) => {
-                        let mut steps: Vec<Step> = interrupted
-                            .map(|file| Step::MarkInterrupted { file })
-                            .into_iter()
-                            .collect();
-                        steps.push(Step::RunTrial {
-                            trial: trial.clone(),
-                            blind: self.blind,
-                        });
-                        self.state = State::Running { trial };
-                        steps
+                    // A failed check: Start checks again, and starts once they pass.
+                    (Decision::Start, Next::Trial { .. })
+                        if self.checklist.as_ref().is_some_and(|c| !c.passed()) =>
+                    {
+                        self.start_when_passed = true;
+                        self.reread(Vec::new())
                     }
+                    (Decision::Override, next @ Next::Trial { .. }) => {
+                        let steps = match (&next, self.checklist.take()) {
+                            (Next::Trial { trial, .. }, Some(checklist)) if !checklist.passed() => {
+                                vec![Step::LogPreflight {
+                                    trial: trial.number,
+                                    checklist,
+                                    overridden: true,
+                                }]
+                            }
+                            _ => Vec::new(),
+                        };
+                        self.start(next, steps)
+                    }
+                    (Decision::Start, next @ Next::Trial { .. }) => self.start(next, Vec::new()),
                     // Nothing to start or skip: the screen again.
-                    (Decision::Start | Decision::Skip(_), _) => self.reread(Vec::new()),
+                    (Decision::Start | Decision::Override | Decision::Skip(_), _) => {
+                        self.reread(Vec::new())
+                    }
                 }
             }
             (State::Running { trial }, Input::TrialEnded { quit }) => {
@@ -236,7 +346,13 @@ impl Workflow {
                     self.stop(Stop::QuestionnaireBrokenOff)
                 }
             }
-            (State::Paused, Input::Resume) => self.reread(Vec::new()),
+            (State::Paused, Input::Resume) => {
+                // A resume is a new run: checked again.
+                self.cleared = !self.preflight;
+                self.checklist = None;
+                self.start_when_passed = false;
+                self.reread(Vec::new())
+            }
             (state, _) => {
                 self.state = state;
                 Vec::new()
@@ -305,6 +421,7 @@ mod tests {
                     status,
                     blind,
                     home,
+                    ..
                 },
             ] => (
                 status.iter().filter(|s| s.is_settled()).count(),
@@ -313,6 +430,118 @@ mod tests {
             ),
             other => panic!("not the study screen: {other:?}"),
         }
+    }
+
+    fn checklist(ok: bool) -> Checklist {
+        use crate::study::preflight::{ArmReading, arm};
+        let reading = if ok {
+            ArmReading::Simulated
+        } else {
+            ArmReading::At {
+                cm: 30.0,
+                deg: 10.0,
+                arrived: false,
+            }
+        };
+        Checklist::new(vec![arm(&reading)])
+    }
+
+    fn logged(steps: &[Step]) -> Vec<(usize, bool, bool)> {
+        steps
+            .iter()
+            .filter_map(|s| match s {
+                Step::LogPreflight {
+                    trial,
+                    checklist,
+                    overridden,
+                } => Some((*trial, checklist.passed(), *overridden)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_first_trial_waits_for_the_pre_flight_and_a_failed_check_refuses_start() {
+        let (w, _) = Workflow::new(true, true);
+        let mut w = w.with_preflight();
+        // The files say trial 2 is next: the checks run before the screen.
+        assert_eq!(
+            w.handle(read(1, None)),
+            [Step::PreFlight {
+                trial: trials()[1].clone()
+            }]
+        );
+        assert!(
+            w.handle(decided(Decision::Start)).is_empty(),
+            "no screen yet"
+        );
+        let steps = w.handle(Input::Checked(checklist(false)));
+        assert_eq!(logged(&steps), [(2, false, false)]);
+        assert!(matches!(
+            &steps[1],
+            Step::ShowScreen { checklist: Some(c), .. } if !c.passed()
+        ));
+        // Start on a failed check checks again; still failing, the screen again, no trial.
+        assert_eq!(w.handle(decided(Decision::Start)), [Step::ReadFiles]);
+        assert!(matches!(
+            &w.handle(read(1, None))[..],
+            [Step::PreFlight { .. }]
+        ));
+        let steps = w.handle(Input::Checked(checklist(false)));
+        assert!(!steps.iter().any(|s| matches!(s, Step::RunTrial { .. })));
+        // Fixed (the arm brought home): Start checks again and starts at once.
+        assert_eq!(w.handle(decided(Decision::Start)), [Step::ReadFiles]);
+        w.handle(read(1, None));
+        let steps = w.handle(Input::Checked(checklist(true)));
+        assert_eq!(logged(&steps), [(2, true, false)]);
+        assert!(matches!(&steps[1], Step::RunTrial { trial, .. } if trial.number == 2));
+        // The run's later trials are not checked again.
+        w.handle(Input::TrialEnded { quit: false });
+        let steps = w.handle(read(2, None));
+        assert!(matches!(
+            &steps[..],
+            [Step::ShowScreen {
+                checklist: None,
+                ..
+            }]
+        ));
+    }
+
+    #[test]
+    fn an_override_starts_despite_a_failed_check_and_is_logged_and_a_resume_checks_again() {
+        let (w, _) = Workflow::new(true, false);
+        let mut w = w.with_preflight();
+        w.handle(read(0, None));
+        w.handle(Input::Checked(checklist(false)));
+        let steps = w.handle(decided(Decision::Override));
+        assert_eq!(logged(&steps), [(1, false, true)]);
+        assert!(matches!(&steps[1], Step::RunTrial { trial, .. } if trial.number == 1));
+        w.handle(Input::TrialEnded { quit: true });
+        assert_eq!(w.handle(Input::Resume), [Step::ReadFiles]);
+        assert!(matches!(
+            &w.handle(read(0, None))[..],
+            [Step::PreFlight { .. }]
+        ));
+        // Passing checks: the screen shows them, and Start starts with no second check.
+        let steps = w.handle(Input::Checked(checklist(true)));
+        assert!(matches!(&steps[1], Step::ShowScreen { checklist: Some(c), .. } if c.passed()));
+        assert!(matches!(
+            &w.handle(decided(Decision::Start))[..],
+            [Step::RunTrial { .. }]
+        ));
+    }
+
+    #[test]
+    fn a_questionnaire_or_a_complete_study_needs_no_pre_flight() {
+        let (w, _) = Workflow::new(true, false);
+        let mut w = w.with_preflight();
+        assert!(matches!(
+            &w.handle(read(3, None))[..],
+            [Step::ShowScreen {
+                checklist: None,
+                ..
+            }]
+        ));
     }
 
     #[test]

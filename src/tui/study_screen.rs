@@ -4,6 +4,7 @@
 //! pose, or pause the study. The method is shown only when the screen is not blind. The
 //! experimenter's consoles show the same screen, sent to them as it is (hence serde).
 
+use crate::study::preflight::Checklist;
 use crate::study::schedule::{ScheduledTrial, TrialStatus};
 use crate::tui::theme::Theme;
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
@@ -27,6 +28,8 @@ pub enum StudyChoice {
     Home(bool),
     /// Stop here; the same command resumes.
     Pause,
+    /// Start the next trial although a pre-flight check failed (confirmed with y).
+    Override,
 }
 
 /// Longest skip reason kept.
@@ -43,6 +46,12 @@ pub struct StudyScreen {
     reason: Option<String>,
     /// A line about the arm (e.g. "at the start pose", "2.4 cm from the start").
     pub arm: String,
+    /// The pre-flight's checks, until the run's first trial starts.
+    #[serde(default)]
+    pub checklist: Option<Checklist>,
+    /// Asking whether to start despite a failed check (O, then y).
+    #[serde(skip)]
+    overriding: bool,
 }
 
 impl StudyScreen {
@@ -53,14 +62,26 @@ impl StudyScreen {
             blind,
             reason: None,
             arm: String::new(),
+            checklist: None,
+            overriding: false,
         }
+    }
+
+    /// A pre-flight check failed: Start checks again, and only an override starts.
+    pub fn checks_failed(&self) -> bool {
+        self.checklist.as_ref().is_some_and(|c| !c.passed())
     }
 
     /// Takes in the study screen as the session shows it (its trials, their progress, blind,
     /// the arm's line), keeping the skip reason being typed here: how a console follows it.
     pub fn follow(&mut self, shown: StudyScreen) {
         let reason = self.reason.take();
-        *self = StudyScreen { reason, ..shown };
+        let overriding = self.overriding;
+        *self = StudyScreen {
+            reason,
+            overriding,
+            ..shown
+        };
     }
 
     /// The trial that runs on Start.
@@ -109,8 +130,20 @@ impl StudyScreen {
             }
             return StudyChoice::Nothing;
         }
+        if self.overriding {
+            self.overriding = false;
+            return match key.code {
+                KeyCode::Char('y') if self.next().is_some() => StudyChoice::Override,
+                _ => StudyChoice::Nothing,
+            };
+        }
         let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
         match key.code {
+            // A deliberate key, then a confirmation.
+            KeyCode::Char('O') if self.checks_failed() && self.next().is_some() => {
+                self.overriding = true;
+                StudyChoice::Nothing
+            }
             KeyCode::Char('c') if ctrl => StudyChoice::Pause,
             KeyCode::Enter if self.next().is_some() => StudyChoice::Start,
             KeyCode::Char('r') if self.last_settled().is_some() => StudyChoice::RepeatLast,
@@ -143,7 +176,11 @@ impl StudyScreen {
             return;
         }
         let w = area.width.min(76);
-        let h = area.height.min(20);
+        let checks = self
+            .checklist
+            .as_ref()
+            .map_or(0, |c| c.checks.len() as u16 + 2);
+        let h = area.height.min(20 + checks);
         let rect = Rect::new(
             area.x + (area.width - w) / 2,
             area.y + (area.height - h) / 2,
@@ -194,6 +231,21 @@ impl StudyScreen {
                 Span::raw(self.arm.clone()),
             ]));
         }
+        if let Some(list) = &self.checklist {
+            lines.push(Line::raw(""));
+            lines.push(Line::styled("  pre-flight check", theme.accent()));
+            for c in &list.checks {
+                let (mark, style) = if c.ok {
+                    ("✓", theme.ok())
+                } else {
+                    ("✗", theme.warning())
+                };
+                lines.push(Line::from(vec![
+                    Span::styled(format!("  {mark} {:<9}", c.item.name()), style),
+                    Span::raw(c.detail.clone()),
+                ]));
+            }
+        }
         lines.push(Line::raw(""));
         // The trials just before the next one, and what became of them.
         let end = crate::study::schedule::next(&self.status).unwrap_or(self.status.len());
@@ -224,6 +276,31 @@ impl StudyScreen {
         }
         lines.push(Line::raw(""));
         match &self.reason {
+            None if self.overriding => {
+                let failed: Vec<&str> = self
+                    .checklist
+                    .as_ref()
+                    .map(|c| c.failed().into_iter().map(|i| i.name()).collect())
+                    .unwrap_or_default();
+                let number = self.next().map_or(0, |t| t.number);
+                lines.push(Line::styled(
+                    format!(
+                        "  Start trial {number} although {} failed? It is logged. y/n",
+                        failed.join(", ")
+                    ),
+                    theme.warning(),
+                ));
+            }
+            None if self.checks_failed() => {
+                lines.push(Line::styled(
+                    "  A check failed: fix it, then Enter checks again and starts,",
+                    theme.warning(),
+                ));
+                lines.push(Line::styled(
+                    "  or O start anyway (logged) · s skip · hold h: arm home · q pause",
+                    theme.muted(),
+                ));
+            }
             Some(r) => {
                 lines.push(Line::styled("  Why skip it?", theme.accent()));
                 lines.push(Line::raw(format!("  {r}▏")));
@@ -330,6 +407,37 @@ mod tests {
         for (w, h) in [(0, 0), (3, 2), (10, 5), (200, 60)] {
             text(&s, w, h);
         }
+    }
+
+    #[test]
+    fn a_failed_check_is_shown_and_only_a_confirmed_override_starts_anyway() {
+        use crate::study::preflight::{self, ArmReading, Checklist};
+        let mut s = screen(|_| TrialStatus::Pending);
+        // No override while nothing failed.
+        s.checklist = Some(Checklist::new(vec![preflight::arm(&ArmReading::Simulated)]));
+        s.key(KeyEvent::new(KeyCode::Char('O'), KeyModifiers::SHIFT));
+        assert_eq!(s.key(key(KeyCode::Char('y'))), StudyChoice::Nothing);
+        s.checklist = Some(Checklist::new(vec![
+            preflight::arm(&ArmReading::Simulated),
+            preflight::no_llm("no API key"),
+        ]));
+        let shown = text(&s, 80, 30);
+        assert!(shown.contains("pre-flight check"), "{shown}");
+        assert!(shown.contains("✗ LLM"), "{shown}");
+        assert!(shown.contains("O start anyway (logged)"), "{shown}");
+        // Enter is still Start: the workflow checks again before it starts anything.
+        assert_eq!(s.key(key(KeyCode::Enter)), StudyChoice::Start);
+        let shift_o = KeyEvent::new(KeyCode::Char('O'), KeyModifiers::SHIFT);
+        assert_eq!(s.key(shift_o), StudyChoice::Nothing);
+        assert!(text(&s, 80, 30).contains("Start trial 1 although LLM failed?"));
+        assert_eq!(s.key(key(KeyCode::Char('n'))), StudyChoice::Nothing);
+        assert_eq!(
+            s.key(key(KeyCode::Char('y'))),
+            StudyChoice::Nothing,
+            "asked again"
+        );
+        s.key(shift_o);
+        assert_eq!(s.key(key(KeyCode::Char('y'))), StudyChoice::Override);
     }
 
     #[test]

@@ -159,7 +159,8 @@ fn study_key(study: &mut StudyScreen, key: KeyEvent) -> Outcome {
         return command(ConsoleCommand::ToggleBlind);
     }
     match choice {
-        StudyChoice::Nothing | StudyChoice::Home(_) => Outcome {
+        // A pre-flight override is the robot PC's alone (it is not a console command).
+        StudyChoice::Nothing | StudyChoice::Home(_) | StudyChoice::Override => Outcome {
             redraw: true,
             ..Outcome::default()
         },
