@@ -348,3 +348,29 @@ fn on_the_terminal_a_dead_llm_holds_the_study_until_a_confirmed_override() {
     );
     assert_eq!(r[2].failed, [Item::Llm]);
 }
+
+#[test]
+fn a_console_overrides_with_o_and_y_and_checks_again_with_enter() {
+    use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+    use lams::runtime::attach::console::Console;
+    use lams::runtime::attach::{ConsoleCommand, Screen, StudyStep};
+    use lams::store::config::Keyboard;
+    use lams::tui::study_screen::StudyScreen;
+    let s = study(Path::new("/nonexistent"));
+    let mut screen = StudyScreen::new(s.schedule.clone(), s.status(), true);
+    screen.checklist = Some(Checklist::new(vec![preflight::no_llm("no API key")]));
+    let mut console = Console::new(&Keyboard::default());
+    console.show(Screen::Study(Box::new(screen)));
+    let key = |console: &mut Console, code: KeyCode, m: KeyModifiers| {
+        console.key(KeyEvent::new(code, m), Duration::ZERO).commands
+    };
+    assert_eq!(
+        key(&mut console, KeyCode::Enter, KeyModifiers::NONE),
+        [ConsoleCommand::Study(StudyStep::Start)]
+    );
+    assert!(key(&mut console, KeyCode::Char('O'), KeyModifiers::SHIFT).is_empty());
+    assert_eq!(
+        key(&mut console, KeyCode::Char('y'), KeyModifiers::NONE),
+        [ConsoleCommand::Study(StudyStep::Override)]
+    );
+}

@@ -328,6 +328,9 @@ fn stop_home(home: &mut Option<HomeArm<'_>>) {
 fn console_choice(screen: &StudyScreen, step: StudyStep) -> Option<Decision> {
     match step {
         StudyStep::Start => screen.next().map(|_| Decision::Start),
+        StudyStep::Override => {
+            (screen.checks_failed() && screen.next().is_some()).then_some(Decision::Override)
+        }
         StudyStep::RepeatLast => screen.last_settled().map(|_| Decision::RepeatLast),
         StudyStep::Skip(reason) => {
             let reason = reason.trim();

@@ -159,14 +159,14 @@ fn study_key(study: &mut StudyScreen, key: KeyEvent) -> Outcome {
         return command(ConsoleCommand::ToggleBlind);
     }
     match choice {
-        // A pre-flight override is the robot PC's alone (it is not a console command).
-        StudyChoice::Nothing | StudyChoice::Home(_) | StudyChoice::Override => Outcome {
+        StudyChoice::Nothing | StudyChoice::Home(_) => Outcome {
             redraw: true,
             ..Outcome::default()
         },
         StudyChoice::Start => command(ConsoleCommand::Study(StudyStep::Start)),
         StudyChoice::RepeatLast => command(ConsoleCommand::Study(StudyStep::RepeatLast)),
         StudyChoice::Skip(reason) => command(ConsoleCommand::Study(StudyStep::Skip(reason))),
+        StudyChoice::Override => command(ConsoleCommand::Study(StudyStep::Override)),
         StudyChoice::Pause => Outcome {
             detach: true,
             ..Outcome::default()

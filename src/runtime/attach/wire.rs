@@ -132,6 +132,8 @@ pub enum StudyStep {
     Start,
     RepeatLast,
     Skip(String),
+    /// Start although a pre-flight check failed (confirmed on the console).
+    Override,
 }
 
 impl ConsoleCommand {
