@@ -43,7 +43,9 @@ pub enum StudyCommand {
     },
     /// Run a participant's whole study: every task, trial and method in the plan's order, with
     /// the experimenter's screen between trials and the questionnaire after each task's last
-    /// trial. Running it again resumes where the logs say.
+    /// trial. Running it again resumes where the logs say. Before a run's first trial it checks
+    /// the arm, the LLM (the flags below name it; without them, the environment's or the
+    /// config's, else gpt-4o at OpenAI), the log folder, the consoles' socket and the plan.
     Run(Box<StudyRunArgs>),
 }
 

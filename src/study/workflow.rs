@@ -273,7 +273,7 @@ impl Workflow {
                     _ => 0,
                 };
                 let passed = checklist.passed();
-                let steps = vec![Step::LogPreflight {
+                let mut steps = vec![Step::LogPreflight {
                     trial: number,
                     checklist: checklist.clone(),
                     overridden: false,
@@ -283,7 +283,6 @@ impl Workflow {
                     self.start(next, steps)
                 } else {
                     self.start_when_passed = false;
-                    let mut steps = steps;
                     steps.extend(self.choose(status, next));
                     steps
                 }
