@@ -223,3 +223,80 @@ fn a_study_started_skipped_repeated_paused_quit_and_resumed_over_its_files() {
         "three trials, three earlier runs, a questionnaire"
     );
 }
+
+/// The questionnaire is killed at question 3 (questions 1 and 2 answered and on disk), and
+/// again right after the restart: `lams report` still counts both answers.
+#[test]
+fn answers_given_before_two_crashes_in_the_questionnaire_all_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let logs = dir.path();
+    // Every trial ends; the questionnaire is due.
+    let s = study(logs);
+    for _ in 0..3 {
+        let (_, next) = s.state();
+        let lams::study::runner::Next::Trial { trial, .. } = next else {
+            panic!("a trial is next: {next:?}");
+        };
+        let mut log = s.create_log(&trial).unwrap();
+        log.record(&LogRecord::TrialEnd {
+            at_ms: 1000,
+            switches: 3,
+            success: true,
+            reason: EndReason::Experimenter,
+        })
+        .unwrap();
+    }
+    let lams::study::runner::Next::Questionnaire { task, labels } = s.next() else {
+        panic!("the questionnaire is due");
+    };
+    // The first run: questions 1 and 2 answered, then lams is killed at question 3.
+    let mut q = s.questionnaire(&task).unwrap();
+    for n in 1..=2u8 {
+        let l = choices(&labels, question(n).unwrap())[1];
+        q.write(&QuestionnaireRecord::Answer {
+            question: n,
+            label: l.label.clone(),
+            method: l.method.clone(),
+        })
+        .unwrap();
+    }
+    drop(q);
+    // The restart asks it again (a second later at least: its file's start time is later);
+    // lams is killed again before an answer.
+    std::thread::sleep(std::time::Duration::from_millis(1100));
+    let s = study(logs);
+    assert!(matches!(
+        s.next(),
+        lams::study::runner::Next::Questionnaire { .. }
+    ));
+    // It resumes at question 3, the two answers kept.
+    let so_far = s.answered(&task).expect("the answers so far");
+    assert_eq!(so_far.answers.len(), 2, "{so_far:?}");
+    let form = lams::tui::questionnaire::QuestionnaireForm::resume(
+        "Water pouring",
+        labels.clone(),
+        Some(&so_far),
+    );
+    assert_eq!(form.current(), Some(3));
+    assert_eq!(
+        form.given(2),
+        Some(choices(&labels, question(2).unwrap())[1].method.as_str())
+    );
+    drop(s.questionnaire(&task).unwrap());
+    // After the second crash it still resumes at question 3.
+    let s = study(logs);
+    assert_eq!(s.answered(&task).unwrap().answers.len(), 2);
+
+    let out = tempfile::tempdir().unwrap();
+    let opts = lams::report::ReportOptions {
+        font: lams::report::FontSource::NoText,
+        ..Default::default()
+    };
+    let summary = lams::report::report(logs, out.path(), &opts).unwrap();
+    let n: Vec<(u8, u64)> = summary
+        .preferences
+        .iter()
+        .map(|r| (r.question, r.answers()))
+        .collect();
+    assert_eq!(n, [(1, 1), (2, 1), (3, 0), (4, 0), (5, 0)], "{summary}");
+}

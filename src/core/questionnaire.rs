@@ -8,6 +8,11 @@
 //! `answer` line names a question, the label chosen and the method behind it; a `comment`
 //! line holds the participant's free text; `questionnaire-end` closes it. A later answer to
 //! the same question replaces an earlier one (the participant changed their mind).
+//!
+//! A questionnaire broken off (a crash, Ctrl-C) is resumed in a new file: no file is written
+//! to again once closed. A participant's files for one task are one questionnaire
+//! ([`merge`]): read in the order they were started, a later answer to a question replaces an
+//! earlier one, the last comment counts, and it is complete when one of them is.
 
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -149,6 +154,9 @@ pub struct Questionnaire {
     pub comment: Option<String>,
     /// It has its `questionnaire-end` line.
     pub complete: bool,
+    /// The earlier files of the same participant and task merged into this one ([`merge`]),
+    /// oldest first; empty for a questionnaire read from one file.
+    pub merged: Vec<PathBuf>,
 }
 
 /// Why a file is not a usable questionnaire.
@@ -214,6 +222,7 @@ impl Questionnaire {
             answers: Vec::new(),
             comment: None,
             complete: false,
+            merged: Vec::new(),
         };
         for (line, record) in it {
             match record {
@@ -250,6 +259,56 @@ impl Questionnaire {
         q.answers.sort_by_key(|(n, _)| *n);
         Ok(q)
     }
+}
+
+/// The order files were started in: the start time, then the number a file created in the
+/// same second carries (`…Z-1.jsonl` after `…Z.jsonl`), then the name.
+fn started_order(q: &Questionnaire) -> (String, u32, PathBuf) {
+    let n = q
+        .file
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .and_then(|s| s.rsplit_once('-'))
+        .filter(|(stamp, n)| stamp.ends_with('Z') && n.bytes().all(|b| b.is_ascii_digit()))
+        .and_then(|(_, n)| n.parse().ok())
+        .unwrap_or(0);
+    (q.started.clone(), n, q.file.clone())
+}
+
+/// Merges each participant's questionnaire files of one task into one questionnaire (the
+/// module's rule): answers in the order the files were started, the later answer to a question
+/// replacing the earlier; the last comment; complete if any file is; the labels of every file
+/// (a method once). The merged one is named by its newest file, started when its first was,
+/// and lists the earlier files in `merged`. Returned in the order of their first files.
+pub fn merge(mut qs: Vec<Questionnaire>) -> Vec<Questionnaire> {
+    qs.sort_by_key(started_order);
+    let mut out: Vec<Questionnaire> = Vec::new();
+    for q in qs {
+        let Some(m) = out
+            .iter_mut()
+            .find(|m| m.participant == q.participant && m.task == q.task)
+        else {
+            out.push(q);
+            continue;
+        };
+        for (n, method) in q.answers {
+            m.answers.retain(|(k, _)| *k != n);
+            m.answers.push((n, method));
+        }
+        m.answers.sort_by_key(|(n, _)| *n);
+        for l in q.labels {
+            if !m.labels.iter().any(|k| k.method == l.method) {
+                m.labels.push(l);
+            }
+        }
+        if q.comment.is_some() {
+            m.comment = q.comment;
+        }
+        m.complete |= q.complete;
+        let earlier = std::mem::replace(&mut m.file, q.file);
+        m.merged.push(earlier);
+    }
+    out
 }
 
 #[cfg(test)]

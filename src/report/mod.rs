@@ -270,8 +270,8 @@ pub struct LogsRead {
     pub trials: Vec<TrialRecord>,
     /// Each trial's rotation counts, by its file.
     pub rotations: std::collections::HashMap<PathBuf, rotation::RotationCounts>,
-    /// The questionnaires found (each participant's latest per task; the others are warned
-    /// about).
+    /// The questionnaires found, one per participant and task (a participant's files of a task
+    /// merged; each merge is warned about).
     pub questionnaires: Vec<Questionnaire>,
     /// Files skipped whole (not a log, unreadable, duplicate trial).
     pub skipped: usize,
@@ -376,7 +376,7 @@ pub fn read_logs(dir: &Path) -> Result<LogsRead, ReportError> {
             }
         }
     }
-    let (questionnaires, mut older) = preferences::latest(questionnaires);
+    let (questionnaires, mut older) = preferences::merged(questionnaires);
     warnings.append(&mut older);
     Ok(LogsRead {
         trials,

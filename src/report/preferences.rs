@@ -2,8 +2,9 @@
 //! each offered method, their share, and the exact multinomial test against equal preference;
 //! as Markdown, CSV and a figure (share per method, one group per question, one panel per task).
 //!
-//! A participant's latest questionnaire for a task counts (by start time, then file name); an
-//! earlier one is a warning. Methods offered in a question are those on the questionnaires'
+//! A participant's questionnaire files for a task are one questionnaire: merged in the order
+//! they were started, a later answer to a question replacing an earlier one (each merge is a
+//! warning). Methods offered in a question are those on the questionnaires'
 //! label keys, less Grouped Mapping in question 4.
 
 use super::LogWarning;
@@ -29,33 +30,32 @@ impl PreferenceRow {
     }
 }
 
-/// Keeps each participant's latest questionnaire per task; the others become warnings.
-pub fn latest(mut qs: Vec<Questionnaire>) -> (Vec<Questionnaire>, Vec<LogWarning>) {
-    // Newest last.
-    qs.sort_by(|a, b| a.started.cmp(&b.started).then_with(|| a.file.cmp(&b.file)));
-    let mut kept: Vec<Questionnaire> = Vec::new();
-    let mut warnings = Vec::new();
-    for q in qs.into_iter().rev() {
-        if let Some(newer) = kept
-            .iter()
-            .find(|k| k.participant == q.participant && k.task == q.task)
-        {
-            warnings.push(LogWarning {
-                file: q.file.clone(),
-                line: None,
-                message: format!(
-                    "an earlier questionnaire of {} for {}; {} counts instead",
-                    q.participant,
-                    q.task,
-                    newer.file.display()
-                ),
-            });
-        } else {
-            kept.push(q);
-        }
-    }
-    kept.reverse();
-    (kept, warnings)
+/// One questionnaire per participant and task: a participant's files of one task (a
+/// questionnaire broken off and resumed) are merged (`core::questionnaire::merge`: a later
+/// answer to a question replaces an earlier one), and each merge is a warning naming its files.
+pub fn merged(qs: Vec<Questionnaire>) -> (Vec<Questionnaire>, Vec<LogWarning>) {
+    let merged = crate::core::questionnaire::merge(qs);
+    let warnings = merged
+        .iter()
+        .filter(|q| !q.merged.is_empty())
+        .map(|q| LogWarning {
+            file: q.file.clone(),
+            line: None,
+            message: format!(
+                "the questionnaire of {} for {} is in {} files (broken off and resumed); merged \
+                 with {}: a later answer to a question replaces an earlier one",
+                q.participant,
+                q.task,
+                q.merged.len() + 1,
+                q.merged
+                    .iter()
+                    .map(|f| f.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        })
+        .collect();
+    (merged, warnings)
 }
 
 /// The rows, by task (sorted) and question.
@@ -266,6 +266,7 @@ mod tests {
             answers: answers.iter().map(|(n, m)| (*n, m.to_string())).collect(),
             comment: None,
             complete: true,
+            merged: Vec::new(),
         }
     }
 
@@ -322,27 +323,58 @@ mod tests {
     }
 
     #[test]
-    fn the_latest_questionnaire_of_a_participant_counts() {
-        let at = |mut q: Questionnaire, t: &str| {
+    fn a_participant_s_questionnaires_of_a_task_are_merged_the_later_answer_counting() {
+        let at = |mut q: Questionnaire, t: &str, file: &str| {
             q.started = t.into();
+            q.file = file.into();
             q
         };
-        let old = at(
-            q("P1", "book-storage", &[(1, "grouped")]),
+        // Broken off after two answers, resumed, question 1 changed; then three more.
+        let first = at(
+            q("P1", "book-storage", &[(1, "grouped"), (2, "heuristic")]),
             "2026-12-16T08:00:00Z",
+            "questionnaire-book-storage-20261216T080000Z.jsonl",
         );
-        let new = at(
-            q("P1", "book-storage", &[(1, "lams")]),
-            "2026-12-16T09:00:00Z",
+        let second = at(
+            q("P1", "book-storage", &[(1, "lams"), (3, "lams")]),
+            "2026-12-16T08:00:00Z",
+            "questionnaire-book-storage-20261216T080000Z-1.jsonl",
+        );
+        let third = at(
+            q("P1", "book-storage", &[(4, "static-llm"), (5, "lams")]),
+            "2026-12-16T08:01:00Z",
+            "questionnaire-book-storage-20261216T080100Z.jsonl",
         );
         let other = at(
             q("P2", "book-storage", &[(1, "lams")]),
             "2026-12-16T08:30:00Z",
+            "p2.jsonl",
         );
-        let (kept, warnings) = latest(vec![new, old, other]);
+        let (kept, warnings) = merged(vec![third, other, second, first]);
         assert_eq!(kept.len(), 2);
-        assert_eq!(warnings.len(), 1);
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(
+            warnings[0].message.contains("is in 3 files"),
+            "{}",
+            warnings[0].message
+        );
         let p1 = kept.iter().find(|k| k.participant == "P1").unwrap();
-        assert_eq!(p1.answers, [(1, "lams".to_string())]);
+        let answers: Vec<(u8, &str)> = p1.answers.iter().map(|(n, m)| (*n, m.as_str())).collect();
+        assert_eq!(
+            answers,
+            [
+                (1, "lams"),
+                (2, "heuristic"),
+                (3, "lams"),
+                (4, "static-llm"),
+                (5, "lams")
+            ]
+        );
+        assert_eq!(
+            p1.file,
+            PathBuf::from("questionnaire-book-storage-20261216T080100Z.jsonl")
+        );
+        let rows = aggregate(&kept);
+        assert!(rows.iter().all(|r| r.answers() >= 1));
     }
 }

@@ -336,9 +336,10 @@ fn drain(server: &mut Option<&mut Server>) {
     }
 }
 
-/// Asks the questionnaire of `task`, writing each answer as it is given. Returns false when the
-/// experimenter broke off (Ctrl-C): the answers so far are kept, and it is asked again next
-/// time.
+/// Asks the questionnaire of `task`, writing each answer as it is given, in a new file. Returns
+/// false when the experimenter broke off (Ctrl-C): the answers so far are kept, and it is
+/// resumed next time at its first unanswered question, the earlier answers shown and
+/// changeable (as after a crash).
 pub fn questionnaire(
     study: &Study,
     task: &str,
@@ -347,8 +348,9 @@ pub fn questionnaire(
     theme: &Theme,
     mut server: Option<&mut Server>,
 ) -> Result<bool> {
+    let earlier = study.answered(task);
     let mut log = study.questionnaire(task)?;
-    let mut form = QuestionnaireForm::new(task_title, labels);
+    let mut form = QuestionnaireForm::resume(task_title, labels, earlier.as_ref());
     let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
     let _guard = TerminalGuard { enhanced: false };
     // The participant may answer with the gamepad: D-pad up/down to choose, left to go back,

@@ -120,7 +120,8 @@ impl Study {
             .join(crate::store::path_component(&self.participant))
     }
 
-    /// The participant's session logs and questionnaires, each file read once.
+    /// The participant's session logs and questionnaires (one per task: its files merged),
+    /// each file read once.
     fn read(&self) -> (Vec<LoggedTrial>, Vec<Questionnaire>) {
         let folder = self.folder();
         // A participant who has not started yet has no folder.
@@ -144,7 +145,7 @@ impl Study {
         }
         logs.retain(|l| l.participant == self.participant);
         questionnaires.retain(|q| q.participant == self.participant);
-        (logs, questionnaires)
+        (logs, crate::core::questionnaire::merge(questionnaires))
     }
 
     pub fn status(&self) -> Vec<TrialStatus> {
@@ -299,7 +300,14 @@ impl Study {
         Ok(path)
     }
 
-    /// Starts the questionnaire of `task`, beside the task's logs.
+    /// What the participant has answered of `task`'s questionnaire so far, over every file of
+    /// it (merged: a questionnaire broken off is resumed with these answers kept), if any.
+    pub fn answered(&self, task: &str) -> Option<Questionnaire> {
+        self.read().1.into_iter().find(|q| q.task == task)
+    }
+
+    /// Starts the questionnaire of `task`, beside the task's logs: always a new file (one
+    /// broken off is resumed in a new file; [`Study::answered`] has what it held).
     pub fn questionnaire(&self, task: &str) -> Result<QuestionnaireLog, StudyError> {
         let dir = self.folder().join(crate::store::path_component(task));
         QuestionnaireLog::create(

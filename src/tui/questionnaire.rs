@@ -1,9 +1,11 @@
 //! The preference questionnaire on screen, after a task's last trial: one question at a time,
 //! the methods by the neutral labels the participant knew, then an optional comment. Input is
 //! abstract ([`Input`]), so the keyboard and the gamepad drive it alike; every answer is
-//! handed out as it is given, so the caller writes it at once.
+//! handed out as it is given, so the caller writes it at once. A questionnaire broken off is
+//! resumed ([`QuestionnaireForm::resume`]) at its first unanswered question, the answers given
+//! before shown on their pages and changeable (← goes back to them).
 
-use crate::core::questionnaire::{Label, QUESTIONS, Question, choices};
+use crate::core::questionnaire::{Label, QUESTIONS, Question, Questionnaire, choices};
 use crate::tui::theme::Theme;
 use ratatui::Frame;
 use ratatui::layout::Rect;
@@ -54,6 +56,10 @@ pub struct QuestionnaireForm {
     page: usize,
     /// The highlighted choice on each question's page.
     selected: [usize; QUESTIONS.len()],
+    /// The method answered on each question's page, before (a resumed questionnaire) or now.
+    given: [Option<String>; QUESTIONS.len()],
+    /// It goes on from a questionnaire broken off.
+    resumed: bool,
     comment: String,
 }
 
@@ -64,8 +70,53 @@ impl QuestionnaireForm {
             labels,
             page: 0,
             selected: [0; QUESTIONS.len()],
+            given: Default::default(),
+            resumed: false,
             comment: String::new(),
         }
+    }
+
+    /// Goes on from what was answered before (`earlier`, the questionnaire's files so far):
+    /// each earlier answer highlighted on its page, the comment as written, and the first
+    /// unanswered question on screen (the comment page when all are answered). With nothing
+    /// answered it is [`QuestionnaireForm::new`].
+    pub fn resume(
+        task_title: &str,
+        labels: Vec<Label>,
+        earlier: Option<&Questionnaire>,
+    ) -> QuestionnaireForm {
+        let mut f = QuestionnaireForm::new(task_title, labels);
+        let Some(earlier) = earlier else {
+            return f;
+        };
+        for (page, q) in QUESTIONS.iter().enumerate() {
+            let Some((_, method)) = earlier.answers.iter().find(|(n, _)| *n == q.number) else {
+                continue;
+            };
+            if let Some(i) = choices(&f.labels, q)
+                .iter()
+                .position(|l| &l.method == method)
+            {
+                f.selected[page] = i;
+                f.given[page] = Some(method.clone());
+            }
+        }
+        f.comment = earlier.comment.clone().unwrap_or_default();
+        f.page = f
+            .given
+            .iter()
+            .position(Option::is_none)
+            .unwrap_or(QUESTIONS.len());
+        f.resumed = f.page > 0 || !f.comment.is_empty();
+        f
+    }
+
+    /// The method answered to question `number`, before or now.
+    pub fn given(&self, number: u8) -> Option<&str> {
+        QUESTIONS
+            .iter()
+            .position(|q| q.number == number)
+            .and_then(|i| self.given[i].as_deref())
     }
 
     fn question(&self) -> Option<&'static Question> {
@@ -90,6 +141,7 @@ impl QuestionnaireForm {
             Input::Back => self.page = self.page.saturating_sub(1),
             Input::Confirm => {
                 if let Some(chosen) = offered.get(*sel) {
+                    self.given[self.page] = Some(chosen.method.clone());
                     let step = Step::Answered {
                         question: question.number,
                         label: chosen.label.clone(),
@@ -150,6 +202,7 @@ impl QuestionnaireForm {
                 );
                 lines.push(Line::styled(format!(" {}", q.text), theme.accent()));
                 lines.push(Line::raw(""));
+                let given = self.given[self.page].as_deref();
                 for (i, l) in choices(&self.labels, q).iter().enumerate() {
                     let on = i == self.selected[self.page];
                     let (mark, style) = if on {
@@ -157,10 +210,21 @@ impl QuestionnaireForm {
                     } else {
                         ("  ", theme.base())
                     };
-                    lines.push(Line::from(vec![
+                    let mut spans = vec![
                         Span::raw("   "),
                         Span::styled(format!("{mark}{}", l.label), style),
-                    ]));
+                    ];
+                    if given == Some(l.method.as_str()) {
+                        spans.push(Span::styled("  ✓ your answer", theme.muted()));
+                    }
+                    lines.push(Line::from(spans));
+                }
+                if self.resumed {
+                    lines.push(Line::raw(""));
+                    lines.push(Line::styled(
+                        " Your earlier answers are kept: ← to see or change them.",
+                        theme.muted(),
+                    ));
                 }
                 lines.push(Line::raw(""));
                 lines.push(Line::styled(
@@ -260,6 +324,91 @@ mod tests {
         }
         f.input(Input::Char(' '));
         assert_eq!(f.input(Input::Confirm), Step::Done { comment: None });
+    }
+
+    fn earlier(answers: &[(u8, &str)], comment: Option<&str>) -> Questionnaire {
+        let methods: Vec<String> = ["lams", "grouped", "heuristic"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        Questionnaire {
+            file: "q.jsonl".into(),
+            participant: "P01".into(),
+            task: "water-pouring".into(),
+            started: String::new(),
+            labels: labels(&methods),
+            answers: answers.iter().map(|(n, m)| (*n, m.to_string())).collect(),
+            comment: comment.map(str::to_string),
+            complete: false,
+            merged: Vec::new(),
+        }
+    }
+
+    fn screen(f: &QuestionnaireForm) -> String {
+        let mut t = ratatui::Terminal::new(ratatui::backend::TestBackend::new(80, 24)).unwrap();
+        t.draw(|fr| f.render(&Theme::default(), fr, fr.area()))
+            .unwrap();
+        let buf = t.backend().buffer().clone();
+        (0..24)
+            .map(|y| (0..80).map(|x| buf[(x, y)].symbol()).collect::<String>() + "\n")
+            .collect()
+    }
+
+    #[test]
+    fn a_resumed_questionnaire_starts_at_the_first_unanswered_question_earlier_answers_shown() {
+        let q = earlier(&[(1, "grouped"), (2, "heuristic")], None);
+        let mut f = QuestionnaireForm::resume("Water pouring", form().labels, Some(&q));
+        assert_eq!(f.current(), Some(3));
+        let text = screen(&f);
+        assert!(text.contains("question 3 of 5"), "{text}");
+        assert!(text.contains("Your earlier answers are kept"), "{text}");
+        assert!(
+            !text.contains("your answer"),
+            "question 3 has none yet: {text}"
+        );
+        // Back on question 2: the earlier answer is highlighted and marked.
+        f.input(Input::Back);
+        assert_eq!(f.current(), Some(2));
+        assert_eq!(f.given(2), Some("heuristic"));
+        let text = screen(&f);
+        let line = text.lines().find(|l| l.contains("your answer")).unwrap();
+        assert!(line.contains("▶ B"), "{text}");
+        // Changed: the new answer is handed out (and written), and the form goes on.
+        f.input(Input::Up);
+        assert_eq!(
+            f.input(Input::Confirm),
+            Step::Answered {
+                question: 2,
+                label: "Grouped Mapping".into(),
+                method: "grouped".into()
+            }
+        );
+        assert_eq!(f.given(2), Some("grouped"));
+        assert_eq!(f.current(), Some(3));
+        // Everything answered before: the comment page, with the comment as written.
+        let all = earlier(
+            &[
+                (1, "lams"),
+                (2, "lams"),
+                (3, "lams"),
+                (4, "lams"),
+                (5, "lams"),
+            ],
+            Some("fine"),
+        );
+        let mut f = QuestionnaireForm::resume("Water pouring", form().labels, Some(&all));
+        assert_eq!(f.current(), None);
+        assert_eq!(
+            f.input(Input::Confirm),
+            Step::Done {
+                comment: Some("fine".into())
+            }
+        );
+        // Nothing before: as new.
+        assert_eq!(
+            QuestionnaireForm::resume("Water pouring", form().labels, None),
+            form()
+        );
     }
 
     #[test]
