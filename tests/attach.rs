@@ -701,7 +701,9 @@ fn the_study_screen_on_a_console_sends_its_choices_and_q_closes_the_console() {
     ];
     let mut console = Console::new(&Keyboard::default());
     console.show(Screen::Study(Box::new(StudyScreen::new(
-        schedule, status, true,
+        schedule.clone(),
+        status.clone(),
+        true,
     ))));
     let sent = |console: &mut Console, keys: &[KeyEvent]| -> Vec<ConsoleCommand> {
         keys.iter()
@@ -712,10 +714,22 @@ fn the_study_screen_on_a_console_sends_its_choices_and_q_closes_the_console() {
         sent(&mut console, &[press(KeyCode::Enter)]),
         vec![ConsoleCommand::Study(StudyStep::Start)]
     );
+    // Repeat asks first, on the console too; only y sends it.
+    assert_eq!(sent(&mut console, &[ch('r')]), vec![]);
+    assert!(
+        console_text(&mut console, &Theme::default())
+            .contains("Repeat trial 1, water-pouring, layout 0? y/n")
+    );
     assert_eq!(
-        sent(&mut console, &[ch('r')]),
+        sent(&mut console, &[ch('y')]),
         vec![ConsoleCommand::Study(StudyStep::RepeatLast)]
     );
+    // The e-stop works while a question is asked.
+    assert_eq!(
+        sent(&mut console, &[ch('r'), ch(' ')]),
+        vec![ConsoleCommand::EStop]
+    );
+    assert_eq!(sent(&mut console, &[ch('n')]), vec![]);
     assert_eq!(sent(&mut console, &[ch(' ')]), vec![ConsoleCommand::EStop]);
     assert_eq!(
         sent(&mut console, &[ch('b')]),
@@ -725,9 +739,21 @@ fn the_study_screen_on_a_console_sends_its_choices_and_q_closes_the_console() {
     let mut keys = vec![ch('s')];
     keys.extend("no cap, q".chars().map(ch));
     keys.push(press(KeyCode::Enter));
+    keys.push(ch('y'));
     assert_eq!(
         sent(&mut console, &keys),
         vec![ConsoleCommand::Study(StudyStep::Skip("no cap, q".into()))]
+    );
+    // u undoes the last repeat or skip when the session offers it.
+    assert_eq!(sent(&mut console, &[ch('u')]), vec![]);
+    let mut offered = StudyScreen::new(schedule.clone(), status.clone(), true);
+    offered.undo = Some(lams::study::workflow::Undo::Skip {
+        trial: trial(2, Method::Grouped),
+    });
+    console.show(Screen::Study(Box::new(offered)));
+    assert_eq!(
+        sent(&mut console, &[ch('u')]),
+        vec![ConsoleCommand::Study(StudyStep::Undo)]
     );
     // h (homing) is for the terminal at the arm; q closes the console, not the study.
     assert_eq!(sent(&mut console, &[ch('h')]), vec![]);

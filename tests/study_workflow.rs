@@ -91,6 +91,11 @@ fn run(
                 done.push(format!("skip {}: {reason}", trial.number));
                 continue;
             }
+            Step::Undo(undo) => {
+                s.undo(&undo).unwrap();
+                done.push(format!("undo {undo:?}").chars().take(11).collect());
+                continue;
+            }
             Step::RunTrial { trial, .. } => {
                 let how = trials.pop_front().expect("how the trial goes");
                 done.push(format!("trial {}: {how:?}", trial.number));
@@ -299,4 +304,87 @@ fn answers_given_before_two_crashes_in_the_questionnaire_all_count() {
         .map(|r| (r.question, r.answers()))
         .collect();
     assert_eq!(n, [(1, 1), (2, 1), (3, 0), (4, 0), (5, 0)], "{summary}");
+}
+
+/// Every file's bytes under `logs`, by path.
+fn files(logs: &Path) -> std::collections::BTreeMap<std::path::PathBuf, Vec<u8>> {
+    let mut out = std::collections::BTreeMap::new();
+    let mut pending = vec![logs.to_path_buf()];
+    while let Some(d) = pending.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                pending.push(p);
+            } else {
+                out.insert(p.clone(), std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
+}
+
+/// A repeat and a skip undone before the next trial: each undo is a line appended (nothing
+/// written before changes), the trials stand as before the marks, and `lams report` counts the
+/// repeated trial again.
+#[test]
+fn a_repeat_and_a_skip_undone_leave_the_trials_as_they_were() {
+    let dir = tempfile::tempdir().unwrap();
+    let logs = dir.path();
+    use Decision::*;
+    let mut decisions = VecDeque::from([
+        Start,
+        RepeatLast,
+        Undo,
+        Skip("by mistake".into()),
+        Undo,
+        Pause,
+    ]);
+    let mut trials = VecDeque::from([Trial::Ends]);
+    let (done, _) = run(logs, &mut decisions, &mut trials);
+    assert_eq!(
+        done,
+        [
+            "screen 0: Start",
+            "trial 1: Ends",
+            "screen 1: RepeatLast",
+            "repeat 1",
+            "screen 0: Undo",
+            "undo Repeat",
+            "screen 1: Skip(\"by mistake\")",
+            "skip 2: by mistake",
+            "screen 2: Undo",
+            "undo Skip {",
+            "screen 1: Pause",
+        ]
+    );
+    let s = study(logs);
+    let status = s.status();
+    assert!(matches!(status[0], TrialStatus::Done { .. }), "{status:?}");
+    assert_eq!(status[1], TrialStatus::Pending);
+    // Appended only: the first trial's log starts with what it held before the marks.
+    let before = files(logs);
+    let opts = lams::report::ReportOptions {
+        font: lams::report::FontSource::NoText,
+        ..Default::default()
+    };
+    let out = tempfile::tempdir().unwrap();
+    let summary = lams::report::report(logs, out.path(), &opts).unwrap();
+    assert_eq!(summary.trials, 1, "{summary}");
+    assert_eq!(summary.repeated, 0, "the repeat was undone: {summary}");
+    assert_eq!(files(logs), before, "the report writes nothing there");
+    let texts: Vec<String> = before
+        .values()
+        .map(|b| String::from_utf8_lossy(b).into_owned())
+        .collect();
+    let trial1 = texts.iter().find(|t| t.contains("trial-end")).unwrap();
+    let tail: Vec<&str> = trial1.lines().rev().take(2).collect();
+    assert!(tail[0].contains("trial-mark-undone") && tail[0].contains("trial-repeated"));
+    assert!(tail[1].starts_with("{\"event\":\"trial-repeated\""));
+    let skip = texts.iter().find(|t| t.contains("trial-skipped")).unwrap();
+    assert!(
+        skip.lines()
+            .last()
+            .unwrap()
+            .contains("\"mark\":\"trial-skipped\"")
+    );
 }

@@ -240,7 +240,8 @@ enum LogKind {
     Trial,
     /// A session log whose trial was run again (`trial-repeated`): the repeat counts.
     Repeated,
-    /// A study's record of a skipped trial (`trial-skipped`): no trial in it.
+    /// A study's record of a skipped trial (`trial-skipped`), or one whose skip was undone: no
+    /// trial in it.
     Skipped,
     /// A preference questionnaire.
     Questionnaire,
@@ -256,7 +257,7 @@ fn log_kind(text: &str) -> LogKind {
         return LogKind::Questionnaire;
     }
     let marks = LogMarks::of(text);
-    if marks.skipped.is_some() {
+    if marks.skipped.is_some() || marks.withdrawn {
         LogKind::Skipped
     } else if marks.repeated {
         LogKind::Repeated

@@ -78,8 +78,10 @@ pub fn run(
                 status,
                 blind,
                 home,
+                undo,
             } => {
                 let mut screen = StudyScreen::new(s.study.schedule.clone(), status, blind);
+                screen.undo = undo;
                 if !s.config.arm.is_real() {
                     screen.arm = "simulated: every trial starts at the start pose".into();
                 }
@@ -132,6 +134,10 @@ pub fn run(
             }
             workflow::Step::Skip { trial, reason } => {
                 s.study.skip(&trial, &reason)?;
+                continue;
+            }
+            workflow::Step::Undo(undo) => {
+                s.study.undo(&undo)?;
                 continue;
             }
             workflow::Step::RunTrial { trial, blind } => {
@@ -240,6 +246,7 @@ fn console_choice(screen: &StudyScreen, step: StudyStep) -> Option<Decision> {
     match step {
         StudyStep::Start => screen.next().map(|_| Decision::Start),
         StudyStep::RepeatLast => screen.last_settled().map(|_| Decision::RepeatLast),
+        StudyStep::Undo => screen.undo.as_ref().map(|_| Decision::Undo),
         StudyStep::Skip(reason) => {
             let reason = reason.trim();
             let fits = !reason.is_empty()
@@ -322,6 +329,7 @@ pub fn choose(
             StudyChoice::Start => Decision::Start,
             StudyChoice::RepeatLast => Decision::RepeatLast,
             StudyChoice::Skip(reason) => Decision::Skip(reason),
+            StudyChoice::Undo => Decision::Undo,
             StudyChoice::Pause => Decision::Pause,
         };
         stop_home(&mut home);

@@ -332,6 +332,24 @@ pub struct TrialSkipped {
     pub reason: String,
 }
 
+/// The line appended to a log to undo the experimenter's last mark on it (`mark` is
+/// `trial-repeated` or `trial-skipped`), before the next trial started: the mark stays in the
+/// log and no longer counts. Added after the first study logs; a log without one reads as
+/// before, and a lams older than this line reads the mark as if it stood.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "event", rename = "trial-mark-undone")]
+pub struct TrialMarkUndone {
+    /// When it was undone (RFC 3339, UTC).
+    pub at: String,
+    /// The event of the mark undone.
+    pub mark: String,
+}
+
+/// The `mark` of a [`TrialMarkUndone`] that undoes a repeat.
+pub const REPEATED: &str = "trial-repeated";
+/// The `mark` of a [`TrialMarkUndone`] that undoes a skip.
+pub const SKIPPED: &str = "trial-skipped";
+
 /// What the study's marks and the trial's end say about a log, from its text.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct LogMarks {
@@ -341,15 +359,30 @@ pub struct LogMarks {
     pub repeated: bool,
     /// A `trial-skipped` line, with its reason: no trial in this log.
     pub skipped: Option<String>,
+    /// A skip record whose skip was undone: no trial in it, and no skip either (it counts for
+    /// nothing).
+    pub withdrawn: bool,
 }
 
 impl LogMarks {
-    /// Reads the marks of a log's text; lines that do not parse are passed over.
+    /// Reads the marks of a log's text, in order (an undo undoes the mark before it); lines
+    /// that do not parse are passed over.
     pub fn of(text: &str) -> LogMarks {
         let mut m = LogMarks::default();
         for line in text.lines() {
             // Cheap tests first: a log has thousands of lines and few marks.
-            if line.contains("\"trial-end\"") {
+            if line.contains("\"trial-mark-undone\"") {
+                if let Ok(u) = serde_json::from_str::<TrialMarkUndone>(line) {
+                    match u.mark.as_str() {
+                        REPEATED => m.repeated = false,
+                        SKIPPED => {
+                            m.withdrawn |= m.skipped.is_some();
+                            m.skipped = None;
+                        }
+                        _ => {}
+                    }
+                }
+            } else if line.contains("\"trial-end\"") {
                 m.ended |= serde_json::from_str::<Value>(line)
                     .is_ok_and(|v| v["event"] == "trial-end" && v["reason"] != "quit");
             } else if line.contains("\"trial-repeated\"") {
@@ -515,5 +548,24 @@ mod tests {
         let m = LogMarks::of(&format!("{end}\n{{torn\n{rep}"));
         assert!(m.ended && m.repeated);
         assert_eq!(LogMarks::of(skip).skipped.as_deref(), Some("arm fault"));
+        // An undo undoes the mark before it; a mark after the undo stands again.
+        let undo = |mark: &str| {
+            serde_json::to_string(&TrialMarkUndone {
+                at: "x".into(),
+                mark: mark.into(),
+            })
+            .unwrap()
+        };
+        assert_eq!(
+            undo(REPEATED),
+            r#"{"event":"trial-mark-undone","at":"x","mark":"trial-repeated"}"#
+        );
+        let m = LogMarks::of(&format!("{end}\n{rep}\n{}", undo(REPEATED)));
+        assert!(m.ended && !m.repeated);
+        assert!(LogMarks::of(&format!("{end}\n{rep}\n{}\n{rep}", undo(REPEATED))).repeated);
+        let withdrawn = LogMarks::of(&format!("{skip}\n{}", undo(SKIPPED)));
+        assert_eq!(withdrawn.skipped, None);
+        assert!(withdrawn.withdrawn);
+        assert!(LogMarks::of(&format!("{rep}\n{}", undo(SKIPPED))).repeated);
     }
 }

@@ -11,7 +11,8 @@ use super::schedule::{LoggedTrial, ScheduledTrial, TrialStatus, next, progress};
 use crate::core::questionnaire::{Label, Questionnaire, labels};
 use crate::session::methods::Method;
 use crate::session::record::{
-    LogHeader, LogMarks, LogSettings, TrialRepeated, TrialSkipped, read_header,
+    LogHeader, LogMarks, LogSettings, REPEATED, SKIPPED, TrialMarkUndone, TrialRepeated,
+    TrialSkipped, read_header,
 };
 use crate::store::questionnaire::QuestionnaireLog;
 use crate::store::session_log::{SessionLog, now_rfc3339};
@@ -46,6 +47,8 @@ pub enum StudyError {
     },
     #[error("there is no trial to repeat yet")]
     NothingToRepeat,
+    #[error("trial {0} has no mark to undo")]
+    NothingToUndo(usize),
 }
 
 /// A participant's study: the schedule and the folder its files go to
@@ -59,10 +62,15 @@ pub struct Study {
     pub settings: LogSettings,
 }
 
-/// What the schedule needs of one log file, or `None` if it is not a session log.
+/// What the schedule needs of one log file, or `None` if it is not a session log (or is a skip
+/// record whose skip was undone).
 fn logged_trial(path: &Path, text: &str) -> Option<LoggedTrial> {
     let start = read_header::<String>(text.lines().next()?).ok()?;
     let marks = LogMarks::of(text);
+    if marks.withdrawn {
+        // A skip undone: no trial and no skip.
+        return None;
+    }
     Some(LoggedTrial {
         file: path.to_path_buf(),
         participant: start.header.participant,
@@ -259,6 +267,44 @@ impl Study {
             .ok_or(StudyError::NothingToRepeat)?;
         self.mark_repeated(&file, "experimenter")?;
         Ok(self.schedule[i].clone())
+    }
+
+    /// Undoes the experimenter's last mark, before the next trial started: a repeat of
+    /// `trial` (its newest log that was finished or skipped and is marked repeated counts
+    /// again), or the skip of `trial` (its skip record no longer counts; the trial is to run).
+    /// The undo is a line appended to that log; the mark stays in it. Returns the log.
+    pub fn undo(&self, undo: &super::workflow::Undo) -> Result<PathBuf, StudyError> {
+        use super::workflow::Undo;
+        let (trial, mark) = match undo {
+            Undo::Repeat { trial } => (trial, REPEATED),
+            Undo::Skip { trial } => (trial, SKIPPED),
+        };
+        let (logs, _) = self.read();
+        let mut mine: Vec<&LoggedTrial> = logs
+            .iter()
+            .filter(|l| {
+                l.task == trial.task
+                    && l.trial == Some(trial.trial)
+                    && l.method == trial.method.to_string()
+            })
+            .collect();
+        mine.sort_by(|a, b| a.file.cmp(&b.file));
+        let file = mine
+            .iter()
+            .rev()
+            .find(|l| match undo {
+                Undo::Repeat { .. } => l.repeated && (l.ended || l.skipped.is_some()),
+                Undo::Skip { .. } => !l.repeated && l.skipped.is_some(),
+            })
+            .map(|l| l.file.clone())
+            .ok_or(StudyError::NothingToUndo(trial.number))?;
+        let line = serde_json::to_string(&TrialMarkUndone {
+            at: now_rfc3339(),
+            mark: mark.to_string(),
+        })
+        .unwrap_or_default();
+        append_line(&file, &line)?;
+        Ok(file)
     }
 
     /// The header of a scheduled trial's log.

@@ -8,8 +8,10 @@
 //! The study's round: read the files; if a task's questionnaire is due, ask it; else show the
 //! study screen (a real arm is brought home there while the experimenter holds h), where the
 //! experimenter starts the next trial, repeats the last one, skips the next one or pauses;
-//! after every act on the files, read them again. Nothing is kept between rounds but whether
-//! the screens are blind: a quit, a crash or a power cut loses at most the trial in progress.
+//! after every act on the files, read them again. Repeat and skip are confirmed on the screen;
+//! the last of them may be undone until the next trial starts (an undo is another line
+//! appended, nothing is rewritten). Nothing is kept between rounds but whether the screens are
+//! blind and that undo: a quit, a crash or a power cut loses at most the trial in progress.
 
 use super::runner::Next;
 use super::schedule::{ScheduledTrial, TrialStatus};
@@ -25,8 +27,28 @@ pub enum Decision {
     RepeatLast,
     /// Skip the next trial, for this reason.
     Skip(String),
+    /// Undo the last repeat or skip (the screen's [`Undo`]).
+    Undo,
     /// Stop here; the same command resumes.
     Pause,
+}
+
+/// The experimenter's last repeat or skip, which the study screen offers to undo until the
+/// next trial starts.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Undo {
+    /// `trial` was marked repeated (it is the next trial now).
+    Repeat { trial: ScheduledTrial },
+    /// `trial` was skipped.
+    Skip { trial: ScheduledTrial },
+}
+
+/// The act behind an [`Undo`], before the files are read again.
+#[derive(Debug, Clone, PartialEq)]
+enum Act {
+    /// The last settled trial was marked repeated: the next trial is that one.
+    Repeated,
+    Skipped(ScheduledTrial),
 }
 
 /// What the workflow is told.
@@ -73,6 +95,8 @@ pub enum Step {
         status: Vec<TrialStatus>,
         blind: bool,
         home: Option<ScheduledTrial>,
+        /// The last repeat or skip, which the screen may undo.
+        undo: Option<Undo>,
     },
     /// Ask `task`'s questionnaire; answer with [`Input::QuestionnaireEnded`].
     AskQuestionnaire { task: String, labels: Vec<Label> },
@@ -87,6 +111,8 @@ pub enum Step {
         trial: ScheduledTrial,
         reason: String,
     },
+    /// Append the undo of the last repeat or skip to its log.
+    Undo(Undo),
     /// Run the trial, blind or not; answer with [`Input::TrialEnded`].
     RunTrial { trial: ScheduledTrial, blind: bool },
     /// Stop the study here; the same command resumes it.
@@ -122,6 +148,10 @@ pub struct Workflow {
     blind: bool,
     /// The arm stays where a trial left it, so the study screen brings it home.
     real_arm: bool,
+    /// The last repeat or skip, undoable until a trial starts.
+    last_act: Option<Act>,
+    /// What the screen offers to undo (the last act, with its trial).
+    undo: Option<Undo>,
 }
 
 impl Workflow {
@@ -132,6 +162,8 @@ impl Workflow {
             state: State::Reading,
             blind,
             real_arm,
+            last_act: None,
+            undo: None,
         };
         (w, vec![Step::ReadFiles])
     }
@@ -164,6 +196,9 @@ impl Workflow {
         match (state, input) {
             (State::Reading, Input::Read { status, next }) => match next {
                 Next::Questionnaire { task, labels } => {
+                    // The study moved on: the last repeat or skip stands.
+                    self.last_act = None;
+                    self.undo = None;
                     self.state = State::Questionnaire { task: task.clone() };
                     vec![Step::AskQuestionnaire { task, labels }]
                 }
@@ -171,6 +206,15 @@ impl Workflow {
                     let home = match &next {
                         Next::Trial { trial, .. } if self.real_arm => Some(trial.clone()),
                         _ => None,
+                    };
+                    // The repeated trial is the next one now.
+                    self.undo = match (self.last_act.take(), &next) {
+                        (Some(Act::Repeated), Next::Trial { trial, .. }) => Some(Undo::Repeat {
+                            trial: trial.clone(),
+                        }),
+                        (Some(Act::Skipped(trial)), _) => Some(Undo::Skip { trial }),
+                        (None, _) => self.undo.take(),
+                        (Some(Act::Repeated), _) => None,
                     };
                     self.state = State::Choosing {
                         next,
@@ -181,6 +225,7 @@ impl Workflow {
                         status,
                         blind: self.blind,
                         home,
+                        undo: self.undo.clone(),
                     }]
                 }
             },
@@ -195,10 +240,20 @@ impl Workflow {
                 self.blind = blind;
                 match (decision, next) {
                     (Decision::Pause, _) => self.stop(Stop::Paused { settled, total }),
-                    (Decision::RepeatLast, _) => self.reread(vec![Step::MarkLastRepeated]),
+                    (Decision::RepeatLast, _) => {
+                        self.last_act = Some(Act::Repeated);
+                        self.undo = None;
+                        self.reread(vec![Step::MarkLastRepeated])
+                    }
                     (Decision::Skip(reason), Next::Trial { trial, .. }) => {
+                        self.last_act = Some(Act::Skipped(trial.clone()));
+                        self.undo = None;
                         self.reread(vec![Step::Skip { trial, reason }])
                     }
+                    (Decision::Undo, _) => match self.undo.take() {
+                        Some(undo) => self.reread(vec![Step::Undo(undo)]),
+                        None => self.reread(Vec::new()),
+                    },
                     (
                         Decision::Start,
                         Next::Trial {
@@ -213,6 +268,8 @@ impl Workflow {
                             trial: trial.clone(),
                             blind: self.blind,
                         });
+                        // A trial started: the last repeat or skip stands.
+                        self.undo = None;
                         self.state = State::Running { trial };
                         steps
                     }
@@ -305,6 +362,7 @@ mod tests {
                     status,
                     blind,
                     home,
+                    ..
                 },
             ] => (
                 status.iter().filter(|s| s.is_settled()).count(),
@@ -400,6 +458,46 @@ mod tests {
             w.handle(decided(Decision::Skip("late".into()))),
             [Step::ReadFiles]
         );
+    }
+
+    fn offered(steps: &[Step]) -> Option<Undo> {
+        match steps {
+            [Step::ShowScreen { undo, .. }] => undo.clone(),
+            other => panic!("not the study screen: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_last_repeat_or_skip_is_undone_until_a_trial_starts() {
+        let (mut w, _) = Workflow::new(true, false);
+        assert_eq!(offered(&w.handle(read(2, None))), None);
+        w.handle(decided(Decision::RepeatLast));
+        // The repeated trial (2) is the next one now.
+        let repeat = Undo::Repeat {
+            trial: trials()[1].clone(),
+        };
+        assert_eq!(offered(&w.handle(read(1, None))), Some(repeat.clone()));
+        assert_eq!(
+            w.handle(decided(Decision::Undo)),
+            [Step::Undo(repeat), Step::ReadFiles]
+        );
+        assert_eq!(offered(&w.handle(read(2, None))), None, "undone once");
+        assert_eq!(w.handle(decided(Decision::Undo)), [Step::ReadFiles]);
+        // A skip, kept over a pause and resume, then a trial starts: nothing to undo.
+        w.handle(read(2, None));
+        w.handle(decided(Decision::Skip("tired".into())));
+        let skip = Undo::Skip {
+            trial: trials()[2].clone(),
+        };
+        assert_eq!(offered(&w.handle(read(3, None))), Some(skip.clone()));
+        w.handle(decided(Decision::Pause));
+        w.handle(Input::Resume);
+        assert_eq!(offered(&w.handle(read(3, None))), Some(skip));
+        w.handle(decided(Decision::RepeatLast));
+        w.handle(read(2, None));
+        w.handle(decided(Decision::Start));
+        w.handle(Input::TrialEnded { quit: false });
+        assert_eq!(offered(&w.handle(read(3, None))), None);
     }
 
     #[test]

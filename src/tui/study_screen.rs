@@ -1,10 +1,13 @@
 //! The experimenter's screen between the trials of a study: who and what comes next, how far
 //! the participant is, what happened to the trials before, and the keys to start the next
 //! trial, repeat the last one, skip the next one with a reason, bring the arm back to the start
-//! pose, or pause the study. The method is shown only when the screen is not blind. The
+//! pose, or pause the study. Repeat and skip ask first, naming the trial ("Repeat trial 5,
+//! water-pouring, layout 1? y/n"), and the last of them can be undone (`u`) until the next
+//! trial starts. The method is shown only when the screen is not blind. The
 //! experimenter's consoles show the same screen, sent to them as it is (hence serde).
 
 use crate::study::schedule::{ScheduledTrial, TrialStatus};
+use crate::study::workflow::Undo;
 use crate::tui::theme::Theme;
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::Frame;
@@ -23,6 +26,8 @@ pub enum StudyChoice {
     RepeatLast,
     /// Skip the next trial, for this reason.
     Skip(String),
+    /// Undo the last repeat or skip ([`StudyScreen::undo`]).
+    Undo,
     /// The hold-to-run key for bringing the arm to the start pose: held (true) or let go.
     Home(bool),
     /// Stop here; the same command resumes.
@@ -31,6 +36,13 @@ pub enum StudyChoice {
 
 /// Longest skip reason kept.
 pub const MAX_REASON: usize = 200;
+
+/// A repeat or skip waiting for y or n.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum Confirm {
+    Repeat,
+    Skip(String),
+}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StudyScreen {
@@ -41,8 +53,14 @@ pub struct StudyScreen {
     /// Typing a skip reason (on this screen only: a console types its own).
     #[serde(skip)]
     reason: Option<String>,
+    /// A repeat or skip asking y / n (on this screen only, as the reason).
+    #[serde(skip)]
+    confirm: Option<Confirm>,
     /// A line about the arm (e.g. "at the start pose", "2.4 cm from the start").
     pub arm: String,
+    /// The last repeat or skip, which `u` undoes (until the next trial starts).
+    #[serde(default)]
+    pub undo: Option<Undo>,
 }
 
 impl StudyScreen {
@@ -52,7 +70,9 @@ impl StudyScreen {
             status,
             blind,
             reason: None,
+            confirm: None,
             arm: String::new(),
+            undo: None,
         }
     }
 
@@ -60,7 +80,12 @@ impl StudyScreen {
     /// the arm's line), keeping the skip reason being typed here: how a console follows it.
     pub fn follow(&mut self, shown: StudyScreen) {
         let reason = self.reason.take();
-        *self = StudyScreen { reason, ..shown };
+        let confirm = self.confirm.take();
+        *self = StudyScreen {
+            reason,
+            confirm,
+            ..shown
+        };
     }
 
     /// The trial that runs on Start.
@@ -86,13 +111,62 @@ impl StudyScreen {
         self.status.iter().filter(|s| s.is_settled()).count()
     }
 
+    /// The question a repeat or skip waits on, naming the trial.
+    pub fn question(&self) -> Option<String> {
+        let name = |verb: &str, t: &ScheduledTrial| {
+            format!("{verb} trial {}, {}, layout {}", t.number, t.task, t.layout)
+        };
+        match self.confirm.as_ref()? {
+            Confirm::Repeat => self
+                .last_settled()
+                .map(|t| format!("{}? y/n", name("Repeat", t))),
+            Confirm::Skip(reason) => self
+                .next()
+                .map(|t| format!("{} ({reason})? y/n", name("Skip", t))),
+        }
+    }
+
+    /// What `u` undoes, in words.
+    fn undo_line(&self) -> Option<String> {
+        Some(match self.undo.as_ref()? {
+            Undo::Repeat { trial } => {
+                format!("u undo the repeat: trial {} counts as it was", trial.number)
+            }
+            Undo::Skip { trial } => format!("u undo the skip: trial {} is to run", trial.number),
+        })
+    }
+
     pub fn key(&mut self, key: KeyEvent) -> StudyChoice {
+        let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
+        if let Some(confirm) = self.confirm.as_ref() {
+            // Only y confirms; n or Esc cancels; any other key is ignored.
+            return match key.code {
+                KeyCode::Char('c') if ctrl => {
+                    self.confirm = None;
+                    StudyChoice::Pause
+                }
+                KeyCode::Char('y' | 'Y') => {
+                    let choice = match confirm {
+                        Confirm::Repeat => StudyChoice::RepeatLast,
+                        Confirm::Skip(reason) => StudyChoice::Skip(reason.clone()),
+                    };
+                    self.confirm = None;
+                    choice
+                }
+                KeyCode::Char('n' | 'N') | KeyCode::Esc => {
+                    self.confirm = None;
+                    StudyChoice::Nothing
+                }
+                _ => StudyChoice::Nothing,
+            };
+        }
         if let Some(reason) = self.reason.as_mut() {
             match key.code {
                 KeyCode::Enter if !reason.trim().is_empty() => {
                     let r = reason.trim().to_string();
                     self.reason = None;
-                    return StudyChoice::Skip(r);
+                    self.confirm = Some(Confirm::Skip(r));
+                    return StudyChoice::Nothing;
                 }
                 KeyCode::Esc => self.reason = None,
                 KeyCode::Backspace => {
@@ -109,11 +183,14 @@ impl StudyScreen {
             }
             return StudyChoice::Nothing;
         }
-        let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
         match key.code {
             KeyCode::Char('c') if ctrl => StudyChoice::Pause,
             KeyCode::Enter if self.next().is_some() => StudyChoice::Start,
-            KeyCode::Char('r') if self.last_settled().is_some() => StudyChoice::RepeatLast,
+            KeyCode::Char('r') if self.last_settled().is_some() => {
+                self.confirm = Some(Confirm::Repeat);
+                StudyChoice::Nothing
+            }
+            KeyCode::Char('u') if self.undo.is_some() => StudyChoice::Undo,
             KeyCode::Char('s') if self.next().is_some() => {
                 self.reason = Some(String::new());
                 StudyChoice::Nothing
@@ -223,16 +300,24 @@ impl StudyScreen {
             ));
         }
         lines.push(Line::raw(""));
-        match &self.reason {
-            Some(r) => {
-                lines.push(Line::styled("  Why skip it?", theme.accent()));
-                lines.push(Line::raw(format!("  {r}▏")));
-                lines.push(Line::styled("  Enter skip  Esc back", theme.muted()));
+        if let Some(undo) = self.undo_line() {
+            lines.push(Line::styled(format!("  {undo}"), theme.muted()));
+        }
+        if let Some(question) = self.question() {
+            lines.push(Line::styled(format!("  {question}"), theme.warning()));
+            lines.push(Line::styled("  y yes  n / Esc no", theme.muted()));
+        } else {
+            match &self.reason {
+                Some(r) => {
+                    lines.push(Line::styled("  Why skip it?", theme.accent()));
+                    lines.push(Line::raw(format!("  {r}▏")));
+                    lines.push(Line::styled("  Enter skip  Esc back", theme.muted()));
+                }
+                None => lines.push(Line::styled(
+                    "  Enter start · r repeat last · s skip · hold h: arm home · b blind · q pause",
+                    theme.muted(),
+                )),
             }
-            None => lines.push(Line::styled(
-                "  Enter start · r repeat last · s skip · hold h: arm home · b blind · q pause",
-                theme.muted(),
-            )),
         }
         let block = Block::bordered()
             .border_type(BorderType::Rounded)
@@ -295,7 +380,8 @@ mod tests {
         assert_eq!(s.next().unwrap().number, 3);
         assert_eq!(s.last_settled().unwrap().number, 2);
         assert_eq!(s.key(key(KeyCode::Enter)), StudyChoice::Start);
-        assert_eq!(s.key(key(KeyCode::Char('r'))), StudyChoice::RepeatLast);
+        assert_eq!(s.key(key(KeyCode::Char('r'))), StudyChoice::Nothing);
+        assert_eq!(s.key(key(KeyCode::Char('y'))), StudyChoice::RepeatLast);
         assert_eq!(s.key(key(KeyCode::Char('s'))), StudyChoice::Nothing);
         assert_eq!(
             s.key(key(KeyCode::Enter)),
@@ -305,12 +391,109 @@ mod tests {
         for c in "arm fault".chars() {
             s.key(key(KeyCode::Char(c)));
         }
+        assert_eq!(s.key(key(KeyCode::Enter)), StudyChoice::Nothing);
         assert_eq!(
-            s.key(key(KeyCode::Enter)),
+            s.key(key(KeyCode::Char('y'))),
             StudyChoice::Skip("arm fault".into())
         );
         assert_eq!(s.key(key(KeyCode::Char('q'))), StudyChoice::Pause);
         assert_eq!(s.key(key(KeyCode::Char('h'))), StudyChoice::Home(true));
+    }
+
+    fn two_done() -> StudyScreen {
+        screen(|i| {
+            if i < 2 {
+                TrialStatus::Done { file: "x".into() }
+            } else {
+                TrialStatus::Pending
+            }
+        })
+    }
+
+    #[test]
+    fn repeat_and_skip_ask_first_naming_the_trial_and_only_y_confirms() {
+        let mut s = two_done();
+        // Repeat: the question names the last settled trial; y confirms.
+        assert_eq!(s.key(key(KeyCode::Char('r'))), StudyChoice::Nothing);
+        assert_eq!(
+            s.question().as_deref(),
+            Some("Repeat trial 2, water-pouring, layout 0? y/n")
+        );
+        let shown = text(&s, 120, 40);
+        assert!(
+            shown.contains("Repeat trial 2, water-pouring, layout 0? y/n"),
+            "{shown}"
+        );
+        assert_eq!(s.key(key(KeyCode::Char('y'))), StudyChoice::RepeatLast);
+        assert_eq!(s.question(), None);
+        // Skip: the reason, then the question names the next trial with it.
+        s.key(key(KeyCode::Char('s')));
+        for c in "arm fault".chars() {
+            s.key(key(KeyCode::Char(c)));
+        }
+        assert_eq!(s.key(key(KeyCode::Enter)), StudyChoice::Nothing);
+        assert_eq!(
+            s.question().as_deref(),
+            Some("Skip trial 3, water-pouring, layout 0 (arm fault)? y/n")
+        );
+        assert_eq!(
+            s.key(key(KeyCode::Char('y'))),
+            StudyChoice::Skip("arm fault".into())
+        );
+    }
+
+    #[test]
+    fn n_or_esc_cancels_a_repeat_or_skip() {
+        let mut s = two_done();
+        s.key(key(KeyCode::Char('r')));
+        assert_eq!(s.key(key(KeyCode::Char('n'))), StudyChoice::Nothing);
+        assert_eq!(s.question(), None);
+        assert!(!text(&s, 120, 40).contains("y/n"));
+        s.key(key(KeyCode::Char('s')));
+        s.key(key(KeyCode::Char('x')));
+        s.key(key(KeyCode::Enter));
+        assert!(s.question().is_some());
+        assert_eq!(s.key(key(KeyCode::Esc)), StudyChoice::Nothing);
+        assert_eq!(s.question(), None);
+        assert!(!s.typing(), "the reason is dropped too");
+        // Back on the screen: Enter starts as before.
+        assert_eq!(s.key(key(KeyCode::Enter)), StudyChoice::Start);
+    }
+
+    #[test]
+    fn a_key_pressed_by_mistake_while_asked_does_nothing() {
+        let mut s = two_done();
+        // The experimenter ends a trial with t and presses r for the rule editor, then more.
+        s.key(key(KeyCode::Char('r')));
+        for k in [
+            KeyCode::Char('r'),
+            KeyCode::Enter,
+            KeyCode::Char('s'),
+            KeyCode::Char('t'),
+            KeyCode::Char(' '),
+            KeyCode::Char('q'),
+            KeyCode::Char('u'),
+        ] {
+            assert_eq!(s.key(key(k)), StudyChoice::Nothing, "{k:?}");
+        }
+        assert!(s.question().is_some(), "still asking");
+        assert_eq!(s.key(key(KeyCode::Char('n'))), StudyChoice::Nothing);
+    }
+
+    #[test]
+    fn u_undoes_the_last_repeat_or_skip_only_when_there_is_one() {
+        let mut s = two_done();
+        assert_eq!(s.key(key(KeyCode::Char('u'))), StudyChoice::Nothing);
+        let t = s.next().unwrap().clone();
+        s.undo = Some(Undo::Repeat { trial: t.clone() });
+        let shown = text(&s, 120, 40);
+        assert!(
+            shown.contains("u undo the repeat: trial 3 counts as it was"),
+            "{shown}"
+        );
+        assert_eq!(s.key(key(KeyCode::Char('u'))), StudyChoice::Undo);
+        s.undo = Some(Undo::Skip { trial: t });
+        assert!(text(&s, 120, 40).contains("u undo the skip: trial 3 is to run"));
     }
 
     #[test]

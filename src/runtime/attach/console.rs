@@ -166,6 +166,7 @@ fn study_key(study: &mut StudyScreen, key: KeyEvent) -> Outcome {
         StudyChoice::Start => command(ConsoleCommand::Study(StudyStep::Start)),
         StudyChoice::RepeatLast => command(ConsoleCommand::Study(StudyStep::RepeatLast)),
         StudyChoice::Skip(reason) => command(ConsoleCommand::Study(StudyStep::Skip(reason))),
+        StudyChoice::Undo => command(ConsoleCommand::Study(StudyStep::Undo)),
         StudyChoice::Pause => Outcome {
             detach: true,
             ..Outcome::default()

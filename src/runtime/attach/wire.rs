@@ -132,6 +132,8 @@ pub enum StudyStep {
     Start,
     RepeatLast,
     Skip(String),
+    /// Undo the last repeat or skip, before the next trial starts.
+    Undo,
 }
 
 impl ConsoleCommand {
