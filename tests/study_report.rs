@@ -48,6 +48,14 @@ fn repeats_skips_and_questionnaires_in_a_study_folder() {
     )
     .unwrap();
     write_log(&dir, "d.jsonl", "static-llm", 9, &[]);
+    // A trial repeated whose repeat was never run.
+    write_log(
+        &dir,
+        "e.jsonl",
+        "heuristic",
+        7,
+        &[r#"{"event":"trial-repeated","at":"2026-12-16T07:09:00Z","reason":"experimenter"}"#],
+    );
     let methods: Vec<String> = ["lams", "static-llm"]
         .iter()
         .map(|s| s.to_string())
@@ -79,7 +87,26 @@ fn repeats_skips_and_questionnaires_in_a_study_folder() {
     let summary = report(logs.path(), out.path(), &opts).unwrap();
     assert_eq!(summary.trials, 2, "{summary}");
     assert_eq!(summary.skipped, 0, "{summary}");
-    assert_eq!(summary.repeated, 1);
+    assert_eq!(summary.repeated, 2);
+    // What was not counted, in words: the repeats, a skip that left its condition without a
+    // log, a repeat never run, and the cells left empty by them.
+    let said = summary.to_string();
+    for line in [
+        "2 repeated trial logs not counted: their repeats count instead\n",
+        "P01 · water-pouring · trial 1 · grouped: skipped (arm fault); no log counts for it\n",
+        "P01 · water-pouring · trial 1 · heuristic: repeated, and no repeat is logged; no log \
+         counts for it\n",
+        "water-pouring · grouped · trial 1: no log counted in this cell; every log of it was \
+         repeated or skipped\n",
+        "water-pouring · heuristic · trial 1: no log counted in this cell; every log of it was \
+         repeated or skipped\n",
+    ] {
+        assert!(said.contains(line), "{line}\n{said}");
+    }
+    assert!(
+        !said.contains("lams: repeated"),
+        "the repeat of lams counts: {said}"
+    );
     assert!(summary.warnings.is_empty(), "{summary}");
     let lams = summary
         .table

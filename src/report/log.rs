@@ -150,7 +150,7 @@ pub fn parse_log(path: &Path, text: &str) -> Result<(TrialRecord, Vec<LogWarning
 
 /// The trial's identity from the log's first line. The method is read as text: a log naming a
 /// method this lams does not know (from another version, say) is still a trial of the study.
-fn trial_id(path: &Path, line: usize, raw: &str) -> Result<TrialId, ReportError> {
+pub(crate) fn trial_id(path: &Path, line: usize, raw: &str) -> Result<TrialId, ReportError> {
     let not_a_log = |message: String| ReportError::NotALog {
         path: path.to_path_buf(),
         line,

@@ -141,6 +141,8 @@ pub struct ReportSummary {
     pub skipped: usize,
     /// Logs of trials that were run again (their repeats count instead).
     pub repeated: usize,
+    /// What was left without a counted log by a skip or a repeat ([`uncounted_lines`]).
+    pub uncounted: Vec<String>,
     pub warnings: Vec<LogWarning>,
     /// Files written, in order.
     pub written: Vec<PathBuf>,
@@ -167,12 +169,19 @@ impl fmt::Display for ReportSummary {
                 n => format!(", {n} files skipped"),
             }
         )?;
-        if self.repeated > 0 {
-            writeln!(
+        match self.repeated {
+            0 => {}
+            1 => writeln!(
                 f,
-                "{} repeated trial log(s) not counted: their repeats are",
-                self.repeated
-            )?;
+                "1 repeated trial log not counted: its repeat counts instead"
+            )?,
+            n => writeln!(
+                f,
+                "{n} repeated trial logs not counted: their repeats count instead"
+            )?,
+        }
+        for line in &self.uncounted {
+            writeln!(f, "{line}")?;
         }
         if self.png_font.is_none() {
             writeln!(
@@ -266,6 +275,88 @@ fn log_kind(text: &str) -> LogKind {
     }
 }
 
+/// A log that is not counted: a trial repeated (its repeat counts, if there is one) or a
+/// skip record.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Uncounted {
+    pub file: PathBuf,
+    pub id: TrialId,
+    /// The skip's reason; `None` for a repeated trial.
+    pub skipped: Option<String>,
+}
+
+impl TrialId {
+    /// "P01 · water-pouring · trial 1 · lams".
+    fn condition(&self) -> String {
+        format!(
+            "{} · {} · trial {} · {}",
+            self.participant, self.task, self.trial, self.method
+        )
+    }
+}
+
+/// What the report says of the logs it did not count, beyond their number: each condition
+/// (participant, task, trial, method) left without a counted log by a skip or a repeat never
+/// run, and each cell of the table (task, method, trial) whose every log was repeated or
+/// skipped. One line each.
+pub fn uncounted_lines(trials: &[TrialRecord], uncounted: &[Uncounted]) -> Vec<String> {
+    let counted = |u: &Uncounted| {
+        trials.iter().any(|t| {
+            t.id.participant == u.id.participant
+                && t.id.task == u.id.task
+                && t.id.trial == u.id.trial
+                && t.id.method == u.id.method
+        })
+    };
+    let mut lines = Vec::new();
+    let mut seen: Vec<&TrialId> = Vec::new();
+    for u in uncounted.iter().filter(|u| !counted(u)) {
+        let same = |k: &&TrialId| {
+            k.participant == u.id.participant
+                && k.task == u.id.task
+                && k.trial == u.id.trial
+                && k.method == u.id.method
+        };
+        if seen.iter().any(same) {
+            continue;
+        }
+        seen.push(&u.id);
+        // The condition's skip, if it has one, says why.
+        let skip = uncounted
+            .iter()
+            .filter(|o| same(&&o.id))
+            .find_map(|o| o.skipped.as_deref());
+        lines.push(match skip {
+            Some(reason) => format!(
+                "{}: skipped ({reason}); no log counts for it",
+                u.id.condition()
+            ),
+            None => format!(
+                "{}: repeated, and no repeat is logged; no log counts for it",
+                u.id.condition()
+            ),
+        });
+    }
+    let mut cells: Vec<(&str, &str, u64)> = Vec::new();
+    for u in uncounted {
+        let cell = (u.id.task.as_str(), u.id.method.as_str(), u.id.trial);
+        let any = trials
+            .iter()
+            .any(|t| t.id.task == cell.0 && t.id.method == cell.1 && t.id.trial == cell.2);
+        if !any && !cells.contains(&cell) {
+            cells.push(cell);
+        }
+    }
+    cells.sort();
+    for (task, method, trial) in cells {
+        lines.push(format!(
+            "{task} · {method} · trial {trial}: no log counted in this cell; every log of it \
+             was repeated or skipped"
+        ));
+    }
+    lines
+}
+
 /// Every trial log under `dir`: what `read_logs` found.
 pub struct LogsRead {
     pub trials: Vec<TrialRecord>,
@@ -278,6 +369,8 @@ pub struct LogsRead {
     pub skipped: usize,
     /// Logs of trials that were run again, not counted.
     pub repeated: usize,
+    /// The repeated logs and the skip records, with their trials.
+    pub uncounted: Vec<Uncounted>,
     pub warnings: Vec<LogWarning>,
 }
 
@@ -291,6 +384,7 @@ pub fn read_logs(dir: &Path) -> Result<LogsRead, ReportError> {
     let mut questionnaires = Vec::new();
     let mut skipped = 0;
     let mut repeated = 0;
+    let mut uncounted = Vec::new();
     for file in files {
         // Each file is read once: its kind, its trial, its rotation counts or its answers.
         let mut counts = None;
@@ -308,6 +402,13 @@ pub fn read_logs(dir: &Path) -> Result<LogsRead, ReportError> {
                     }
                     LogKind::Repeated => {
                         repeated += 1;
+                        if let Ok(id) = log::trial_id(&file, 1, text.lines().next().unwrap_or("")) {
+                            uncounted.push(Uncounted {
+                                file: file.clone(),
+                                id,
+                                skipped: None,
+                            });
+                        }
                         Ok(None)
                     }
                     LogKind::Questionnaire => {
@@ -321,7 +422,20 @@ pub fn read_logs(dir: &Path) -> Result<LogsRead, ReportError> {
                         }
                         Ok(None)
                     }
-                    LogKind::Skipped => Ok(None),
+                    LogKind::Skipped => {
+                        let marks = LogMarks::of(&text);
+                        if let (Some(reason), Ok(id)) = (
+                            marks.skipped,
+                            log::trial_id(&file, 1, text.lines().next().unwrap_or("")),
+                        ) {
+                            uncounted.push(Uncounted {
+                                file: file.clone(),
+                                id,
+                                skipped: Some(reason),
+                            });
+                        }
+                        Ok(None)
+                    }
                 }
             });
         match parsed {
@@ -385,6 +499,7 @@ pub fn read_logs(dir: &Path) -> Result<LogsRead, ReportError> {
         questionnaires,
         skipped,
         repeated,
+        uncounted,
         warnings,
     })
 }
@@ -421,6 +536,7 @@ pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSum
         questionnaires,
         skipped,
         repeated,
+        uncounted,
         warnings,
     } = read_logs(logs)?;
     if trials.is_empty() {
@@ -449,6 +565,14 @@ pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSum
         trials.len(),
         logs.display()
     );
+    let uncounted = uncounted_lines(&trials, &uncounted);
+    if !uncounted.is_empty() {
+        markdown.push_str("Not counted:\n\n");
+        for line in &uncounted {
+            markdown.push_str(&format!("- {line}\n"));
+        }
+        markdown.push('\n');
+    }
     markdown.push_str(&render_markdown(&table));
     if let Some(tests) = &tests {
         markdown.push('\n');
@@ -516,6 +640,7 @@ pub fn report(logs: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportSum
         trials: trials.len(),
         skipped,
         repeated,
+        uncounted,
         warnings,
         written,
         png_font,
