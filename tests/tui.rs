@@ -672,3 +672,67 @@ fn an_early_switch_is_marked_for_the_experimenter_only() {
     view.now += Duration::from_secs(2);
     assert!(!text(&draw(&view, &theme, 80, 24)).contains("early"));
 }
+
+/// The study screen between trials at 120×40: the box's key hint breaks between keys (it
+/// wrapped "pause" to the box's first column before).
+#[test]
+fn study_screen_120x40() {
+    use lams::session::methods::Method;
+    use lams::study::plan::plan;
+    use lams::study::schedule::{StudyTask, TrialStatus, schedule};
+    use lams::tui::study_screen::StudyScreen;
+    let methods = [
+        Method::Lams,
+        Method::StaticLlm,
+        Method::Heuristic,
+        Method::Grouped,
+    ];
+    let tasks = [
+        StudyTask {
+            name: "water-pouring".into(),
+            layouts: vec![0, 1, 2],
+        },
+        StudyTask {
+            name: "book-storage".into(),
+            layouts: vec![0, 1, 2],
+        },
+    ];
+    let trials = schedule(&plan(&methods, 4, 3), "P02", &tasks).unwrap();
+    let status = (0..trials.len())
+        .map(|i| match i {
+            0..4 => TrialStatus::Done {
+                file: format!("{i}.jsonl").into(),
+            },
+            4 => TrialStatus::Skipped {
+                file: "4.jsonl".into(),
+                reason: "arm fault".into(),
+            },
+            _ => TrialStatus::Pending,
+        })
+        .collect();
+    let mut screen = StudyScreen::new(trials, status, true);
+    screen.arm = "2.4 cm and 3° from the start pose: hold h to bring it there".into();
+    let mut terminal = Terminal::new(TestBackend::new(120, 40)).unwrap();
+    terminal
+        .draw(|f| screen.render(&Theme::default(), f))
+        .unwrap();
+    let shown = text(terminal.backend().buffer());
+    let rows: Vec<&str> = shown.lines().collect();
+    let hint: Vec<&&str> = rows.iter().filter(|r| r.contains("q pause")).collect();
+    assert_eq!(hint.len(), 1, "{shown}");
+    assert!(
+        rows.iter()
+            .all(|r| !r.trim_start().trim_start_matches('│').starts_with("pause")),
+        "{shown}"
+    );
+    for key in [
+        "Enter start",
+        "r repeat last",
+        "s skip",
+        "hold h: arm home",
+        "b blind",
+    ] {
+        assert!(shown.contains(key), "{key}: {shown}");
+    }
+    insta::assert_snapshot!(shown);
+}

@@ -313,10 +313,20 @@ impl StudyScreen {
                     lines.push(Line::raw(format!("  {r}▏")));
                     lines.push(Line::styled("  Enter skip  Esc back", theme.muted()));
                 }
-                None => lines.push(Line::styled(
-                    "  Enter start · r repeat last · s skip · hold h: arm home · b blind · q pause",
-                    theme.muted(),
-                )),
+                None => {
+                    let keys = [
+                        "Enter start",
+                        "r repeat last",
+                        "s skip",
+                        "hold h: arm home",
+                        "b blind",
+                        "q pause",
+                    ];
+                    // Broken between keys, never inside one, to the box's width.
+                    for line in hint_lines(&keys, usize::from(w.saturating_sub(2))) {
+                        lines.push(Line::styled(line, theme.muted()));
+                    }
+                }
             }
         }
         let block = Block::bordered()
@@ -331,6 +341,30 @@ impl StudyScreen {
             rect,
         );
     }
+}
+
+/// A key hint's items joined by " · ", indented two columns, on as few lines of `width`
+/// columns as they fit: a line breaks between items, so no key is cut from its word (an item
+/// wider than the line is on a line of its own, and wraps there).
+pub fn hint_lines(items: &[&str], width: usize) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    let mut line = String::new();
+    for item in items {
+        let next = if line.is_empty() {
+            format!("  {item}")
+        } else {
+            format!("{line} · {item}")
+        };
+        if !line.is_empty() && next.chars().count() > width {
+            out.push(std::mem::replace(&mut line, format!("  {item}")));
+        } else {
+            line = next;
+        }
+    }
+    if !line.is_empty() {
+        out.push(line);
+    }
+    out
 }
 
 #[cfg(test)]
@@ -513,6 +547,21 @@ mod tests {
         for (w, h) in [(0, 0), (3, 2), (10, 5), (200, 60)] {
             text(&s, w, h);
         }
+    }
+
+    #[test]
+    fn the_key_hint_breaks_between_keys() {
+        let keys = ["Enter start", "r repeat last", "q pause"];
+        assert_eq!(
+            hint_lines(&keys, 80),
+            ["  Enter start · r repeat last · q pause"]
+        );
+        assert_eq!(
+            hint_lines(&keys, 30),
+            ["  Enter start · r repeat last", "  q pause"]
+        );
+        assert_eq!(hint_lines(&keys, 3).len(), 3);
+        assert!(hint_lines(&[], 10).is_empty());
     }
 
     #[test]
