@@ -446,6 +446,12 @@ fn wilcoxon_small_cases_by_hand() {
     let w = wilcoxon(&[1.0, -1.0, -2.0]);
     assert_eq!(w.w_plus, 1.5);
     assert!(close(w.p.unwrap(), 0.75));
+    // The example of docs/study.md: with tied ranks (1.5, 1.5) the exact p is over the
+    // observed mid-ranks, 12 of 128 sign patterns, where an exact p over untied ranks 1…7
+    // (SciPy's "exact") gives 10 of 128.
+    let w = wilcoxon(&[1.0, 1.0, 2.0, 3.0, 4.0, 5.0, -2.0]);
+    assert_eq!((w.w, w.n, w.method), (3.5, 7, PMethod::Exact));
+    assert!(close(w.p.unwrap(), 0.09375), "{:?}", w.p);
     // Nothing to test.
     assert_eq!(wilcoxon(&[0.0, 0.0]).p, None);
     assert_eq!(wilcoxon(&[]).p, None);

@@ -1,6 +1,7 @@
 //! Where a session's socket is, and who may use it. The socket (`NAME.sock`, 0600) and a lock
 //! file (`NAME.lock`, held while the session runs) are in a directory only its owner may enter
-//! (0700): `$XDG_RUNTIME_DIR/lams/`, else `~/.local/state/lams/run/`, else `/tmp/lams-<uid>/`.
+//! (0700): `$XDG_RUNTIME_DIR/lams/`, else `$XDG_STATE_HOME/lams/run/`
+//! (`~/.local/state/lams/run/` when that is unset), else `/tmp/lams-<uid>/`.
 //! Anything there owned by another user, or open to others, is refused, never used or fixed.
 //!
 //! Whose files are ours is read from the file system, not from libc: the user is the owner of
