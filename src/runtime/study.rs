@@ -157,9 +157,11 @@ pub fn run(
                 blind,
                 home,
                 checklist,
+                undo,
             } => {
                 let mut screen = StudyScreen::new(s.study.schedule.clone(), status, blind);
                 screen.checklist = checklist;
+                screen.undo = undo;
                 if !s.config.arm.is_real() {
                     screen.arm = "simulated: every trial starts at the start pose".into();
                 }
@@ -212,6 +214,10 @@ pub fn run(
             }
             workflow::Step::Skip { trial, reason } => {
                 s.study.skip(&trial, &reason)?;
+                continue;
+            }
+            workflow::Step::Undo(undo) => {
+                s.study.undo(&undo)?;
                 continue;
             }
             workflow::Step::RunTrial { trial, blind } => {
@@ -332,6 +338,7 @@ fn console_choice(screen: &StudyScreen, step: StudyStep) -> Option<Decision> {
             (screen.checks_failed() && screen.next().is_some()).then_some(Decision::Override)
         }
         StudyStep::RepeatLast => screen.last_settled().map(|_| Decision::RepeatLast),
+        StudyStep::Undo => screen.undo.as_ref().map(|_| Decision::Undo),
         StudyStep::Skip(reason) => {
             let reason = reason.trim();
             let fits = !reason.is_empty()
@@ -418,6 +425,7 @@ pub fn choose(
             StudyChoice::Start => Decision::Start,
             StudyChoice::RepeatLast => Decision::RepeatLast,
             StudyChoice::Skip(reason) => Decision::Skip(reason),
+            StudyChoice::Undo => Decision::Undo,
             StudyChoice::Pause => Decision::Pause,
             StudyChoice::Override => Decision::Override,
         };
@@ -433,9 +441,10 @@ fn drain(server: &mut Option<&mut Server>) {
     }
 }
 
-/// Asks the questionnaire of `task`, writing each answer as it is given. Returns false when the
-/// experimenter broke off (Ctrl-C): the answers so far are kept, and it is asked again next
-/// time.
+/// Asks the questionnaire of `task`, writing each answer as it is given, in a new file. Returns
+/// false when the experimenter broke off (Ctrl-C): the answers so far are kept, and it is
+/// resumed next time at its first unanswered question, the earlier answers shown and
+/// changeable (as after a crash).
 pub fn questionnaire(
     study: &Study,
     task: &str,
@@ -444,8 +453,9 @@ pub fn questionnaire(
     theme: &Theme,
     mut server: Option<&mut Server>,
 ) -> Result<bool> {
+    let earlier = study.answered(task);
     let mut log = study.questionnaire(task)?;
-    let mut form = QuestionnaireForm::new(task_title, labels);
+    let mut form = QuestionnaireForm::resume(task_title, labels, earlier.as_ref());
     let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
     let _guard = TerminalGuard { enhanced: false };
     // The participant may answer with the gamepad: D-pad up/down to choose, left to go back,

@@ -8,8 +8,10 @@
 //! The study's round: read the files; if a task's questionnaire is due, ask it; else show the
 //! study screen (a real arm is brought home there while the experimenter holds h), where the
 //! experimenter starts the next trial, repeats the last one, skips the next one or pauses;
-//! after every act on the files, read them again. Nothing is kept between rounds but whether
-//! the screens are blind: a quit, a crash or a power cut loses at most the trial in progress.
+//! after every act on the files, read them again. Repeat and skip are confirmed on the screen;
+//! the last of them may be undone until the next trial starts (an undo is another line
+//! appended, nothing is rewritten). Nothing is kept between rounds but whether the screens are
+//! blind and that undo: a quit, a crash or a power cut loses at most the trial in progress.
 //!
 //! With the pre-flight check ([`Workflow::with_preflight`], as `lams study run` runs it), the
 //! first trial of a run does not start until the checks pass (`study::preflight`): the study
@@ -32,11 +34,31 @@ pub enum Decision {
     RepeatLast,
     /// Skip the next trial, for this reason.
     Skip(String),
+    /// Undo the last repeat or skip (the screen's [`Undo`]).
+    Undo,
     /// Stop here; the same command resumes.
     Pause,
     /// Start the next trial although a pre-flight check failed (the experimenter confirmed it;
     /// it is logged).
     Override,
+}
+
+/// The experimenter's last repeat or skip, which the study screen offers to undo until the
+/// next trial starts.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Undo {
+    /// `trial` was marked repeated (it is the next trial now).
+    Repeat { trial: ScheduledTrial },
+    /// `trial` was skipped.
+    Skip { trial: ScheduledTrial },
+}
+
+/// The act behind an [`Undo`], before the files are read again.
+#[derive(Debug, Clone, PartialEq)]
+enum Act {
+    /// The last settled trial was marked repeated: the next trial is that one.
+    Repeated,
+    Skipped(ScheduledTrial),
 }
 
 /// What the workflow is told.
@@ -87,6 +109,8 @@ pub enum Step {
         home: Option<ScheduledTrial>,
         /// The pre-flight's checks, until the run's first trial starts.
         checklist: Option<Checklist>,
+        /// The last repeat or skip, which the screen may undo.
+        undo: Option<Undo>,
     },
     /// Check what the study depends on before `trial`, the run's first; answer with
     /// [`Input::Checked`].
@@ -111,6 +135,8 @@ pub enum Step {
         trial: ScheduledTrial,
         reason: String,
     },
+    /// Append the undo of the last repeat or skip to its log.
+    Undo(Undo),
     /// Run the trial, blind or not; answer with [`Input::TrialEnded`].
     RunTrial { trial: ScheduledTrial, blind: bool },
     /// Stop the study here; the same command resumes it.
@@ -159,6 +185,10 @@ pub struct Workflow {
     checklist: Option<Checklist>,
     /// Start was pressed on a failed checklist: start once the checks run again and pass.
     start_when_passed: bool,
+    /// The last repeat or skip, undoable until a trial starts.
+    last_act: Option<Act>,
+    /// What the screen offers to undo (the last act, with its trial).
+    undo: Option<Undo>,
 }
 
 impl Workflow {
@@ -173,6 +203,8 @@ impl Workflow {
             cleared: true,
             checklist: None,
             start_when_passed: false,
+            last_act: None,
+            undo: None,
         };
         (w, vec![Step::ReadFiles])
     }
@@ -195,6 +227,15 @@ impl Workflow {
             Next::Trial { trial, .. } if self.real_arm => Some(trial.clone()),
             _ => None,
         };
+        // The repeated trial is the next one now.
+        self.undo = match (self.last_act.take(), &next) {
+            (Some(Act::Repeated), Next::Trial { trial, .. }) => Some(Undo::Repeat {
+                trial: trial.clone(),
+            }),
+            (Some(Act::Skipped(trial)), _) => Some(Undo::Skip { trial }),
+            (None, _) => self.undo.take(),
+            (Some(Act::Repeated), _) => None,
+        };
         self.state = State::Choosing {
             next,
             settled: status.iter().filter(|s| s.is_settled()).count(),
@@ -205,6 +246,7 @@ impl Workflow {
             blind: self.blind,
             home,
             checklist: self.checklist.clone(),
+            undo: self.undo.clone(),
         }]
     }
 
@@ -220,6 +262,8 @@ impl Workflow {
         self.cleared = true;
         self.checklist = None;
         self.start_when_passed = false;
+        // A trial started: the last repeat or skip stands.
+        self.undo = None;
         steps.extend(interrupted.map(|file| Step::MarkInterrupted { file }));
         steps.push(Step::RunTrial {
             trial: trial.clone(),
@@ -257,6 +301,9 @@ impl Workflow {
         match (state, input) {
             (State::Reading, Input::Read { status, next }) => match next {
                 Next::Questionnaire { task, labels } => {
+                    // The study moved on: the last repeat or skip stands.
+                    self.last_act = None;
+                    self.undo = None;
                     self.state = State::Questionnaire { task: task.clone() };
                     vec![Step::AskQuestionnaire { task, labels }]
                 }
@@ -298,10 +345,20 @@ impl Workflow {
                 self.blind = blind;
                 match (decision, next) {
                     (Decision::Pause, _) => self.stop(Stop::Paused { settled, total }),
-                    (Decision::RepeatLast, _) => self.reread(vec![Step::MarkLastRepeated]),
+                    (Decision::RepeatLast, _) => {
+                        self.last_act = Some(Act::Repeated);
+                        self.undo = None;
+                        self.reread(vec![Step::MarkLastRepeated])
+                    }
                     (Decision::Skip(reason), Next::Trial { trial, .. }) => {
+                        self.last_act = Some(Act::Skipped(trial.clone()));
+                        self.undo = None;
                         self.reread(vec![Step::Skip { trial, reason }])
                     }
+                    (Decision::Undo, _) => match self.undo.take() {
+                        Some(undo) => self.reread(vec![Step::Undo(undo)]),
+                        None => self.reread(Vec::new()),
+                    },
                     // A failed check: Start checks again, and starts once they pass.
                     (Decision::Start, Next::Trial { .. })
                         if self.checklist.as_ref().is_some_and(|c| !c.passed()) =>
@@ -628,6 +685,46 @@ mod tests {
             w.handle(decided(Decision::Skip("late".into()))),
             [Step::ReadFiles]
         );
+    }
+
+    fn offered(steps: &[Step]) -> Option<Undo> {
+        match steps {
+            [Step::ShowScreen { undo, .. }] => undo.clone(),
+            other => panic!("not the study screen: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_last_repeat_or_skip_is_undone_until_a_trial_starts() {
+        let (mut w, _) = Workflow::new(true, false);
+        assert_eq!(offered(&w.handle(read(2, None))), None);
+        w.handle(decided(Decision::RepeatLast));
+        // The repeated trial (2) is the next one now.
+        let repeat = Undo::Repeat {
+            trial: trials()[1].clone(),
+        };
+        assert_eq!(offered(&w.handle(read(1, None))), Some(repeat.clone()));
+        assert_eq!(
+            w.handle(decided(Decision::Undo)),
+            [Step::Undo(repeat), Step::ReadFiles]
+        );
+        assert_eq!(offered(&w.handle(read(2, None))), None, "undone once");
+        assert_eq!(w.handle(decided(Decision::Undo)), [Step::ReadFiles]);
+        // A skip, kept over a pause and resume, then a trial starts: nothing to undo.
+        w.handle(read(2, None));
+        w.handle(decided(Decision::Skip("tired".into())));
+        let skip = Undo::Skip {
+            trial: trials()[2].clone(),
+        };
+        assert_eq!(offered(&w.handle(read(3, None))), Some(skip.clone()));
+        w.handle(decided(Decision::Pause));
+        w.handle(Input::Resume);
+        assert_eq!(offered(&w.handle(read(3, None))), Some(skip));
+        w.handle(decided(Decision::RepeatLast));
+        w.handle(read(2, None));
+        w.handle(decided(Decision::Start));
+        w.handle(Input::TrialEnded { quit: false });
+        assert_eq!(offered(&w.handle(read(3, None))), None);
     }
 
     #[test]

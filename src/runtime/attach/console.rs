@@ -167,6 +167,7 @@ fn study_key(study: &mut StudyScreen, key: KeyEvent) -> Outcome {
         StudyChoice::RepeatLast => command(ConsoleCommand::Study(StudyStep::RepeatLast)),
         StudyChoice::Skip(reason) => command(ConsoleCommand::Study(StudyStep::Skip(reason))),
         StudyChoice::Override => command(ConsoleCommand::Study(StudyStep::Override)),
+        StudyChoice::Undo => command(ConsoleCommand::Study(StudyStep::Undo)),
         StudyChoice::Pause => Outcome {
             detach: true,
             ..Outcome::default()

@@ -134,6 +134,8 @@ pub enum StudyStep {
     Skip(String),
     /// Start although a pre-flight check failed (confirmed on the console).
     Override,
+    /// Undo the last repeat or skip, before the next trial starts.
+    Undo,
 }
 
 impl ConsoleCommand {
