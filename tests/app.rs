@@ -15,7 +15,7 @@ use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use lams::core::Stick;
 use lams::core::learning::{Example, Learning};
 use lams::session::view::{MotionState, Notice, NoticeKind, View};
-use lams::session::{Command, Event};
+use lams::session::{Command, Event, StopOrigin};
 use lams::store::config::Keyboard;
 use lams::store::learning;
 use lams::tui::Theme;
@@ -81,8 +81,8 @@ impl Trial {
     fn take(&mut self, events: &[Event]) {
         for event in events {
             match event {
-                Event::EStop => self.view.motion = MotionState::EStop,
-                Event::ReleaseStop => self.view.motion = MotionState::Idle,
+                Event::EStop(_) => self.view.motion = MotionState::EStop,
+                Event::ReleaseStop(_) => self.view.motion = MotionState::Idle,
                 Event::Start => {
                     self.started = true;
                     self.notice(NoticeKind::Task, "Trial started");
@@ -226,7 +226,11 @@ fn the_emergency_stop_works_from_every_screen() {
                 assert!(rules[0].ends_with("Move down. Z"), "{rules:?}");
                 continue;
             }
-            assert_eq!(events, vec![Event::EStop], "{name}: {stop_name}");
+            assert_eq!(
+                events,
+                vec![Event::EStop(StopOrigin::Terminal)],
+                "{name}: {stop_name}"
+            );
             assert_eq!(h.stick(), Stick::NEUTRAL, "{name}: {stop_name} lets go");
             let after = h.screen();
             assert!(after.contains("E-STOP"), "{name}: {stop_name}\n{after}");
@@ -250,10 +254,14 @@ fn enter_releases_and_only_presses_stop_in_the_main_view() {
         }
         let mut h = Harness::new();
         h.keys(&keys);
-        assert_eq!(h.key(ch(' ')), vec![Event::EStop], "{name}");
+        assert_eq!(
+            h.key(ch(' ')),
+            vec![Event::EStop(StopOrigin::Terminal)],
+            "{name}"
+        );
         assert_eq!(
             h.key(press(KeyCode::Enter)),
-            vec![Event::ReleaseStop],
+            vec![Event::ReleaseStop(StopOrigin::Terminal)],
             "{name}"
         );
         assert_eq!(

@@ -19,7 +19,7 @@ use lams::core::task::Task;
 use lams::core::{Action, Direction, Initiator, Mode, Stick};
 use lams::session::methods::{self, Method, MethodSetup};
 use lams::session::view::View;
-use lams::session::{Command, Event, InputSource, LlmFailure, LlmFailureKind, Setup};
+use lams::session::{Command, Event, InputSource, LlmFailure, LlmFailureKind, Setup, StopOrigin};
 use lams::sim::lockstep::{Lockstep, Responder};
 use lams::store::config::{Config, Keyboard};
 use lams::store::learning;
@@ -411,7 +411,7 @@ fn notices_about_the_method_leave_the_last_one_the_participant_may_read() {
         experimenter.contains("› The session log /tmp/x"),
         "{experimenter}"
     );
-    rig.send(Event::EStop);
+    rig.send(Event::EStop(StopOrigin::Terminal));
     for blind in [true, false] {
         let s = text(&screen(&rig, blind, (80, 24)));
         assert!(s.contains("› EMERGENCY STOP: press Enter"), "{s}");

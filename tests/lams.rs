@@ -11,8 +11,8 @@ use lams::core::{Action, Direction, Initiator, Mode, Stick};
 use lams::llm::{LlmClient, LlmConfig};
 use lams::runtime::engine::{Engine, EngineOptions};
 use lams::runtime::headless;
-use lams::session::Event;
 use lams::session::methods::{Method, MethodSetup};
+use lams::session::{Event, StopOrigin};
 use lams::store::config::Config;
 use lams::store::learning;
 use std::path::PathBuf;
@@ -429,7 +429,7 @@ async fn the_emergency_stop_works_while_an_llm_request_hangs() {
     let mut rig = engine(Method::Lams, patient, None);
     // Left for 0.3 s, then at rest: the pause's request goes out at 0.6 s and hangs.
     let mut script = push(100, 300, 1500, Stick::new(-1.0, 0.0));
-    script.push((ms(900), Event::EStop));
+    script.push((ms(900), Event::EStop(StopOrigin::Terminal)));
     let seen: Arc<Mutex<(bool, Option<Duration>)>> = Arc::default();
     let s = seen.clone();
     run(&mut rig, script, ms(1500), move |now, e| {

@@ -7,7 +7,9 @@ use lams::core::task::Task;
 use lams::core::{Action, Direction, Initiator, Mode, Stick, Time, Twist};
 use lams::session::methods::{self, Context, Decision, Method, ModeSwitcher, Trigger};
 use lams::session::view::MotionState;
-use lams::session::{Effect, Event, InputSource, LogRecord, Session, Setup, StopReason};
+use lams::session::{
+    Effect, Event, InputSource, LogRecord, Session, Setup, StopOrigin, StopReason,
+};
 use lams::sim::lockstep::Lockstep;
 use lams::store::config::Config;
 use std::sync::{Arc, Mutex};
@@ -299,7 +301,7 @@ fn a_refused_motion_in_virtual_time_stops_the_arm_as_the_engine_does() {
 fn the_emergency_stop_latches_until_released_and_the_stick_is_let_go() {
     let mut rig = manual();
     rig.hold(PAD, up(), ms(200));
-    rig.send(Event::EStop);
+    rig.send(Event::EStop(StopOrigin::Terminal));
     assert_eq!(rig.session.motion(), MotionState::EStop);
     assert!(
         rig.io
@@ -312,12 +314,70 @@ fn the_emergency_stop_latches_until_released_and_the_stick_is_let_go() {
         !rig.session.is_moving(),
         "the stick does nothing while stopped"
     );
-    rig.send(Event::ReleaseStop);
+    rig.send(Event::ReleaseStop(StopOrigin::Terminal));
     rig.hold(PAD, up(), ms(200));
     assert!(!rig.session.is_moving(), "still held from before the stop");
     rig.hold(PAD, Stick::NEUTRAL, ms(40));
     rig.hold(PAD, up(), ms(200));
     assert!(rig.session.is_moving());
+}
+
+/// A stop is released only where the arm is seen: one pressed at the robot PC holds against a
+/// console's Enter, a console releases its own, and every press and release is logged with the
+/// screen it came from.
+#[test]
+fn a_stop_latched_at_the_robot_pc_is_released_only_there_and_each_act_is_logged() {
+    let mut rig = manual();
+    rig.send(Event::EStop(StopOrigin::Terminal));
+    rig.send(Event::ReleaseStop(StopOrigin::Console(1)));
+    assert_eq!(rig.session.motion(), MotionState::EStop, "a console cannot");
+    rig.hold(PAD, Stick::NEUTRAL, ms(40));
+    rig.hold(PAD, up(), ms(200));
+    assert!(!rig.session.is_moving(), "still latched");
+    let told = rig
+        .session
+        .view()
+        .message
+        .map(|n| n.text)
+        .unwrap_or_default();
+    assert!(told.contains("release it there"), "{told}");
+    rig.send(Event::ReleaseStop(StopOrigin::Gamepad));
+    assert_ne!(
+        rig.session.motion(),
+        MotionState::EStop,
+        "the gamepad is at the robot"
+    );
+    // A console's own stop: another console cannot release it, that console can.
+    rig.send(Event::EStop(StopOrigin::Console(2)));
+    rig.send(Event::ReleaseStop(StopOrigin::Console(1)));
+    assert_eq!(rig.session.motion(), MotionState::EStop);
+    rig.send(Event::ReleaseStop(StopOrigin::Console(2)));
+    assert_ne!(rig.session.motion(), MotionState::EStop);
+    rig.hold(PAD, Stick::NEUTRAL, ms(40));
+    rig.hold(PAD, up(), ms(200));
+    assert!(rig.session.is_moving());
+    let acts: Vec<String> = rig
+        .io
+        .logs
+        .iter()
+        .filter(|r| matches!(r, LogRecord::EStop { .. } | LogRecord::StopRelease { .. }))
+        .map(|r| {
+            let mut v = serde_json::to_value(r).unwrap();
+            v.as_object_mut().unwrap().remove("at_ms");
+            v.to_string()
+        })
+        .collect();
+    assert_eq!(
+        acts,
+        [
+            r#"{"event":"e-stop","from":"terminal"}"#,
+            r#"{"event":"stop-release","from":{"console":1},"held_by":["terminal"],"released":false}"#,
+            r#"{"event":"stop-release","from":"gamepad","released":true}"#,
+            r#"{"event":"e-stop","from":{"console":2}}"#,
+            r#"{"event":"stop-release","from":{"console":1},"held_by":[{"console":2}],"released":false}"#,
+            r#"{"event":"stop-release","from":{"console":2},"released":true}"#,
+        ]
+    );
 }
 
 #[test]

@@ -321,8 +321,10 @@ fn feed_pad(engine: &mut Engine, ev: gamepad::PadEvent) {
         PadEvent::Stick(s) => engine.feed(Event::Stick(InputSource::Gamepad, s)),
         PadEvent::DPad(d) => engine.feed(Event::DPad(d)),
         PadEvent::CycleGroup => engine.feed(Event::CycleGroup),
-        PadEvent::EStop => engine.feed(Event::EStop),
-        PadEvent::ReleaseStop => engine.feed(Event::ReleaseStop),
+        PadEvent::EStop => engine.feed(Event::EStop(crate::session::StopOrigin::Gamepad)),
+        PadEvent::ReleaseStop => {
+            engine.feed(Event::ReleaseStop(crate::session::StopOrigin::Gamepad))
+        }
         PadEvent::Deadman(held) => engine.feed(Event::Deadman(InputSource::Gamepad, held)),
         PadEvent::Unavailable(why) => tracing::warn!("no gamepad support: {why}"),
     }

@@ -14,6 +14,7 @@ use crate::core::homing::Homing;
 use crate::core::questionnaire::{Label, QuestionnaireRecord};
 use crate::core::task::Task;
 use crate::core::{Direction, Pose, Time};
+use crate::session::{Latch, Release, StopOrigin};
 use crate::store::config::{Config, Keyboard};
 use crate::study::runner::Study;
 use crate::study::schedule::ScheduledTrial;
@@ -112,6 +113,9 @@ pub fn run(
             }
             workflow::Step::AskQuestionnaire { task, labels } => {
                 let title = s.task(&task).map_or(task.clone(), |t| t.title.clone());
+                // A real arm is reached for the stop only when it is pressed.
+                let real = s.task(&task).ok().filter(|_| s.config.arm.is_real());
+                let connect = real.map(|t| move || super::connect_arm(s.config, t));
                 let complete = questionnaire(
                     s.study,
                     &task,
@@ -119,6 +123,7 @@ pub fn run(
                     &title,
                     s.theme,
                     server.as_deref_mut(),
+                    connect.as_ref().map(|c| c as ConnectArm<'_>),
                 )?;
                 workflow::Input::QuestionnaireEnded { complete }
             }
@@ -170,6 +175,9 @@ pub fn run(
 pub struct HomeKey {
     held: KeyStick,
     moving: bool,
+    /// Held back: by a latched e-stop, and after it until the key is let go.
+    stopped: bool,
+    rearm: bool,
 }
 
 impl HomeKey {
@@ -177,6 +185,8 @@ impl HomeKey {
         HomeKey {
             held: KeyStick::new(keyboard),
             moving: false,
+            stopped: false,
+            rearm: false,
         }
     }
 
@@ -185,9 +195,21 @@ impl HomeKey {
         self.held.key(Direction::Up, kind, now);
     }
 
-    /// Lets go at once (Space, or leaving the screen).
+    /// Lets go at once (leaving the screen).
     pub fn release(&mut self) {
         self.held.release_all();
+    }
+
+    /// Held back by a latched e-stop (`true`), or no longer: the arm does not move while it
+    /// holds, and after it only once the key was let go and pressed again (a key held through
+    /// the stop and its release does not start homing).
+    pub fn hold_back(&mut self, stopped: bool) {
+        if stopped {
+            // The e-stop itself stops the arm.
+            self.moving = false;
+            self.rearm = true;
+        }
+        self.stopped = stopped;
     }
 
     /// One control period: polls the arm, sends the homing twist while the key is held and
@@ -204,7 +226,11 @@ impl HomeKey {
         let arrived = h
             .homing
             .arrived(&state.pose, state.gripper, &h.target, h.gripper);
-        if !self.held.stick(now).is_neutral() && !arrived {
+        let held = !self.held.stick(now).is_neutral();
+        if self.rearm && !held && !self.stopped {
+            self.rearm = false;
+        }
+        if held && !arrived && !self.stopped && !self.rearm {
             let twist = h
                 .homing
                 .twist(&state.pose, state.gripper, &h.target, h.gripper);
@@ -234,6 +260,171 @@ fn stop_home(home: &mut Option<HomeArm<'_>>) {
     }
 }
 
+/// The emergency stop of the study's screens (between trials, while homing, the questionnaire,
+/// the pre-flight check): the same latched stop as during a trial, with the same rule for its
+/// release (`session::Latch`: only where the arm is seen; a console releases its own). Each
+/// screen hands it its keys, the gamepad's buttons and the consoles' commands; a press goes to
+/// the arm, when one is connected, as an emergency stop (a zero twist, Stop, then the arm's own
+/// e-stop), a release clears it there. Every press and release is written to lams' log with the
+/// screen and the place it came from.
+#[derive(Debug)]
+pub struct ScreenStop {
+    latch: Latch,
+    /// The screen, for the log ("study screen", "questionnaire").
+    screen: &'static str,
+}
+
+impl ScreenStop {
+    pub fn new(screen: &'static str) -> ScreenStop {
+        ScreenStop {
+            latch: Latch::default(),
+            screen,
+        }
+    }
+
+    pub fn latched(&self) -> bool {
+        self.latch.latched()
+    }
+
+    /// The stop pressed at `from`: latched, and sent to `arm`.
+    pub fn press(&mut self, from: StopOrigin, arm: Option<&mut dyn ArmBackend>) {
+        self.latch.latch(from);
+        tracing::warn!(screen = self.screen, from = %from, "e-stop pressed");
+        if let Some(arm) = arm {
+            let _ = arm.send(&ArmCommand::Move(crate::core::Twist::ZERO));
+            let _ = arm.send(&ArmCommand::Stop);
+            if let Err(e) = arm.send(&ArmCommand::EmergencyStop) {
+                tracing::error!(screen = self.screen, "the arm did not take the e-stop: {e}");
+            }
+        }
+    }
+
+    /// A release asked at `from`: the stop lets go where the rule allows it, and the arm's
+    /// stop is cleared then. Returns what the screen tells, if anything.
+    pub fn release(
+        &mut self,
+        from: StopOrigin,
+        arm: Option<&mut dyn ArmBackend>,
+    ) -> Option<String> {
+        match self.latch.release(from) {
+            Release::NotLatched => None,
+            Release::Released => {
+                tracing::warn!(screen = self.screen, from = %from, "e-stop released");
+                if let Some(arm) = arm {
+                    let _ = arm.send(&ArmCommand::ClearFaults);
+                }
+                Some("Stop released".into())
+            }
+            Release::Held(held_by) => {
+                tracing::warn!(
+                    screen = self.screen,
+                    from = %from,
+                    held_by = ?held_by,
+                    "e-stop release refused"
+                );
+                Some(Latch::held_message(from, &held_by))
+            }
+        }
+    }
+
+    /// A console's command, if it is a stop's (true then: it is taken).
+    pub fn console(
+        &mut self,
+        console: u32,
+        command: &ConsoleCommand,
+        arm: Option<&mut dyn ArmBackend>,
+    ) -> Option<Option<String>> {
+        let from = StopOrigin::Console(console);
+        match command {
+            ConsoleCommand::EStop => {
+                self.press(from, arm);
+                Some(None)
+            }
+            ConsoleCommand::ReleaseStop => Some(self.release(from, arm)),
+            _ => None,
+        }
+    }
+
+    /// The gamepad's B, and its Start while the stop holds (the stop, its release), if `pad`
+    /// is one of them (`Some` then, with what the screen tells).
+    pub fn pad(
+        &mut self,
+        pad: StudyPad,
+        arm: Option<&mut dyn ArmBackend>,
+    ) -> Option<Option<String>> {
+        match pad {
+            StudyPad::EStop => {
+                self.press(StopOrigin::Gamepad, arm);
+                Some(None)
+            }
+            StudyPad::Start if self.latched() => Some(self.release(StopOrigin::Gamepad, arm)),
+            _ => None,
+        }
+    }
+
+    /// A key of the terminal at the robot PC, if it is a stop's: the stop (Space only outside
+    /// text, F12, Ctrl-Space), or Enter while the stop holds.
+    pub fn key(
+        &mut self,
+        key: &crossterm::event::KeyEvent,
+        typing: bool,
+        arm: Option<&mut dyn ArmBackend>,
+    ) -> Option<Option<String>> {
+        use crate::tui::keymap::{self, KeyCommand, KeyScope};
+        if key.kind != KeyEventKind::Press {
+            return None;
+        }
+        if is_stop_key(key, typing) {
+            self.press(StopOrigin::Terminal, arm);
+            return Some(None);
+        }
+        let release = keymap::command(KeyScope::Main, key) == Some(KeyCommand::ReleaseStop);
+        (release && self.latched()).then(|| self.release(StopOrigin::Terminal, arm))
+    }
+
+    /// What the screens say while the stop holds: where it was pressed, and how it is released.
+    pub fn line(&self) -> Option<String> {
+        let held_by = self.latch.held_by();
+        if held_by.is_empty() {
+            return None;
+        }
+        let places: Vec<String> = held_by.iter().map(ToString::to_string).collect();
+        let release = if held_by.iter().any(|o| o.at_robot()) {
+            "Enter (or Start) at the robot PC releases it".to_string()
+        } else {
+            "Enter there, or at the robot PC, releases it".to_string()
+        };
+        Some(format!("pressed at {}: {release}", places.join(", ")))
+    }
+}
+
+/// The gamepad's buttons on the study's screens: B (the stop), Start (release the stop, or
+/// confirm an answer), and the D-pad's up, down and left (the questionnaire's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StudyPad {
+    EStop,
+    Start,
+    Up,
+    Down,
+    Left,
+}
+
+/// The gamepad on a study screen: its buttons, until the receiver goes (none without the
+/// feature, or without gilrs).
+fn study_pad() -> tokio::sync::mpsc::UnboundedReceiver<StudyPad> {
+    let (tx, rx) = tokio::sync::mpsc::unbounded_channel();
+    #[cfg(feature = "gamepad")]
+    let _ = spawn_pad(tx);
+    #[cfg(not(feature = "gamepad"))]
+    drop(tx);
+    rx
+}
+
+/// The arm being brought home, if there is one, for the stop.
+fn home_arm<'a>(home: &'a mut Option<HomeArm<'_>>) -> Option<&'a mut dyn ArmBackend> {
+    home.as_mut().map(|h| &mut *h.arm as &mut dyn ArmBackend)
+}
+
 /// The choice a console made on the study screen, if the screen allows it now: a trial to
 /// start, a trial to repeat, a reason to skip with.
 fn console_choice(screen: &StudyScreen, step: StudyStep) -> Option<Decision> {
@@ -252,7 +443,8 @@ fn console_choice(screen: &StudyScreen, step: StudyStep) -> Option<Decision> {
 
 /// Shows the study screen until the experimenter chooses, here or on a console of `server`;
 /// holding `h` here drives `home` toward the start pose meanwhile (only while held, under the
-/// arm's safety layer).
+/// arm's safety layer). The e-stop is the study screens' own ([`ScreenStop`]): while it holds
+/// the arm does not move and nothing is chosen but pausing.
 pub fn choose(
     screen: &mut StudyScreen,
     theme: &Theme,
@@ -264,23 +456,29 @@ pub fn choose(
     let _guard = TerminalGuard { enhanced: false };
     let t0 = Instant::now();
     let mut key_h = HomeKey::new(keyboard);
+    let mut stop = ScreenStop::new("study screen");
+    let mut pad = study_pad();
     let mut shown: Option<StudyScreen> = None;
+    // What the screen last told of the stop (a release refused), until the next act.
+    let mut told: Option<String> = None;
     loop {
-        if let Some(h) = home.as_mut() {
-            screen.arm = key_h.step(h, t0.elapsed());
+        while let Ok(button) = pad.try_recv() {
+            if let Some(said) = stop.pad(button, home_arm(&mut home)) {
+                told = said;
+            }
         }
         if let Some(server) = server.as_deref_mut() {
             while let Some(message) = server.try_recv() {
                 let Arrival::Command(command) = message.arrival else {
                     continue;
                 };
+                if let Some(said) = stop.console(message.console, &command, home_arm(&mut home)) {
+                    told = said;
+                    continue;
+                }
                 match command {
-                    ConsoleCommand::EStop => {
-                        key_h.release();
-                        stop_home(&mut home);
-                    }
                     ConsoleCommand::ToggleBlind => screen.blind = !screen.blind,
-                    ConsoleCommand::Study(step) => {
+                    ConsoleCommand::Study(step) if !stop.latched() => {
                         if let Some(decision) = console_choice(screen, step) {
                             stop_home(&mut home);
                             server.publish(Screen::Waiting("Starting…".into()));
@@ -291,10 +489,23 @@ pub fn choose(
                     _ => {}
                 }
             }
-            if shown.as_ref() != Some(screen) {
-                server.publish(Screen::Study(Box::new(screen.clone())));
-                shown = Some(screen.clone());
-            }
+        }
+        key_h.hold_back(stop.latched());
+        if let Some(h) = home.as_mut() {
+            screen.arm = key_h.step(h, t0.elapsed());
+        }
+        screen.stop = stop.line().map(|line| {
+            told.as_ref()
+                .map_or(line.clone(), |t| format!("{t}. {line}"))
+        });
+        if !stop.latched() {
+            told = None;
+        }
+        if let Some(server) = server.as_deref_mut()
+            && shown.as_ref() != Some(screen)
+        {
+            server.publish(Screen::Study(Box::new(screen.clone())));
+            shown = Some(screen.clone());
         }
         terminal.draw(|f| screen.render(theme, f))?;
         if !crossterm::event::poll(PERIOD)? {
@@ -304,6 +515,11 @@ pub fn choose(
             continue;
         };
         let now = t0.elapsed();
+        // The stop holds homing back itself (and keeps it back until h is let go).
+        if let Some(said) = stop.key(&key, screen.typing(), home_arm(&mut home)) {
+            told = said;
+            continue;
+        }
         if key.code == KeyCode::Char('h') && !screen.typing() {
             key_h.key(key.kind, now);
             continue;
@@ -311,14 +527,11 @@ pub fn choose(
         if key.kind != KeyEventKind::Press {
             continue;
         }
-        // Space stops a homing arm at once, as everywhere in lams (but in a typed reason).
-        if key.code == KeyCode::Char(' ') && !screen.typing() {
-            key_h.release();
-            stop_home(&mut home);
-            continue;
-        }
         let decision = match screen.key(key) {
-            StudyChoice::Nothing | StudyChoice::Home(_) => continue,
+            StudyChoice::Nothing
+            | StudyChoice::Home(_)
+            | StudyChoice::EStop
+            | StudyChoice::ReleaseStop => continue,
             StudyChoice::Start => Decision::Start,
             StudyChoice::RepeatLast => Decision::RepeatLast,
             StudyChoice::Skip(reason) => Decision::Skip(reason),
@@ -329,16 +542,31 @@ pub fn choose(
     }
 }
 
-/// Lets the consoles' commands go: there is no trial to take them.
-fn drain(server: &mut Option<&mut Server>) {
-    if let Some(server) = server.as_deref_mut() {
-        while server.try_recv().is_some() {}
+/// How the questionnaire reaches a real arm for its stop: it is not connected while the
+/// participant answers, and is connected when the stop is pressed.
+pub type ConnectArm<'a> = &'a dyn Fn() -> Result<crate::arm::safety::Safe<Box<dyn ArmBackend>>>;
+
+/// The arm for a stop pressed on a screen that has none connected: connected now through
+/// `connect`, if there is one (a real arm), and kept for the release.
+fn arm_on_demand<'a>(
+    arm: &'a mut Option<crate::arm::safety::Safe<Box<dyn ArmBackend>>>,
+    connect: Option<ConnectArm<'_>>,
+) -> Option<&'a mut dyn ArmBackend> {
+    if arm.is_none()
+        && let Some(connect) = connect
+    {
+        match connect() {
+            Ok(connected) => *arm = Some(connected),
+            Err(e) => tracing::error!("the stop could not reach the arm: {e:#}"),
+        }
     }
+    arm.as_mut().map(|a| a as &mut dyn ArmBackend)
 }
 
 /// Asks the questionnaire of `task`, writing each answer as it is given. Returns false when the
 /// experimenter broke off (Ctrl-C): the answers so far are kept, and it is asked again next
-/// time.
+/// time. The e-stop works here as on every screen (the arm is reached through `connect`); while
+/// it holds, Enter and Start release it and confirm nothing.
 pub fn questionnaire(
     study: &Study,
     task: &str,
@@ -346,6 +574,7 @@ pub fn questionnaire(
     task_title: &str,
     theme: &Theme,
     mut server: Option<&mut Server>,
+    connect: Option<ConnectArm<'_>>,
 ) -> Result<bool> {
     let mut log = study.questionnaire(task)?;
     let mut form = QuestionnaireForm::new(task_title, labels);
@@ -353,25 +582,69 @@ pub fn questionnaire(
     let _guard = TerminalGuard { enhanced: false };
     // The participant may answer with the gamepad: D-pad up/down to choose, left to go back,
     // Start to confirm.
-    #[cfg_attr(not(feature = "gamepad"), allow(unused_mut, unused_variables))]
-    let (pad_tx, mut pad_rx) = tokio::sync::mpsc::unbounded_channel::<Input>();
-    #[cfg(feature = "gamepad")]
-    let _pad = spawn_pad(pad_tx);
-    #[cfg(not(feature = "gamepad"))]
-    drop(pad_tx);
-    if let Some(server) = server.as_deref() {
-        server.publish(Screen::Waiting(format!(
-            "The participant is answering the questionnaire on {task_title}"
-        )));
-    }
+    let mut pad = study_pad();
+    let mut stop = ScreenStop::new("questionnaire");
+    let mut arm = None;
+    let waiting = format!("The participant is answering the questionnaire on {task_title}");
+    let mut shown = None;
     loop {
-        drain(&mut server);
+        // The consoles' stops are taken; their other commands wait for a trial.
+        if let Some(server) = server.as_deref_mut() {
+            while let Some(message) = server.try_recv() {
+                if let Arrival::Command(command) = message.arrival {
+                    let from = StopOrigin::Console(message.console);
+                    match command {
+                        ConsoleCommand::EStop => stop.press(from, arm_on_demand(&mut arm, connect)),
+                        ConsoleCommand::ReleaseStop => {
+                            stop.release(from, arm.as_mut().map(|a| a as &mut dyn ArmBackend));
+                        }
+                        _ => {}
+                    }
+                }
+            }
+            let now = match stop.line() {
+                Some(line) => format!("{waiting}\n■ E-STOP — {line}"),
+                None => waiting.clone(),
+            };
+            if shown.as_ref() != Some(&now) {
+                server.publish(Screen::Waiting(now.clone()));
+                shown = Some(now);
+            }
+        }
         terminal.draw(|f| {
             f.render_widget(ratatui::widgets::Block::new().style(theme.base()), f.area());
-            form.render(theme, f, f.area())
+            let mut area = f.area();
+            if let Some(line) = stop.line() {
+                let top = ratatui::layout::Rect { height: 1, ..area };
+                f.render_widget(
+                    ratatui::widgets::Paragraph::new(format!("■ E-STOP — {line}"))
+                        .style(theme.error()),
+                    top,
+                );
+                area.y += 1;
+                area.height = area.height.saturating_sub(1);
+            }
+            form.render(theme, f, area)
         })?;
-        let input = if let Ok(input) = pad_rx.try_recv() {
-            input
+        let input = if let Ok(button) = pad.try_recv() {
+            let latched = stop.latched();
+            match button {
+                StudyPad::EStop => {
+                    stop.press(StopOrigin::Gamepad, arm_on_demand(&mut arm, connect));
+                    continue;
+                }
+                StudyPad::Start if latched => {
+                    stop.release(
+                        StopOrigin::Gamepad,
+                        arm.as_mut().map(|a| a as &mut dyn ArmBackend),
+                    );
+                    continue;
+                }
+                StudyPad::Start => Input::Confirm,
+                StudyPad::Up => Input::Up,
+                StudyPad::Down => Input::Down,
+                StudyPad::Left => Input::Back,
+            }
         } else {
             if !crossterm::event::poll(PERIOD)? {
                 continue;
@@ -382,10 +655,21 @@ pub fn questionnaire(
             if key.kind != KeyEventKind::Press {
                 continue;
             }
+            let typing = form.current().is_none();
+            if is_stop_key(&key, typing) {
+                stop.press(StopOrigin::Terminal, arm_on_demand(&mut arm, connect));
+                continue;
+            }
+            if stop.latched() && key.code == KeyCode::Enter {
+                stop.release(
+                    StopOrigin::Terminal,
+                    arm.as_mut().map(|a| a as &mut dyn ArmBackend),
+                );
+                continue;
+            }
             if key.modifiers.contains(KeyModifiers::CONTROL) && key.code == KeyCode::Char('c') {
                 return Ok(false);
             }
-            let typing = form.current().is_none();
             match key.code {
                 KeyCode::Up => Input::Up,
                 KeyCode::Down => Input::Down,
@@ -419,22 +703,34 @@ pub fn questionnaire(
     }
 }
 
-/// Forwards the gamepad's D-pad and Start as questionnaire input until the receiver goes.
+/// Whether `key` is the e-stop on a study screen: F12 and Ctrl-Space always, Space where it is
+/// not text.
+fn is_stop_key(key: &crossterm::event::KeyEvent, typing: bool) -> bool {
+    use crate::tui::keymap::{self, KeyCommand, KeyScope};
+    keymap::is_text_free_stop(key)
+        || (!typing && keymap::command(KeyScope::Main, key) == Some(KeyCommand::EStop))
+}
+
+/// Forwards the gamepad's B, Start and D-pad as the study screens' buttons until the receiver
+/// goes.
 #[cfg(feature = "gamepad")]
-fn spawn_pad(tx: tokio::sync::mpsc::UnboundedSender<Input>) -> Option<std::thread::JoinHandle<()>> {
+fn spawn_pad(
+    tx: tokio::sync::mpsc::UnboundedSender<StudyPad>,
+) -> Option<std::thread::JoinHandle<()>> {
     use super::gamepad::{self, PadEvent};
     use crate::core::Direction;
     let (pad_tx, mut pad_rx) = tokio::sync::mpsc::unbounded_channel();
     let pad = gamepad::spawn(pad_tx).ok()?;
     let forward = std::thread::Builder::new()
-        .name("lams-questionnaire-pad".into())
+        .name("lams-study-pad".into())
         .spawn(move || {
             while let Some(ev) = pad_rx.blocking_recv() {
                 let input = match ev {
-                    PadEvent::DPad(Direction::Up) => Input::Up,
-                    PadEvent::DPad(Direction::Down) => Input::Down,
-                    PadEvent::DPad(Direction::Left) => Input::Back,
-                    PadEvent::ReleaseStop => Input::Confirm,
+                    PadEvent::DPad(Direction::Up) => StudyPad::Up,
+                    PadEvent::DPad(Direction::Down) => StudyPad::Down,
+                    PadEvent::DPad(Direction::Left) => StudyPad::Left,
+                    PadEvent::ReleaseStop => StudyPad::Start,
+                    PadEvent::EStop => StudyPad::EStop,
                     _ => continue,
                 };
                 if tx.send(input).is_err() {
@@ -455,6 +751,66 @@ mod tests {
 
     fn ms(v: u64) -> Time {
         Duration::from_millis(v)
+    }
+
+    /// The study screens' stop: sent to the arm as its e-stop, released only where the arm is
+    /// seen (a console's Enter does not release one pressed at the robot PC; its own, it does).
+    #[test]
+    fn the_study_screens_stop_is_the_arms_e_stop_and_released_where_the_arm_is_seen() {
+        let at = Pose::from_kinova([30.0, 10.0, 30.0, 180.0, 0.0, 90.0]);
+        let mut arm = Safe::new(
+            SimArm::new(SimConfig::default(), at, 0.0),
+            SafetyConfig::default(),
+        )
+        .unwrap();
+        let mut stop = ScreenStop::new("study screen");
+        let faults = |arm: &mut Safe<SimArm>| arm.poll(ms(0)).unwrap().faults;
+        stop.press(StopOrigin::Terminal, Some(&mut arm));
+        assert!(stop.latched());
+        assert!(!faults(&mut arm).is_empty(), "the arm's own e-stop");
+        let told = stop.release(StopOrigin::Console(1), Some(&mut arm));
+        assert!(
+            stop.latched(),
+            "a console cannot release the robot PC's stop"
+        );
+        assert!(told.unwrap().contains("release it there"));
+        assert!(!faults(&mut arm).is_empty());
+        assert_eq!(
+            stop.release(StopOrigin::Gamepad, Some(&mut arm)).as_deref(),
+            Some("Stop released")
+        );
+        assert!(!stop.latched());
+        assert!(faults(&mut arm).is_empty(), "cleared at the arm");
+        // A console's own stop it releases itself.
+        stop.press(StopOrigin::Console(2), None);
+        assert!(stop.line().unwrap().contains("console 2"));
+        stop.release(StopOrigin::Console(2), None);
+        assert!(!stop.latched());
+        // The keys: Space outside text, F12 and Ctrl-Space always, Enter only while latched.
+        use crossterm::event::{KeyEvent, KeyModifiers};
+        let key = |c| KeyEvent::new(c, KeyModifiers::NONE);
+        assert!(
+            stop.key(&key(KeyCode::Enter), false, None).is_none(),
+            "Enter starts"
+        );
+        assert!(
+            stop.key(&key(KeyCode::Char(' ')), true, None).is_none(),
+            "Space types"
+        );
+        assert!(stop.key(&key(KeyCode::F(12)), true, None).is_some());
+        assert!(stop.latched());
+        assert!(stop.key(&key(KeyCode::Enter), true, None).is_some());
+        assert!(!stop.latched());
+        let ctrl_space = KeyEvent::new(KeyCode::Char(' '), KeyModifiers::CONTROL);
+        assert!(stop.key(&ctrl_space, true, None).is_some());
+        assert!(stop.pad(StudyPad::Start, None).is_some());
+        assert!(!stop.latched());
+        assert!(
+            stop.pad(StudyPad::Start, None).is_none(),
+            "Start confirms then"
+        );
+        assert!(stop.pad(StudyPad::EStop, None).is_some());
+        assert!(stop.line().unwrap().contains("the gamepad"));
     }
 
     #[test]

@@ -10,7 +10,7 @@ use crate::core::prompt::Prompt;
 use crate::core::selection::Prediction;
 use crate::core::{Direction, Stick, Time};
 use crate::llm::LlmError;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Identifies an LLM request within its [`Lane`], so its answer finds its question (and a late
 /// one is dropped).
@@ -67,6 +67,38 @@ impl InputSource {
     ];
 }
 
+/// The screen an e-stop or its release came from. The participant's terminal, the gamepad and
+/// the arm's own stop button are at the robot PC, where the arm is seen; a console
+/// (`lams attach`, often in another room) is numbered from 1 as it attached.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StopOrigin {
+    /// The keyboard of the terminal at the robot PC.
+    Terminal,
+    Gamepad,
+    /// The arm reported an emergency stop of its own (its stop button).
+    Arm,
+    Console(u32),
+}
+
+impl StopOrigin {
+    /// Whether the arm can be seen from there.
+    pub fn at_robot(self) -> bool {
+        !matches!(self, StopOrigin::Console(_))
+    }
+}
+
+impl std::fmt::Display for StopOrigin {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StopOrigin::Terminal => write!(f, "the robot PC's terminal"),
+            StopOrigin::Gamepad => write!(f, "the gamepad"),
+            StopOrigin::Arm => write!(f, "the arm's own stop"),
+            StopOrigin::Console(id) => write!(f, "console {id}"),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
     /// Begin the trial: the method's start mode, then its task-start trigger.
@@ -79,8 +111,11 @@ pub enum Event {
     DPad(Direction),
     /// X: the next whole mode (Grouped Mapping).
     CycleGroup,
-    EStop,
-    ReleaseStop,
+    /// The emergency stop, latched, from where it was pressed.
+    EStop(StopOrigin),
+    /// A release of the stop (or, unlatched, a clearing of the arm's faults), from where it was
+    /// asked: a stop is released only where the arm can be seen (`motion::Latch`).
+    ReleaseStop(StopOrigin),
     InputConnected(InputSource, String),
     InputLost(InputSource, String),
     /// The dead-man (enable) button of `source`, held or let go. The arm's safety layer

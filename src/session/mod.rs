@@ -36,8 +36,10 @@ pub mod view;
 
 pub use event::{
     Answer, Command, Effect, Event, InputSource, Lane, LlmFailure, LlmFailureKind, RequestId,
+    StopOrigin,
 };
 pub use methods::{Context, Correction, Decision, Method, ModeSwitcher, Trigger};
+pub use motion::{Latch, Release};
 pub use perform::Ports;
 pub use record::{EndReason, LogRecord, RequestKind, StateObject, StopReason};
 pub use settings::{Control, Settings, Setup};
@@ -180,8 +182,8 @@ impl Session {
             Event::Stick(source, raw) => self.on_stick(source, raw, &mut fx),
             Event::DPad(d) => self.dpad(d, &mut fx),
             Event::CycleGroup => self.cycle(&mut fx),
-            Event::EStop => self.estop(&mut fx),
-            Event::ReleaseStop => self.release_stop(&mut fx),
+            Event::EStop(from) => self.estop(from, &mut fx),
+            Event::ReleaseStop(from) => self.release_stop(from, &mut fx),
             Event::InputConnected(source, name) => {
                 if !self
                     .gate
@@ -323,9 +325,14 @@ impl Session {
             }
             fx.push(Effect::Redraw);
         }
-        if state.faults.iter().any(|f| f.contains("emergency")) && !self.gate.estop {
-            // Stopped on the arm's side (its own e-stop button): latch here too.
-            self.gate.estop = true;
+        if state.faults.iter().any(|f| f.contains("emergency")) && !self.gate.latch.latched() {
+            // Stopped on the arm's side (its own e-stop button): latch here too, released at
+            // the robot PC.
+            self.gate.latch.latch(StopOrigin::Arm);
+            fx.push(Effect::Log(LogRecord::EStop {
+                at_ms: ms(self.now),
+                from: StopOrigin::Arm,
+            }));
             self.halt(StopReason::EStop, fx);
             self.notice(NoticeKind::Safety, "The arm reports an emergency stop", fx);
         }

@@ -6,7 +6,7 @@
 
 use super::record::{LogRecord, StopReason};
 use super::view::{LinkStatus, MotionState, NoticeKind};
-use super::{Effect, InputSource, Session, ms};
+use super::{Effect, InputSource, Session, StopOrigin, ms};
 use crate::arm::ArmCommand;
 use crate::core::Time;
 use crate::core::twist::twist_for;
@@ -15,6 +15,82 @@ use std::time::Duration;
 
 /// Stick records are written at most this often while moving.
 const STICK_LOG_PERIOD: Duration = Duration::from_millis(100);
+
+/// The e-stop's latch: where it was pressed from. A stop is released only where the arm can be
+/// seen: a release at the robot PC (its terminal, the gamepad) lets go of every latch; a console
+/// lets go of its own latch only, so a stop pressed at the robot PC, by the arm's own button or
+/// by another console holds. The study's screens between trials keep one of these too, so the
+/// rule is the same on every screen.
+#[derive(Debug, Default, Clone, PartialEq, Eq)]
+pub struct Latch {
+    held_by: Vec<StopOrigin>,
+}
+
+/// What a release asked of a [`Latch`] did.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Release {
+    /// Nothing was latched.
+    NotLatched,
+    /// The stop let go.
+    Released,
+    /// The stop holds, latched from these places (a console may release only its own).
+    Held(Vec<StopOrigin>),
+}
+
+impl Latch {
+    pub fn latched(&self) -> bool {
+        !self.held_by.is_empty()
+    }
+
+    /// Where the stop is latched from, in the order it was pressed.
+    pub fn held_by(&self) -> &[StopOrigin] {
+        &self.held_by
+    }
+
+    /// A press of the stop at `from`; returns whether it was not latched before.
+    pub fn latch(&mut self, from: StopOrigin) -> bool {
+        let newly = self.held_by.is_empty();
+        if !self.held_by.contains(&from) {
+            self.held_by.push(from);
+        }
+        newly
+    }
+
+    /// A release asked from `from`.
+    pub fn release(&mut self, from: StopOrigin) -> Release {
+        if self.held_by.is_empty() {
+            return Release::NotLatched;
+        }
+        if from.at_robot() {
+            self.held_by.clear();
+        } else {
+            self.held_by.retain(|o| *o != from);
+        }
+        if self.held_by.is_empty() {
+            Release::Released
+        } else {
+            Release::Held(self.held_by.clone())
+        }
+    }
+
+    /// What the screen says of a stop that holds after a release from `from`.
+    pub fn held_message(from: StopOrigin, held_by: &[StopOrigin]) -> String {
+        let at_robot = held_by.iter().any(|o| o.at_robot());
+        let places: Vec<String> = held_by.iter().map(ToString::to_string).collect();
+        if at_robot && !from.at_robot() {
+            format!(
+                "The stop was pressed at the robot PC ({}): release it there, where the arm \
+                 is seen (Enter or Start)",
+                places.join(", ")
+            )
+        } else {
+            format!(
+                "The stop holds: pressed from {} too; release it there or at the robot PC",
+                places.join(", ")
+            )
+        }
+    }
+}
 
 /// The motion gate: what the input asks for and whether it may move the arm. It holds every
 /// source's latest reading, the stick as it drives the arm, and what inhibits it (the e-stop,
@@ -29,7 +105,7 @@ pub(super) struct Gate {
     pub(super) effective: Stick,
     pub(super) moving: bool,
     pub(super) state: MotionState,
-    pub(super) estop: bool,
+    pub(super) latch: Latch,
     /// After a safety stop the stick must come back to neutral before it moves the arm again.
     pub(super) rearm: bool,
     /// When the stick returned to neutral after a movement, until the pause trigger fires.
@@ -52,7 +128,7 @@ impl Gate {
             Some(r) => *r = (source, shaped, now),
             None => self.readings.push((source, shaped, now)),
         }
-        if self.rearm && !self.estop && self.combined().is_neutral() {
+        if self.rearm && !self.latch.latched() && self.combined().is_neutral() {
             self.rearm = false;
         }
     }
@@ -85,7 +161,7 @@ impl Gate {
 
     /// Whether motion is held back: the e-stop, a re-arm pending, or a trial not started.
     pub(super) fn inhibited(&self, started: bool) -> bool {
-        self.estop || self.rearm || !started
+        self.latch.latched() || self.rearm || !started
     }
 }
 
@@ -114,46 +190,80 @@ impl Session {
         }
     }
 
-    pub(super) fn estop(&mut self, fx: &mut Vec<Effect>) {
-        self.gate.estop = true;
-        self.drop_pending_mode(fx);
-        self.halt(StopReason::EStop, fx);
+    /// The e-stop pressed at `from`: latched (pressed again while latched, it is sent to the arm
+    /// again and only logged), and logged with where it came from.
+    pub(super) fn estop(&mut self, from: StopOrigin, fx: &mut Vec<Effect>) {
+        let newly = self.gate.latch.latch(from);
+        fx.push(Effect::Log(LogRecord::EStop {
+            at_ms: ms(self.now),
+            from,
+        }));
+        if newly {
+            self.drop_pending_mode(fx);
+            self.halt(StopReason::EStop, fx);
+        }
         fx.push(Effect::Arm(ArmCommand::EmergencyStop));
-        self.notice(
-            NoticeKind::Safety,
-            "EMERGENCY STOP: press Enter (or Start) to release",
-            fx,
-        );
+        if newly {
+            let release = if from.at_robot() {
+                "press Enter (or Start) to release".to_string()
+            } else {
+                format!("pressed at {from}; Enter there (or at the robot PC) releases")
+            };
+            self.notice(
+                NoticeKind::Safety,
+                &format!("EMERGENCY STOP: {release}"),
+                fx,
+            );
+        }
     }
 
-    /// Enter (or Start): releases the e-stop, or clears the arm's faults. Either way the stick
-    /// must come back to neutral before it moves the arm again.
-    pub(super) fn release_stop(&mut self, fx: &mut Vec<Effect>) {
+    /// Enter (or Start) at `from`: releases the e-stop where the rule lets it (see [`Latch`]),
+    /// or clears the arm's faults. Either way the stick must come back to neutral before it
+    /// moves the arm again.
+    pub(super) fn release_stop(&mut self, from: StopOrigin, fx: &mut Vec<Effect>) {
         let faults = self
             .arm
             .state
             .as_ref()
             .is_some_and(|a| !a.faults.is_empty());
-        if faults && !self.gate.estop {
-            // Clearing the arm's faults is an explicit act of the experimenter.
-            fx.push(Effect::Arm(ArmCommand::ClearFaults));
-            self.gate.rearm = true;
-            self.notice(
-                NoticeKind::Safety,
-                "Faults cleared: let go of the stick, then push it to move",
-                fx,
-            );
+        let release = self.gate.latch.release(from);
+        if release != Release::NotLatched {
+            let held_by = match &release {
+                Release::Held(held_by) => held_by.clone(),
+                _ => Vec::new(),
+            };
+            fx.push(Effect::Log(LogRecord::StopRelease {
+                at_ms: ms(self.now),
+                from,
+                released: release == Release::Released,
+                held_by,
+            }));
         }
-        if self.gate.estop {
-            self.gate.estop = false;
-            self.gate.rearm = true;
-            self.gate.state = MotionState::Idle;
-            fx.push(Effect::Arm(ArmCommand::ClearFaults));
-            self.notice(
-                NoticeKind::Safety,
-                "Stop released: let go of the stick, then push it to move",
-                fx,
-            );
+        match release {
+            Release::NotLatched if faults => {
+                // Clearing the arm's faults is an explicit act of the experimenter.
+                fx.push(Effect::Arm(ArmCommand::ClearFaults));
+                self.gate.rearm = true;
+                self.notice(
+                    NoticeKind::Safety,
+                    "Faults cleared: let go of the stick, then push it to move",
+                    fx,
+                );
+            }
+            Release::NotLatched => {}
+            Release::Released => {
+                self.gate.rearm = true;
+                self.gate.state = MotionState::Idle;
+                fx.push(Effect::Arm(ArmCommand::ClearFaults));
+                self.notice(
+                    NoticeKind::Safety,
+                    "Stop released: let go of the stick, then push it to move",
+                    fx,
+                );
+            }
+            Release::Held(held_by) => {
+                self.notice(NoticeKind::Safety, &Latch::held_message(from, &held_by), fx);
+            }
         }
     }
 
@@ -371,10 +481,10 @@ mod tests {
         assert!(g.inhibited(true), "still pushed");
         g.forget(InputSource::Gamepad);
         assert!(g.inhibited(true), "a silent source is not a stick let go");
-        g.estop = true;
+        g.latch.latch(StopOrigin::Terminal);
         g.read(InputSource::Gamepad, Stick::NEUTRAL, ms(10));
         assert!(g.rearm, "the e-stop holds it");
-        g.estop = false;
+        g.latch.release(StopOrigin::Terminal);
         g.read(InputSource::Gamepad, Stick::NEUTRAL, ms(20));
         assert!(!g.inhibited(true));
         assert!(g.inhibited(false), "no motion before the trial starts");

@@ -3,6 +3,7 @@
 //! `report`, `shadow` and the study read back.
 
 use super::RequestId;
+use super::event::StopOrigin;
 use super::methods::{Method, Trigger};
 use crate::core::selection::Prediction;
 use crate::core::{Action, Direction, Initiator, Mode};
@@ -69,6 +70,21 @@ pub enum LogRecord {
     Stop {
         at_ms: u64,
         reason: StopReason,
+    },
+    /// The e-stop was pressed (latched, or pressed again while latched), and where. Logs
+    /// written before this record have only the `stop` record with reason `e-stop`.
+    EStop {
+        at_ms: u64,
+        from: StopOrigin,
+    },
+    /// A release of the e-stop was asked from `from`: `released` whether the stop let go (it
+    /// does only where the arm can be seen), `held_by` where it stays latched from, if anywhere.
+    StopRelease {
+        at_ms: u64,
+        from: StopOrigin,
+        released: bool,
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        held_by: Vec<StopOrigin>,
     },
     TaskComplete {
         at_ms: u64,
@@ -468,6 +484,16 @@ mod tests {
                 at_ms: 10,
                 reason: StopReason::Refused,
             },
+            LogRecord::EStop {
+                at_ms: 10,
+                from: StopOrigin::Console(2),
+            },
+            LogRecord::StopRelease {
+                at_ms: 10,
+                from: StopOrigin::Console(2),
+                released: false,
+                held_by: vec![StopOrigin::Terminal],
+            },
             LogRecord::TrialEnd {
                 at_ms: 11,
                 switches: 4,
@@ -483,6 +509,20 @@ mod tests {
                 "{line}"
             );
         }
+    }
+
+    /// A log from before the stop's origin was recorded still reads: its e-stop is a `stop`
+    /// record alone.
+    #[test]
+    fn an_old_logs_e_stop_still_reads() {
+        let old = r#"{"event":"stop","at_ms":900,"reason":"e-stop"}"#;
+        assert_eq!(
+            serde_json::from_str::<LogRecord>(old).unwrap(),
+            LogRecord::Stop {
+                at_ms: 900,
+                reason: StopReason::EStop
+            }
+        );
     }
 
     #[test]

@@ -467,7 +467,7 @@ mod tests {
     fn a_notice_the_participant_may_not_read_leaves_the_last_one_they_may() {
         let mut s = session();
         s.handle(Event::Start);
-        s.handle(Event::EStop);
+        s.handle(Event::EStop(crate::session::StopOrigin::Terminal));
         let stop = s.view().message.expect("the stop is told");
         assert_eq!(stop.kind, NoticeKind::Safety);
         assert_eq!(s.view().participant_message, Some(stop.clone()));

@@ -14,7 +14,7 @@ use ratatui::Frame;
 use crate::core::learning::Example;
 use crate::core::{Stick, Time};
 use crate::session::view::View;
-use crate::session::{Command, Event, Session};
+use crate::session::{Command, Event, Session, StopOrigin};
 use crate::store::config::Keyboard;
 use crate::tui::keyboard::KeyStick;
 use crate::tui::keymap::{self, KeyCommand, KeyScope};
@@ -192,9 +192,9 @@ impl App {
             KeyCommand::CycleGroup => Reaction::event(Event::CycleGroup),
             KeyCommand::EStop => {
                 self.keys.release_all();
-                Reaction::event(Event::EStop)
+                Reaction::event(Event::EStop(StopOrigin::Terminal))
             }
-            KeyCommand::ReleaseStop => Reaction::event(Event::ReleaseStop),
+            KeyCommand::ReleaseStop => Reaction::event(Event::ReleaseStop(StopOrigin::Terminal)),
             KeyCommand::ToggleHelp => {
                 self.help = !self.help;
                 self.keys.release_all();
@@ -250,9 +250,11 @@ impl App {
             EditorOutcome::Ignored => match rule_editor::app_key(&key) {
                 Some(AppKey::EStop) => {
                     self.keys.release_all();
-                    Reaction::event(Event::EStop)
+                    Reaction::event(Event::EStop(StopOrigin::Terminal))
                 }
-                Some(AppKey::ReleaseStop) => Reaction::event(Event::ReleaseStop),
+                Some(AppKey::ReleaseStop) => {
+                    Reaction::event(Event::ReleaseStop(StopOrigin::Terminal))
+                }
                 Some(AppKey::Quit) => Reaction::event(Event::Quit),
                 None => Reaction::default(),
             },

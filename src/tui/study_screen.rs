@@ -5,6 +5,7 @@
 //! experimenter's consoles show the same screen, sent to them as it is (hence serde).
 
 use crate::study::schedule::{ScheduledTrial, TrialStatus};
+use crate::tui::keymap::{self, KeyCommand, KeyScope};
 use crate::tui::theme::Theme;
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::Frame;
@@ -27,6 +28,10 @@ pub enum StudyChoice {
     Home(bool),
     /// Stop here; the same command resumes.
     Pause,
+    /// The emergency stop (Space outside a typed reason, F12, Ctrl-Space).
+    EStop,
+    /// Enter while the stop is latched: release it (where the rule lets it).
+    ReleaseStop,
 }
 
 /// Longest skip reason kept.
@@ -43,6 +48,10 @@ pub struct StudyScreen {
     reason: Option<String>,
     /// A line about the arm (e.g. "at the start pose", "2.4 cm from the start").
     pub arm: String,
+    /// The e-stop, while it is latched: where it was pressed and how it is released. Nothing
+    /// is chosen on the screen while it holds but the release (and pausing).
+    #[serde(default)]
+    pub stop: Option<String>,
 }
 
 impl StudyScreen {
@@ -53,6 +62,7 @@ impl StudyScreen {
             blind,
             reason: None,
             arm: String::new(),
+            stop: None,
         }
     }
 
@@ -87,6 +97,20 @@ impl StudyScreen {
     }
 
     pub fn key(&mut self, key: KeyEvent) -> StudyChoice {
+        // The stops first, as on every screen: Space only outside a typed reason.
+        let stop = if self.typing() {
+            keymap::is_text_free_stop(&key)
+        } else {
+            keymap::command(KeyScope::Main, &key) == Some(KeyCommand::EStop)
+        };
+        if stop {
+            return StudyChoice::EStop;
+        }
+        if self.stop.is_some()
+            && keymap::command(KeyScope::Main, &key) == Some(KeyCommand::ReleaseStop)
+        {
+            return StudyChoice::ReleaseStop;
+        }
         if let Some(reason) = self.reason.as_mut() {
             match key.code {
                 KeyCode::Enter if !reason.trim().is_empty() => {
@@ -110,7 +134,7 @@ impl StudyScreen {
             return StudyChoice::Nothing;
         }
         let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
-        match key.code {
+        let choice = match key.code {
             KeyCode::Char('c') if ctrl => StudyChoice::Pause,
             KeyCode::Enter if self.next().is_some() => StudyChoice::Start,
             KeyCode::Char('r') if self.last_settled().is_some() => StudyChoice::RepeatLast,
@@ -125,6 +149,15 @@ impl StudyScreen {
             }
             KeyCode::Char('q') | KeyCode::Esc => StudyChoice::Pause,
             _ => StudyChoice::Nothing,
+        };
+        // A latched stop holds every choice but pausing: the release comes first.
+        match choice {
+            StudyChoice::Start | StudyChoice::RepeatLast | StudyChoice::Skip(_)
+                if self.stop.is_some() =>
+            {
+                StudyChoice::Nothing
+            }
+            choice => choice,
         }
     }
 
@@ -193,6 +226,9 @@ impl StudyScreen {
                 Span::styled("  arm   ", theme.muted()),
                 Span::raw(self.arm.clone()),
             ]));
+        }
+        if let Some(stop) = &self.stop {
+            lines.push(Line::styled(format!("  ■ E-STOP — {stop}"), theme.error()));
         }
         lines.push(Line::raw(""));
         // The trials just before the next one, and what became of them.
@@ -281,6 +317,29 @@ mod tests {
         t.draw(|f| s.render(&Theme::default(), f)).unwrap();
         let buf = t.backend().buffer().clone();
         buf.content().iter().map(|c| c.symbol()).collect()
+    }
+
+    #[test]
+    fn the_stop_comes_first_and_holds_every_choice_but_pausing() {
+        let mut s = screen(|i| {
+            if i < 2 {
+                TrialStatus::Done { file: "x".into() }
+            } else {
+                TrialStatus::Pending
+            }
+        });
+        assert_eq!(s.key(key(KeyCode::Char(' '))), StudyChoice::EStop);
+        assert_eq!(s.key(key(KeyCode::F(12))), StudyChoice::EStop);
+        s.stop = Some("pressed at the robot PC's terminal".into());
+        assert!(text(&s, 80, 24).contains("■ E-STOP — pressed at the robot PC's terminal"));
+        assert_eq!(s.key(key(KeyCode::Enter)), StudyChoice::ReleaseStop);
+        assert_eq!(s.key(key(KeyCode::Char('r'))), StudyChoice::Nothing);
+        assert_eq!(s.key(key(KeyCode::Char('q'))), StudyChoice::Pause);
+        // In a typed reason Space is text, F12 the stop.
+        s.stop = None;
+        s.key(key(KeyCode::Char('s')));
+        assert_eq!(s.key(key(KeyCode::Char(' '))), StudyChoice::Nothing);
+        assert_eq!(s.key(key(KeyCode::F(12))), StudyChoice::EStop);
     }
 
     #[test]

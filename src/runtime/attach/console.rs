@@ -145,14 +145,6 @@ fn study_key(study: &mut StudyScreen, key: KeyEvent) -> Outcome {
     if key.kind != KeyEventKind::Press {
         return Outcome::default();
     }
-    let stop = if study.typing() {
-        keymap::is_text_free_stop(&key)
-    } else {
-        keymap::command(KeyScope::Main, &key) == Some(KeyCommand::EStop)
-    };
-    if stop {
-        return command(ConsoleCommand::EStop);
-    }
     let blind = study.blind;
     let choice = study.key(key);
     if study.blind != blind {
@@ -163,6 +155,8 @@ fn study_key(study: &mut StudyScreen, key: KeyEvent) -> Outcome {
             redraw: true,
             ..Outcome::default()
         },
+        StudyChoice::EStop => command(ConsoleCommand::EStop),
+        StudyChoice::ReleaseStop => command(ConsoleCommand::ReleaseStop),
         StudyChoice::Start => command(ConsoleCommand::Study(StudyStep::Start)),
         StudyChoice::RepeatLast => command(ConsoleCommand::Study(StudyStep::RepeatLast)),
         StudyChoice::Skip(reason) => command(ConsoleCommand::Study(StudyStep::Skip(reason))),

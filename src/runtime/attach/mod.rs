@@ -17,7 +17,7 @@ pub use wire::{ConsoleCommand, Screen, Snapshot, StudyStep};
 use super::engine::Engine;
 use crate::core::learning::Example;
 use crate::session::view::View;
-use crate::session::{Command, Event, Session};
+use crate::session::{Command, Event, Session, StopOrigin};
 use crate::tui::app::{App, SessionFacts};
 use crate::tui::rule_editor::MAX_RULE_CHARS;
 
@@ -120,7 +120,7 @@ impl<'s> Screens<'s> {
                 self.participant.set_blind(blind);
                 engine.feed(Event::Notice(participant_blind_notice(blind).into()));
             }
-            Arrival::Command(command) => match accept(command, &engine.session) {
+            Arrival::Command(command) => match accept(command, &engine.session, id) {
                 Ok(events) => {
                     for event in events {
                         engine.feed(event);
@@ -141,13 +141,20 @@ pub fn participant_blind_notice(blind: bool) -> &'static str {
     }
 }
 
-/// The session events a console's command makes during a trial, or why it is refused: each
-/// is checked against what the session is now, whatever the console believed it was.
-pub fn accept(command: ConsoleCommand, session: &Session) -> Result<Vec<Event>, String> {
+/// The session events console `console`'s command makes during a trial, or why it is refused:
+/// each is checked against what the session is now, whatever the console believed it was. Its
+/// stops carry the console's number: the session releases a console's release only of that
+/// console's own stop.
+pub fn accept(
+    command: ConsoleCommand,
+    session: &Session,
+    console: u32,
+) -> Result<Vec<Event>, String> {
     let experimenter = |c| Ok(vec![Event::Experimenter(c)]);
+    let here = StopOrigin::Console(console);
     match command {
-        ConsoleCommand::EStop => Ok(vec![Event::EStop]),
-        ConsoleCommand::ReleaseStop => Ok(vec![Event::ReleaseStop]),
+        ConsoleCommand::EStop => Ok(vec![Event::EStop(here)]),
+        ConsoleCommand::ReleaseStop => Ok(vec![Event::ReleaseStop(here)]),
         ConsoleCommand::StartTrial if session.started() => {
             Err("the trial has started already".into())
         }

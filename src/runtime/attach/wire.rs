@@ -139,8 +139,8 @@ impl ConsoleCommand {
     /// send it: the stick, the D-pad, X and quit are not sent.
     pub fn from_event(event: &Event) -> Option<ConsoleCommand> {
         Some(match event {
-            Event::EStop => ConsoleCommand::EStop,
-            Event::ReleaseStop => ConsoleCommand::ReleaseStop,
+            Event::EStop(_) => ConsoleCommand::EStop,
+            Event::ReleaseStop(_) => ConsoleCommand::ReleaseStop,
             Event::Start => ConsoleCommand::StartTrial,
             Event::Notice(text) => ConsoleCommand::Notice(text.clone()),
             Event::Experimenter(c) => match c {
@@ -266,7 +266,7 @@ mod tests {
             assert_eq!(ConsoleCommand::from_event(&event), None, "{event:?}");
         }
         assert_eq!(
-            ConsoleCommand::from_event(&Event::EStop),
+            ConsoleCommand::from_event(&Event::EStop(crate::session::StopOrigin::Terminal)),
             Some(ConsoleCommand::EStop)
         );
     }
