@@ -739,6 +739,56 @@ fn the_study_screen_on_a_console_sends_its_choices_and_q_closes_the_console() {
     assert!(console.key(ch('q'), Duration::ZERO).detach);
 }
 
+/// The experimenter's console shows the method between trials, next and before, though the
+/// participant's screen is blind; the terminal at the robot PC hides it.
+#[test]
+fn the_study_screen_on_a_console_shows_the_method_while_the_participant_is_blind() {
+    use lams::study::schedule::{ScheduledTrial, TrialStatus};
+    use lams::tui::study_screen::StudyScreen;
+    let trial = |number, method| ScheduledTrial {
+        number,
+        participant: "P01".into(),
+        task: "water-pouring".into(),
+        layout: 0,
+        trial: 1,
+        position: number,
+        method,
+    };
+    let schedule = vec![trial(1, Method::Lams), trial(2, Method::StaticLlm)];
+    let status = vec![
+        TrialStatus::Done {
+            file: "lams-trial1.jsonl".into(),
+        },
+        TrialStatus::Pending,
+    ];
+    let shown = StudyScreen::new(schedule, status, true);
+    let mut terminal = Terminal::new(TestBackend::new(80, 24)).unwrap();
+    terminal
+        .draw(|f| shown.render(&Theme::default(), f))
+        .unwrap();
+    let at_the_arm = support::screen_text(terminal.backend().buffer());
+    assert!(at_the_arm.contains("(hidden)"), "{at_the_arm}");
+    assert!(
+        !at_the_arm.contains("lams") && !at_the_arm.contains("static"),
+        "{at_the_arm}"
+    );
+    let mut console = Console::new(&Keyboard::default());
+    console.show(Screen::Study(Box::new(shown.clone())));
+    // And so it stays as the screen follows the session's.
+    console.show(Screen::Study(Box::new(shown)));
+    let text = console_text(&mut console, &Theme::default());
+    assert!(!text.contains("hidden"), "{text}");
+    assert!(
+        text.contains(&Method::StaticLlm.to_string()),
+        "the next trial's: {text}"
+    );
+    assert!(
+        text.contains(&format!("1. water-pouring trial 1 {}", Method::Lams)),
+        "{text}"
+    );
+    assert!(text.contains("The participant's screen is blind"), "{text}");
+}
+
 /// `lams` for the headless tests: a private home and runtime dir.
 fn lams_in(home: &Path) -> std::process::Command {
     let mut c = support::lams(home);

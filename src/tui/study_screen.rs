@@ -1,8 +1,9 @@
 //! The experimenter's screen between the trials of a study: who and what comes next, how far
 //! the participant is, what happened to the trials before, and the keys to start the next
 //! trial, repeat the last one, skip the next one with a reason, bring the arm back to the start
-//! pose, or pause the study. The method is shown only when the screen is not blind. The
-//! experimenter's consoles show the same screen, sent to them as it is (hence serde).
+//! pose, or pause the study. On the terminal at the robot PC the method is shown only when
+//! the screen is not blind; the experimenter's consoles show the same screen, sent to them as it
+//! is (hence serde), with the method always (only the participant's screen is blind).
 
 use crate::study::schedule::{ScheduledTrial, TrialStatus};
 use crate::tui::keymap::{self, KeyCommand, KeyScope};
@@ -41,8 +42,13 @@ pub const MAX_REASON: usize = 200;
 pub struct StudyScreen {
     schedule: Vec<ScheduledTrial>,
     status: Vec<TrialStatus>,
-    /// Whether the method names are hidden (the participant can see this screen).
+    /// Whether the participant's screen is blind: the method names are hidden on the terminal
+    /// at the robot PC (the participant can see this screen), never on a console.
     pub blind: bool,
+    /// Shown on an experimenter's console (set there, never sent): the method is shown, and
+    /// the keys are the console's.
+    #[serde(skip)]
+    pub console: bool,
     /// Typing a skip reason (on this screen only: a console types its own).
     #[serde(skip)]
     reason: Option<String>,
@@ -63,6 +69,7 @@ impl StudyScreen {
             reason: None,
             arm: String::new(),
             stop: None,
+            console: false,
         }
     }
 
@@ -70,7 +77,18 @@ impl StudyScreen {
     /// the arm's line), keeping the skip reason being typed here: how a console follows it.
     pub fn follow(&mut self, shown: StudyScreen) {
         let reason = self.reason.take();
-        *self = StudyScreen { reason, ..shown };
+        let console = self.console;
+        *self = StudyScreen {
+            reason,
+            console,
+            ..shown
+        };
+    }
+
+    /// The study screen as a console shows it.
+    pub fn on_console(mut self) -> StudyScreen {
+        self.console = true;
+        self
     }
 
     /// The trial that runs on Start.
@@ -162,7 +180,7 @@ impl StudyScreen {
     }
 
     fn method(&self, t: &ScheduledTrial) -> String {
-        if self.blind && t.method.can_be_hidden() {
+        if self.blind && !self.console && t.method.can_be_hidden() {
             "(hidden)".into()
         } else {
             t.method.to_string()
@@ -226,6 +244,12 @@ impl StudyScreen {
                 Span::styled("  arm   ", theme.muted()),
                 Span::raw(self.arm.clone()),
             ]));
+        }
+        if self.console && self.blind {
+            lines.push(Line::styled(
+                "  The participant's screen is blind to the method.",
+                theme.muted(),
+            ));
         }
         if let Some(stop) = &self.stop {
             lines.push(Line::styled(format!("  ■ E-STOP — {stop}"), theme.error()));

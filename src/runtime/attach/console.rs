@@ -76,7 +76,7 @@ impl Console {
             }
             Screen::Study(shown) => match self.study.as_mut() {
                 Some(study) => study.follow((**shown).clone()),
-                None => self.study = Some((**shown).clone()),
+                None => self.study = Some((**shown).clone().on_console()),
             },
             Screen::Waiting(_) => self.study = None,
         }
