@@ -62,6 +62,15 @@ pub enum PlaceError {
     AlreadyRunning { socket: PathBuf },
     #[error("no session runs here: no socket at {}", looked.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" or "))]
     NoSession { looked: Vec<PathBuf> },
+    /// A place to look was not this user's to enter (XDG_RUNTIME_DIR pointing at another
+    /// user's folder): said as it is, without guessing whether a session runs there.
+    #[error(
+        "cannot look into {}: permission denied (it is not yours to enter; is XDG_RUNTIME_DIR \
+         another user's?). A console attaches only as the user who started the session: \
+         log in as that user, or leave XDG_RUNTIME_DIR as your login set it",
+        dir.display()
+    )]
+    NoAccess { dir: PathBuf },
     #[error("{path}: {source}")]
     Io {
         path: PathBuf,
@@ -184,12 +193,33 @@ impl Place {
 
     /// Where the running session named `name` is: the first place with its socket.
     pub fn find(name: &str) -> Result<Place, PlaceError> {
-        let places = Place::candidates(name)?;
+        Place::first_with_socket(Place::candidates(name)?, |p| {
+            p.symlink_metadata().map(|_| ())
+        })
+    }
+
+    /// The first of `places` whose socket `stat` finds. None found, a place that could not be
+    /// entered (permission denied) is the cause told, not "no session": whether a session runs
+    /// in a folder this user may not enter is its owner's to know.
+    fn first_with_socket(
+        places: Vec<Place>,
+        stat: impl Fn(&Path) -> std::io::Result<()>,
+    ) -> Result<Place, PlaceError> {
         let looked: Vec<PathBuf> = places.iter().map(Place::socket).collect();
-        places
-            .into_iter()
-            .find(|p| p.socket().symlink_metadata().is_ok())
-            .ok_or(PlaceError::NoSession { looked })
+        let mut denied = None;
+        for place in places {
+            match stat(&place.socket()) {
+                Ok(()) => return Ok(place),
+                Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
+                    denied.get_or_insert(place.dir);
+                }
+                Err(_) => {}
+            }
+        }
+        Err(match denied {
+            Some(dir) => PlaceError::NoAccess { dir },
+            None => PlaceError::NoSession { looked },
+        })
     }
 
     pub fn socket(&self) -> PathBuf {
@@ -296,6 +326,46 @@ mod tests {
             mode: 0o700,
         };
         assert!(check(p, root, ME, 0o700).is_err());
+    }
+
+    /// Another user's XDG_RUNTIME_DIR: the cause is told (permission denied), not "no session
+    /// runs here", and nothing more (no owner, no guess whether a session runs there).
+    #[test]
+    fn a_place_that_cannot_be_entered_is_said_so_and_no_more() {
+        use std::io::{Error, ErrorKind};
+        let theirs = Place::in_dir("/run/user/1000/lams", "lams").unwrap();
+        let mine = Place::in_dir("/home/me/.local/state/lams/run", "lams").unwrap();
+        let stat = |p: &Path| {
+            Err(Error::from(if p.starts_with("/run/user/1000") {
+                ErrorKind::PermissionDenied
+            } else {
+                ErrorKind::NotFound
+            }))
+        };
+        let e = Place::first_with_socket(vec![theirs.clone(), mine.clone()], stat).unwrap_err();
+        assert!(matches!(e, PlaceError::NoAccess { .. }), "{e}");
+        let said = e.to_string();
+        assert!(
+            said.starts_with("cannot look into /run/user/1000/lams: permission denied"),
+            "{said}"
+        );
+        assert!(
+            !said.contains("no session") && !said.contains("1001"),
+            "{said}"
+        );
+        // A session of one's own in a later place is still found.
+        let found = Place::first_with_socket(vec![theirs.clone(), mine.clone()], |p: &Path| {
+            if p.starts_with("/home/me") {
+                Ok(())
+            } else {
+                stat(p)
+            }
+        })
+        .unwrap();
+        assert_eq!(found, mine);
+        // Nothing denied and nothing found: no session.
+        let none = Place::first_with_socket(vec![mine], stat).unwrap_err();
+        assert!(matches!(none, PlaceError::NoSession { .. }), "{none}");
     }
 
     #[test]
