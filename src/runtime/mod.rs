@@ -125,7 +125,12 @@ fn restore_terminal(enhanced: bool) {
             crossterm::event::PopKeyboardEnhancementFlags
         );
     }
-    ratatui::restore();
+    // Not `ratatui::restore`, which prints its failure with `eprintln!`: with the terminal gone
+    // (stderr with it) that panics, and a panic while unwinding aborts, leaving the consoles'
+    // socket behind.
+    if let Err(e) = ratatui::try_restore() {
+        tracing::debug!("the terminal could not be restored: {e}");
+    }
 }
 
 /// The participant's terminal: the screen and its key stream.

@@ -38,6 +38,176 @@ pub struct HomeArm<'a> {
 
 const PERIOD: Duration = Duration::from_millis(20);
 
+/// A SIGTERM, SIGHUP (the terminal went away) or SIGINT came. Once a trial has run, its
+/// runtime's handlers stay installed for the life of the process, so the study's own screens
+/// must watch for these themselves: each checks this flag every control period and ends (the
+/// answers given so far are on disk, the study resumes where the files say).
+static SIGNALLED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+fn signalled() -> bool {
+    SIGNALLED.load(std::sync::atomic::Ordering::SeqCst)
+}
+
+/// Whether a study screen must end now: a signal came, or its terminal is gone. A terminal
+/// whose other end closed (an SSH drop, the terminal window closed) reads as endless end of
+/// file, which the terminal library polls for ever without telling; it is no terminal any more,
+/// though, which is what is checked (`was_terminal`: it was one when the screen came up).
+fn must_end(was_terminal: bool) -> bool {
+    use std::io::IsTerminal;
+    if was_terminal && !std::io::stdout().is_terminal() {
+        if !signalled() {
+            tracing::info!("the terminal is gone: the study stops");
+        }
+        SIGNALLED.store(true, std::sync::atomic::Ordering::SeqCst);
+    }
+    signalled()
+}
+
+/// The terminal's events for a study screen, read on a thread of their own. A terminal whose
+/// other end closed reads as endless end of file, and the terminal library then loops inside
+/// its poll for ever (at full CPU, never returning): read here, the screen's own loop goes on
+/// meanwhile, sees the signal or the gone terminal, and ends. Dropped, the thread is stopped
+/// (and waited for, unless it is caught in such a loop: the process ends soon after then).
+struct TermKeys {
+    rx: std::sync::mpsc::Receiver<TermEvent>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl TermKeys {
+    fn start() -> Result<TermKeys> {
+        use std::sync::atomic::Ordering;
+        let (tx, rx) = std::sync::mpsc::channel();
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let stopping = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("lams-study-keys".into())
+            .spawn(move || {
+                while !stopping.load(Ordering::SeqCst) {
+                    let event = match crossterm::event::poll(PERIOD) {
+                        Ok(false) => continue,
+                        Ok(true) => crossterm::event::read(),
+                        Err(e) => Err(e),
+                    };
+                    match event {
+                        Ok(event) => {
+                            if tx.send(event).is_err() {
+                                break;
+                            }
+                        }
+                        Err(e) => {
+                            // The terminal is gone: the receiver hears it as the end.
+                            tracing::info!("terminal input failed: {e}");
+                            break;
+                        }
+                    }
+                }
+            })
+            .wrap_err("cannot read the terminal")?;
+        Ok(TermKeys {
+            rx,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// The next event within `wait`, if one came. The terminal's input ended, the study must
+    /// end (`must_end` says so from then on).
+    fn next(&self, wait: Duration) -> Option<TermEvent> {
+        match self.rx.recv_timeout(wait) {
+            Ok(event) => Some(event),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => None,
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                SIGNALLED.store(true, std::sync::atomic::Ordering::SeqCst);
+                None
+            }
+        }
+    }
+}
+
+impl Drop for TermKeys {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        if let Some(thread) = self.thread.take() {
+            let t0 = Instant::now();
+            while !thread.is_finished() && t0.elapsed() < 4 * PERIOD {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            if thread.is_finished() {
+                let _ = thread.join();
+            }
+        }
+    }
+}
+
+/// The terminal could not be written to: it is gone, and the study ends.
+fn terminal_gone() {
+    if !signalled() {
+        tracing::info!("the terminal cannot be written to: the study stops");
+    }
+    SIGNALLED.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Lets go of a screen's terminal. A terminal that is gone is not dropped: dropping shows the
+/// cursor again, and its failure to is printed with `eprintln!`, which panics with stderr gone.
+fn let_go(terminal: ratatui::DefaultTerminal) {
+    if on_a_terminal() {
+        drop(terminal);
+    } else {
+        std::mem::forget(terminal);
+    }
+}
+
+/// Whether this process has a terminal now (a study screen checks it is still there).
+fn on_a_terminal() -> bool {
+    use std::io::IsTerminal;
+    std::io::stdout().is_terminal()
+}
+
+/// Starts watching for the signals that end the study (once per process), on a thread of its
+/// own; returns once they are watched.
+fn watch_signals() -> Result<()> {
+    static WATCHING: std::sync::OnceLock<()> = std::sync::OnceLock::new();
+    if WATCHING.get().is_some() {
+        return Ok(());
+    }
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    std::thread::Builder::new()
+        .name("lams-study-signals".into())
+        .spawn(move || {
+            let watch = async {
+                use tokio::signal::unix::{SignalKind, signal};
+                let mut term = signal(SignalKind::terminate())?;
+                let mut hup = signal(SignalKind::hangup())?;
+                let mut int = signal(SignalKind::interrupt())?;
+                let _ = ready_tx.send(Ok(()));
+                loop {
+                    let which = tokio::select! {
+                        _ = term.recv() => "SIGTERM",
+                        _ = hup.recv() => "SIGHUP: the terminal went away",
+                        _ = int.recv() => "SIGINT",
+                    };
+                    tracing::info!("{which}: the study stops");
+                    SIGNALLED.store(true, std::sync::atomic::Ordering::SeqCst);
+                }
+            };
+            let outcome: std::io::Result<()> =
+                super::current_thread().and_then(|rt| rt.block_on(watch));
+            if let Err(e) = outcome {
+                let _ = ready_tx.send(Err(e));
+            }
+        })
+        .wrap_err("cannot watch for signals")?;
+    match ready_rx.recv() {
+        Ok(Ok(())) => {
+            let _ = WATCHING.set(());
+            Ok(())
+        }
+        Ok(Err(e)) => Err(eyre!("cannot watch for signals: {e}")),
+        Err(_) => Err(eyre!("cannot watch for signals")),
+    }
+}
+
 /// A participant's study, as `lams study run` drives it.
 pub struct StudyRun<'a> {
     /// The participant's study on disk.
@@ -67,9 +237,17 @@ pub fn run(
     mut server: Option<&mut Server>,
     mut run_trial: impl FnMut(&ScheduledTrial, &Task, bool, Option<&mut Server>) -> Result<Ending>,
 ) -> Result<()> {
+    watch_signals()?;
     let (mut workflow, steps) = Workflow::new(s.blind, s.config.arm.is_real());
     let mut todo = std::collections::VecDeque::from(steps);
     while let Some(step) = todo.pop_front() {
+        if signalled() {
+            say(format!(
+                "lams: study stopped by a signal; `lams study run --participant {}` resumes",
+                s.study.participant
+            ));
+            return Ok(());
+        }
         let input = match step {
             workflow::Step::ReadFiles => {
                 let (status, next) = s.study.state();
@@ -148,15 +326,15 @@ pub fn run(
             }
             workflow::Step::Quit(why) => {
                 match why {
-                    Stop::Paused { settled, total } => eprintln!(
+                    Stop::Paused { settled, total } => say(format!(
                         "lams: study paused at {settled} of {total} trials; `lams study run \
                          --participant {}` resumes",
                         s.study.participant
-                    ),
-                    Stop::QuitTrial { number } => eprintln!(
+                    )),
+                    Stop::QuitTrial { number } => say(format!(
                         "lams: study paused during trial {number}; it runs again when the study \
                          resumes"
-                    ),
+                    )),
                     // Asked again when the study resumes.
                     Stop::QuestionnaireBrokenOff => {}
                 }
@@ -166,6 +344,13 @@ pub fn run(
         todo.extend(workflow.handle(input));
     }
     Ok(())
+}
+
+/// A line for the experimenter on stderr, which may be gone with the terminal (then nothing:
+/// a study that ends because its terminal went away must still end cleanly).
+fn say(line: String) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "{line}");
 }
 
 /// The hold-to-run key for homing: held as the keyboard's stick keys are (from a press until
@@ -454,6 +639,8 @@ pub fn choose(
 ) -> Result<Decision> {
     let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
     let _guard = TerminalGuard { enhanced: false };
+    let terminal_was = on_a_terminal();
+    let keys = TermKeys::start()?;
     let t0 = Instant::now();
     let mut key_h = HomeKey::new(keyboard);
     let mut stop = ScreenStop::new("study screen");
@@ -462,6 +649,11 @@ pub fn choose(
     // What the screen last told of the stop (a release refused), until the next act.
     let mut told: Option<String> = None;
     loop {
+        if must_end(terminal_was) {
+            stop_home(&mut home);
+            let_go(terminal);
+            return Ok(Decision::Pause);
+        }
         while let Ok(button) = pad.try_recv() {
             if let Some(said) = stop.pad(button, home_arm(&mut home)) {
                 told = said;
@@ -507,11 +699,11 @@ pub fn choose(
             server.publish(Screen::Study(Box::new(screen.clone())));
             shown = Some(screen.clone());
         }
-        terminal.draw(|f| screen.render(theme, f))?;
-        if !crossterm::event::poll(PERIOD)? {
+        if terminal.draw(|f| screen.render(theme, f)).is_err() {
+            terminal_gone();
             continue;
         }
-        let TermEvent::Key(key) = crossterm::event::read()? else {
+        let Some(TermEvent::Key(key)) = keys.next(PERIOD) else {
             continue;
         };
         let now = t0.elapsed();
@@ -580,6 +772,8 @@ pub fn questionnaire(
     let mut form = QuestionnaireForm::new(task_title, labels);
     let mut terminal = ratatui::try_init().wrap_err("cannot set up the terminal")?;
     let _guard = TerminalGuard { enhanced: false };
+    let terminal_was = on_a_terminal();
+    let keys = TermKeys::start()?;
     // The participant may answer with the gamepad: D-pad up/down to choose, left to go back,
     // Start to confirm.
     let mut pad = study_pad();
@@ -588,6 +782,11 @@ pub fn questionnaire(
     let waiting = format!("The participant is answering the questionnaire on {task_title}");
     let mut shown = None;
     loop {
+        // A signal ends it as Ctrl-C does: the answers given are on disk.
+        if must_end(terminal_was) {
+            let_go(terminal);
+            return Ok(false);
+        }
         // The consoles' stops are taken; their other commands wait for a trial.
         if let Some(server) = server.as_deref_mut() {
             while let Some(message) = server.try_recv() {
@@ -611,7 +810,7 @@ pub fn questionnaire(
                 shown = Some(now);
             }
         }
-        terminal.draw(|f| {
+        let drawn = terminal.draw(|f| {
             f.render_widget(ratatui::widgets::Block::new().style(theme.base()), f.area());
             let mut area = f.area();
             if let Some(line) = stop.line() {
@@ -625,7 +824,11 @@ pub fn questionnaire(
                 area.height = area.height.saturating_sub(1);
             }
             form.render(theme, f, area)
-        })?;
+        });
+        if drawn.is_err() {
+            terminal_gone();
+            continue;
+        }
         let input = if let Ok(button) = pad.try_recv() {
             let latched = stop.latched();
             match button {
@@ -646,10 +849,7 @@ pub fn questionnaire(
                 StudyPad::Left => Input::Back,
             }
         } else {
-            if !crossterm::event::poll(PERIOD)? {
-                continue;
-            }
-            let TermEvent::Key(key) = crossterm::event::read()? else {
+            let Some(TermEvent::Key(key)) = keys.next(PERIOD) else {
                 continue;
             };
             if key.kind != KeyEventKind::Press {
