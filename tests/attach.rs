@@ -787,6 +787,24 @@ fn the_study_screen_on_a_console_shows_the_method_while_the_participant_is_blind
         "{text}"
     );
     assert!(text.contains("The participant's screen is blind"), "{text}");
+    // Each screen lists its own keys: the console has no homing and no pause (q closes it).
+    // (The hint may wrap in a narrow box.)
+    assert!(
+        text.contains("Enter start · r repeat last · s skip · b participant blind · q close"),
+        "{text}"
+    );
+    assert!(
+        !text.contains("arm home") && !text.contains("pause"),
+        "{text}"
+    );
+    assert!(
+        at_the_arm.contains("Enter start · r repeat last · s skip · h arm home (hold) · b blind"),
+        "{at_the_arm}"
+    );
+    assert!(
+        at_the_arm.contains("pause") && !at_the_arm.contains("close"),
+        "{at_the_arm}"
+    );
 }
 
 /// `lams` for the headless tests: a private home and runtime dir.

@@ -236,7 +236,15 @@ impl App {
                 Reaction::redraw()
             }
             // The gamepad's, and the rule editor's (read in its own contexts).
-            KeyCommand::Deadman | KeyCommand::Editor(_) => Reaction::default(),
+            // The gamepad's, the rule editor's (read in its own contexts) and the study
+            // screen's.
+            KeyCommand::Deadman
+            | KeyCommand::Editor(_)
+            | KeyCommand::StudyStart
+            | KeyCommand::StudyRepeat
+            | KeyCommand::StudySkip
+            | KeyCommand::StudyHome
+            | KeyCommand::StudyPause => Reaction::default(),
         }
     }
 

@@ -151,21 +151,24 @@ impl StudyScreen {
             }
             return StudyChoice::Nothing;
         }
-        let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
-        let choice = match key.code {
-            KeyCode::Char('c') if ctrl => StudyChoice::Pause,
-            KeyCode::Enter if self.next().is_some() => StudyChoice::Start,
-            KeyCode::Char('r') if self.last_settled().is_some() => StudyChoice::RepeatLast,
-            KeyCode::Char('s') if self.next().is_some() => {
+        // The screen's keys are the keymap's (its hint lists them from there too); Ctrl-C
+        // pauses the study, and on a console `q` closes the console (the console hears a pause
+        // as that).
+        let choice = match keymap::command(self.scope(), &key) {
+            Some(KeyCommand::Quit | KeyCommand::StudyPause) => StudyChoice::Pause,
+            Some(KeyCommand::StudyStart) if self.next().is_some() => StudyChoice::Start,
+            Some(KeyCommand::StudyRepeat) if self.last_settled().is_some() => {
+                StudyChoice::RepeatLast
+            }
+            Some(KeyCommand::StudySkip) if self.next().is_some() => {
                 self.reason = Some(String::new());
                 StudyChoice::Nothing
             }
-            KeyCode::Char('h') => StudyChoice::Home(true),
-            KeyCode::Char('b') => {
+            Some(KeyCommand::StudyHome) => StudyChoice::Home(true),
+            Some(KeyCommand::ToggleBlind) => {
                 self.blind = !self.blind;
                 StudyChoice::Nothing
             }
-            KeyCode::Char('q') | KeyCode::Esc => StudyChoice::Pause,
             _ => StudyChoice::Nothing,
         };
         // A latched stop holds every choice but pausing: the release comes first.
@@ -177,6 +180,20 @@ impl StudyScreen {
             }
             choice => choice,
         }
+    }
+
+    /// Where this screen is, for its keys.
+    fn scope(&self) -> KeyScope {
+        if self.console {
+            KeyScope::StudyConsole
+        } else {
+            KeyScope::Study
+        }
+    }
+
+    /// The keys this screen has, as its last line lists them.
+    pub fn hint(&self) -> String {
+        keymap::study_hint(self.scope())
     }
 
     fn method(&self, t: &ScheduledTrial) -> String {
@@ -289,10 +306,7 @@ impl StudyScreen {
                 lines.push(Line::raw(format!("  {r}▏")));
                 lines.push(Line::styled("  Enter skip  Esc back", theme.muted()));
             }
-            None => lines.push(Line::styled(
-                "  Enter start · r repeat last · s skip · hold h: arm home · b blind · q pause",
-                theme.muted(),
-            )),
+            None => lines.push(Line::styled(format!("  {}", self.hint()), theme.muted())),
         }
         let block = Block::bordered()
             .border_type(BorderType::Rounded)
@@ -341,6 +355,27 @@ mod tests {
         t.draw(|f| s.render(&Theme::default(), f)).unwrap();
         let buf = t.backend().buffer().clone();
         buf.content().iter().map(|c| c.symbol()).collect()
+    }
+
+    /// Each screen lists its own keys, from the keymap: the console has no homing and no
+    /// pause (its q closes the console), and its keys do what its hint says.
+    #[test]
+    fn each_study_screen_lists_its_own_keys() {
+        let s = screen(|_| TrialStatus::Pending);
+        assert_eq!(
+            s.hint(),
+            "Enter start · r repeat last · s skip · h arm home (hold) · b blind · q pause"
+        );
+        let mut c = s.clone().on_console();
+        assert_eq!(
+            c.hint(),
+            "Enter start · r repeat last · s skip · b participant blind · q close console"
+        );
+        assert_eq!(c.key(key(KeyCode::Char('h'))), StudyChoice::Nothing);
+        assert_eq!(c.key(key(KeyCode::Char('q'))), StudyChoice::Pause);
+        let mut t = s;
+        assert_eq!(t.key(key(KeyCode::Char('h'))), StudyChoice::Home(true));
+        assert_eq!(t.key(key(KeyCode::Esc)), StudyChoice::Pause);
     }
 
     #[test]

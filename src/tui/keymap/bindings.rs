@@ -13,6 +13,8 @@ pub(super) const ALL: &[KeyScope] = &[
     KeyScope::Editor,
     KeyScope::Confirm,
     KeyScope::Typing,
+    KeyScope::Study,
+    KeyScope::StudyConsole,
 ];
 const MAIN: &[KeyScope] = &[KeyScope::Main, KeyScope::Help];
 const OUTSIDE_TEXT: &[KeyScope] = &[
@@ -20,7 +22,18 @@ const OUTSIDE_TEXT: &[KeyScope] = &[
     KeyScope::Help,
     KeyScope::Editor,
     KeyScope::Confirm,
+    KeyScope::Study,
+    KeyScope::StudyConsole,
 ];
+/// The release of the stop: where Space is the stop, but on the study screens, whose Enter
+/// starts a trial and releases the stop only while it holds (they ask for it then).
+const RELEASE: &[KeyScope] = &[
+    KeyScope::Main,
+    KeyScope::Help,
+    KeyScope::Editor,
+    KeyScope::Confirm,
+];
+const STUDY: &[KeyScope] = &[KeyScope::Study, KeyScope::StudyConsole];
 
 const fn row(
     contexts: &'static [KeyScope],
@@ -123,7 +136,7 @@ pub const BINDINGS: &[Binding] = &[
     ),
     with_pad(
         row(
-            OUTSIDE_TEXT,
+            RELEASE,
             &[(Key::Code(KeyCode::Enter), KeyCommand::ReleaseStop)],
             "release the stop, clear arm faults",
             "release the stop",
@@ -198,6 +211,61 @@ pub const BINDINGS: &[Binding] = &[
         ),
         "LB (held)",
         &[(PadButton::LB, KeyCommand::Deadman)],
+    ),
+    // The study screen between trials (its key hint lists these rows, in this order).
+    row(
+        STUDY,
+        &[(Key::Code(KeyCode::Enter), KeyCommand::StudyStart)],
+        "start the next trial",
+        "start",
+    ),
+    row(
+        STUDY,
+        &[(Key::Letter('r'), KeyCommand::StudyRepeat)],
+        "repeat the last trial",
+        "repeat last",
+    ),
+    row(
+        STUDY,
+        &[(Key::Letter('s'), KeyCommand::StudySkip)],
+        "skip the next trial, with a reason",
+        "skip",
+    ),
+    row(
+        &[KeyScope::Study],
+        &[(Key::Letter('h'), KeyCommand::StudyHome)],
+        "bring a real arm to the start pose while held",
+        "arm home (hold)",
+    ),
+    row(
+        &[KeyScope::Study],
+        &[(Key::Letter('b'), KeyCommand::ToggleBlind)],
+        "blind view: hide the methods",
+        "blind",
+    ),
+    row(
+        &[KeyScope::StudyConsole],
+        &[(Key::Letter('b'), KeyCommand::ToggleBlind)],
+        "the participant's screen blind to the method, or not",
+        "participant blind",
+    ),
+    row(
+        &[KeyScope::Study],
+        &[
+            (Key::Letter('q'), KeyCommand::StudyPause),
+            (Key::Code(KeyCode::Esc), KeyCommand::StudyPause),
+        ],
+        "pause the study (the same command resumes)",
+        "pause",
+    ),
+    row(
+        &[KeyScope::StudyConsole],
+        &[
+            (Key::Letter('q'), KeyCommand::Quit),
+            (Key::Code(KeyCode::Esc), KeyCommand::Quit),
+        ],
+        "close this console (the study goes on)",
+        "close console",
     ),
     // The rule editor.
     row(

@@ -30,6 +30,10 @@ pub enum KeyScope {
     Confirm,
     /// A rule's text is being typed: printable keys are text, Space included.
     Typing,
+    /// The study screen between trials, on the terminal at the robot PC.
+    Study,
+    /// The study screen on an experimenter's console: no homing, and `q` closes the console.
+    StudyConsole,
 }
 
 impl KeyScope {
@@ -136,6 +140,13 @@ pub enum KeyCommand {
     EditRules,
     /// Starts the trial when it has not started (`lams run --wait`), else ends it.
     StartOrEndTrial,
+    /// The study screen's: start the next trial, repeat the last, skip the next (with a
+    /// reason), bring the arm home while held, pause the study.
+    StudyStart,
+    StudyRepeat,
+    StudySkip,
+    StudyHome,
+    StudyPause,
     MarkGraspOrRelease,
     ResetLayout,
     ToggleBlind,
@@ -277,6 +288,17 @@ pub fn editor_rows(with_confirm: bool) -> impl Iterator<Item = &'static Binding>
         .filter(|b| b.applies(KeyScope::Main) && b.applies(KeyScope::Typing))
         .filter(|b| b.does(KeyCommand::EStop));
     own.chain(stops)
+}
+
+/// The key hint of the study screen in `scope` (`Study` or `StudyConsole`): its own keys, each
+/// by its first key and short description, in the table's order.
+pub fn study_hint(scope: KeyScope) -> String {
+    BINDINGS
+        .iter()
+        .filter(|b| b.applies(scope) && !b.applies(KeyScope::Main) && !b.keys.is_empty())
+        .map(|b| format!("{} {}", b.keys[0].0.name(), b.short))
+        .collect::<Vec<_>>()
+        .join(" · ")
 }
 
 /// The README's table of the driving keys, as Markdown.
