@@ -34,6 +34,24 @@ fn hold_h(keys: &mut impl Write, d: Duration, also: &[u8]) {
     }
 }
 
+/// The terminal program and lams under it, killed whatever the test's outcome.
+struct Running(std::process::Child);
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        let pid = self.0.id();
+        if let Ok(children) = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")) {
+            for child in children.split_whitespace() {
+                let _ = std::process::Command::new("kill")
+                    .args(["-KILL", child])
+                    .status();
+            }
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 #[test]
 fn space_while_homing_a_kortex_arm_is_the_latched_emergency_stop() {
     let start = Task::load("water-pouring", None).unwrap().start;
@@ -52,14 +70,14 @@ fn space_while_homing_a_kortex_arm_is_the_latched_emergency_stop() {
     )
     .unwrap();
     let logs = home.path().join("logs");
-    let mut child = support::lams_on_a_terminal(
+    let mut child = Running(support::lams_on_a_terminal(
         home.path(),
         &format!(
             "study run --participant P01 --tasks water-pouring --trials 1 --participants 4 \
              --arm kortex --no-attach --log-dir '{}'",
             logs.display()
         ),
-    );
+    ));
     let distance = |fake: &FakeKortex| fake.state().arm_state().pose.distance_cm(&start);
     assert!(
         fake.wait_for(Duration::from_secs(20), |s| !s.sessions().is_empty()),
@@ -68,7 +86,7 @@ fn space_while_homing_a_kortex_arm_is_the_latched_emergency_stop() {
     std::thread::sleep(ms(1500));
     let before = distance(&fake);
     assert!((before - 6.0).abs() < 0.5, "{before}");
-    let mut keys = child.stdin.take().unwrap();
+    let mut keys = child.0.stdin.take().unwrap();
     // h held: the arm comes toward the start.
     hold_h(&mut keys, ms(1500), b"");
     let homing = distance(&fake);
@@ -88,7 +106,12 @@ fn space_while_homing_a_kortex_arm_is_the_latched_emergency_stop() {
         .find(|r| r.request == Request::EmergencyStop)
         .map(|r| r.at);
     let Some(estop) = estop else {
-        panic!("no ApplyEmergencyStop reached the arm: {log:?}")
+        let motion: Vec<&Request> = log
+            .iter()
+            .map(|r| &r.request)
+            .filter(|r| !matches!(r, Request::GetPose | Request::GetGripper(_)))
+            .collect();
+        panic!("no ApplyEmergencyStop reached the arm; it was sent: {motion:?}")
     };
     assert!(
         estop.duration_since(pressed) < ms(500),
@@ -119,9 +142,18 @@ fn space_while_homing_a_kortex_arm_is_the_latched_emergency_stop() {
     );
     keys.write_all(b"q").unwrap();
     keys.flush().unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{:?}", out.status);
-    let screen = support::terminal_words(&out.stdout);
+    let mut out = Vec::new();
+    use std::io::Read;
+    child
+        .0
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_end(&mut out)
+        .unwrap();
+    let status = child.0.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+    let screen = support::terminal_words(&out);
     assert!(
         screen.contains("E-STOP — pressed at the robot PC's terminal"),
         "{screen}"
