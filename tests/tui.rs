@@ -729,7 +729,7 @@ fn study_screen_120x40() {
         "Enter start",
         "r repeat last",
         "s skip",
-        "hold h: arm home",
+        "h arm home (hold)",
         "b blind",
     ] {
         assert!(shown.contains(key), "{key}: {shown}");

@@ -126,7 +126,12 @@ fn restore_terminal(enhanced: bool) {
             crossterm::event::PopKeyboardEnhancementFlags
         );
     }
-    ratatui::restore();
+    // Not `ratatui::restore`, which prints its failure with `eprintln!`: with the terminal gone
+    // (stderr with it) that panics, and a panic while unwinding aborts, leaving the consoles'
+    // socket behind.
+    if let Err(e) = ratatui::try_restore() {
+        tracing::debug!("the terminal could not be restored: {e}");
+    }
 }
 
 /// The participant's terminal: the screen and its key stream.
@@ -379,8 +384,10 @@ fn feed_pad(engine: &mut Engine, ev: gamepad::PadEvent) {
         PadEvent::Stick(s) => engine.feed(Event::Stick(InputSource::Gamepad, s)),
         PadEvent::DPad(d) => engine.feed(Event::DPad(d)),
         PadEvent::CycleGroup => engine.feed(Event::CycleGroup),
-        PadEvent::EStop => engine.feed(Event::EStop),
-        PadEvent::ReleaseStop => engine.feed(Event::ReleaseStop),
+        PadEvent::EStop => engine.feed(Event::EStop(crate::session::StopOrigin::Gamepad)),
+        PadEvent::ReleaseStop => {
+            engine.feed(Event::ReleaseStop(crate::session::StopOrigin::Gamepad))
+        }
         PadEvent::Deadman(held) => engine.feed(Event::Deadman(InputSource::Gamepad, held)),
         PadEvent::Unavailable(why) => tracing::warn!("no gamepad support: {why}"),
     }

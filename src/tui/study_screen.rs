@@ -3,12 +3,15 @@
 //! trial, repeat the last one, skip the next one with a reason, bring the arm back to the start
 //! pose, or pause the study. Repeat and skip ask first, naming the trial ("Repeat trial 5,
 //! water-pouring, layout 1? y/n"), and the last of them can be undone (`u`) until the next
-//! trial starts. The method is shown only when the screen is not blind. The
+//! trial starts. On the terminal at the robot PC the method is shown only when the screen is
+//! not blind; the experimenter's consoles show it always (only the participant's screen is
+//! blind). The
 //! experimenter's consoles show the same screen, sent to them as it is (hence serde).
 
 use crate::study::preflight::Checklist;
 use crate::study::schedule::{ScheduledTrial, TrialStatus};
 use crate::study::workflow::Undo;
+use crate::tui::keymap::{self, KeyCommand, KeyScope};
 use crate::tui::theme::Theme;
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::Frame;
@@ -35,6 +38,10 @@ pub enum StudyChoice {
     Home(bool),
     /// Stop here; the same command resumes.
     Pause,
+    /// The emergency stop (Space outside a typed reason, F12, Ctrl-Space).
+    EStop,
+    /// Enter while the stop is latched: release it (where the rule lets it).
+    ReleaseStop,
 }
 
 /// Longest skip reason kept.
@@ -53,8 +60,13 @@ enum Confirm {
 pub struct StudyScreen {
     schedule: Vec<ScheduledTrial>,
     status: Vec<TrialStatus>,
-    /// Whether the method names are hidden (the participant can see this screen).
+    /// Whether the participant's screen is blind: the method names are hidden on the terminal
+    /// at the robot PC (the participant can see this screen), never on a console.
     pub blind: bool,
+    /// Shown on an experimenter's console (set there, never sent): the method is shown, and
+    /// the keys are the console's.
+    #[serde(skip)]
+    pub console: bool,
     /// Typing a skip reason (on this screen only: a console types its own).
     #[serde(skip)]
     reason: Option<String>,
@@ -63,6 +75,10 @@ pub struct StudyScreen {
     confirm: Option<Confirm>,
     /// A line about the arm (e.g. "at the start pose", "2.4 cm from the start").
     pub arm: String,
+    /// The e-stop, while it is latched: where it was pressed and how it is released. Nothing
+    /// is chosen on the screen while it holds but the release (and pausing).
+    #[serde(default)]
+    pub stop: Option<String>,
     /// The last repeat or skip, which `u` undoes (until the next trial starts).
     #[serde(default)]
     pub undo: Option<Undo>,
@@ -80,6 +96,8 @@ impl StudyScreen {
             reason: None,
             confirm: None,
             arm: String::new(),
+            stop: None,
+            console: false,
             undo: None,
             checklist: None,
         }
@@ -90,11 +108,19 @@ impl StudyScreen {
     pub fn follow(&mut self, shown: StudyScreen) {
         let reason = self.reason.take();
         let confirm = self.confirm.take();
+        let console = self.console;
         *self = StudyScreen {
             reason,
             confirm,
+            console,
             ..shown
         };
+    }
+
+    /// The study screen as a console shows it.
+    pub fn on_console(mut self) -> StudyScreen {
+        self.console = true;
+        self
     }
 
     /// The trial that runs on Start.
@@ -166,6 +192,27 @@ impl StudyScreen {
 
     pub fn key(&mut self, key: KeyEvent) -> StudyChoice {
         let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
+        // The stops first, as on every screen: Space only outside a typed reason.
+        let stop = if self.typing() {
+            keymap::is_text_free_stop(&key)
+        } else {
+            keymap::command(KeyScope::Main, &key) == Some(KeyCommand::EStop)
+        };
+        if stop {
+            return StudyChoice::EStop;
+        }
+        if self.stop.is_some() {
+            // A latched stop holds every choice but its release and pausing.
+            self.confirm = None;
+            return match keymap::command(self.scope(), &key) {
+                _ if keymap::command(KeyScope::Main, &key) == Some(KeyCommand::ReleaseStop) => {
+                    StudyChoice::ReleaseStop
+                }
+                Some(KeyCommand::Quit | KeyCommand::StudyPause) => StudyChoice::Pause,
+                _ if ctrl && key.code == KeyCode::Char('c') => StudyChoice::Pause,
+                _ => StudyChoice::Nothing,
+            };
+        }
         if let Some(confirm) = self.confirm.as_ref() {
             // Only y confirms; n or Esc cancels; any other key is ignored.
             return match key.code {
@@ -213,35 +260,56 @@ impl StudyScreen {
             }
             return StudyChoice::Nothing;
         }
-        match key.code {
-            KeyCode::Char('c') if ctrl => StudyChoice::Pause,
-            // A deliberate key, then a confirmation.
-            KeyCode::Char('O') if self.checks_failed() && self.next().is_some() => {
-                self.confirm = Some(Confirm::Override);
-                StudyChoice::Nothing
-            }
-            KeyCode::Enter if self.next().is_some() => StudyChoice::Start,
-            KeyCode::Char('r') if self.last_settled().is_some() => {
+        // A deliberate key, then a confirmation.
+        if key.code == KeyCode::Char('O') && self.checks_failed() && self.next().is_some() {
+            self.confirm = Some(Confirm::Override);
+            return StudyChoice::Nothing;
+        }
+        if ctrl && key.code == KeyCode::Char('c') {
+            return StudyChoice::Pause;
+        }
+        // Offered, with its own line, only while there is something to undo.
+        if key.code == KeyCode::Char('u') && self.undo.is_some() {
+            return StudyChoice::Undo;
+        }
+        // The screen's keys are the keymap's (its hint lists them from there too); on a
+        // console `q` closes the console (the console hears a pause as that).
+        match keymap::command(self.scope(), &key) {
+            Some(KeyCommand::Quit | KeyCommand::StudyPause) => StudyChoice::Pause,
+            Some(KeyCommand::StudyStart) if self.next().is_some() => StudyChoice::Start,
+            Some(KeyCommand::StudyRepeat) if self.last_settled().is_some() => {
                 self.confirm = Some(Confirm::Repeat);
                 StudyChoice::Nothing
             }
-            KeyCode::Char('u') if self.undo.is_some() => StudyChoice::Undo,
-            KeyCode::Char('s') if self.next().is_some() => {
+            Some(KeyCommand::StudySkip) if self.next().is_some() => {
                 self.reason = Some(String::new());
                 StudyChoice::Nothing
             }
-            KeyCode::Char('h') => StudyChoice::Home(true),
-            KeyCode::Char('b') => {
+            Some(KeyCommand::StudyHome) => StudyChoice::Home(true),
+            Some(KeyCommand::ToggleBlind) => {
                 self.blind = !self.blind;
                 StudyChoice::Nothing
             }
-            KeyCode::Char('q') | KeyCode::Esc => StudyChoice::Pause,
             _ => StudyChoice::Nothing,
         }
     }
 
+    /// Where this screen is, for its keys.
+    fn scope(&self) -> KeyScope {
+        if self.console {
+            KeyScope::StudyConsole
+        } else {
+            KeyScope::Study
+        }
+    }
+
+    /// The keys this screen has, as its last line lists them.
+    pub fn hint(&self) -> String {
+        keymap::study_hint(self.scope())
+    }
+
     fn method(&self, t: &ScheduledTrial) -> String {
-        if self.blind && t.method.can_be_hidden() {
+        if self.blind && !self.console && t.method.can_be_hidden() {
             "(hidden)".into()
         } else {
             t.method.to_string()
@@ -310,6 +378,15 @@ impl StudyScreen {
                 Span::raw(self.arm.clone()),
             ]));
         }
+        if self.console && self.blind {
+            lines.push(Line::styled(
+                "  The participant's screen is blind to the method.",
+                theme.muted(),
+            ));
+        }
+        if let Some(stop) = &self.stop {
+            lines.push(Line::styled(format!("  ■ E-STOP — {stop}"), theme.error()));
+        }
         if let Some(list) = &self.checklist {
             lines.push(Line::raw(""));
             lines.push(Line::styled("  pre-flight check", theme.accent()));
@@ -373,19 +450,13 @@ impl StudyScreen {
                         theme.warning(),
                     ));
                     lines.push(Line::styled(
-                        "  or O start anyway (logged) · s skip · hold h: arm home · q pause",
+                        "  or O start anyway (logged) · s skip · h arm home (hold) · q pause",
                         theme.muted(),
                     ));
                 }
                 None => {
-                    let keys = [
-                        "Enter start",
-                        "r repeat last",
-                        "s skip",
-                        "hold h: arm home",
-                        "b blind",
-                        "q pause",
-                    ];
+                    let hint = self.hint();
+                    let keys: Vec<&str> = hint.split(" · ").collect();
                     // Broken between keys, never inside one, to the box's width.
                     for line in hint_lines(&keys, usize::from(w.saturating_sub(2))) {
                         lines.push(Line::styled(line, theme.muted()));
@@ -464,6 +535,50 @@ mod tests {
         t.draw(|f| s.render(&Theme::default(), f)).unwrap();
         let buf = t.backend().buffer().clone();
         buf.content().iter().map(|c| c.symbol()).collect()
+    }
+
+    /// Each screen lists its own keys, from the keymap: the console has no homing and no
+    /// pause (its q closes the console), and its keys do what its hint says.
+    #[test]
+    fn each_study_screen_lists_its_own_keys() {
+        let s = screen(|_| TrialStatus::Pending);
+        assert_eq!(
+            s.hint(),
+            "Enter start · r repeat last · s skip · h arm home (hold) · b blind · q pause"
+        );
+        let mut c = s.clone().on_console();
+        assert_eq!(
+            c.hint(),
+            "Enter start · r repeat last · s skip · b participant blind · q close console"
+        );
+        assert_eq!(c.key(key(KeyCode::Char('h'))), StudyChoice::Nothing);
+        assert_eq!(c.key(key(KeyCode::Char('q'))), StudyChoice::Pause);
+        let mut t = s;
+        assert_eq!(t.key(key(KeyCode::Char('h'))), StudyChoice::Home(true));
+        assert_eq!(t.key(key(KeyCode::Esc)), StudyChoice::Pause);
+    }
+
+    #[test]
+    fn the_stop_comes_first_and_holds_every_choice_but_pausing() {
+        let mut s = screen(|i| {
+            if i < 2 {
+                TrialStatus::Done { file: "x".into() }
+            } else {
+                TrialStatus::Pending
+            }
+        });
+        assert_eq!(s.key(key(KeyCode::Char(' '))), StudyChoice::EStop);
+        assert_eq!(s.key(key(KeyCode::F(12))), StudyChoice::EStop);
+        s.stop = Some("pressed at the robot PC's terminal".into());
+        assert!(text(&s, 80, 24).contains("■ E-STOP — pressed at the robot PC's terminal"));
+        assert_eq!(s.key(key(KeyCode::Enter)), StudyChoice::ReleaseStop);
+        assert_eq!(s.key(key(KeyCode::Char('r'))), StudyChoice::Nothing);
+        assert_eq!(s.key(key(KeyCode::Char('q'))), StudyChoice::Pause);
+        // In a typed reason Space is text, F12 the stop.
+        s.stop = None;
+        s.key(key(KeyCode::Char('s')));
+        assert_eq!(s.key(key(KeyCode::Char(' '))), StudyChoice::Nothing);
+        assert_eq!(s.key(key(KeyCode::F(12))), StudyChoice::EStop);
     }
 
     #[test]
@@ -568,13 +683,15 @@ mod tests {
             KeyCode::Enter,
             KeyCode::Char('s'),
             KeyCode::Char('t'),
-            KeyCode::Char(' '),
             KeyCode::Char('q'),
             KeyCode::Char('u'),
         ] {
             assert_eq!(s.key(key(k)), StudyChoice::Nothing, "{k:?}");
         }
         assert!(s.question().is_some(), "still asking");
+        // The e-stop is the e-stop while a question waits too.
+        assert_eq!(s.key(key(KeyCode::Char(' '))), StudyChoice::EStop);
+        assert!(s.question().is_some(), "and the question still waits");
         assert_eq!(s.key(key(KeyCode::Char('n'))), StudyChoice::Nothing);
     }
 
