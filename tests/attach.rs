@@ -679,10 +679,15 @@ async fn both_screens_draw_the_same_session_from_the_same_app() {
     assert_eq!(participant_text(&screens, &rig, &theme), participant);
 }
 
-#[test]
-fn the_study_screen_on_a_console_sends_its_choices_and_q_closes_the_console() {
+/// P01's water pouring in two trials, LAMS done and `second` next: the study screen's schedule
+/// and status.
+fn two_trials(
+    second: Method,
+) -> (
+    Vec<lams::study::schedule::ScheduledTrial>,
+    Vec<lams::study::schedule::TrialStatus>,
+) {
     use lams::study::schedule::{ScheduledTrial, TrialStatus};
-    use lams::tui::study_screen::StudyScreen;
     let trial = |number, method| ScheduledTrial {
         number,
         participant: "P01".into(),
@@ -692,13 +697,20 @@ fn the_study_screen_on_a_console_sends_its_choices_and_q_closes_the_console() {
         position: number,
         method,
     };
-    let schedule = vec![trial(1, Method::Lams), trial(2, Method::Grouped)];
+    let schedule = vec![trial(1, Method::Lams), trial(2, second)];
     let status = vec![
         TrialStatus::Done {
             file: "lams-trial1.jsonl".into(),
         },
         TrialStatus::Pending,
     ];
+    (schedule, status)
+}
+
+#[test]
+fn the_study_screen_on_a_console_sends_its_choices_and_q_closes_the_console() {
+    use lams::tui::study_screen::StudyScreen;
+    let (schedule, status) = two_trials(Method::Grouped);
     let mut console = Console::new(&Keyboard::default());
     console.show(Screen::Study(Box::new(StudyScreen::new(
         schedule.clone(),
@@ -748,7 +760,7 @@ fn the_study_screen_on_a_console_sends_its_choices_and_q_closes_the_console() {
     assert_eq!(sent(&mut console, &[ch('u')]), vec![]);
     let mut offered = StudyScreen::new(schedule.clone(), status.clone(), true);
     offered.undo = Some(lams::study::workflow::Undo::Skip {
-        trial: trial(2, Method::Grouped),
+        trial: schedule[1].clone(),
     });
     console.show(Screen::Study(Box::new(offered)));
     assert_eq!(
@@ -769,24 +781,8 @@ fn the_study_screen_on_a_console_sends_its_choices_and_q_closes_the_console() {
 /// participant's screen is blind; the terminal at the robot PC hides it.
 #[test]
 fn the_study_screen_on_a_console_shows_the_method_while_the_participant_is_blind() {
-    use lams::study::schedule::{ScheduledTrial, TrialStatus};
     use lams::tui::study_screen::StudyScreen;
-    let trial = |number, method| ScheduledTrial {
-        number,
-        participant: "P01".into(),
-        task: "water-pouring".into(),
-        layout: 0,
-        trial: 1,
-        position: number,
-        method,
-    };
-    let schedule = vec![trial(1, Method::Lams), trial(2, Method::StaticLlm)];
-    let status = vec![
-        TrialStatus::Done {
-            file: "lams-trial1.jsonl".into(),
-        },
-        TrialStatus::Pending,
-    ];
+    let (schedule, status) = two_trials(Method::StaticLlm);
     let shown = StudyScreen::new(schedule, status, true);
     let mut terminal = Terminal::new(TestBackend::new(80, 24)).unwrap();
     terminal

@@ -101,6 +101,23 @@ impl Situation {
     }
 }
 
+/// The method's view of `situation` at the task's start, in its start mode.
+fn at_start<'a>(
+    situation: &'a Situation,
+    scene: &'a Scene,
+    arm: &'a ArmState,
+    start: &'a Mode,
+) -> Context<'a> {
+    Context {
+        now: Duration::ZERO,
+        task: &situation.task,
+        scene,
+        arm: Some(arm),
+        mode: start,
+        last_executed: &[None; 4],
+    }
+}
+
 /// The prompt the method sends at the task-start trigger in `situation`, or `None` when it asks
 /// no LLM there (the pre-flight's test prediction asks this).
 pub fn start_prompt(
@@ -111,14 +128,7 @@ pub fn start_prompt(
     let (scene, arm) = situation.build()?;
     let mut switcher = method(method_name, setup).map_err(PredictError::Method)?;
     let start = switcher.start_mode();
-    let context = Context {
-        now: Duration::ZERO,
-        task: &situation.task,
-        scene: &scene,
-        arm: Some(&arm),
-        mode: &start,
-        last_executed: &[None; 4],
-    };
+    let context = at_start(situation, &scene, &arm, &start);
     Ok(match switcher.on_trigger(&context, &Trigger::TaskStart) {
         Decision::Ask(prompt) => Some(prompt),
         _ => None,
@@ -137,14 +147,7 @@ pub async fn predict(
     let (scene, arm) = situation.build()?;
     let mut switcher = method(method_name, setup).map_err(PredictError::Method)?;
     let start = switcher.start_mode();
-    let context = Context {
-        now: Duration::ZERO,
-        task: &situation.task,
-        scene: &scene,
-        arm: Some(&arm),
-        mode: &start,
-        last_executed: &[None; 4],
-    };
+    let context = at_start(situation, &scene, &arm, &start);
     let mut errors: Vec<String> = Vec::new();
     let mut latency = None;
     let mut prediction: Option<Prediction> = None;
