@@ -102,6 +102,17 @@ impl<'a> Pieces<'a> {
     }
 }
 
+/// The blocking side: a device's file or a pipe, whose `read(2)` returns a piece.
+impl std::io::Read for Pieces<'_> {
+    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.piece.min(out.len()).min(self.bytes.len());
+        let (head, tail) = self.bytes.split_at(n);
+        out[..n].copy_from_slice(head);
+        self.bytes = tail;
+        Ok(n)
+    }
+}
+
 impl tokio::io::AsyncRead for Pieces<'_> {
     fn poll_read(
         mut self: Pin<&mut Self>,

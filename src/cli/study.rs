@@ -138,12 +138,7 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .wrap_err_with(|| format!("cannot read the plan {}", path.display()))?;
-            serde_json::from_str(&text).wrap_err_with(|| {
-                format!(
-                    "{} is not a plan (make one with `lams study plan --format json`)",
-                    path.display()
-                )
-            })?
+            plan::read_plan(path, &text)?
         }
         None => {
             if a.participants == 0 || a.methods.is_empty() || a.trials == 0 {

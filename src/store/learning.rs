@@ -78,7 +78,19 @@ pub fn load(path: &Path, task: &str) -> Result<Learning, LearningError> {
             });
         }
     };
-    match serde_json::from_str::<LearningFile>(&text) {
+    match parse(path, &text, task) {
+        Err(LearningError::Corrupt { path, reason, .. }) => {
+            let kept = keep_aside(&path);
+            Err(LearningError::Corrupt { path, reason, kept })
+        }
+        read => read,
+    }
+}
+
+/// The learning in `text`, the file at `path` for task `task`. A file that does not parse is
+/// [`LearningError::Corrupt`] kept where it is (`kept` is `path`: [`load`] moves it aside).
+pub fn parse(path: &Path, text: &str, task: &str) -> Result<Learning, LearningError> {
+    match serde_json::from_str::<LearningFile>(text) {
         Ok(f) if f.version != VERSION => Err(LearningError::Version {
             path: path.into(),
             found: f.version,
@@ -89,14 +101,11 @@ pub fn load(path: &Path, task: &str) -> Result<Learning, LearningError> {
             expected: task.into(),
         }),
         Ok(f) => Ok(f.learning),
-        Err(e) => {
-            let kept = keep_aside(path);
-            Err(LearningError::Corrupt {
-                path: path.into(),
-                reason: e.to_string(),
-                kept,
-            })
-        }
+        Err(e) => Err(LearningError::Corrupt {
+            path: path.into(),
+            reason: e.to_string(),
+            kept: path.into(),
+        }),
     }
 }
 

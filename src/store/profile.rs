@@ -86,8 +86,18 @@ impl Profile {
             Origin::File(p) => p.clone(),
             Origin::Builtin => PathBuf::from(format!("profiles/{name}.toml")),
         };
-        let file: ProfileFile = toml::from_str(&asset.text)
-            .map_err(|e| super::TomlError::new(&asset.text, &path, &e))?;
+        Profile::parse(name, asset.text.into_owned(), asset.origin, path)
+    }
+
+    /// The profile `name` in `text`, read from `origin`; `path` names it in errors.
+    pub fn parse(
+        name: &str,
+        text: String,
+        origin: Origin,
+        path: PathBuf,
+    ) -> Result<Profile, ProfileError> {
+        let file: ProfileFile =
+            toml::from_str(&text).map_err(|e| super::TomlError::new(&text, &path, &e))?;
         if file.settings.contains_key("profile") {
             return Err(ProfileError::NamesAProfile { path });
         }
@@ -96,9 +106,9 @@ impl Profile {
             description: file.description,
             settings: file.settings,
             notes: file.notes,
-            origin: asset.origin,
+            origin,
             path,
-            text: asset.text.into_owned(),
+            text,
         })
     }
 

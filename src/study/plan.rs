@@ -3,6 +3,7 @@
 
 use crate::session::Method;
 use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
 
 /// A balanced Latin square of `n` treatments: rows are orders. For even `n`, `n` rows in which
 /// every treatment follows every other exactly once; for odd `n`, `2n` rows (each order and
@@ -42,6 +43,35 @@ pub struct PlanRow {
     pub participant: String,
     pub trial: u32,
     pub order: Vec<Method>,
+}
+
+/// A plan file (`lams study plan --format json`) that does not read: where, and why.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "{}:{line}:{column}: not a plan ({message}); make one with `lams study plan --format json`",
+    path.display()
+)]
+pub struct PlanError {
+    pub path: PathBuf,
+    pub line: usize,
+    pub column: usize,
+    pub message: String,
+}
+
+/// The plan in `text`, the file at `path` (named in the error, with the mistake's line and
+/// column).
+pub fn read_plan(path: &Path, text: &str) -> Result<Vec<PlanRow>, PlanError> {
+    serde_json::from_str(text).map_err(|e: serde_json::Error| {
+        // serde_json says the place at the end of its message; it is said once, in front.
+        let full = e.to_string();
+        let place = format!(" at line {} column {}", e.line(), e.column());
+        PlanError {
+            path: path.to_path_buf(),
+            line: e.line(),
+            column: e.column(),
+            message: full.strip_suffix(&place).unwrap_or(&full).to_string(),
+        }
+    })
 }
 
 /// Participant ids as a study writes them: P01, P02, …

@@ -62,9 +62,10 @@ pub struct Study {
     pub settings: LogSettings,
 }
 
-/// What the schedule needs of one log file, or `None` if it is not a session log (or is a skip
-/// record whose skip was undone).
-fn logged_trial(path: &Path, text: &str) -> Option<LoggedTrial> {
+/// What the schedule needs of one log file (`path`, its `text`), or `None` if it is not a
+/// session log (or is a skip record whose skip was undone): how a resumed study reads the
+/// participant's folder.
+pub fn logged_trial(path: &Path, text: &str) -> Option<LoggedTrial> {
     let start = read_header::<String>(text.lines().next()?).ok()?;
     let marks = LogMarks::of(text);
     if marks.withdrawn {
