@@ -172,6 +172,25 @@ mod tests {
     }
 
     #[test]
+    fn a_plan_file_reads_back_and_one_cut_short_is_named_with_its_place() {
+        let rows = plan(&[Method::Lams, Method::Grouped], 2, 1);
+        let text = serde_json::to_string_pretty(&rows).unwrap();
+        let path = Path::new("/study/plan.json");
+        assert_eq!(read_plan(path, &text).unwrap(), rows);
+        let cut = &text[..text.len() - 20];
+        let e = read_plan(path, cut).unwrap_err();
+        // The end of the file, where the plan stops short.
+        assert_eq!((e.line, e.path.as_path()), (cut.lines().count(), path));
+        let shown = e.to_string();
+        assert!(
+            shown.starts_with(&format!("/study/plan.json:{}:", e.line))
+                && shown.contains("EOF while parsing")
+                && !shown.contains(" at line "),
+            "{shown}"
+        );
+    }
+
+    #[test]
     fn every_method_appears_once_per_position_across_participants_in_each_trial() {
         let methods = [
             Method::Lams,
