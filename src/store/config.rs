@@ -362,9 +362,37 @@ pub enum ConfigError {
     },
     #[error(transparent)]
     Profile(#[from] ProfileError),
+    /// The profile a config file names (`profile = …`) cannot be used: the file's line says
+    /// where it is named.
+    #[error("{}:{line}:{column}: {source}", path.display())]
+    NamedProfile {
+        path: PathBuf,
+        line: usize,
+        column: usize,
+        source: ProfileError,
+    },
 }
 
 impl ConfigError {
+    /// `source`, met loading the profile the config in `text` (the file at `path`) names.
+    fn named_profile(text: &str, path: &Path, source: ProfileError) -> ConfigError {
+        #[derive(Deserialize)]
+        struct Named {
+            profile: Option<toml::Spanned<String>>,
+        }
+        let at = toml::from_str::<Named>(text)
+            .ok()
+            .and_then(|n| n.profile)
+            .map_or(0, |p| p.span().start);
+        let at = crate::core::LineCol::of(text, at);
+        ConfigError::NamedProfile {
+            path: path.into(),
+            line: at.line,
+            column: at.column,
+            source,
+        }
+    }
+
     /// A TOML error in `text` (the file at `path`), named by its line and column.
     pub fn parse(text: &str, path: &Path, e: toml::de::Error) -> ConfigError {
         ConfigError::Parse(super::TomlError::new(text, path, &e))
@@ -409,10 +437,13 @@ impl Config {
         // Read on its own first, so a wrong key or value is named with this file's line.
         let alone: Config = toml::from_str(text).map_err(parse_error)?;
         let table: toml::Table = toml::from_str(text).map_err(parse_error)?;
-        let name = profile
-            .map(str::to_string)
-            .unwrap_or_else(|| alone.profile.clone());
-        let profile = Profile::load(&name, config_dir)?;
+        // A profile named on the command line is the command line's mistake; one named in the
+        // file is the file's, at the line of its `profile = …`.
+        let profile = match profile {
+            Some(p) => Profile::load(p, config_dir)?,
+            None => Profile::load(&alone.profile, config_dir)
+                .map_err(|source| ConfigError::named_profile(text, path, source))?,
+        };
         Config::of_profile(&profile)?;
         Config::from_table(layered(&profile, table)).map_err(|reason| ConfigError::Invalid {
             path: path.into(),
@@ -654,6 +685,27 @@ mod tests {
     use super::*;
     use crate::core::grounding::{AngleRange, ReleasedObjects, StateFormat};
     use crate::session::methods::lams::RuleUpdate;
+
+    /// Found by fuzzing (fuzz/regressions/edited_files/profile-unknown-named-by-the-file): a
+    /// config naming a profile that does not exist said which profiles there are, but not
+    /// which file named it.
+    #[test]
+    fn an_unknown_profile_named_by_the_file_is_the_files_mistake_at_its_line() {
+        let text = "arm = \"sim\"\nprofile = \"p=aper\"\n\n[speeds]\n";
+        let e = Config::parse(text, Path::new("/home/u/.config/lams/config.toml"))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "/home/u/.config/lams/config.toml:2:11: unknown profile 'p=aper'; profiles: \
+             default, paper"
+        );
+        // Named on the command line, it is not the file's.
+        let e = Config::parse_in("", Path::new("config.toml"), Some("papr"), None)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "unknown profile 'papr'; profiles: default, paper");
+    }
 
     #[test]
     fn the_paper_profile_sets_every_published_row_and_default_sets_none() {
