@@ -171,11 +171,13 @@ pub enum QuestionnaireError {
 }
 
 impl Questionnaire {
-    /// Reads a questionnaire file's text. A last line torn by a crash is left out; any other
-    /// line that does not parse, or an answer to no question or naming a method the key lacks,
-    /// is an error.
+    /// Reads a questionnaire file's text. A last line torn by a crash (no newline after it) is
+    /// left out; any other line that does not parse, or an answer to no question or naming a
+    /// method the key lacks, is an error.
     pub fn parse(file: &Path, text: &str) -> Result<Questionnaire, QuestionnaireError> {
         let lines: Vec<&str> = text.lines().collect();
+        // lams writes whole lines: one with its newline was written to its end.
+        let torn = !text.ends_with('\n');
         let mut records = Vec::new();
         for (i, line) in lines.iter().enumerate() {
             if line.trim().is_empty() {
@@ -183,7 +185,7 @@ impl Questionnaire {
             }
             match serde_json::from_str::<QuestionnaireRecord>(line) {
                 Ok(r) => records.push((i + 1, r)),
-                Err(_) if i + 1 == lines.len() && i > 0 => {} // torn last line
+                Err(_) if torn && i + 1 == lines.len() && i > 0 => {}
                 Err(e) if i == 0 => {
                     let _ = e;
                     return Err(QuestionnaireError::NotAQuestionnaire);
@@ -348,6 +350,28 @@ mod tests {
             "Grouped Mapping is not offered in question 4"
         );
         assert_eq!(choices(&l, question(1).unwrap()).len(), 4);
+    }
+
+    /// Found by fuzzing (fuzz/regressions/torn_files/questionnaire-whole-last-line-*): a last
+    /// line that did not parse was left out as torn even when its newline showed it was written
+    /// whole, so the same file lost an answer silently, yet failed once one more line was
+    /// appended after it.
+    #[test]
+    fn a_whole_last_line_that_does_not_parse_is_an_error_and_a_torn_one_is_left_out() {
+        let start = r#"{"event":"questionnaire-start","schema":1,"participant":"P1","task":"t","started":"x","labels":[{"label":"A","method":"lams"}]}"#;
+        let answer = r#"{"event":"answer","question":1,"label":"A","method":"lams"}"#;
+        let bad = r#"{"event":"answer","question":2,"labelevent":"a first felt faster"}"#;
+        let p = Path::new("q.jsonl");
+        let e = Questionnaire::parse(p, &format!("{start}\n{answer}\n{bad}\n")).unwrap_err();
+        assert!(
+            matches!(&e, QuestionnaireError::Line { line: 3, message } if message.contains("label")),
+            "{e}"
+        );
+        // The same line cut short by a crash, and the file whole before it, read alike.
+        let whole = Questionnaire::parse(p, &format!("{start}\n{answer}\n")).unwrap();
+        let torn = Questionnaire::parse(p, &format!("{start}\n{answer}\n{}", &bad[..30])).unwrap();
+        assert_eq!(torn, whole);
+        assert_eq!(torn.answers, [(1, "lams".to_string())]);
     }
 
     #[test]
