@@ -12,6 +12,8 @@ mod client;
 pub mod frame;
 pub mod messages;
 
+pub use client::{Answer, LinkError, Refusal, read_answer};
+
 use crate::arm::{ArmBackend, ArmCommand, ArmError, ArmState};
 use crate::core::Time;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};

@@ -684,14 +684,7 @@ impl<'a> Conn<'a> {
                 values,
             } => {
                 let what = self.calls.remove(&id).unwrap_or(service);
-                // A service may answer and still say no (ServiceCommandType's `success`).
-                let refused = values.get("success").and_then(Value::as_bool) == Some(false);
-                let ok = result && !refused;
-                // rosbridge's failure answer carries the error as a string.
-                let why = match &values {
-                    Value::String(text) => text.clone(),
-                    other => other.to_string(),
-                };
+                let (ok, why) = protocol::service_outcome(result, &values);
                 let refusal = format!("{what} refused");
                 if self.probe.as_ref().is_some_and(|p| p.id == id) {
                     // Any answer confirms the order; a stop service that failed says so too.

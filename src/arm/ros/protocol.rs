@@ -90,6 +90,19 @@ pub fn parse(text: &str) -> Result<Incoming, MessageError> {
     })
 }
 
+/// What a service's answer says: whether the service did what it was asked (rosbridge's
+/// `result`, and the service's own `success` when it has one: a service may answer and still
+/// say no, as ServiceCommandType does), and the answer as text for the user.
+pub fn service_outcome(result: bool, values: &Value) -> (bool, String) {
+    let refused = values.get("success").and_then(Value::as_bool) == Some(false);
+    // rosbridge's failure answer carries the error as a string.
+    let why = match values {
+        Value::String(text) => text.clone(),
+        other => other.to_string(),
+    };
+    (result && !refused, why)
+}
+
 pub fn advertise(topic: &str, message_type: &str) -> Value {
     json!({"op": "advertise", "id": format!("lams:{topic}"), "topic": topic, "type": message_type})
 }

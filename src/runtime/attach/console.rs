@@ -237,7 +237,9 @@ pub enum Heard {
 
 /// The next screen or goodbye from the session; `None` when the connection closed without a
 /// word.
-pub async fn next(screens: &mut OwnedReadHalf) -> Result<Option<Heard>, WireError> {
+pub async fn next(
+    screens: &mut (impl tokio::io::AsyncRead + Unpin),
+) -> Result<Option<Heard>, WireError> {
     loop {
         match wire::read::<ToConsole>(screens, MAX_TO_CONSOLE).await? {
             Some(ToConsole::Screen(s)) => return Ok(Some(Heard::Screen(s))),

@@ -294,7 +294,7 @@ impl Serving {
         let (bye_tx, bye_rx) = oneshot::channel();
         let mut writer = tokio::spawn(send_screens(wr, self.screens.clone(), bye_rx));
         let reason = tokio::select! {
-            reason = self.read_commands(id, &mut rd) => {
+            reason = read_commands(id, &mut rd, &self.messages) => {
                 let _ = bye_tx.send(reason.clone());
                 let _ = tokio::time::timeout(Duration::from_secs(1), &mut writer).await;
                 reason
@@ -305,25 +305,30 @@ impl Serving {
         tracing::info!("console {id} left: {reason} ({attached} left)");
         let _ = tell(Arrival::Left { reason, attached });
     }
+}
 
-    /// Passes the console's commands on until it closes or sends what it must not; returns
-    /// why it ended.
-    async fn read_commands(&self, id: u32, rd: &mut (impl tokio::io::AsyncRead + Unpin)) -> String {
-        loop {
-            match wire::read::<ToSession>(rd, MAX_TO_SESSION).await {
-                Ok(Some(ToSession::Command(command))) => {
-                    let message = Message {
-                        console: id,
-                        arrival: Arrival::Command(command),
-                    };
-                    if self.messages.send(message).await.is_err() {
-                        return "the session ended".into();
-                    }
+/// Passes console `id`'s commands on to `messages` until it closes or sends what it must not
+/// (something malformed or too large, a second greeting); returns why it ended. Waits only for
+/// the console's bytes and for room in `messages`.
+pub async fn read_commands(
+    id: u32,
+    rd: &mut (impl tokio::io::AsyncRead + Unpin),
+    messages: &mpsc::Sender<Message>,
+) -> String {
+    loop {
+        match wire::read::<ToSession>(rd, MAX_TO_SESSION).await {
+            Ok(Some(ToSession::Command(command))) => {
+                let message = Message {
+                    console: id,
+                    arrival: Arrival::Command(command),
+                };
+                if messages.send(message).await.is_err() {
+                    return "the session ended".into();
                 }
-                Ok(Some(ToSession::Hello { .. })) => return "it greeted twice".into(),
-                Ok(None) => return "it closed the connection".into(),
-                Err(e) => return e.to_string(),
             }
+            Ok(Some(ToSession::Hello { .. })) => return "it greeted twice".into(),
+            Ok(None) => return "it closed the connection".into(),
+            Err(e) => return e.to_string(),
         }
     }
 }

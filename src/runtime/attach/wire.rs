@@ -21,6 +21,9 @@ pub const MAX_TO_SESSION: usize = 256 * 1024;
 /// The largest message the session sends (a screen carries the rules and the examples).
 pub const MAX_TO_CONSOLE: usize = 16 * 1024 * 1024;
 
+/// What a read sets aside for a message before its bytes arrive.
+const READ_AHEAD: usize = 64 * 1024;
+
 /// From the session to a console.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", content = "body", rename_all = "kebab-case")]
@@ -221,11 +224,13 @@ pub async fn read<T: DeserializeOwned>(
     if len > max {
         return Err(WireError::TooLarge { len, max });
     }
-    let mut body = vec![0u8; len];
-    r.read_exact(&mut body).await.map_err(|e| match e.kind() {
-        std::io::ErrorKind::UnexpectedEof => WireError::Truncated,
-        _ => WireError::Io(e),
-    })?;
+    // The buffer grows as the bytes arrive: a length that claims the whole limit and a
+    // connection that sends four bytes cost four bytes.
+    let mut body = Vec::with_capacity(len.min(READ_AHEAD));
+    (&mut *r).take(len as u64).read_to_end(&mut body).await?;
+    if body.len() < len {
+        return Err(WireError::Truncated);
+    }
     Ok(Some(serde_json::from_slice(&body)?))
 }
 

@@ -20,9 +20,13 @@ use tokio::sync::mpsc;
 use tokio::time::{Instant, timeout};
 
 /// The arm's refusal of one request, with its sub-error code.
-pub(super) struct Refusal {
-    pub(super) sub: u32,
-    pub(super) text: String,
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refusal {
+    /// The sub-error code (`Errors.proto`): the error payload's when it names one, else the
+    /// header's.
+    pub sub: u32,
+    /// The refusal as the user reads it.
+    pub text: String,
 }
 
 /// Sub-errors of CreateSession that mean a wrong user name or password.

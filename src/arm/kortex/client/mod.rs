@@ -10,7 +10,9 @@ use super::frame::{Frame, FrameError, FrameType, FunctionUid, Header};
 use super::{KortexConfig, SharedRef, ToClient, lock};
 use crate::arm::ArmCommand;
 use crate::arm::link::{mark_down, wait_out};
+use crate::core::Pose;
 use crate::core::Twist;
+pub use login::Refusal;
 use login::refusal;
 use payload::{decode_gripper, decode_pose, gripper_request, twist_command, zero_twist};
 use std::collections::HashMap;
@@ -68,7 +70,7 @@ enum End {
 
 /// Why the link to the arm went down; shown to the user as the link's state.
 #[derive(Debug, thiserror::Error)]
-enum LinkError {
+pub enum LinkError {
     #[error("no answer from {address} within {ms} ms")]
     ConnectTimeout { address: String, ms: u64 },
     #[error("cannot connect to {address}: {source}")]
@@ -112,6 +114,33 @@ enum LinkError {
     GripperDecode(prost::DecodeError),
     #[error("the arm reported a non-finite gripper position")]
     GripperNotFinite,
+}
+
+/// What a response from the arm says, read against the request it answers.
+#[derive(Debug)]
+pub enum Answer {
+    /// The arm refused the request: its sub-error code and its own description.
+    Refused(Refusal),
+    /// The measured pose, in lams' units.
+    Pose(Pose),
+    /// The measured gripper position, 0 open to 1 closed.
+    Gripper(f64),
+    /// Done, with nothing to read.
+    Done,
+}
+
+/// Reads the arm's response `f` to a request for `function`: a refusal if its header carries
+/// an error code, else the pose or gripper reading it carries. A reading that does not decode
+/// is an error (the client drops the connection on it).
+pub fn read_answer(function: FunctionUid, f: &Frame) -> Result<Answer, LinkError> {
+    if let Some(r) = refusal(function, f) {
+        return Ok(Answer::Refused(r));
+    }
+    Ok(match function {
+        FunctionUid::GET_MEASURED_CARTESIAN_POSE => Answer::Pose(decode_pose(&f.payload)?),
+        FunctionUid::GET_MEASURED_GRIPPER_MOVEMENT => Answer::Gripper(decode_gripper(&f.payload)?),
+        _ => Answer::Done,
+    })
 }
 
 /// What the client carries from one connection to the next.
@@ -395,35 +424,32 @@ impl Conn {
             );
             return Ok(false);
         };
-        if let Some(r) = refusal(function, &f) {
-            if SESSION_GONE.contains(&r.sub) {
-                return Err(LinkError::SessionLost(r.text));
-            }
-            if !(function == FunctionUid::STOP && r.sub == ROBOT_NOT_MOVING) {
-                let text = if r.sub == NOT_IN_CONTROL {
-                    NOT_IN_CONTROL_TEXT.to_string()
-                } else {
-                    r.text
-                };
-                if lock(shared).note(text.clone()) {
-                    tracing::warn!("{text}");
+        match read_answer(function, &f)? {
+            Answer::Refused(r) => {
+                if SESSION_GONE.contains(&r.sub) {
+                    return Err(LinkError::SessionLost(r.text));
+                }
+                if !(function == FunctionUid::STOP && r.sub == ROBOT_NOT_MOVING) {
+                    let text = if r.sub == NOT_IN_CONTROL {
+                        NOT_IN_CONTROL_TEXT.to_string()
+                    } else {
+                        r.text
+                    };
+                    if lock(shared).note(text.clone()) {
+                        tracing::warn!("{text}");
+                    }
                 }
             }
-            return Ok(false);
-        }
-        match function {
-            FunctionUid::GET_MEASURED_CARTESIAN_POSE => {
-                let pose = decode_pose(&f.payload)?;
+            Answer::Pose(pose) => {
                 let mut s = lock(shared);
                 s.pose = Some(pose);
                 s.measured_at = Some(std::time::Instant::now());
             }
-            FunctionUid::GET_MEASURED_GRIPPER_MOVEMENT => {
-                let g = decode_gripper(&f.payload)?;
-                lock(shared).gripper = g;
+            Answer::Gripper(g) => lock(shared).gripper = g,
+            Answer::Done if function == FunctionUid::APPLY_EMERGENCY_STOP => {
+                lock(shared).fault("emergency stop".into())
             }
-            FunctionUid::APPLY_EMERGENCY_STOP => lock(shared).fault("emergency stop".into()),
-            _ => {}
+            Answer::Done => {}
         }
         Ok(false)
     }
