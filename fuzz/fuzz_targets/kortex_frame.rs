@@ -2,13 +2,14 @@
 //! against the 64 KiB limit before anything is buffered, then the protobuf frame), in pieces
 //! of any size; each frame's error payload described as a refusal is, and each frame read as
 //! the client reads a response (`read_answer`: the refusal, the pose, the gripper reading)
-//! against one of the requests the client sends, chosen by the frame's message id.
+//! against one of the requests the client sends, chosen by the frame's message id. A pose read
+//! is finite and a gripper reading is within 0 (open) to 1 (closed).
 #![no_main]
 lams_fuzz::capped!();
 
 use lams::arm::kortex::frame::{Frame, FunctionUid, MAX_FRAME_LEN, read_frame};
 use lams::arm::kortex::messages::describe_error;
-use lams::arm::kortex::read_answer;
+use lams::arm::kortex::{Answer, read_answer};
 
 /// Every request the client sends and awaits an answer to.
 const REQUESTS: [FunctionUid; 11] = [
@@ -36,7 +37,12 @@ fuzz_target!(|data: &[u8]| {
             Ok(Some(frame)) => {
                 let _ = describe_error("Fuzz", 3, 25, &frame.payload);
                 let request = REQUESTS[usize::from(frame.header.message_id) % REQUESTS.len()];
-                let _ = read_answer(request, &frame).map(|a| format!("{a:?}"));
+                match read_answer(request, &frame) {
+                    Ok(Answer::Pose(p)) => assert!(p.is_finite(), "a non-finite pose: {p:?}"),
+                    Ok(Answer::Gripper(g)) => assert!((0.0..=1.0).contains(&g), "gripper {g}"),
+                    Ok(Answer::Refused(r)) => assert!(!r.text.is_empty()),
+                    Ok(Answer::Done) | Err(_) => {}
+                }
                 let _ = read_answer(frame.header.function, &frame);
             }
             Ok(None) | Err(_) => break,

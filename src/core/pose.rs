@@ -30,6 +30,12 @@ impl Pose {
         [p.x, p.y, p.z, t[0], t[1], t[2]].map(|v| if v.abs() < 1e-9 { 0.0 } else { v })
     }
 
+    /// Every number of the pose is finite: a pose lams may steer by.
+    pub fn is_finite(&self) -> bool {
+        self.0.translation.vector.iter().all(|v| v.is_finite())
+            && self.0.rotation.coords.iter().all(|v| v.is_finite())
+    }
+
     pub fn position(&self) -> Vector3<f64> {
         self.0.translation.vector
     }

@@ -48,14 +48,15 @@ impl TfTree {
         );
     }
 
-    /// `tool`'s pose in `base`, when the chain between them is known.
+    /// `tool`'s pose in `base`, when the chain between them is known and its pose is finite
+    /// (links of 1e308 m each are finite; their sum is not).
     pub fn lookup(&self, base: &str, tool: &str) -> Option<Isometry3<f64>> {
         let (base, mut frame) = (frame_name(base), frame_name(tool));
         let mut acc = Isometry3::identity();
         // Bounded: a loop in a bad tree ends the walk.
         for _ in 0..64 {
             if frame == base {
-                return Some(acc);
+                return Pose(acc).is_finite().then_some(acc);
             }
             let (parent, pose) = self.edges.get(frame)?;
             acc = pose * acc;

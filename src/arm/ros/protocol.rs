@@ -351,6 +351,14 @@ pub fn read(
             }
         }
     }
+    // Each number of the message is finite, but a position of 1e308 m is not once it is in
+    // centimetres: the session must never steer by such a pose.
+    if out.pose.as_ref().is_some_and(|p| !p.is_finite()) {
+        return Err(shape_error(
+            topic,
+            "the pose is too far out to be a position",
+        ));
+    }
     let g = &iface.gripper;
     if g.feedback == super::config::GripperFeedbackKind::JointState && topic == g.feedback_topic {
         let names = msg
@@ -439,5 +447,34 @@ mod tests {
         // Other topics say nothing.
         let r = read(&i, &mut TfTree::default(), "/other", &bad).unwrap();
         assert_eq!(r, Reading::default());
+    }
+
+    /// Found by the `ros_ops` fuzz target (fuzz/regressions/ros_ops): each number finite, the
+    /// pose they make not.
+    #[test]
+    fn a_pose_too_far_out_to_be_finite_is_refused_not_read() {
+        // Kortex feedback: 1e308 m is finite, in centimetres it is not.
+        let msg = json!({"base": {"tool_pose_x": 1e308, "tool_pose_y": 0.0, "tool_pose_z": 0.43,
+            "tool_pose_theta_x": 90.0, "tool_pose_theta_y": 0.0, "tool_pose_theta_z": 90.0},
+            "interconnect": {"oneof_tool_feedback": {"gripper_feedback": [
+                {"motor": [{"position": 35.0}]}]}}});
+        let topic = "/my_gen3/base_feedback";
+        let e = read(&iface("ros_kortex"), &mut TfTree::default(), topic, &msg).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "/my_gen3/base_feedback: the pose is too far out to be a position"
+        );
+        // TF: two links of 1.5e308 m each, base to tool; their sum is not finite.
+        let link = |parent: &str, child: &str, x: f64| {
+            json!({"header": {"frame_id": parent}, "child_frame_id": child,
+                   "transform": {"translation": {"x": x, "y": 0, "z": 0},
+                                 "rotation": {"x": 0, "y": 0, "z": 0, "w": 1}}})
+        };
+        let msg = json!({"transforms": [link("base_link", "a", 1.5e308),
+            link("a", "b", 1.5e308), link("b", "tool_frame", 0.0)]});
+        let mut tf = TfTree::default();
+        let r = read(&iface("moveit_servo"), &mut tf, "/tf", &msg).unwrap();
+        assert_eq!(r.pose, None, "no pose from a chain that overflows");
+        assert!(tf.lookup("base_link", "tool_frame").is_none());
     }
 }
