@@ -284,25 +284,19 @@ impl LlmClient {
         mut response: reqwest::Response,
         limit: usize,
     ) -> Result<Vec<u8>, Failure> {
-        let too_large = || Failure {
-            error: LlmError::BodyTooLarge { limit },
+        let too_large = |error| Failure {
+            error,
             retry: Retry::No,
         };
-        if response.content_length().is_some_and(|n| n > limit as u64) {
-            return Err(too_large());
-        }
-        let mut body = Vec::new();
+        let mut body = LimitedBody::new(response.content_length(), limit).map_err(too_large)?;
         while let Some(chunk) = response
             .chunk()
             .await
             .map_err(|e| self.transport_failure(e))?
         {
-            if body.len() + chunk.len() > limit {
-                return Err(too_large());
-            }
-            body.extend_from_slice(&chunk);
+            body.push(&chunk).map_err(too_large)?;
         }
-        Ok(body)
+        Ok(body.into_bytes())
     }
 
     fn transport_failure(&self, e: reqwest::Error) -> Failure {
@@ -370,6 +364,40 @@ fn with_attempts(error: LlmError, n: u32) -> LlmError {
             attempts: n,
         },
         other => other,
+    }
+}
+
+/// A response body as its chunks arrive, refused once it passes `limit` bytes: by its
+/// `Content-Length` up front, or while it streams (a server that sends no length, or a wrong
+/// one). Nothing is set aside from the length the server claims.
+#[derive(Debug)]
+pub struct LimitedBody {
+    bytes: Vec<u8>,
+    limit: usize,
+}
+
+impl LimitedBody {
+    pub fn new(content_length: Option<u64>, limit: usize) -> Result<LimitedBody, LlmError> {
+        if content_length.is_some_and(|n| n > limit as u64) {
+            return Err(LlmError::BodyTooLarge { limit });
+        }
+        Ok(LimitedBody {
+            bytes: Vec::new(),
+            limit,
+        })
+    }
+
+    /// The next chunk; an error once the body would pass the limit.
+    pub fn push(&mut self, chunk: &[u8]) -> Result<(), LlmError> {
+        if self.bytes.len() + chunk.len() > self.limit {
+            return Err(LlmError::BodyTooLarge { limit: self.limit });
+        }
+        self.bytes.extend_from_slice(chunk);
+        Ok(())
+    }
+
+    pub fn into_bytes(self) -> Vec<u8> {
+        self.bytes
     }
 }
 

@@ -14,7 +14,7 @@ pub mod letters;
 pub mod predict;
 pub mod schema;
 
-pub use client::{LlmClient, Message, Role};
+pub use client::{LimitedBody, LlmClient, Message, Role};
 pub use completion::{Completion, TokenLogprob, Usage};
 pub use config::{ApiKey, ConfigError, LlmConfig};
 pub use error::{LlmError, NoLlm};
