@@ -19,15 +19,23 @@ pub struct InputArgs {
     /// How the person drives, or the input mapping: `scanning` (one or two switches; the
     /// keyboard's switch key, or a mapped device's), `one-axis`, or a mapping's name (built in:
     /// xbox, xbox-adaptive, hid-joystick, wheelchair-mouse, breeze-mouse, breeze-keyboard,
-    /// breeze-joystick, breeze-pressure; or <config dir>/inputs/NAME.toml). Default: the
-    /// config's [input]; without it each device gets the mapping that matches it.
+    /// breeze-joystick, breeze-pressure; or <config dir>/inputs/NAME.toml); or `sim`: no
+    /// device, the bench's simulated participant drives in real time (seeded by --sim-seed),
+    /// for demos and unattended runs (docs/soak.md). Default: the config's [input]; without it
+    /// each device gets the mapping that matches it.
     #[arg(long, value_name = "NAME")]
     pub input: Option<String>,
+    /// With --input sim: the seed of the simulated participant's choices.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub sim_seed: u64,
     /// The one device to open with the mapping: a path (/dev/input/event5), a vendor:product
     /// or part of its name (see `lams devices`).
     #[arg(long, value_name = "DEVICE")]
     pub input_device: Option<String>,
 }
+
+/// `--input`'s name for the scripted participant.
+pub const SIM: &str = "sim";
 
 impl InputArgs {
     /// The input devices' options, with `config`'s `[input]` under the flags; sets
@@ -44,6 +52,15 @@ impl InputArgs {
         };
         match name.as_deref() {
             None => {}
+            Some(SIM) => {
+                config.input.mode = InputMode::Stick;
+                let mut opts = InputOptions::load(config_dir, choice);
+                opts.scripted = Some(crate::input::sim::Scripted::new(
+                    self.sim_seed,
+                    config.pitch_up,
+                ));
+                return Ok(opts);
+            }
             Some("scanning") => config.input.mode = InputMode::Scanning,
             Some("one-axis") => config.input.mode = InputMode::OneAxis,
             Some("stick") => config.input.mode = InputMode::Stick,

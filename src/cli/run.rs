@@ -223,6 +223,7 @@ pub fn run(mut args: RunArgs) -> Result<()> {
             headless: args.headless,
             study: None,
             inputs,
+            end_after_task: None,
         },
         consoles.server.as_mut(),
     )

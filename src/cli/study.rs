@@ -107,6 +107,29 @@ pub struct StudyRunArgs {
     pub consoles: ConsoleArgs,
     #[command(flatten)]
     pub input: super::devices::InputArgs,
+    /// No terminal: the experimenter's screen between trials is on the consoles only (`lams
+    /// attach`), the participant drives and answers the questionnaire with their input device
+    /// (its confirm, back and choose commands). SIGTERM, SIGHUP or SIGINT pause the study.
+    #[arg(long, conflicts_with = "no_attach")]
+    pub headless: bool,
+    /// Unattended (with --headless): each next trial starts by itself SECS after the study
+    /// screen comes up, unless a console chose first or a stop holds; a failed pre-flight check
+    /// pauses the study instead, and the run ends once every trial is settled.
+    #[arg(long, value_name = "SECS", requires = "headless")]
+    pub auto_start: Option<f64>,
+    /// Unattended (with --headless): a trial ends by itself SECS after its task is complete,
+    /// as the experimenter would end it.
+    #[arg(long, value_name = "SECS", requires = "headless")]
+    pub auto_end: Option<f64>,
+}
+
+/// A pause of `flag`'s seconds, refused when it is not one.
+fn seconds(flag: &str, secs: Option<f64>) -> Result<Option<std::time::Duration>> {
+    secs.map(|s| {
+        std::time::Duration::try_from_secs_f64(s)
+            .map_err(|_| eyre!("{flag} {s}: give a number of seconds, 0 or more"))
+    })
+    .transpose()
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -198,12 +221,25 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
     let mut arm_config = config.clone();
     a.arm.apply(&mut arm_config);
     let inputs = a.input.resolve(&mut arm_config, config_dir.as_deref())?;
+    let auto_start = seconds("--auto-start", a.auto_start)?;
+    let end_after_task = seconds("--auto-end", a.auto_end)?;
+    if auto_start.is_some() && arm_config.arm.is_real() {
+        return Err(eyre!(
+            "--auto-start: a real arm is brought back to the start by hand between trials; \
+             unattended studies run on the simulated arm"
+        ));
+    }
+    let headless = a
+        .headless
+        .then_some(crate::runtime::study::Headless { auto_start });
     let trials = StudyTrials {
         args: &a,
         study: &study,
         theme: &theme,
         console_notices: &consoles.notices,
         inputs: &inputs,
+        end_after_task,
+        unattended: auto_start.is_some(),
     };
     runtime::study::run(
         StudyRun {
@@ -213,6 +249,7 @@ fn study_run(a: StudyRunArgs) -> Result<()> {
             theme: &theme,
             blind: !a.not_blind,
             inputs: &inputs,
+            headless,
         },
         consoles.server.as_mut(),
         |trial| llm_check(&a, &study, trial),
@@ -283,6 +320,10 @@ struct StudyTrials<'a> {
     /// Where the consoles attach, for the status line.
     console_notices: &'a [String],
     inputs: &'a crate::input::InputOptions,
+    /// Unattended: how long after its task is complete a trial ends by itself.
+    end_after_task: Option<std::time::Duration>,
+    /// Unattended: a trial starts as soon as it is chosen (nobody presses t).
+    unattended: bool,
 }
 
 impl StudyTrials<'_> {
@@ -347,11 +388,12 @@ impl StudyTrials<'_> {
                 config,
                 theme: self.theme.clone(),
                 notices,
-                wait_start: true,
+                wait_start: !self.unattended,
                 blind,
                 end_with_trial: true,
-                headless: false,
+                headless: a.headless,
                 inputs: self.inputs.clone(),
+                end_after_task: self.end_after_task,
                 study: Some(format!(
                     "{} · trial {} of {}",
                     trial.participant,

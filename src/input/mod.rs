@@ -5,6 +5,7 @@
 //! ([`gilrs`], feature `gamepad`) and evdev for everything else a mapping names ([`evdev`],
 //! feature `evdev`); what a device's codes mean is its mapping's ([`mapping`], as data), turned
 //! into events by the pure [`mapper`]. The terminal's keyboard is the runtime's own source.
+//! For unattended runs, [`sim`] is a scripted source: the simulated participant, live.
 
 pub mod codes;
 pub mod device;
@@ -15,6 +16,7 @@ pub mod gilrs;
 pub mod mapper;
 pub mod mapping;
 pub mod raw;
+pub mod sim;
 
 use crate::core::{Direction, Stick};
 use crate::session::{Event, InputSource, StopOrigin, Switch};
@@ -130,6 +132,8 @@ pub struct InputOptions {
     pub mappings: Vec<Mapping>,
     /// The mapping and device chosen (`--input`, `--input-device`, `[input]`).
     pub choice: Choice,
+    /// The scripted participant (`--input sim`) instead of every device.
+    pub scripted: Option<sim::Scripted>,
 }
 
 impl InputOptions {
@@ -140,7 +144,11 @@ impl InputOptions {
         for e in errors {
             tracing::warn!("input mapping left out: {e}");
         }
-        InputOptions { mappings, choice }
+        InputOptions {
+            mappings,
+            choice,
+            scripted: None,
+        }
     }
 }
 
@@ -154,6 +162,11 @@ pub fn spawn(opts: &InputOptions) -> UnboundedReceiver<InputEvent> {
 }
 
 fn start(opts: &InputOptions, tx: UnboundedSender<InputEvent>) {
+    // The scripted participant drives alone: no device of the machine joins in.
+    if let Some(scripted) = &opts.scripted {
+        sim::spawn(scripted.clone(), tx);
+        return;
+    }
     #[cfg(feature = "evdev")]
     #[cfg_attr(not(feature = "gamepad"), allow(unused_variables))]
     let claimed = evdev::spawn(opts, tx.clone());

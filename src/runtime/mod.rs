@@ -53,6 +53,9 @@ pub struct RunOptions {
     pub study: Option<String>,
     /// The input devices' mappings and what was chosen (`--input`, `--input-device`).
     pub inputs: InputOptions,
+    /// Unattended: the trial ends by itself once its task has been complete this long (as the
+    /// experimenter would end it), with `end_with_trial`.
+    pub end_after_task: Option<Duration>,
 }
 
 /// How a run ended.
@@ -318,10 +321,26 @@ async fn run_async(
     let mut last_draw: Option<Instant> = None;
 
     let trial_over = |e: &Engine| opts.end_with_trial && e.session.ended();
+    // The scripted participant's view of this trial, redrawn every control period.
+    static TRIAL_RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let trial_run = TRIAL_RUNS.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+    let mut complete_since: Option<Duration> = None;
     while !(engine.io.quit || trial_over(&engine)) {
         tokio::select! {
             _ = tick.tick() => {
                 on_tick(&mut engine, &mut screens, keyboard, now());
+                if let Some(scripted) = &opts.inputs.scripted {
+                    scripted.sight.trial(trial_run, &engine.session);
+                }
+                if let Some(after) = opts.end_after_task.filter(|_| opts.end_with_trial) {
+                    complete_since = engine.session.success().then(|| complete_since.unwrap_or(now()));
+                    if complete_since.is_some_and(|t| now().saturating_sub(t) >= after)
+                        && !engine.session.ended()
+                    {
+                        tracing::info!("the task is complete: the trial ends by itself");
+                        engine.feed(Event::Experimenter(crate::session::Command::EndTrial));
+                    }
+                }
                 if engine.io.dirty && last_draw.is_none_or(|d| d.elapsed() >= FRAME) {
                     draw(&mut terminal, &mut screens, &engine, &opts.theme)?;
                     engine.io.dirty = false;
@@ -340,6 +359,9 @@ async fn run_async(
     }
     // The consoles see how the trial ended.
     screens.publish(&engine.session);
+    if let Some(scripted) = &opts.inputs.scripted {
+        scripted.sight.idle();
+    }
     if engine.io.quit {
         tracing::info!("quit");
         Ok(Ending::Quit)

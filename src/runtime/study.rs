@@ -223,6 +223,20 @@ pub struct StudyRun<'a> {
     pub blind: bool,
     /// The input devices' mappings and what was chosen: the study screens hear them too.
     pub inputs: &'a crate::input::InputOptions,
+    /// No terminal (`--headless`): the screens are the consoles' only.
+    pub headless: Option<Headless>,
+}
+
+/// How the study's screens run without a terminal (`lams study run --headless`): the study
+/// screen is the consoles' (they start, repeat, skip, stop), and the participant answers the
+/// questionnaire with their input device's screen commands.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Headless {
+    /// Unattended: the next trial starts by itself this long after the study screen came up,
+    /// unless a console chose first or a stop holds; when the pre-flight check failed, the study
+    /// pauses instead (running the command again checks again), and when every trial is
+    /// settled it ends.
+    pub auto_start: Option<Duration>,
 }
 
 impl StudyRun<'_> {
@@ -361,14 +375,17 @@ pub fn run(
                     gripper: task.start_gripper,
                     homing: Homing::default(),
                 });
-                let decision = choose(
-                    &mut screen,
-                    s.theme,
-                    &s.config.keyboard,
-                    s.inputs,
-                    home,
-                    server.as_deref_mut(),
-                )?;
+                let decision = match s.headless {
+                    Some(h) => choose_headless(&mut screen, s.inputs, server.as_deref_mut(), h),
+                    None => choose(
+                        &mut screen,
+                        s.theme,
+                        &s.config.keyboard,
+                        s.inputs,
+                        home,
+                        server.as_deref_mut(),
+                    )?,
+                };
                 workflow::Input::Decided {
                     decision,
                     blind: screen.blind,
@@ -379,16 +396,36 @@ pub fn run(
                 // A real arm is reached for the stop only when it is pressed.
                 let real = s.task(&task).ok().filter(|_| s.config.arm.is_real());
                 let connect = real.map(|t| move || super::connect_arm(s.config, t));
-                let complete = questionnaire(
-                    s.study,
-                    &task,
-                    labels,
-                    &title,
-                    s.theme,
-                    s.inputs,
-                    server.as_deref_mut(),
-                    connect.as_ref().map(|c| c as ConnectArm<'_>),
-                )?;
+                let connect = connect.as_ref().map(|c| c as ConnectArm<'_>);
+                if let Some(scripted) = &s.inputs.scripted {
+                    scripted.sight.questionnaire();
+                }
+                let complete = if s.headless.is_some() {
+                    questionnaire_headless(
+                        s.study,
+                        &task,
+                        labels,
+                        &title,
+                        s.inputs,
+                        server.as_deref_mut(),
+                        connect,
+                    )
+                } else {
+                    questionnaire(
+                        s.study,
+                        &task,
+                        labels,
+                        &title,
+                        s.theme,
+                        s.inputs,
+                        server.as_deref_mut(),
+                        connect,
+                    )
+                };
+                if let Some(scripted) = &s.inputs.scripted {
+                    scripted.sight.idle();
+                }
+                let complete = complete?;
                 workflow::Input::QuestionnaireEnded { complete }
             }
             workflow::Step::MarkInterrupted { file } => {
@@ -900,29 +937,14 @@ pub fn questionnaire(
             let_go(terminal);
             return Ok(false);
         }
-        // The consoles' stops are taken; their other commands wait for a trial.
-        if let Some(server) = server.as_deref_mut() {
-            while let Some(message) = server.try_recv() {
-                if let Arrival::Command(command) = message.arrival {
-                    let from = StopOrigin::Console(message.console);
-                    match command {
-                        ConsoleCommand::EStop => stop.press(from, arm_on_demand(&mut arm, connect)),
-                        ConsoleCommand::ReleaseStop => {
-                            stop.release(from, arm.as_mut().map(|a| a as &mut dyn ArmBackend));
-                        }
-                        _ => {}
-                    }
-                }
-            }
-            let now = match stop.line() {
-                Some(line) => format!("{waiting}\n■ E-STOP — {line}"),
-                None => waiting.clone(),
-            };
-            if shown.as_ref() != Some(&now) {
-                server.publish(Screen::Waiting(now.clone()));
-                shown = Some(now);
-            }
-        }
+        answering_consoles(
+            server.as_deref_mut(),
+            &mut stop,
+            &mut arm,
+            connect,
+            &waiting,
+            &mut shown,
+        );
         let drawn = terminal.draw(|f| {
             f.render_widget(ratatui::widgets::Block::new().style(theme.base()), f.area());
             let mut area = f.area();
@@ -943,21 +965,10 @@ pub fn questionnaire(
             continue;
         }
         let input = if let Ok(button) = pad.try_recv() {
-            let latched = stop.latched();
-            match button {
-                StudyPad::EStop(from) => {
-                    stop.press(from, arm_on_demand(&mut arm, connect));
-                    continue;
-                }
-                StudyPad::Start(from) if latched => {
-                    stop.release(from, arm.as_mut().map(|a| a as &mut dyn ArmBackend));
-                    continue;
-                }
-                StudyPad::Start(_) => Input::Confirm,
-                StudyPad::Up => Input::Up,
-                StudyPad::Down => Input::Down,
-                StudyPad::Left => Input::Back,
-            }
+            let Some(input) = pad_answer(button, &mut stop, &mut arm, connect) else {
+                continue;
+            };
+            input
         } else {
             let Some(TermEvent::Key(key)) = keys.next(PERIOD) else {
                 continue;
@@ -991,25 +1002,223 @@ pub fn questionnaire(
                 _ => continue,
             }
         };
-        match form.input(input) {
-            Step::Nothing => {}
-            Step::Answered {
-                question,
-                label,
-                method,
-            } => log.write(&QuestionnaireRecord::Answer {
-                question,
-                label,
-                method,
-            })?,
-            Step::Done { comment } => {
-                if let Some(text) = comment {
-                    log.write(&QuestionnaireRecord::Comment { text })?;
+        if write_answer(form.input(input), &mut log)? {
+            return Ok(true);
+        }
+    }
+}
+
+/// The questionnaire's consoles: their stops are taken (their other commands wait for a trial),
+/// and they are told the participant is answering (`waiting`), with the stop when it holds.
+fn answering_consoles(
+    server: Option<&mut Server>,
+    stop: &mut ScreenStop,
+    arm: &mut Option<crate::arm::safety::Safe<Box<dyn ArmBackend>>>,
+    connect: Option<ConnectArm<'_>>,
+    waiting: &str,
+    shown: &mut Option<String>,
+) {
+    let Some(server) = server else {
+        return;
+    };
+    while let Some(message) = server.try_recv() {
+        if let Arrival::Command(command) = message.arrival {
+            let from = StopOrigin::Console(message.console);
+            match command {
+                ConsoleCommand::EStop => stop.press(from, arm_on_demand(arm, connect)),
+                ConsoleCommand::ReleaseStop => {
+                    stop.release(from, arm.as_mut().map(|a| a as &mut dyn ArmBackend));
                 }
-                log.write(&QuestionnaireRecord::QuestionnaireEnd)?;
-                return Ok(true);
+                _ => {}
             }
         }
+    }
+    let now = match stop.line() {
+        Some(line) => format!("{waiting}\n■ E-STOP — {line}"),
+        None => waiting.to_string(),
+    };
+    if shown.as_ref() != Some(&now) {
+        server.publish(Screen::Waiting(now.clone()));
+        *shown = Some(now);
+    }
+}
+
+/// An input device's button on the questionnaire: the stop and its release are taken here
+/// (`None`), the rest is the form's input.
+fn pad_answer(
+    button: StudyPad,
+    stop: &mut ScreenStop,
+    arm: &mut Option<crate::arm::safety::Safe<Box<dyn ArmBackend>>>,
+    connect: Option<ConnectArm<'_>>,
+) -> Option<Input> {
+    let latched = stop.latched();
+    Some(match button {
+        StudyPad::EStop(from) => {
+            stop.press(from, arm_on_demand(arm, connect));
+            return None;
+        }
+        StudyPad::Start(from) if latched => {
+            stop.release(from, arm.as_mut().map(|a| a as &mut dyn ArmBackend));
+            return None;
+        }
+        StudyPad::Start(_) => Input::Confirm,
+        StudyPad::Up => Input::Up,
+        StudyPad::Down => Input::Down,
+        StudyPad::Left => Input::Back,
+    })
+}
+
+/// Writes what the form's `step` answered, as it is given; true when the questionnaire is done.
+fn write_answer(
+    step: Step,
+    log: &mut crate::store::questionnaire::QuestionnaireLog,
+) -> Result<bool> {
+    match step {
+        Step::Nothing => {}
+        Step::Answered {
+            question,
+            label,
+            method,
+        } => log.write(&QuestionnaireRecord::Answer {
+            question,
+            label,
+            method,
+        })?,
+        Step::Done { comment } => {
+            if let Some(text) = comment {
+                log.write(&QuestionnaireRecord::Comment { text })?;
+            }
+            log.write(&QuestionnaireRecord::QuestionnaireEnd)?;
+            return Ok(true);
+        }
+    }
+    Ok(false)
+}
+
+/// [`questionnaire`] without a terminal: the participant answers with their input device's
+/// screen commands (choose, back, confirm), each answer written as it is given; the consoles are
+/// told and may stop. Returns false when a signal broke it off (resumed as after a crash).
+pub fn questionnaire_headless(
+    study: &Study,
+    task: &str,
+    labels: Vec<Label>,
+    task_title: &str,
+    inputs: &crate::input::InputOptions,
+    mut server: Option<&mut Server>,
+    connect: Option<ConnectArm<'_>>,
+) -> Result<bool> {
+    let earlier = study.answered(task);
+    let mut log = study.questionnaire(task)?;
+    let mut form = QuestionnaireForm::resume(task_title, labels, earlier.as_ref());
+    let mut pad = study_pad(inputs);
+    let mut stop = ScreenStop::new("questionnaire");
+    let mut arm = None;
+    let waiting = format!("The participant is answering the questionnaire on {task_title}");
+    let mut shown = None;
+    loop {
+        if signalled() {
+            return Ok(false);
+        }
+        answering_consoles(
+            server.as_deref_mut(),
+            &mut stop,
+            &mut arm,
+            connect,
+            &waiting,
+            &mut shown,
+        );
+        let Ok(button) = pad.try_recv() else {
+            std::thread::sleep(PERIOD);
+            continue;
+        };
+        let Some(input) = pad_answer(button, &mut stop, &mut arm, connect) else {
+            continue;
+        };
+        if write_answer(form.input(input), &mut log)? {
+            return Ok(true);
+        }
+    }
+}
+
+/// [`choose`] without a terminal: the study screen is the consoles' (start, repeat, skip, undo,
+/// blind, the stop), the input devices' stop and release work as on the terminal's screen, and
+/// with `auto_start` the next trial starts by itself after that pause (see [`Headless`]).
+pub fn choose_headless(
+    screen: &mut StudyScreen,
+    inputs: &crate::input::InputOptions,
+    mut server: Option<&mut Server>,
+    headless: Headless,
+) -> Decision {
+    let t0 = Instant::now();
+    let mut stop = ScreenStop::new("study screen");
+    let mut pad = study_pad(inputs);
+    let mut shown: Option<StudyScreen> = None;
+    let mut told: Option<String> = None;
+    loop {
+        if signalled() {
+            return Decision::Pause;
+        }
+        while let Ok(button) = pad.try_recv() {
+            if let Some(said) = stop.pad(button, None) {
+                told = said;
+            }
+        }
+        if let Some(server) = server.as_deref_mut() {
+            while let Some(message) = server.try_recv() {
+                let Arrival::Command(command) = message.arrival else {
+                    continue;
+                };
+                if let Some(said) = stop.console(message.console, &command, None) {
+                    told = said;
+                    continue;
+                }
+                match command {
+                    ConsoleCommand::ToggleBlind => screen.blind = !screen.blind,
+                    ConsoleCommand::Study(step) if !stop.latched() => {
+                        if let Some(decision) = console_choice(screen, step) {
+                            server.publish(Screen::Waiting("Starting…".into()));
+                            return decision;
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+        screen.stop = stop.line().map(|line| {
+            told.as_ref()
+                .map_or(line.clone(), |t| format!("{t}. {line}"))
+        });
+        if !stop.latched() {
+            told = None;
+        }
+        if let Some(server) = server.as_deref_mut()
+            && shown.as_ref() != Some(screen)
+        {
+            server.publish(Screen::Study(Box::new(screen.clone())));
+            shown = Some(screen.clone());
+        }
+        if let Some(wait) = headless.auto_start
+            && t0.elapsed() >= wait
+            && !stop.latched()
+        {
+            if screen.next().is_none() {
+                say("lams: every trial of the study is settled".into());
+                return Decision::Pause;
+            }
+            if screen.checks_failed() {
+                say(
+                    "lams: the pre-flight check failed: the study pauses (run the same command \
+                     to check again, or override it on a console)"
+                        .into(),
+                );
+                return Decision::Pause;
+            }
+            if let Some(server) = server.as_deref_mut() {
+                server.publish(Screen::Waiting("Starting…".into()));
+            }
+            return Decision::Start;
+        }
+        std::thread::sleep(PERIOD);
     }
 }
 

@@ -184,6 +184,10 @@ impl Session {
     pub fn method(&self) -> Method {
         self.switcher.method()
     }
+    /// The trial's number in the study, if it has one.
+    pub fn trial(&self) -> Option<u32> {
+        self.setup.trial
+    }
 
     pub fn handle(&mut self, event: Event) -> Vec<Effect> {
         let mut fx = Vec::new();

@@ -449,10 +449,18 @@ impl Session {
             return false;
         }
         self.gate.last_stick_log = Some(self.now);
+        let input_age_ms = self
+            .gate
+            .readings
+            .iter()
+            .filter(|(_, stick, _)| !stick.is_neutral())
+            .map(|(_, _, at)| ms(self.now.saturating_sub(*at)))
+            .max();
         fx.push(Effect::Log(LogRecord::Stick {
             at_ms: ms(self.now),
             x: effective.x,
             y: effective.y,
+            input_age_ms,
         }));
         true
     }

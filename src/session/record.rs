@@ -161,6 +161,11 @@ pub enum LogRecord {
         at_ms: u64,
         x: f64,
         y: f64,
+        /// How old the oldest reading pushing the arm was when it was told to move, ms: under
+        /// the watchdog's period, or the arm would have stopped (`lams` checks it in a soak,
+        /// docs/soak.md). Logs written before this field have none.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        input_age_ms: Option<u64>,
     },
     TrialEnd {
         at_ms: u64,

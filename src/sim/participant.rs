@@ -12,6 +12,7 @@
 //! grows over a task's trials: fewer slips, quicker reactions, stricter batching. Each choice
 //! is drawn from a generator seeded per participant and trial, so runs repeat exactly.
 
+use crate::arm::ArmState;
 use crate::core::action::PitchConvention;
 use crate::core::grounding::{Axis, offsets};
 use crate::core::task::PlanStep;
@@ -21,6 +22,28 @@ use crate::session::{Method, Session, Switch};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
+
+/// What the participant sees of the session it drives: the arm, the mode, where the task's
+/// objects are. The bench's participant looks at the session itself; a live one (the scripted
+/// input source, `input::sim`) at the runtime's latest picture of it.
+pub trait Sees {
+    fn arm_state(&self) -> Option<&ArmState>;
+    fn mode(&self) -> Mode;
+    /// Where the task's object `name` is now, if the scene has it.
+    fn object_pose(&self, name: &str) -> Option<Pose>;
+}
+
+impl Sees for Session {
+    fn arm_state(&self) -> Option<&ArmState> {
+        Session::arm_state(self)
+    }
+    fn mode(&self) -> Mode {
+        Session::mode(self)
+    }
+    fn object_pose(&self, name: &str) -> Option<Pose> {
+        self.scene().object(name).map(|o| o.pose)
+    }
+}
 
 /// How the participant behaves: one person's parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -287,14 +310,14 @@ impl Participant {
         (self.rng >> 11) as f64 / (1u64 << 53) as f64
     }
 
-    fn goal_for(step: &PlanStep, session: &Session, ee: &Pose) -> Goal {
+    fn goal_for(step: &PlanStep, session: &dyn Sees, ee: &Pose) -> Goal {
         match step {
             PlanStep::Reach {
                 object,
                 offset_cm,
                 keep_orientation,
             } => {
-                let target = session.scene().object(object).map_or(*ee, |o| o.pose);
+                let target = session.object_pose(object).unwrap_or(*ee);
                 let p = target.position() + Vector3::from(*offset_cm) / 100.0;
                 let r = if *keep_orientation {
                     *ee.rotation()
@@ -456,7 +479,7 @@ impl Participant {
     }
 
     /// What to do now.
-    pub fn decide(&mut self, now: Time, session: &Session) -> Act {
+    pub fn decide(&mut self, now: Time, session: &dyn Sees) -> Act {
         let act = self.act(now, session);
         self.observe(now, session.mode(), act);
         act
@@ -516,7 +539,7 @@ impl Participant {
         self.pushing = push.is_some();
     }
 
-    fn act(&mut self, now: Time, session: &Session) -> Act {
+    fn act(&mut self, now: Time, session: &dyn Sees) -> Act {
         let Some(arm) = session.arm_state() else {
             return Act::Stick(Stick::NEUTRAL);
         };

@@ -273,7 +273,7 @@ impl Replay<'_> {
                     }
                     state = Some((at.now, scene, arm));
                 }
-                LogRecord::Stick { x, y, at_ms } => {
+                LogRecord::Stick { x, y, at_ms, .. } => {
                     let Some((direction, action)) = used(&real_mode, *x, *y) else {
                         continue;
                     };

@@ -132,12 +132,28 @@ async fn serve(
     seen: Arc<Mutex<Vec<Seen>>>,
     script: Arc<Mutex<Script>>,
 ) -> std::io::Result<()> {
+    let Some(request) = read_request(&mut stream).await? else {
+        return Ok(());
+    };
+    seen.lock().unwrap().push(request.clone());
+    let reply = match &mut *script.lock().unwrap() {
+        Script::Queue(q) => q
+            .pop_front()
+            .unwrap_or_else(|| status(599, "the test script has no more replies")),
+        Script::Handler(h) => h(&request),
+    };
+    answer(&mut stream, reply).await
+}
+
+/// Reads one request (its head, and its body by Content-Length); `None` when the client closed
+/// before a whole head came.
+pub async fn read_request(stream: &mut TcpStream) -> std::io::Result<Option<Seen>> {
     let mut buf = Vec::new();
     let mut chunk = [0u8; 8192];
     let head_end = loop {
         let n = stream.read(&mut chunk).await?;
         if n == 0 {
-            return Ok(());
+            return Ok(None);
         }
         buf.extend_from_slice(&chunk[..n]);
         if let Some(i) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
@@ -163,23 +179,16 @@ async fn serve(
         }
         buf.extend_from_slice(&chunk[..n]);
     }
-    let request = Seen {
+    Ok(Some(Seen {
         at: Instant::now(),
         request_line,
         headers,
         body: buf[head_end..].to_vec(),
-    };
-    seen.lock().unwrap().push(request.clone());
-    let reply = match &mut *script.lock().unwrap() {
-        Script::Queue(q) => q
-            .pop_front()
-            .unwrap_or_else(|| status(599, "the test script has no more replies")),
-        Script::Handler(h) => h(&request),
-    };
-    answer(&mut stream, reply).await
+    }))
 }
 
-async fn answer(stream: &mut TcpStream, mut reply: Reply) -> std::io::Result<()> {
+/// Sends `reply` on `stream`, then closes it.
+pub async fn answer(stream: &mut TcpStream, mut reply: Reply) -> std::io::Result<()> {
     while let Reply::Delay(d, next) = reply {
         tokio::time::sleep(d).await;
         reply = *next;
