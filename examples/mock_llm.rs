@@ -29,7 +29,6 @@
 //! fault or `ok`, seconds since the start), and the down time's start and end, so a soak can
 //! count what it injected. SIGTERM or Ctrl-C end it.
 
-#[allow(dead_code)]
 #[path = "../tests/support/mock_llm.rs"]
 mod mock_llm;
 

@@ -326,8 +326,21 @@ mod tests {
         InputArgs {
             input: input.map(str::to_owned),
             input_device: device.map(str::to_owned),
+            sim_seed: 4,
         }
         .resolve(config, None)
+    }
+
+    #[test]
+    fn input_sim_is_the_scripted_participant_alone_driving_a_stick() {
+        let mut c = Config::default();
+        c.input.mode = InputMode::Scanning;
+        let opts = resolve(Some("sim"), None, &mut c).unwrap();
+        assert_eq!(c.input.mode, InputMode::Stick);
+        let scripted = opts.scripted.expect("the scripted participant");
+        assert_eq!(scripted.seed, 4);
+        let opts = resolve(None, None, &mut Config::default()).unwrap();
+        assert!(opts.scripted.is_none());
     }
 
     #[test]
