@@ -65,6 +65,8 @@ pub struct TrialPicture {
     pub running: bool,
     /// The session's clock.
     pub now: Time,
+    /// Motion waits for the stick to come back to neutral (a safety stop, the e-stop).
+    pub held_back: bool,
     pub arm: Option<ArmState>,
     pub mode: Mode,
     pub objects: Vec<(String, Pose)>,
@@ -105,6 +107,7 @@ impl Sight {
             trial: session.trial().unwrap_or(1),
             running: session.phase() == Phase::Running,
             now: session.now(),
+            held_back: session.held_back(),
             arm: session.arm_state().cloned(),
             mode: session.mode(),
             objects: session
@@ -238,6 +241,9 @@ impl Person {
                     return vec![neutral];
                 }
                 match p.decide(t.now, &**t) {
+                    // The arm was stopped under it (the watchdog, a stop): it lets go, as a person
+                    // does, and pushes again once the session moves again.
+                    Act::Stick(_) if t.held_back => vec![neutral],
                     Act::Stick(st) => vec![InputEvent::Stick(src, st)],
                     Act::DPad(d) => vec![InputEvent::Command(src, Command::DPad(d)), neutral],
                     Act::CycleGroup => vec![InputEvent::Command(src, Command::CycleGroup), neutral],

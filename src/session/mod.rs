@@ -184,6 +184,11 @@ impl Session {
     pub fn method(&self) -> Method {
         self.switcher.method()
     }
+    /// Motion is held back until the stick reads neutral: after a safety stop (the watchdog, a
+    /// lost input or arm, a released stop), or while the e-stop holds.
+    pub fn held_back(&self) -> bool {
+        self.gate.latch.latched() || self.gate.rearm
+    }
     /// The trial's number in the study, if it has one.
     pub fn trial(&self) -> Option<u32> {
         self.setup.trial
