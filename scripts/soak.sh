@@ -155,7 +155,8 @@ while [ "$complete" = no ]; do
         done
     fi
     rc=0
-    wait "$pid" || rc=$?
+    # (Its stderr: bash's own "Killed" line for the job killed above.)
+    wait "$pid" 2>/dev/null || rc=$?
     rm -f "$out/study.pid"
     "${check[@]}" snapshot --logs "$logs" --data "$home/data" --state "$state"
     if grep -q "every trial of the study is settled" "$out/study-$run.log"; then

@@ -335,10 +335,13 @@ def check(a):
     if os.path.exists(kpath):
         kills = [v for v in read_lines(kpath) if v]
     llm_errors = 0
+    stops = {}
     for p in logs:
         for v in read_lines(p):
             if event(v) == "llm-answer" and v.get("error"):
                 llm_errors += 1
+            if event(v) == "stop":
+                stops[v.get("reason")] = stops.get(v.get("reason"), 0) + 1
 
     lines = [
         f"# Soak report ({a.variant})",
@@ -350,6 +353,8 @@ def check(a):
         + (", ".join(f"{k} {n}" for k, n in sorted(faults.items()) if k not in ("ok", "up"))
            or "none"),
         f"- LLM answers lams logged as failed (after its retries): {llm_errors}",
+        f"- the arm's stops by reason: "
+        + ", ".join(f"{k} {n}" for k, n in sorted(stops.items(), key=lambda kv: str(kv[0]))),
         f"- lost records: {len(missing)} trials, torn lines: {len(torn)}",
         f"- wall time: {a.wall:.0f} s",
         "",
