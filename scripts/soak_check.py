@@ -22,7 +22,8 @@ Each check can fail, and says what it found:
   learning files parsed at every snapshot;
 - motion: every stick record (the arm told to move) says how old its input was, and it was
   younger than the watchdog's period;
-- memory: the study's resident memory at the end is within 25 % (+ 16 MB) of its start;
+- memory: the study's resident memory at the end is within 25 % (+ 16 MB) of its start, and
+  so is each process's that lived a minute, over its own life;
 - report: `lams report` reads every counted trial and the preferences of every task;
 - faults and consoles: the mock LLM injected what the schedule said (at least one of each kind
   asked for), and the session welcomed every well-behaved console after a malformed frame.
@@ -281,9 +282,28 @@ def check(a):
         end = samples[-1][2]
         peak = max(s[2] for s in samples)
         flat = end <= start * 1.25 + 16 * 1024
+        # Each process that lived a minute must be flat over its own life too (a kill restarts
+        # the count, so the study's start and end alone could hide a process that grew).
+        lives = {}
+        for t, pid, kb in samples:
+            lives.setdefault(pid, []).append((t, kb))
+        longest = None
+        for pid, life in lives.items():
+            if life[-1][0] - life[0][0] < 60:
+                continue
+            own = [kb for t, kb in life if t - life[0][0] >= 10]
+            grew = life[-1][1] > own[0] * 1.25 + 16 * 1024
+            flat = flat and not grew
+            span = life[-1][0] - life[0][0]
+            if longest is None or span > longest[0]:
+                longest = (span, own[0], life[-1][1])
+        note = ""
+        if longest:
+            note = (f"; the longest-lived process ({longest[0] / 60:.0f} min): "
+                    f"{longest[1] / 1024:.1f} MB to {longest[2] / 1024:.1f} MB")
         c.add("memory", flat,
               f"RSS {start / 1024:.1f} MB at the start, {end / 1024:.1f} MB at the end "
-              f"(peak {peak / 1024:.1f} MB, {len(samples)} samples)")
+              f"(peak {peak / 1024:.1f} MB, {len(samples)} samples){note}")
     else:
         c.add("memory", False, "no RSS samples")
 
