@@ -765,6 +765,72 @@ fn console_choice(screen: &StudyScreen, step: StudyStep) -> Option<Decision> {
     }
 }
 
+/// What came for the study screen since the last look, taken as both study screens take it:
+/// the input devices' stop and release, the consoles' stop, release, blind and choices (a
+/// choice ends the screen: the arm being brought home, if any, is stopped first). `told` keeps
+/// what the stop last said (a release refused).
+fn take_study_commands(
+    screen: &mut StudyScreen,
+    stop: &mut ScreenStop,
+    told: &mut Option<String>,
+    pad: &mut tokio::sync::mpsc::UnboundedReceiver<StudyPad>,
+    server: Option<&mut Server>,
+    home: &mut Option<HomeArm<'_>>,
+) -> Option<Decision> {
+    while let Ok(button) = pad.try_recv() {
+        if let Some(said) = stop.pad(button, home_arm(home)) {
+            *told = said;
+        }
+    }
+    let server = server?;
+    while let Some(message) = server.try_recv() {
+        let Arrival::Command(command) = message.arrival else {
+            continue;
+        };
+        if let Some(said) = stop.console(message.console, &command, home_arm(home)) {
+            *told = said;
+            continue;
+        }
+        match command {
+            ConsoleCommand::ToggleBlind => screen.blind = !screen.blind,
+            ConsoleCommand::Study(step) if !stop.latched() => {
+                if let Some(decision) = console_choice(screen, step) {
+                    stop_home(home);
+                    server.publish(Screen::Waiting("Starting…".into()));
+                    return Some(decision);
+                }
+            }
+            // A trial's commands wait for a trial.
+            _ => {}
+        }
+    }
+    None
+}
+
+/// The study screen's stop line (with what the stop last told, until it is released), and
+/// the screen sent to the consoles when it changed.
+fn show_study(
+    screen: &mut StudyScreen,
+    stop: &ScreenStop,
+    told: &mut Option<String>,
+    server: Option<&mut Server>,
+    shown: &mut Option<StudyScreen>,
+) {
+    screen.stop = stop.line().map(|line| {
+        told.as_ref()
+            .map_or(line.clone(), |t| format!("{t}. {line}"))
+    });
+    if !stop.latched() {
+        *told = None;
+    }
+    if let Some(server) = server
+        && shown.as_ref() != Some(screen)
+    {
+        server.publish(Screen::Study(Box::new(screen.clone())));
+        *shown = Some(screen.clone());
+    }
+}
+
 /// Shows the study screen until the experimenter chooses, here or on a console of `server`;
 /// holding `h` here drives `home` toward the start pose meanwhile (only while held, under the
 /// arm's safety layer). The e-stop is the study screens' own ([`ScreenStop`]): while it holds
@@ -794,33 +860,15 @@ pub fn choose(
             let_go(terminal);
             return Ok(Decision::Pause);
         }
-        while let Ok(button) = pad.try_recv() {
-            if let Some(said) = stop.pad(button, home_arm(&mut home)) {
-                told = said;
-            }
-        }
-        if let Some(server) = server.as_deref_mut() {
-            while let Some(message) = server.try_recv() {
-                let Arrival::Command(command) = message.arrival else {
-                    continue;
-                };
-                if let Some(said) = stop.console(message.console, &command, home_arm(&mut home)) {
-                    told = said;
-                    continue;
-                }
-                match command {
-                    ConsoleCommand::ToggleBlind => screen.blind = !screen.blind,
-                    ConsoleCommand::Study(step) if !stop.latched() => {
-                        if let Some(decision) = console_choice(screen, step) {
-                            stop_home(&mut home);
-                            server.publish(Screen::Waiting("Starting…".into()));
-                            return Ok(decision);
-                        }
-                    }
-                    // A trial's commands wait for a trial.
-                    _ => {}
-                }
-            }
+        if let Some(decision) = take_study_commands(
+            screen,
+            &mut stop,
+            &mut told,
+            &mut pad,
+            server.as_deref_mut(),
+            &mut home,
+        ) {
+            return Ok(decision);
         }
         key_h.hold_back(stop.latched());
         if let Some(h) = home.as_mut() {
@@ -830,19 +878,7 @@ pub fn choose(
                 list.set(preflight::arm(reading));
             }
         }
-        screen.stop = stop.line().map(|line| {
-            told.as_ref()
-                .map_or(line.clone(), |t| format!("{t}. {line}"))
-        });
-        if !stop.latched() {
-            told = None;
-        }
-        if let Some(server) = server.as_deref_mut()
-            && shown.as_ref() != Some(screen)
-        {
-            server.publish(Screen::Study(Box::new(screen.clone())));
-            shown = Some(screen.clone());
-        }
+        show_study(screen, &stop, &mut told, server.as_deref_mut(), &mut shown);
         if terminal.draw(|f| screen.render(theme, f)).is_err() {
             terminal_gone();
             continue;
@@ -1158,45 +1194,17 @@ pub fn choose_headless(
         if signalled() {
             return Decision::Pause;
         }
-        while let Ok(button) = pad.try_recv() {
-            if let Some(said) = stop.pad(button, None) {
-                told = said;
-            }
+        if let Some(decision) = take_study_commands(
+            screen,
+            &mut stop,
+            &mut told,
+            &mut pad,
+            server.as_deref_mut(),
+            &mut None,
+        ) {
+            return decision;
         }
-        if let Some(server) = server.as_deref_mut() {
-            while let Some(message) = server.try_recv() {
-                let Arrival::Command(command) = message.arrival else {
-                    continue;
-                };
-                if let Some(said) = stop.console(message.console, &command, None) {
-                    told = said;
-                    continue;
-                }
-                match command {
-                    ConsoleCommand::ToggleBlind => screen.blind = !screen.blind,
-                    ConsoleCommand::Study(step) if !stop.latched() => {
-                        if let Some(decision) = console_choice(screen, step) {
-                            server.publish(Screen::Waiting("Starting…".into()));
-                            return decision;
-                        }
-                    }
-                    _ => {}
-                }
-            }
-        }
-        screen.stop = stop.line().map(|line| {
-            told.as_ref()
-                .map_or(line.clone(), |t| format!("{t}. {line}"))
-        });
-        if !stop.latched() {
-            told = None;
-        }
-        if let Some(server) = server.as_deref_mut()
-            && shown.as_ref() != Some(screen)
-        {
-            server.publish(Screen::Study(Box::new(screen.clone())));
-            shown = Some(screen.clone());
-        }
+        show_study(screen, &stop, &mut told, server.as_deref_mut(), &mut shown);
         if let Some(wait) = headless.auto_start
             && t0.elapsed() >= wait
             && !stop.latched()
