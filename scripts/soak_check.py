@@ -110,18 +110,23 @@ def sha(path):
         return hashlib.sha256(f.read()).hexdigest()
 
 
-def snapshot(a):
-    state = {"files": {}, "rewritten": [], "missing": [], "learning_bad": [], "snapshots": 0}
-    if os.path.exists(a.state):
-        with open(a.state) as f:
-            state = json.load(f)
-    state["snapshots"] += 1
+def compare(state):
+    """Notes in STATE each finished file kept before that is gone or whose checksum changed."""
     for p, digest in state["files"].items():
         if not os.path.exists(p):
             if p not in state["missing"]:
                 state["missing"].append(p)
         elif sha(p) != digest and p not in state["rewritten"]:
             state["rewritten"].append(p)
+
+
+def snapshot(a):
+    state = {"files": {}, "rewritten": [], "missing": [], "learning_bad": [], "snapshots": 0}
+    if os.path.exists(a.state):
+        with open(a.state) as f:
+            state = json.load(f)
+    state["snapshots"] += 1
+    compare(state)
     for p in files(a.logs, lambda p: is_trial_log(p) or is_questionnaire(p)):
         if p not in state["files"] and finished(p):
             state["files"][p] = sha(p)
@@ -248,12 +253,7 @@ def check(a):
     with open(a.state) as f:
         state = json.load(f)
     # The last snapshot's files, checked once more now.
-    for p, digest in state["files"].items():
-        if not os.path.exists(p):
-            if p not in state["missing"]:
-                state["missing"].append(p)
-        elif sha(p) != digest and p not in state["rewritten"]:
-            state["rewritten"].append(p)
+    compare(state)
     rw = state["rewritten"] + [f"{p} (gone)" for p in state["missing"]]
     c.add("rewritten", not rw and not state["learning_bad"],
           f"{len(state['files'])} finished files unchanged over {state['snapshots']} snapshots"
